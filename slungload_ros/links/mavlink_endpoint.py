@@ -1,0 +1,1224 @@
+"""MAVLink 2 link of the ground station to the drone (onboard-controller role), ROS-free.
+
+The endpoint streams SET_ATTITUDE_TARGET (attitude quaternion + normalised collective thrust)
+and a HEARTBEAT, receives HEARTBEAT, ATTITUDE, SYS_STATUS, COMMAND_ACK and STATUSTEXT from the
+vehicle, and runs MAVLink commands (arm, disarm, kill, mode, message interval) synchronously
+with COMMAND_ACK confirmation. Frames, ports, profiles and signing are described in
+``msg_docs/mavlink.md``.
+
+Design choices:
+
+* The generated MAVLink 2 dialect module ``pymavlink.dialects.v20.common`` is used directly,
+  not ``mavutil``: no ``MAVLINK20`` environment variable and no process-wide dialect state, and
+  every frame sent is MAVLink 2 (0xFD), which signing needs.
+* The endpoint owns its UDP socket, so each datagram is parsed on its own: a frame cut off at
+  the end of a datagram is counted and discarded instead of swallowing the next datagram, and
+  the reply address is learnt only from messages that passed the signing and system/component
+  checks (pymavlink's ``udpin`` sends to every address that ever sent it anything).
+"""
+
+from dataclasses import dataclass, field, fields, replace
+import logging
+import math
+import select
+import socket
+import threading
+import time
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from ..core.errors import ParameterError, SlungLoadError
+from ..core.thrust_map import ThrustMap
+from .attitude_frames import (enu_rpy_to_ned_quaternion, frd_rates_to_flu, ned_rpy_to_enu_rpy)
+
+__all__ = [
+    'PROFILES',
+    'ARDUPILOT_THRUST_MODES',
+    'PX4_MAIN_MODES',
+    'PX4_AUTO_SUB_MODES',
+    'PX4_MAIN_MODE_OFFBOARD',
+    'COPTER_MODES',
+    'COPTER_MODE_GUIDED_NOGPS',
+    'FORCE_DISARM_MAGIC',
+    'SETPOINT_TYPE_MASK',
+    'SetpointError',
+    'MavlinkConfig',
+    'AttitudeSetpoint',
+    'AttitudeSample',
+    'BatteryStatus',
+    'VehicleStatus',
+    'CommandResult',
+    'RxCounters',
+    'MavlinkStats',
+    'DatagramResult',
+    'MavlinkCodec',
+    'MavlinkEndpoint',
+    'config_from_params',
+    'load_signing_key',
+    'mode_name',
+    'parse_udp_url',
+    'thrust_to_command',
+    'command_to_thrust',
+]
+
+_log = logging.getLogger(__name__)
+
+PROFILES = ('px4', 'ardupilot', 'generic')
+ARDUPILOT_THRUST_MODES = ('thrust', 'climb_rate')
+
+#: PX4 ``custom_mode`` main modes (bits 16-23 of HEARTBEAT.custom_mode).
+PX4_MAIN_MODES = {1: 'MANUAL', 2: 'ALTCTL', 3: 'POSCTL', 4: 'AUTO', 5: 'ACRO', 6: 'OFFBOARD',
+                  7: 'STABILIZED', 8: 'RATTITUDE', 9: 'SIMPLE', 10: 'TERMINATION'}
+#: PX4 AUTO sub-modes (bits 24-31 of HEARTBEAT.custom_mode).
+PX4_AUTO_SUB_MODES = {1: 'READY', 2: 'TAKEOFF', 3: 'LOITER', 4: 'MISSION', 5: 'RTL', 6: 'LAND',
+                      8: 'FOLLOW_TARGET', 9: 'PRECLAND'}
+PX4_MAIN_MODE_OFFBOARD = 6
+#: ArduCopter flight mode numbers (HEARTBEAT.custom_mode, MAV_CMD_DO_SET_MODE param2).
+COPTER_MODES = {0: 'STABILIZE', 1: 'ACRO', 2: 'ALT_HOLD', 3: 'AUTO', 4: 'GUIDED', 5: 'LOITER',
+                6: 'RTL', 7: 'CIRCLE', 9: 'LAND', 11: 'DRIFT', 13: 'SPORT', 14: 'FLIP',
+                15: 'AUTOTUNE', 16: 'POSHOLD', 17: 'BRAKE', 18: 'THROW', 19: 'AVOID_ADSB',
+                20: 'GUIDED_NOGPS', 21: 'SMART_RTL', 22: 'FLOWHOLD', 23: 'FOLLOW', 24: 'ZIGZAG',
+                25: 'SYSTEMID', 26: 'AUTOROTATE', 27: 'AUTO_RTL'}
+COPTER_MODE_GUIDED_NOGPS = 20
+#: MAV_CMD_COMPONENT_ARM_DISARM param2 that forces a disarm in flight (motor kill).
+FORCE_DISARM_MAGIC = 21196
+#: SET_ATTITUDE_TARGET.type_mask: use the quaternion and the thrust, ignore the body rates.
+SETPOINT_TYPE_MASK = (mavlink2.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
+                      | mavlink2.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
+                      | mavlink2.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE)
+
+_SIGNING_EPOCH = 1420070400  # 2015-01-01T00:00:00Z, the MAVLink signing time origin
+_UINT16_MAX = 65535
+
+
+class SetpointError(SlungLoadError, ValueError):
+    """An attitude/thrust setpoint with a non-finite field."""
+
+
+# --------------------------------------------------------------------------------------------
+# Configuration
+# --------------------------------------------------------------------------------------------
+
+def parse_udp_url(url: str, name: str = 'mavlink.url') -> Tuple[str, str, int]:
+    """Split ``udpin:HOST:PORT`` / ``udpout:HOST:PORT`` into (mode, host, port).
+
+    ``udp:`` is accepted as a synonym of ``udpin:`` (pymavlink's spelling).
+
+    Raises:
+        ParameterError: Naming ``name`` if the URL is malformed.
+    """
+    parts = str(url).split(':')
+    if len(parts) != 3 or parts[0] not in ('udpin', 'udpout', 'udp') or not parts[1]:
+        raise ParameterError(f"{name}: expected 'udpin:HOST:PORT' or 'udpout:HOST:PORT', "
+                             f'got {url!r}')
+    try:
+        port = int(parts[2])
+    except ValueError:
+        raise ParameterError(f'{name}: port {parts[2]!r} is not an integer') from None
+    mode = 'udpin' if parts[0] == 'udp' else parts[0]
+    if not 0 <= port <= 65535 or (mode == 'udpout' and port == 0):
+        raise ParameterError(f'{name}: port {port} out of range for {mode}')
+    return mode, parts[1], port
+
+
+def load_signing_key(path: str, name: str = 'mavlink.signing_key_file') -> bytes:
+    """Read a 32-byte MAVLink 2 signing key: 32 raw bytes, or 64 hex digits (text).
+
+    Raises:
+        ParameterError: Naming ``name`` if the file is unreadable or holds something else.
+    """
+    try:
+        with open(path, 'rb') as fh:
+            content = fh.read(4096)
+    except OSError as exc:
+        raise ParameterError(f'{name}: cannot read {path!r}: {exc}') from None
+    if len(content) == 32:
+        return content
+    text = content.strip()
+    if len(text) == 64:
+        try:
+            return bytes.fromhex(text.decode('ascii'))
+        except (UnicodeDecodeError, ValueError):
+            pass
+    raise ParameterError(f'{name}: {path!r} must hold 32 raw bytes or 64 hex digits, '
+                         f'got {len(content)} bytes')
+
+
+def config_from_params(cls, p: dict, prefix: str):
+    """Build the dataclass ``cls`` from flat ROS-style parameters ``prefix + field``.
+
+    Missing keys keep their defaults. Unknown keys under ``prefix`` are an error, so a typo
+    cannot silently leave a default in place. Values are converted to the field's type
+    (str, int, float); a bool is never taken for a number.
+
+    Raises:
+        ParameterError: Naming the parameter that is unknown or has a bad value.
+    """
+    types = {f.name: f.type for f in fields(cls)}
+    kwargs = {}
+    for key, value in p.items():
+        if not key.startswith(prefix):
+            continue
+        fname = key[len(prefix):]
+        if fname not in types:
+            raise ParameterError(f'{key}: unknown parameter')
+        ftype = types[fname]
+        ftype = ftype if isinstance(ftype, str) else getattr(ftype, '__name__', str(ftype))
+        if ftype == 'str':
+            if not isinstance(value, str):
+                raise ParameterError(f'{key}: expected a string, got {value!r}')
+            kwargs[fname] = value
+        elif ftype == 'int':
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise ParameterError(f'{key}: expected an integer, got {value!r}')
+            kwargs[fname] = int(value)
+        elif ftype == 'float':
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ParameterError(f'{key}: expected a number, got {value!r}')
+            kwargs[fname] = float(value)
+        else:
+            kwargs[fname] = value
+    try:
+        return cls(**kwargs)
+    except ParameterError as exc:
+        msg = str(exc)
+        default = getattr(cls, '_PREFIX', '')
+        if default and msg.startswith(default):
+            msg = prefix + msg[len(default):]
+        raise ParameterError(msg) from None
+
+
+def _check_id(name: str, value: int, lo: int) -> None:
+    if not lo <= value <= 255:
+        raise ParameterError(f'{name}: must be in [{lo}, 255], got {value}')
+
+
+def _check_positive(name: str, value: float) -> None:
+    if not (math.isfinite(value) and value > 0.0):
+        raise ParameterError(f'{name}: must be > 0, got {value}')
+
+
+@dataclass(frozen=True)
+class MavlinkConfig:
+    """Configuration of :class:`MavlinkEndpoint` (ROS parameters ``mavlink.<field>``).
+
+    Attributes:
+        url: ``udpin:HOST:PORT`` binds there and replies to the vehicle's address (PX4 SITL's
+            offboard link sends from 14580 to 14540); ``udpout:HOST:PORT`` sends there from an
+            ephemeral port.
+        source_system: Own MAVLink system id (255: a ground station).
+        source_component: Own component id (191: MAV_COMP_ID_ONBOARD_COMPUTER).
+        target_system: The vehicle's system id; other systems are dropped and counted.
+        target_component: The autopilot's component id; 0 accepts every component of the
+            target system.
+        profile: 'px4', 'ardupilot' or 'generic' (mode commands and thrust meaning).
+        attitude_rate_hz: ATTITUDE rate that :meth:`MavlinkEndpoint.request_attitude_stream`
+            asks for [Hz].
+        setpoint_rate_hz: SET_ATTITUDE_TARGET stream rate [Hz].
+        heartbeat_rate_hz: Own HEARTBEAT rate [Hz].
+        command_timeout_s: Wait for COMMAND_ACK per attempt [s].
+        command_retries: Re-sends after a timeout (COMMAND_LONG.confirmation counts them).
+        signing_key_file: File with the 32-byte signing key (raw or 64 hex digits); '' = off.
+        signing_link_id: Link id put into own signatures (0..255).
+        ardupilot_thrust_mode: 'thrust' (GUID_OPTIONS bit 3 set: thrust is collective thrust)
+            or 'climb_rate' (thrust is a climb-rate command, 0.5 = hold).
+        climb_rate_hover_thrust_n: Hover thrust [N] that maps to 0.5 in climb_rate mode.
+        climb_rate_span_n: Thrust error [N] that maps to full climb (1.0) / descent (0.0).
+        offboard_warmup_s: Setpoint stream time [s] required before PX4 OFFBOARD is asked.
+        setpoint_timeout_s: A setpoint older than this [s] is not streamed any more, so that a
+            dead controller triggers the autopilot's own offboard-loss failsafe; 0 = never.
+        heartbeat_timeout_s: Vehicle counts as connected while its HEARTBEAT is younger [s].
+    """
+
+    _PREFIX = 'mavlink.'
+
+    url: str = 'udpin:127.0.0.1:14540'
+    source_system: int = 255
+    source_component: int = mavlink2.MAV_COMP_ID_ONBOARD_COMPUTER
+    target_system: int = 1
+    target_component: int = 1
+    profile: str = 'px4'
+    attitude_rate_hz: float = 500.0
+    setpoint_rate_hz: float = 100.0
+    heartbeat_rate_hz: float = 1.0
+    command_timeout_s: float = 0.5
+    command_retries: int = 2
+    signing_key_file: str = ''
+    signing_link_id: int = 1
+    ardupilot_thrust_mode: str = 'thrust'
+    climb_rate_hover_thrust_n: float = 0.0
+    climb_rate_span_n: float = 2.0
+    offboard_warmup_s: float = 1.0
+    setpoint_timeout_s: float = 0.5
+    heartbeat_timeout_s: float = 3.0
+
+    def __post_init__(self):
+        pre = self._PREFIX
+        parse_udp_url(self.url, pre + 'url')
+        _check_id(pre + 'source_system', self.source_system, 1)
+        _check_id(pre + 'source_component', self.source_component, 0)
+        _check_id(pre + 'target_system', self.target_system, 1)
+        _check_id(pre + 'target_component', self.target_component, 0)
+        _check_id(pre + 'signing_link_id', self.signing_link_id, 0)
+        if self.profile not in PROFILES:
+            raise ParameterError(f'{pre}profile: expected one of {PROFILES}, '
+                                 f'got {self.profile!r}')
+        if self.ardupilot_thrust_mode not in ARDUPILOT_THRUST_MODES:
+            raise ParameterError(f'{pre}ardupilot_thrust_mode: expected one of '
+                                 f'{ARDUPILOT_THRUST_MODES}, got {self.ardupilot_thrust_mode!r}')
+        for name in ('attitude_rate_hz', 'setpoint_rate_hz', 'heartbeat_rate_hz',
+                     'command_timeout_s', 'climb_rate_span_n', 'heartbeat_timeout_s'):
+            _check_positive(pre + name, getattr(self, name))
+        for name in ('offboard_warmup_s', 'setpoint_timeout_s'):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ParameterError(f'{pre}{name}: must be >= 0, got {value}')
+        if self.setpoint_rate_hz > 1000.0:
+            raise ParameterError(f'{pre}setpoint_rate_hz: at most 1000 Hz, '
+                                 f'got {self.setpoint_rate_hz}')
+        if not 0 <= self.command_retries <= 10:
+            raise ParameterError(f'{pre}command_retries: must be in [0, 10], '
+                                 f'got {self.command_retries}')
+        if self.uses_climb_rate and not self.climb_rate_hover_thrust_n > 0.0:
+            raise ParameterError(f'{pre}climb_rate_hover_thrust_n: must be > 0 N when '
+                                 "ardupilot_thrust_mode is 'climb_rate', got "
+                                 f'{self.climb_rate_hover_thrust_n}')
+
+    @property
+    def uses_climb_rate(self) -> bool:
+        """True when the thrust field is an ArduPilot climb-rate command."""
+        return self.profile == 'ardupilot' and self.ardupilot_thrust_mode == 'climb_rate'
+
+    @classmethod
+    def from_params(cls, p: dict, prefix: str = 'mavlink.') -> 'MavlinkConfig':
+        """Build from flat ROS-style parameters (``mavlink.url`` ...).
+
+        Raises:
+            ParameterError: Naming the parameter that is unknown or has a bad value.
+        """
+        return config_from_params(cls, p, prefix)
+
+
+def thrust_to_command(thrust_n: float, thrust_map: ThrustMap, climb_rate: bool = False,
+                      hover_n: float = 0.0, span_n: float = 1.0) -> float:
+    """Collective thrust [N] to the normalised SET_ATTITUDE_TARGET.thrust (0..1).
+
+    PX4, generic and ArduPilot with GUID_OPTIONS bit 3 read the field as collective thrust, so
+    the thrust map (Eq. 4-1) gives it. ArduPilot without that bit reads it as a climb rate,
+    0.5 = hold altitude; there the thrust error around hover maps linearly,
+    ``0.5 + 0.5 (f - hover_n) / span_n``, clipped to 0..1: more thrust than hover asks for a
+    climb in proportion, which keeps the sign of the vertical command, not its size.
+    """
+    if climb_rate:
+        return min(max(0.5 + 0.5 * (float(thrust_n) - hover_n) / span_n, 0.0), 1.0)
+    return thrust_map.to_normalised(thrust_n)
+
+
+def command_to_thrust(cmd: float, thrust_map: ThrustMap, climb_rate: bool = False,
+                      hover_n: float = 0.0, span_n: float = 1.0) -> float:
+    """Inverse of :func:`thrust_to_command` [N], clipped to the map's thrust range."""
+    if climb_rate:
+        lo, hi = thrust_map.f_range_n
+        f = hover_n + (min(max(float(cmd), 0.0), 1.0) - 0.5) * 2.0 * span_n
+        return min(max(f, lo), hi)
+    return thrust_map.from_normalised(cmd)
+
+
+def mode_name(profile: str, custom_mode: int) -> str:
+    """Readable flight mode from HEARTBEAT.custom_mode for a profile."""
+    custom_mode = int(custom_mode)
+    if profile == 'px4':
+        main = (custom_mode >> 16) & 0xFF
+        sub = (custom_mode >> 24) & 0xFF
+        name = PX4_MAIN_MODES.get(main, f'PX4_MAIN_{main}')
+        if main == 4 and sub:
+            return f'{name}.{PX4_AUTO_SUB_MODES.get(sub, sub)}'
+        return name
+    if profile == 'ardupilot':
+        return COPTER_MODES.get(custom_mode, f'MODE_{custom_mode}')
+    return f'CUSTOM_{custom_mode}'
+
+
+# --------------------------------------------------------------------------------------------
+# Samples, commands, counters
+# --------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class AttitudeSetpoint:
+    """Attitude and thrust reference for the autopilot (thesis frames).
+
+    Attributes:
+        roll: phi [rad], about body x, ENU/FLU (positive accelerates -y).
+        pitch: theta [rad], about body y (positive accelerates +x).
+        yaw: psi [rad], heading from east, counter-clockwise (thesis holds 0).
+        thrust_n: Collective thrust f [N].
+        stamp: Caller's time stamp [s] of the data that produced it (latency tracing).
+    """
+
+    roll: float
+    pitch: float
+    yaw: float
+    thrust_n: float
+    stamp: float = 0.0
+
+
+@dataclass(frozen=True)
+class AttitudeSample:
+    """One ATTITUDE message, converted to the thesis frames.
+
+    Attributes:
+        roll, pitch, yaw: phi, theta, psi [rad], ENU/FLU (Eq. 2-1).
+        roll_rate, pitch_rate, yaw_rate: Body rates about FLU x, y, z [rad/s].
+        time_boot_ms: Vehicle time since boot [ms] (ATTITUDE.time_boot_ms).
+        recv_time: Local receive time [s] on the endpoint's clock.
+    """
+
+    roll: float
+    pitch: float
+    yaw: float
+    roll_rate: float
+    pitch_rate: float
+    yaw_rate: float
+    time_boot_ms: int
+    recv_time: float
+
+
+@dataclass(frozen=True)
+class BatteryStatus:
+    """Battery part of SYS_STATUS; None where the vehicle reports "unknown".
+
+    Attributes:
+        voltage_v: Battery voltage [V].
+        current_a: Battery current [A].
+        remaining_pct: Remaining capacity [%].
+        recv_time: Local receive time [s].
+    """
+
+    voltage_v: Optional[float]
+    current_a: Optional[float]
+    remaining_pct: Optional[int]
+    recv_time: float
+
+
+@dataclass(frozen=True)
+class VehicleStatus:
+    """What the endpoint knows about the vehicle (snapshot).
+
+    Attributes:
+        connected: A HEARTBEAT arrived within ``heartbeat_timeout_s``.
+        heartbeat_age_s: Time since the last HEARTBEAT [s] (inf if none).
+        armed: MAV_MODE_FLAG_SAFETY_ARMED of the last HEARTBEAT.
+        base_mode, custom_mode, system_status, autopilot: Raw HEARTBEAT fields.
+        mode: Readable mode, see :func:`mode_name`.
+        battery: Last SYS_STATUS battery fields, or None.
+        attitude: Last ATTITUDE sample, or None.
+        streaming: Setpoint streaming is enabled.
+        stream_running_s: How long setpoints have been streamed without a gap [s].
+        peer: Address the endpoint sends to, or None while unknown (udpin before the first
+            accepted message).
+    """
+
+    connected: bool
+    heartbeat_age_s: float
+    armed: bool
+    base_mode: int
+    custom_mode: int
+    system_status: int
+    autopilot: int
+    mode: str
+    battery: Optional[BatteryStatus]
+    attitude: Optional[AttitudeSample]
+    streaming: bool
+    stream_running_s: float
+    peer: Optional[Tuple[str, int]]
+
+
+@dataclass(frozen=True)
+class CommandResult:
+    """Outcome of a command.
+
+    Attributes:
+        ok: True only if the vehicle acknowledged with MAV_RESULT_ACCEPTED, or nothing had to
+            be sent ('not_required').
+        result: 'accepted', 'temporarily_rejected', 'denied', 'unsupported', 'failed',
+            'cancelled', 'command_long_only', 'command_int_only' (from COMMAND_ACK), or
+            'timeout', 'refused_locally', 'superseded', 'closed', 'not_required'.
+        detail: Human-readable reason (includes any STATUSTEXT that came with a rejection).
+    """
+
+    ok: bool
+    result: str
+    detail: str = ''
+
+
+@dataclass
+class RxCounters:
+    """Receive-side counters shared by the endpoint and the simulated vehicle.
+
+    Every datagram either parses into messages or increments at least one of rx_bad,
+    rx_unknown, rx_unsigned_rejected and rx_bad_signature (``msg_docs/mavlink.md``).
+
+    Attributes:
+        rx_datagrams, rx_bytes: UDP datagrams and bytes received.
+        rx_messages: Well-formed, known messages (any source).
+        rx_accepted: Of those, from the configured peer system/component, and handled.
+        rx_foreign: Well-formed messages from another system/component (dropped).
+        rx_bad: Parse errors: bad prefix runs, CRC/length errors, frames cut off at the end
+            of a datagram (also in rx_truncated), parser exceptions.
+        rx_truncated: Frames cut off at the end of a datagram (included in rx_bad).
+        rx_unknown: Frames with a message id outside the common dialect (CRC not checkable).
+        rx_unsigned_rejected: Unsigned frames rejected because signing is on.
+        rx_bad_signature: Signed frames with a wrong signature or a replayed timestamp.
+        rx_invalid: Well-formed accepted messages with unusable values (NaN, bad quaternion,
+            unsupported type_mask); dropped.
+        rx_not_for_us: Accepted messages addressed to another system/component.
+        rx_handler_errors: Unexpected exceptions while handling a datagram (logged).
+    """
+
+    rx_datagrams: int = 0
+    rx_bytes: int = 0
+    rx_messages: int = 0
+    rx_accepted: int = 0
+    rx_foreign: int = 0
+    rx_bad: int = 0
+    rx_truncated: int = 0
+    rx_unknown: int = 0
+    rx_unsigned_rejected: int = 0
+    rx_bad_signature: int = 0
+    rx_invalid: int = 0
+    rx_not_for_us: int = 0
+    rx_handler_errors: int = 0
+
+
+@dataclass
+class MavlinkStats(RxCounters):
+    """Counters of a :class:`MavlinkEndpoint` (see :class:`RxCounters` for rx_*).
+
+    Attributes:
+        attitude_received, heartbeats_received, acks_received, sys_status_received,
+        statustext_received: Accepted messages by type.
+        acks_unmatched: COMMAND_ACK for a command that is not pending.
+        callback_errors: Exceptions raised by ``on_attitude`` (logged, reader keeps running).
+        tx_messages: Datagrams sent.
+        tx_heartbeats, tx_setpoints, tx_commands: Sent by type (commands with retries).
+        tx_setpoints_stale: Stream ticks skipped because the setpoint was older than
+            ``setpoint_timeout_s``.
+        tx_no_peer: Sends skipped because no vehicle address is known yet.
+        tx_errors: Socket send failures.
+    """
+
+    attitude_received: int = 0
+    heartbeats_received: int = 0
+    acks_received: int = 0
+    acks_unmatched: int = 0
+    sys_status_received: int = 0
+    statustext_received: int = 0
+    callback_errors: int = 0
+    tx_messages: int = 0
+    tx_heartbeats: int = 0
+    tx_setpoints: int = 0
+    tx_setpoints_stale: int = 0
+    tx_commands: int = 0
+    tx_no_peer: int = 0
+    tx_errors: int = 0
+
+
+# --------------------------------------------------------------------------------------------
+# Codec: MAVLink 2 frames <-> datagrams, with signing
+# --------------------------------------------------------------------------------------------
+
+@dataclass
+class DatagramResult:
+    """What one datagram held.
+
+    Attributes:
+        messages: Well-formed known messages, in order (signature checked if signing is on).
+        bad: Parse errors (including ``truncated``).
+        truncated: 1 if the datagram ended inside a frame, else 0.
+        unknown: Frames with an unknown message id.
+        unsigned_rejected: Unsigned frames rejected by signing.
+        bad_signature: Signed frames with a bad signature or replayed timestamp.
+    """
+
+    messages: List[Any] = field(default_factory=list)
+    bad: int = 0
+    truncated: int = 0
+    unknown: int = 0
+    unsigned_rejected: int = 0
+    bad_signature: int = 0
+
+    def add_to(self, counters: RxCounters) -> None:
+        """Accumulate into receive counters (not rx_accepted/rx_foreign: the caller decides)."""
+        counters.rx_messages += len(self.messages)
+        counters.rx_bad += self.bad
+        counters.rx_truncated += self.truncated
+        counters.rx_unknown += self.unknown
+        counters.rx_unsigned_rejected += self.unsigned_rejected
+        counters.rx_bad_signature += self.bad_signature
+
+
+class _Capture:
+    """File stand-in for pymavlink's MAVLink.send: keeps the last frame instead of writing."""
+
+    def __init__(self):
+        self.frame = b''
+
+    def write(self, buf: bytes) -> None:
+        self.frame = bytes(buf)
+
+
+class MavlinkCodec:
+    """MAVLink 2 (common dialect) encoder/decoder for one link end.
+
+    ``encode`` is thread-safe (sequence number and signing timestamp are shared state);
+    ``decode_datagram`` must be called from one thread only.
+
+    Args:
+        source_system: Own system id put into every frame.
+        source_component: Own component id.
+        signing_key: 32-byte key; when given, every frame sent is signed and unsigned frames
+            received are rejected.
+        link_id: Link id of own signatures.
+    """
+
+    def __init__(self, source_system: int, source_component: int,
+                 signing_key: Optional[bytes] = None, link_id: int = 0):
+        self._sink = _Capture()
+        self.mav = mavlink2.MAVLink(self._sink, srcSystem=source_system,
+                                    srcComponent=source_component)
+        self._rx = mavlink2.MAVLink(None)
+        self._rx.robust_parsing = True
+        self._lock = threading.Lock()
+        self.signing = signing_key is not None
+        if signing_key is not None:
+            if len(signing_key) != 32:
+                raise ParameterError(f'signing key: expected 32 bytes, got {len(signing_key)}')
+            # Signing timestamps count 10 us since 2015; starting from the wall clock keeps
+            # them increasing across restarts, which the receivers' replay check requires.
+            stamp = int(max(time.time() - _SIGNING_EPOCH, 0.0) * 1e5)
+            self.mav.signing.secret_key = bytes(signing_key)
+            self.mav.signing.sign_outgoing = True
+            self.mav.signing.link_id = int(link_id)
+            self.mav.signing.timestamp = stamp
+            self._rx.signing.secret_key = bytes(signing_key)
+            self._rx.signing.timestamp = stamp
+            # No allow_unsigned_callback: every unsigned frame is rejected.
+
+    def encode(self, msg: Any) -> bytes:
+        """Frame a message built with ``codec.mav.<name>_encode(...)``; returns the bytes."""
+        with self._lock:
+            self.mav.send(msg)
+            return self._sink.frame
+
+    def decode_datagram(self, data: bytes) -> DatagramResult:
+        """Parse one UDP datagram; never raises on malformed input.
+
+        The parser is reset afterwards: MAVLink over UDP never splits a frame across
+        datagrams, so leftover bytes are a truncated frame, not the start of the next one.
+        """
+        res = DatagramResult()
+        rx = self._rx
+        try:
+            msg = rx.parse_char(data)
+            while msg is not None:
+                self._classify(msg, res)
+                msg = rx.parse_char(b'')
+            if rx.buf_len() > 0:
+                res.bad += 1
+                res.truncated += 1
+        except Exception as exc:  # noqa: BLE001 - malformed bytes must never escape
+            _log.debug('mavlink parser raised on a datagram: %r', exc)
+            res.bad += 1
+        finally:
+            self._reset_parser()
+        return res
+
+    def _classify(self, msg: Any, res: DatagramResult) -> None:
+        msg_id = msg.get_msgId()
+        if msg_id == mavlink2.MAVLINK_MSG_ID_BAD_DATA:
+            if getattr(msg, 'reason', '') == 'Invalid signature':
+                buf = msg.get_msgbuf()
+                signed = (len(buf) > 2 and buf[0] == mavlink2.PROTOCOL_MARKER_V2
+                          and buf[2] & mavlink2.MAVLINK_IFLAG_SIGNED)
+                if signed:
+                    res.bad_signature += 1
+                else:
+                    res.unsigned_rejected += 1
+            else:
+                res.bad += 1
+        elif msg_id == mavlink2.MAVLINK_MSG_ID_UNKNOWN:
+            res.unknown += 1
+        else:
+            res.messages.append(msg)
+
+    def _reset_parser(self) -> None:
+        rx = self._rx
+        rx.buf = bytearray()
+        rx.buf_index = 0
+        rx.expected_length = mavlink2.HEADER_LEN_V1 + 2
+        rx.have_prefix_error = False
+
+
+# --------------------------------------------------------------------------------------------
+# Endpoint
+# --------------------------------------------------------------------------------------------
+
+_ACK_NAMES = {
+    mavlink2.MAV_RESULT_ACCEPTED: 'accepted',
+    mavlink2.MAV_RESULT_TEMPORARILY_REJECTED: 'temporarily_rejected',
+    mavlink2.MAV_RESULT_DENIED: 'denied',
+    mavlink2.MAV_RESULT_UNSUPPORTED: 'unsupported',
+    mavlink2.MAV_RESULT_FAILED: 'failed',
+    6: 'cancelled',  # MAV_RESULT_CANCELLED, not in every generated dialect
+    mavlink2.MAV_RESULT_COMMAND_LONG_ONLY: 'command_long_only',
+    mavlink2.MAV_RESULT_COMMAND_INT_ONLY: 'command_int_only',
+}
+
+
+def _command_name(command: int) -> str:
+    entry = mavlink2.enums['MAV_CMD'].get(command)
+    return entry.name if entry is not None else f'MAV_CMD_{command}'
+
+
+class _Pending:
+    """A command waiting for its COMMAND_ACK."""
+
+    def __init__(self, command: int, sent_at: float):
+        self.command = command
+        self.sent_at = sent_at
+        self.final: Optional[CommandResult] = None
+        self.progress_events = 0
+
+
+class MavlinkEndpoint:
+    """Ground-station MAVLink 2 endpoint (MAV_TYPE_ONBOARD_CONTROLLER).
+
+    Threads: a reader (receives and dispatches every datagram) and a streamer (HEARTBEAT and
+    the SET_ATTITUDE_TARGET stream). Commands block the calling thread until COMMAND_ACK,
+    timeout or local refusal; they may be called from any thread, concurrently.
+
+    Args:
+        config: Link configuration.
+        thrust_map: Newtons -> normalised thrust (Eq. 4-1).
+        on_attitude: Called from the reader thread with each :class:`AttitudeSample`. It must
+            be quick; exceptions are logged and counted, never propagated.
+        clock: Time source [s] for receive stamps and ages (``time.monotonic``).
+
+    Raises:
+        ParameterError: If the signing key file is unusable or the URL cannot be bound.
+    """
+
+    def __init__(self, config: MavlinkConfig, thrust_map: ThrustMap,
+                 on_attitude: Optional[Callable[[AttitudeSample], None]] = None,
+                 clock: Callable[[], float] = time.monotonic):
+        self.config = config
+        self.thrust_map = thrust_map
+        self.on_attitude = on_attitude
+        self._clock = clock
+        key = load_signing_key(config.signing_key_file) if config.signing_key_file else None
+        self._codec = MavlinkCodec(config.source_system, config.source_component, key,
+                                   config.signing_link_id)
+        self._mav = self._codec.mav
+        mode, host, port = parse_udp_url(config.url)
+        self._mode = mode
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            if mode == 'udpin':
+                self._sock.bind((host, port))
+                self._peer: Optional[Tuple[str, int]] = None
+            else:
+                self._sock.bind(('0.0.0.0', 0))
+                self._peer = (socket.gethostbyname(host), port)
+        except OSError as exc:
+            self._sock.close()
+            raise ParameterError(f'mavlink.url: cannot use {config.url!r}: {exc}') from None
+        self._sock.setblocking(False)
+        self._stats = MavlinkStats()
+        self._stats_lock = threading.Lock()
+        self._stop = threading.Event()
+        self._threads: List[threading.Thread] = []
+        self._started = False
+        self._closed = False
+        self._boot = time.monotonic()
+        # Setpoint state, guarded by _sp_lock.
+        self._sp_lock = threading.Lock()
+        self._sp_fields: Optional[Tuple[Tuple[float, float, float, float], float]] = None
+        self._sp_set_at = 0.0
+        self._streaming = False
+        self._stream_start: Optional[float] = None
+        # Vehicle state, written by the reader thread only.
+        self._hb_time: Optional[float] = None
+        self._hb = (0, 0, 0, 0)  # base_mode, custom_mode, system_status, autopilot
+        self._battery: Optional[BatteryStatus] = None
+        self._attitude: Optional[AttitudeSample] = None
+        self._statustexts: List[Tuple[float, str]] = []
+        # Pending commands by MAV_CMD id.
+        self._cmd_cond = threading.Condition()
+        self._pending: Dict[int, _Pending] = {}
+
+    # ---- lifecycle ---------------------------------------------------------------------
+
+    @property
+    def local_address(self) -> Tuple[str, int]:
+        """(host, port) the endpoint's socket is bound to."""
+        return self._sock.getsockname()
+
+    def start(self) -> None:
+        """Start the reader and streamer threads.
+
+        Raises:
+            SlungLoadError: If already started or closed.
+        """
+        if self._started or self._closed:
+            raise SlungLoadError('MavlinkEndpoint.start: already started or closed')
+        self._started = True
+        for name, target in (('mavlink-reader', self._reader_loop),
+                             ('mavlink-streamer', self._stream_loop)):
+            t = threading.Thread(target=target, name=name, daemon=True)
+            t.start()
+            self._threads.append(t)
+
+    def close(self) -> None:
+        """Stop and join the threads, fail pending commands with 'closed', close the socket.
+
+        Safe to call more than once.
+        """
+        if self._closed:
+            return
+        self._closed = True
+        self._stop.set()
+        for t in self._threads:
+            t.join(timeout=5.0)
+        with self._cmd_cond:
+            for slot in self._pending.values():
+                if slot.final is None:
+                    slot.final = CommandResult(False, 'closed', 'endpoint closed')
+            self._cmd_cond.notify_all()
+        self._sock.close()
+
+    def __enter__(self) -> 'MavlinkEndpoint':
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def threads_alive(self) -> bool:
+        """True while both worker threads run."""
+        return bool(self._threads) and all(t.is_alive() for t in self._threads)
+
+    # ---- setpoints ---------------------------------------------------------------------
+
+    def set_setpoint(self, sp: AttitudeSetpoint) -> None:
+        """Replace the setpoint that is streamed (takes effect at the next stream tick).
+
+        Raises:
+            SetpointError: If a field is not finite.
+        """
+        values = (sp.roll, sp.pitch, sp.yaw, sp.thrust_n)
+        if not all(math.isfinite(float(v)) for v in values):
+            raise SetpointError(f'setpoint has a non-finite field: {values}')
+        q = enu_rpy_to_ned_quaternion(sp.roll, sp.pitch, sp.yaw)
+        thrust = self.thrust_command(sp.thrust_n)
+        with self._sp_lock:
+            self._sp_fields = (q, thrust)
+            self._sp_set_at = self._clock()
+
+    def thrust_command(self, thrust_n: float) -> float:
+        """Normalised SET_ATTITUDE_TARGET.thrust for a thrust [N] under this profile."""
+        cfg = self.config
+        return thrust_to_command(thrust_n, self.thrust_map, cfg.uses_climb_rate,
+                                 cfg.climb_rate_hover_thrust_n, cfg.climb_rate_span_n)
+
+    def set_streaming(self, enabled: bool) -> None:
+        """Enable or disable the SET_ATTITUDE_TARGET stream (HEARTBEAT always runs)."""
+        with self._sp_lock:
+            self._streaming = bool(enabled)
+            if not enabled:
+                self._stream_start = None
+
+    def stream_running_s(self) -> float:
+        """How long setpoints have been streamed without a skipped tick [s]."""
+        with self._sp_lock:
+            start = self._stream_start
+        return 0.0 if start is None else max(time.monotonic() - start, 0.0)
+
+    # ---- commands ----------------------------------------------------------------------
+
+    def send_command(self, command: int, params: Sequence[float] = (),
+                     timeout_s: Optional[float] = None,
+                     retries: Optional[int] = None) -> CommandResult:
+        """Send COMMAND_LONG and wait for its COMMAND_ACK.
+
+        Re-sends (confirmation + 1) after each ``timeout_s`` without an answer, up to
+        ``retries`` times. MAV_RESULT_IN_PROGRESS extends the wait without re-sending. A newer
+        call with the same command id supersedes a pending one, so a kill never waits behind
+        an arm.
+
+        Args:
+            command: MAV_CMD id.
+            params: Up to 7 parameters (missing ones are 0).
+            timeout_s: Per-attempt wait [s]; default ``command_timeout_s``.
+            retries: Re-sends; default ``command_retries``.
+        """
+        cfg = self.config
+        timeout_s = cfg.command_timeout_s if timeout_s is None else float(timeout_s)
+        retries = cfg.command_retries if retries is None else int(retries)
+        name = _command_name(command)
+        if len(params) > 7:
+            return CommandResult(False, 'refused_locally', f'{name}: more than 7 parameters')
+        p = [float(v) for v in params] + [0.0] * (7 - len(params))
+        if self._closed or not self._started:
+            return CommandResult(False, 'refused_locally', f'{name}: endpoint not running')
+        if self._peer is None:
+            return CommandResult(False, 'refused_locally',
+                                 f'{name}: no vehicle address yet (nothing accepted from '
+                                 f'system {cfg.target_system})')
+        slot = _Pending(command, self._clock())
+        with self._cmd_cond:
+            old = self._pending.get(command)
+            if old is not None and old.final is None:
+                old.final = CommandResult(False, 'superseded',
+                                          f'{name}: superseded by a newer {name}')
+            self._pending[command] = slot
+            self._cmd_cond.notify_all()
+        try:
+            for attempt in range(retries + 1):
+                msg = self._mav.command_long_encode(cfg.target_system, cfg.target_component,
+                                                    command, min(attempt, 255), *p)
+                if not self._send(msg):
+                    return CommandResult(False, 'refused_locally',
+                                         f'{name}: could not send (see tx_errors)')
+                with self._stats_lock:
+                    self._stats.tx_commands += 1
+                result = self._wait_ack(slot, timeout_s)
+                if result is not None:
+                    return result
+            return CommandResult(False, 'timeout',
+                                 f'{name}: no COMMAND_ACK after {retries + 1} attempt(s) of '
+                                 f'{timeout_s:g} s')
+        finally:
+            with self._cmd_cond:
+                if self._pending.get(command) is slot:
+                    del self._pending[command]
+
+    def _wait_ack(self, slot: _Pending, timeout_s: float) -> Optional[CommandResult]:
+        deadline = time.monotonic() + timeout_s
+        with self._cmd_cond:
+            seen = slot.progress_events
+            while slot.final is None:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0.0:
+                    return None
+                self._cmd_cond.wait(remaining)
+                if slot.progress_events != seen:
+                    seen = slot.progress_events
+                    deadline = time.monotonic() + timeout_s
+            return slot.final
+
+    def request_message_interval(self, message: Any, rate_hz: float) -> CommandResult:
+        """Ask the vehicle to stream a message at ``rate_hz`` (MAV_CMD_SET_MESSAGE_INTERVAL).
+
+        Args:
+            message: Message id (int) or name ('ATTITUDE').
+            rate_hz: Rate [Hz]; <= 0 stops the stream (interval -1).
+        """
+        if isinstance(message, str):
+            msg_id = getattr(mavlink2, 'MAVLINK_MSG_ID_' + message.upper(), None)
+            if msg_id is None:
+                return CommandResult(False, 'refused_locally', f'unknown message {message!r}')
+        else:
+            msg_id = int(message)
+        interval_us = -1.0 if rate_hz <= 0.0 else 1e6 / float(rate_hz)
+        return self.send_command(mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, interval_us))
+
+    def request_attitude_stream(self) -> CommandResult:
+        """Ask for ATTITUDE at ``attitude_rate_hz`` (500 Hz by default)."""
+        return self.request_message_interval(mavlink2.MAVLINK_MSG_ID_ATTITUDE,
+                                             self.config.attitude_rate_hz)
+
+    def arm(self) -> CommandResult:
+        """MAV_CMD_COMPONENT_ARM_DISARM param1 = 1."""
+        return self.send_command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, (1.0, 0.0))
+
+    def disarm(self) -> CommandResult:
+        """MAV_CMD_COMPONENT_ARM_DISARM param1 = 0 (the autopilot may refuse in flight)."""
+        return self.send_command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, (0.0, 0.0))
+
+    def kill(self) -> CommandResult:
+        """Force disarm now, in flight too: param1 = 0, param2 = 21196."""
+        return self.send_command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM,
+                                 (0.0, float(FORCE_DISARM_MAGIC)))
+
+    def set_mode(self) -> CommandResult:
+        """Enter the profile's external-attitude mode.
+
+        * px4: OFFBOARD (MAV_CMD_DO_SET_MODE, custom main mode 6), only once the setpoint
+          stream has run ``offboard_warmup_s``; before that it is refused locally, because
+          PX4 rejects OFFBOARD without a prior stream.
+        * ardupilot: GUIDED_NOGPS (copter mode 20).
+        * generic: no mode exists; nothing is sent and the result is 'not_required'.
+        """
+        cfg = self.config
+        flag = float(mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)
+        if cfg.profile == 'px4':
+            with self._sp_lock:
+                streaming, have_sp = self._streaming, self._sp_fields is not None
+            running = self.stream_running_s()
+            if not streaming or not have_sp:
+                return CommandResult(False, 'refused_locally',
+                                     'OFFBOARD: setpoint streaming is off or no setpoint set')
+            if running < cfg.offboard_warmup_s:
+                return CommandResult(False, 'refused_locally',
+                                     f'OFFBOARD: setpoints streamed for {running:.2f} s, PX4 '
+                                     f'needs {cfg.offboard_warmup_s:g} s first')
+            return self.send_command(mavlink2.MAV_CMD_DO_SET_MODE,
+                                     (flag, float(PX4_MAIN_MODE_OFFBOARD), 0.0))
+        if cfg.profile == 'ardupilot':
+            return self.send_command(mavlink2.MAV_CMD_DO_SET_MODE,
+                                     (flag, float(COPTER_MODE_GUIDED_NOGPS)))
+        return CommandResult(True, 'not_required',
+                             'generic profile: the autopilot takes SET_ATTITUDE_TARGET as is')
+
+    # ---- status ------------------------------------------------------------------------
+
+    def stats(self) -> MavlinkStats:
+        """A copy of the counters."""
+        with self._stats_lock:
+            return replace(self._stats)
+
+    def vehicle_status(self) -> VehicleStatus:
+        """Snapshot of the vehicle as last heard."""
+        now = self._clock()
+        age = math.inf if self._hb_time is None else max(now - self._hb_time, 0.0)
+        base_mode, custom_mode, system_status, autopilot = self._hb
+        with self._sp_lock:
+            streaming = self._streaming
+        return VehicleStatus(
+            connected=age < self.config.heartbeat_timeout_s,
+            heartbeat_age_s=age,
+            armed=bool(base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED),
+            base_mode=base_mode, custom_mode=custom_mode, system_status=system_status,
+            autopilot=autopilot,
+            mode=mode_name(self.config.profile, custom_mode) if self._hb_time else 'UNKNOWN',
+            battery=self._battery, attitude=self._attitude, streaming=streaming,
+            stream_running_s=self.stream_running_s(), peer=self._peer)
+
+    def latest_attitude(self) -> Optional[AttitudeSample]:
+        """The newest ATTITUDE sample, or None."""
+        return self._attitude
+
+    # ---- internals: sending ------------------------------------------------------------
+
+    def _send(self, msg: Any) -> bool:
+        peer = self._peer
+        if peer is None:
+            with self._stats_lock:
+                self._stats.tx_no_peer += 1
+            return False
+        data = self._codec.encode(msg)
+        try:
+            self._sock.sendto(data, peer)
+        except OSError as exc:
+            with self._stats_lock:
+                self._stats.tx_errors += 1
+            _log.debug('mavlink send to %s failed: %s', peer, exc)
+            return False
+        with self._stats_lock:
+            self._stats.tx_messages += 1
+        return True
+
+    def _time_boot_ms(self) -> int:
+        return int((time.monotonic() - self._boot) * 1000.0) & 0xFFFFFFFF
+
+    def _send_heartbeat(self) -> None:
+        msg = self._mav.heartbeat_encode(mavlink2.MAV_TYPE_ONBOARD_CONTROLLER,
+                                         mavlink2.MAV_AUTOPILOT_INVALID, 0, 0,
+                                         mavlink2.MAV_STATE_ACTIVE)
+        if self._send(msg):
+            with self._stats_lock:
+                self._stats.tx_heartbeats += 1
+
+    def _stream_tick(self, now: float) -> None:
+        with self._sp_lock:
+            fields_ = self._sp_fields
+            streaming = self._streaming
+            age = self._clock() - self._sp_set_at
+        if not streaming:
+            return
+        timeout = self.config.setpoint_timeout_s
+        stale = fields_ is None or (timeout > 0.0 and age > timeout)
+        if stale:
+            if fields_ is not None:
+                with self._stats_lock:
+                    self._stats.tx_setpoints_stale += 1
+            with self._sp_lock:
+                self._stream_start = None
+            return
+        q, thrust = fields_
+        msg = self._mav.set_attitude_target_encode(
+            self._time_boot_ms(), self.config.target_system, self.config.target_component,
+            SETPOINT_TYPE_MASK, list(q), 0.0, 0.0, 0.0, thrust)
+        if self._send(msg):
+            with self._stats_lock:
+                self._stats.tx_setpoints += 1
+            with self._sp_lock:
+                if self._stream_start is None and self._streaming:
+                    self._stream_start = now
+        else:
+            with self._sp_lock:
+                self._stream_start = None
+
+    def _stream_loop(self) -> None:
+        hb_period = 1.0 / self.config.heartbeat_rate_hz
+        sp_period = 1.0 / self.config.setpoint_rate_hz
+        now = time.monotonic()
+        next_hb = now
+        next_sp = now
+        while not self._stop.is_set():
+            now = time.monotonic()
+            try:
+                if now >= next_hb:
+                    self._send_heartbeat()
+                    next_hb = _next_deadline(next_hb, hb_period, now)
+                if now >= next_sp:
+                    self._stream_tick(now)
+                    next_sp = _next_deadline(next_sp, sp_period, now)
+            except Exception:  # noqa: BLE001 - the stream must survive a bad send
+                _log.exception('mavlink streamer tick failed')
+            self._stop.wait(max(min(next_hb, next_sp) - time.monotonic(), 0.0))
+
+    # ---- internals: receiving ----------------------------------------------------------
+
+    def _reader_loop(self) -> None:
+        sock = self._sock
+        while not self._stop.is_set():
+            try:
+                ready = select.select([sock], [], [], 0.05)[0]
+            except (OSError, ValueError):
+                break
+            if not ready:
+                continue
+            for _ in range(1000):
+                try:
+                    data, addr = sock.recvfrom(65535)
+                except (BlockingIOError, InterruptedError):
+                    break
+                except OSError as exc:
+                    # Linux reports an ICMP port-unreachable of an earlier send here.
+                    _log.debug('mavlink recvfrom: %s', exc)
+                    break
+                try:
+                    self._handle_datagram(data, addr)
+                except Exception:  # noqa: BLE001 - nothing may kill the reader
+                    with self._stats_lock:
+                        self._stats.rx_handler_errors += 1
+                    _log.exception('mavlink datagram handling failed')
+
+    def _handle_datagram(self, data: bytes, addr: Tuple[str, int]) -> None:
+        res = self._codec.decode_datagram(data)
+        cfg = self.config
+        with self._stats_lock:
+            st = self._stats
+            st.rx_datagrams += 1
+            st.rx_bytes += len(data)
+            res.add_to(st)
+        for msg in res.messages:
+            if (msg.get_srcSystem() != cfg.target_system
+                    or (cfg.target_component and msg.get_srcComponent() != cfg.target_component)):
+                with self._stats_lock:
+                    self._stats.rx_foreign += 1
+                continue
+            with self._stats_lock:
+                self._stats.rx_accepted += 1
+            if self._mode == 'udpin':
+                self._peer = addr
+            self._dispatch(msg)
+
+    def _dispatch(self, msg: Any) -> None:
+        mtype = msg.get_type()
+        now = self._clock()
+        if mtype == 'ATTITUDE':
+            self._on_attitude_msg(msg, now)
+        elif mtype == 'HEARTBEAT':
+            self._hb = (int(msg.base_mode), int(msg.custom_mode), int(msg.system_status),
+                        int(msg.autopilot))
+            self._hb_time = now
+            with self._stats_lock:
+                self._stats.heartbeats_received += 1
+        elif mtype == 'COMMAND_ACK':
+            self._on_ack(msg, now)
+        elif mtype == 'SYS_STATUS':
+            volt = None if msg.voltage_battery == _UINT16_MAX else msg.voltage_battery * 1e-3
+            curr = None if msg.current_battery < 0 else msg.current_battery * 1e-2
+            rem = None if msg.battery_remaining < 0 else int(msg.battery_remaining)
+            self._battery = BatteryStatus(volt, curr, rem, now)
+            with self._stats_lock:
+                self._stats.sys_status_received += 1
+        elif mtype == 'STATUSTEXT':
+            text = msg.text
+            if isinstance(text, (bytes, bytearray)):
+                text = text.decode('utf-8', 'replace')
+            self._statustexts = (self._statustexts + [(now, str(text))])[-8:]
+            with self._stats_lock:
+                self._stats.statustext_received += 1
+            _log.info('vehicle: %s', text)
+
+    def _on_attitude_msg(self, msg: Any, now: float) -> None:
+        values = (msg.roll, msg.pitch, msg.yaw, msg.rollspeed, msg.pitchspeed, msg.yawspeed)
+        if not all(math.isfinite(v) for v in values):
+            with self._stats_lock:
+                self._stats.rx_invalid += 1
+            return
+        roll, pitch, yaw = ned_rpy_to_enu_rpy(msg.roll, msg.pitch, msg.yaw)
+        p, q, r = frd_rates_to_flu(msg.rollspeed, msg.pitchspeed, msg.yawspeed)
+        sample = AttitudeSample(roll, pitch, yaw, p, q, r, int(msg.time_boot_ms), now)
+        self._attitude = sample
+        with self._stats_lock:
+            self._stats.attitude_received += 1
+        cb = self.on_attitude
+        if cb is not None:
+            try:
+                cb(sample)
+            except Exception:  # noqa: BLE001 - a user callback must not kill the reader
+                with self._stats_lock:
+                    self._stats.callback_errors += 1
+                _log.exception('on_attitude callback raised')
+
+    def _on_ack(self, msg: Any, now: float) -> None:
+        cfg = self.config
+        with self._stats_lock:
+            self._stats.acks_received += 1
+        tsys = getattr(msg, 'target_system', 0)
+        tcomp = getattr(msg, 'target_component', 0)
+        if (tsys and tsys != cfg.source_system) or (tcomp and tcomp != cfg.source_component):
+            with self._stats_lock:
+                self._stats.rx_not_for_us += 1
+            return
+        with self._cmd_cond:
+            slot = self._pending.get(int(msg.command))
+            if slot is None or slot.final is not None:
+                with self._stats_lock:
+                    self._stats.acks_unmatched += 1
+                return
+            if msg.result == mavlink2.MAV_RESULT_IN_PROGRESS:
+                slot.progress_events += 1
+            else:
+                result = _ACK_NAMES.get(int(msg.result), f'result_{int(msg.result)}')
+                name = _command_name(slot.command)
+                detail = f'{name}: {result}'
+                if msg.result != mavlink2.MAV_RESULT_ACCEPTED:
+                    texts = [t for ts, t in self._statustexts if ts >= slot.sent_at]
+                    if msg.result_param2:
+                        detail += f' (result_param2={msg.result_param2})'
+                    if texts:
+                        detail += ': ' + '; '.join(texts)
+                slot.final = CommandResult(msg.result == mavlink2.MAV_RESULT_ACCEPTED,
+                                           result, detail)
+            self._cmd_cond.notify_all()
+
+
+def _next_deadline(previous: float, period: float, now: float) -> float:
+    """Next periodic deadline; after a stall, restart from now instead of bursting."""
+    nxt = previous + period
+    return nxt if nxt > now - period else now + period

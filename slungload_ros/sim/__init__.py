@@ -1,0 +1,1 @@
+"""The simulated world: plant, MAVLink vehicle and NatNet server; no ROS imports."""
