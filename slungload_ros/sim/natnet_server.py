@@ -198,9 +198,10 @@ class NatNetServerStats:
         frames_sent: Frames published.
         packets_sent: Datagrams handed to the socket (after the send hook).
         send_errors: Sends the OS refused.
-        requests: Command packets handled.
-        malformed_requests: Command packets that could not be parsed (dropped).
-        unknown_requests: Command packets with an id the server does not serve.
+        requests: Command datagrams received (including the malformed and unknown ones).
+        malformed_requests: Command datagrams that could not be parsed (dropped, no answer).
+        unknown_requests: Command datagrams the server does not serve (answered with
+            NAT_UNRECOGNIZED_REQUEST).
         clients: Unicast clients currently registered.
     """
 
@@ -386,9 +387,9 @@ class NatNetServer:
         return handled
 
     def _handle(self, data: bytes, address: Tuple[str, int], now: float):
+        self._stats.requests += 1
         try:
             message_id, payload = unpack_packet(data, strict=False)
-            self._stats.requests += 1
             if message_id == MessageId.NAT_CONNECT:
                 unpack_connect(payload)
                 if not self._config.use_multicast:

@@ -1,0 +1,307 @@
+"""Fuzzing the NatNet client, server and parsers with seeded random, truncated and oversized input.
+
+The socket test sends, into the client's real unicast socket, valid frames with at least 5,000
+bad datagrams between them and checks that nothing escapes the receive thread, that every bad
+datagram lands in its drop counter (exact counts) and that every valid frame is delivered intact.
+"""
+
+import random
+import socket
+import struct
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from slungload_ros.links import natnet_protocol as nn
+from slungload_ros.links.natnet_client import NatNetClient, NatNetConfig
+from slungload_ros.sim.natnet_server import NatNetServer, NatNetServerConfig
+
+SEED = 20240611
+N_VALID = 260
+BAD_PER_VALID = 20
+
+
+def _f32(x):
+    return struct.unpack('<f', struct.pack('<f', float(x)))[0]
+
+
+def _wait(predicate, timeout=5.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.0005)
+    return predicate()
+
+
+def _handshaken_client(version, frames):
+    """A client that completed the handshake with a server that then goes quiet."""
+    server = NatNetServer(NatNetServerConfig(command_port=0, natnet_version=version))
+    stop = threading.Event()
+
+    def serve():
+        while not stop.is_set():
+            server.poll(time.monotonic())
+            stop.wait(0.001)
+    thread = threading.Thread(target=serve)
+    thread.start()
+    client = NatNetClient(NatNetConfig(command_port=server.command_address[1],
+                                       keepalive_period_s=3600.0, modeldef_refresh_s=3600.0),
+                          on_frame=frames.append)
+    try:
+        client.start()
+    finally:
+        stop.set()
+        thread.join()
+    return server, client
+
+
+def _valid_frame(rng, number):
+    bodies = tuple(
+        nn.RigidBodySample(body_id, '', tuple(_f32(v) for v in rng.uniform(-3, 3, 3)),
+                           (0.0, 0.0, 0.0, 1.0), bool(rng.random() < 0.8), 0.001)
+        for body_id in (1, 2))
+    return nn.MocapFrame(number, number / 100.0, bodies, camera_mid_exposure_ticks=number * 10,
+                         camera_data_received_ticks=number * 10 + 1,
+                         transmit_ticks=number * 10 + 2)
+
+
+class BadPackets:
+    """Seeded generator of bad datagrams, each with the counter it must land in."""
+
+    def __init__(self, rng, version):
+        self.rng = rng
+        self.version = version
+        self.other = '3.1' if version == '4.1' else '4.1'
+        self.sized = nn.NatNetVersion.parse(version).has_data_sizes
+        server_info = nn.ServerInfo('Motive', nn.NatNetVersion(3, 1), nn.NatNetVersion(4, 1))
+        self.unsolicited = [nn.pack_server_info(server_info), nn.pack_response_code(0),
+                            nn.pack_response_text('Bitstream,3.1')]
+
+    def _bytes(self, n):
+        return self.rng.randbytes(n)
+
+    def random(self, template):
+        data = bytearray(self._bytes(self.rng.randrange(0, 700)))
+        if len(data) >= 4 and struct.unpack_from('<H', data, 2)[0] == len(data) - 4:
+            data[2] ^= 1  # keep the declared size wrong: a random datagram, not a valid header
+        return bytes(data), 'dropped_malformed', 'malformed'
+
+    def truncated(self, template):
+        return template[:self.rng.randrange(0, len(template))], 'dropped_malformed', 'malformed'
+
+    def oversized(self, template):
+        return (template + self._bytes(self.rng.randrange(1, 65)), 'dropped_malformed',
+                'malformed')
+
+    def bad_count(self, template):
+        data = bytearray(template)
+        # Rigid body count: after frame number and two (count[, size]) data sets.
+        offset = 4 + 4 + (8 if self.sized else 4) * 2
+        value = self.rng.choice([-1, -100000, 3, 7, 10 ** 6, 2 ** 31 - 1])
+        data[offset:offset + 4] = struct.pack('<i', value)
+        return bytes(data), 'dropped_malformed', 'malformed'
+
+    def bad_section_size(self, template):
+        if not self.sized:
+            return self.bad_count(template)
+        data = bytearray(template)
+        offset = 4 + 4 + 8 * 2 + 4  # size of the rigid body data set
+        declared = struct.unpack_from('<i', data, offset)[0]
+        data[offset:offset + 4] = struct.pack('<i', declared + self.rng.choice([-2, -1, 1, 38]))
+        return bytes(data), 'dropped_malformed', 'malformed'
+
+    def garbage_frame(self, template):
+        return (nn.pack_packet(nn.MessageId.NAT_FRAMEOFDATA,
+                               self._bytes(self.rng.randrange(0, 400))), 'dropped_malformed',
+                'malformed')
+
+    def wrong_layout(self, template):
+        number = struct.unpack_from('<i', template, 4)[0]
+        frame = nn.MocapFrame(number + 100, 0.0, (nn.RigidBodySample(
+            1, '', (1.0, 2.0, 3.0), (0.0, 0.0, 0.0, 1.0), True),) * 2)
+        return nn.pack_frame(frame, self.other), 'dropped_malformed', 'malformed'
+
+    def huge(self, template):
+        data = bytearray(self._bytes(self.rng.choice([20000, 60000, 65507])))
+        data[2:4] = struct.pack('<H', 7)  # declared size far below the datagram size
+        return bytes(data), 'dropped_malformed', 'malformed'
+
+    def unknown_id(self, template):
+        message_id = self.rng.choice([15, 42, 99, 101, 999, 30000, 65535])
+        return (nn.pack_packet(message_id, self._bytes(self.rng.randrange(0, 50))),
+                'dropped_unknown_message', 'unknown')
+
+    def unsolicited_reply(self, template):
+        return self.rng.choice(self.unsolicited), 'dropped_unsolicited', 'unsolicited'
+
+    KINDS = ('random', 'truncated', 'oversized', 'bad_count', 'bad_section_size',
+             'garbage_frame', 'wrong_layout', 'huge', 'unknown_id', 'unsolicited_reply')
+    WEIGHTS = (18, 22, 14, 8, 8, 10, 5, 1, 8, 6)
+
+    def draw(self, template):
+        kind = self.rng.choices(self.KINDS, self.WEIGHTS)[0]
+        return getattr(self, kind)(template)
+
+
+@pytest.mark.parametrize('version', ['3.1', '4.1'])
+def test_client_survives_and_counts_every_bad_datagram(version):
+    rng = random.Random(SEED + int(version[0]))
+    values = np.random.default_rng(SEED)
+    delivered = []
+    server, client = _handshaken_client(version, delivered)
+    bad = BadPackets(rng, version)
+    expected = {'dropped_malformed': 0, 'dropped_unknown_message': 0, 'dropped_unsolicited': 0,
+                'dropped_stale': 0, 'dropped_foreign': 0}
+    sent_frames = []
+    target = client.command_socket_address
+    try:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as injector, \
+                socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as foreigner:
+            injector.bind(('127.0.0.1', 0))
+            foreigner.bind(('127.0.0.2', 0))  # all of 127/8 is loopback: a second host
+            base = client.stats().packets
+            sent = 0
+            first = 1000
+            for k in range(N_VALID):
+                frame = _valid_frame(values, first + k)
+                packet = nn.pack_frame(frame, version)
+                injector.sendto(packet, target)
+                sent_frames.append(frame)
+                sent += 1
+                for _ in range(BAD_PER_VALID):
+                    datagram, counter, _ = bad.draw(packet)
+                    injector.sendto(datagram, target)
+                    expected[counter] += 1
+                    sent += 1
+                if k % 10 == 3:
+                    injector.sendto(nn.pack_frame(sent_frames[-2], version), target)
+                    expected['dropped_stale'] += 1
+                    foreigner.sendto(nn.pack_frame(_valid_frame(values, first + N_VALID + k),
+                                                   version), target)
+                    expected['dropped_foreign'] += 1
+                    sent += 2
+                # Pace the burst so the receive buffer never overflows: counts must be exact.
+                if k % 4 == 3 or k == N_VALID - 1:
+                    assert _wait(lambda: client.stats().packets - base == sent)
+            stats = client.stats()
+            assert sum(expected.values()) >= 5000
+            assert stats.packets - base == sent == N_VALID + sum(expected.values())
+            for counter, count in expected.items():
+                assert getattr(stats, counter) == count, counter
+            assert stats.dropped == sum(expected.values())
+            assert stats.frames == N_VALID and stats.gaps == 0
+            assert stats.callback_errors == 0 and stats.dropped_not_ready == 0
+            assert stats.last_frame_number == first + N_VALID - 1
+            # The receive thread is still alive and parsing.
+            injector.sendto(nn.pack_frame(_valid_frame(values, first + N_VALID), version), target)
+            assert _wait(lambda: client.stats().frames == N_VALID + 1)
+    finally:
+        client.close()
+        server.close()
+    assert len(delivered) == N_VALID + 1
+    for got, want in zip(delivered, sent_frames):
+        assert got.frame_number == want.frame_number
+        assert got.timestamp_s == want.timestamp_s and got.transmit_ticks == want.transmit_ticks
+        assert [b.id for b in got.bodies] == [1, 2]
+        for g, w in zip(got.bodies, want.bodies):
+            assert g.position == nn.yup_to_enu_position(w.position)
+            assert g.tracking_valid == w.tracking_valid
+    valid = sum(b.tracking_valid for f in sent_frames for b in f.bodies)
+    assert stats.invalid_tracking == 2 * N_VALID - valid
+
+
+def _mutate(rng, data):
+    data = bytearray(data)
+    for _ in range(rng.randrange(1, 4)):
+        choice = rng.randrange(5)
+        if choice == 0 and data:
+            data[rng.randrange(len(data))] = rng.randrange(256)
+        elif choice == 1 and data:
+            i = rng.randrange(len(data))
+            del data[i:i + rng.randrange(1, 9)]
+        elif choice == 2:
+            i = rng.randrange(len(data) + 1)
+            data[i:i] = rng.randbytes(rng.randrange(1, 9))
+        elif choice == 3 and len(data) >= 4:
+            i = rng.randrange(len(data) - 3)
+            data[i:i + 4] = struct.pack('<i', rng.choice([-1, 0, 1, 255, 2 ** 31 - 1, -2 ** 31]))
+        else:
+            data = data[:rng.randrange(len(data) + 1)]
+    return bytes(data)
+
+
+@pytest.mark.parametrize('version', ['3.0', '3.1', '4.0', '4.1'])
+def test_parsers_raise_only_protocol_errors(version):
+    rng = random.Random(SEED)
+    values = np.random.default_rng(SEED)
+    frame = _valid_frame(values, 5)
+    frame = nn.MocapFrame(**{**vars(frame), 'marker_sets': (
+        nn.MarkerSetSample('quad', ((1.0, 2.0, 3.0), (4.0, 5.0, 6.0))),)})
+    defs = nn.ModelDefinitions(
+        (nn.MarkerSetDescription('quad', ('a', 'b')),),
+        (nn.RigidBodyDescription('quad', 1, -1, (0.0, 0.0, 0.0), (
+            nn.RigidBodyMarkerDescription((0.1, 0.0, 0.0), 0, 'a'),)),))
+    info = nn.ServerInfo('Motive', nn.NatNetVersion(3, 1), nn.NatNetVersion(4, 1), 1000)
+    cases = [
+        (nn.unpack_packet(nn.pack_frame(frame, version))[1],
+         lambda p: nn.unpack_frame(p, version)),
+        (nn.unpack_packet(nn.pack_model_definitions(defs, version))[1],
+         lambda p: nn.unpack_model_definitions(p, version)),
+        (nn.unpack_packet(nn.pack_server_info(info))[1], nn.unpack_server_info),
+        (nn.unpack_packet(nn.pack_connect(nn.ConnectRequest('x')))[1], nn.unpack_connect),
+        (nn.unpack_packet(nn.pack_echo_response(1, 2))[1], nn.unpack_echo_response),
+        (nn.unpack_packet(nn.pack_response_text('Bitstream,4.1'))[1], nn.unpack_response),
+    ]
+    outcomes = {'ok': 0, 'error': 0}
+    for payload, parse in cases:
+        for _ in range(2500):
+            mutated = _mutate(rng, payload)
+            try:
+                parse(mutated)
+                outcomes['ok'] += 1
+            except nn.NatNetProtocolError as exc:
+                assert 'at byte' in str(exc), str(exc)
+                outcomes['error'] += 1
+        for n in range(len(payload)):
+            try:
+                parse(payload[:n])
+            except nn.NatNetProtocolError:
+                pass
+    assert outcomes['error'] > 3000 and outcomes['ok'] > 100
+
+
+def test_server_survives_random_command_packets():
+    rng = random.Random(SEED)
+    with NatNetServer(NatNetServerConfig(command_port=0)) as server, \
+            socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as fuzz:
+        fuzz.bind(('127.0.0.1', 0))
+        templates = [nn.pack_connect(), nn.pack_request_modeldef(3), nn.pack_echo_request(1),
+                     nn.pack_request('Bitstream'), nn.pack_keepalive()]
+        for k in range(3000):
+            if k % 2:
+                datagram = rng.randbytes(rng.randrange(0, 300))
+            else:
+                datagram = _mutate(rng, rng.choice(templates))
+            fuzz.sendto(datagram, server.command_address)
+            if k % 50 == 49:
+                def counted():
+                    server.poll(1.0)
+                    return server.stats().requests == k + 1
+                assert _wait(counted)
+        stats = server.stats()
+        assert stats.requests == 3000 and server.stats().malformed_requests > 1000
+        assert server.natnet_version.key == (4, 1)
+        fuzz.settimeout(0.2)
+        try:
+            while True:
+                fuzz.recvfrom(65536)
+        except socket.timeout:
+            pass
+        fuzz.sendto(nn.pack_connect(), server.command_address)
+        assert _wait(lambda: server.poll(2.0) > 0)
+        fuzz.settimeout(1.0)
+        message_id, payload = nn.unpack_packet(fuzz.recvfrom(65536)[0])
+        assert message_id == nn.MessageId.NAT_SERVERINFO
