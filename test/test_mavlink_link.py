@@ -575,3 +575,22 @@ def test_close_joins_every_thread():
     assert not ep.threads_alive()
     names = [t.name for t in threading.enumerate()]
     assert not any(n.startswith('mavlink-') or n == 'vehicle-runner' for n in names)
+
+
+def test_forged_future_timestamp_does_not_lock_out_the_genuine_stream():
+    # Plain pymavlink stores a frame's signing timestamp before checking the signature, so one
+    # forged frame dated far in the future made every later genuine frame look replayed.
+    key = os.urandom(32)
+    sender = MavlinkCodec(1, 1, key, link_id=4)
+    receiver = MavlinkCodec(255, 191, key)
+    hb = sender.mav.heartbeat_encode(2, 12, 0, 0, 3)
+    forged = bytearray(sender.encode(hb))
+    forged[-12:-6] = b'\xff' * 6  # timestamp field of the signature block
+    res = receiver.decode_datagram(bytes(forged))
+    assert res.bad_signature == 1 and not res.messages
+    for _ in range(3):
+        res = receiver.decode_datagram(sender.encode(hb))
+        assert len(res.messages) == 1 and res.bad_signature == 0
+    replay = sender.encode(hb)
+    assert len(receiver.decode_datagram(replay).messages) == 1
+    assert receiver.decode_datagram(replay).bad_signature == 1  # a true replay still fails

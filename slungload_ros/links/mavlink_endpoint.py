@@ -18,6 +18,8 @@ Design choices:
 """
 
 from dataclasses import dataclass, field, fields, replace
+import hashlib
+import hmac
 import logging
 import math
 import select
@@ -558,6 +560,24 @@ class DatagramResult:
         counters.rx_bad_signature += self.bad_signature
 
 
+class _VerifyFirstMAVLink(mavlink2.MAVLink):
+    """pymavlink parser that checks a signature before trusting its timestamp.
+
+    pymavlink's ``check_signature`` stores a frame's timestamp as the stream's newest before it
+    compares the signature, so one forged frame with a far-future timestamp would make every
+    later genuine frame of that stream look like a replay. Verifying the HMAC first closes that
+    hole; the replay rule itself is unchanged.
+    """
+
+    def check_signature(self, msgbuf: bytearray, srcSystem: int, srcComponent: int) -> bool:
+        h = hashlib.sha256()
+        h.update(self.signing.secret_key)
+        h.update(msgbuf[:-6])
+        if not hmac.compare_digest(h.digest()[:6], bytes(msgbuf[-6:])):
+            return False
+        return super().check_signature(msgbuf, srcSystem, srcComponent)
+
+
 class _Capture:
     """File stand-in for pymavlink's MAVLink.send: keeps the last frame instead of writing."""
 
@@ -587,7 +607,7 @@ class MavlinkCodec:
         self._sink = _Capture()
         self.mav = mavlink2.MAVLink(self._sink, srcSystem=source_system,
                                     srcComponent=source_component)
-        self._rx = mavlink2.MAVLink(None)
+        self._rx = _VerifyFirstMAVLink(None)
         self._rx.robust_parsing = True
         self._lock = threading.Lock()
         self.signing = signing_key is not None
@@ -618,6 +638,9 @@ class MavlinkCodec:
         datagrams, so leftover bytes are a truncated frame, not the start of the next one.
         """
         res = DatagramResult()
+        if not data:
+            res.bad += 1  # an empty datagram carries no frame
+            return res
         rx = self._rx
         try:
             msg = rx.parse_char(data)
