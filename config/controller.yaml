@@ -1,0 +1,22 @@
+# Controllers (thesis Sec. 3-3, 3-4, 3-6). Weights are the thesis's.
+controller:
+  ros__parameters:
+    controller:
+      type: mpc_du               # lqi | mpc_i | mpc_du
+      feedback: error            # error (xi - xi_ref, Eq. 3-9) | position (xi)
+      horizon: 20                # N (0.2 s at 100 Hz)
+      discretisation: zoh        # zoh (exact) | euler (the thesis's I + Ts Ac)
+      q_diag: [50.0, 50.0, 10.0, 100.0, 100.0, 1.0, 1.0, 1.0, 10.0, 10.0, 1.0e-3, 1.0e-3, 1.0e-3, 1.0e-3]
+      r_diag: [1.0, 1.0e4, 1.0e4]
+      qi_diag: [1.0e-3, 1.0e-3, 1.0e-3]
+      # MPC-du weight on the input states [f phi theta] (not given in the thesis; chosen so
+      # that MPC-du meets its Table 3-1 step response, 7 % overshoot, 6 s settling).
+      qu_diag: [0.0, 1000.0, 1000.0]
+      du_constraint: soft        # soft (exact-penalty slack) | first_step (thesis relaxation)
+      slack_weight: 1.0e4        # rho of the exact penalty on the slack
+      du_max: [0.0, 0.0, 0.0]    # optional slew bound per step; 0 = none
+    solver:
+      eps_abs: 1.0e-6
+      max_iter: 200
+      time_budget_ms: 8.0        # a slower solve falls back to the saturated LQ law
+      warm_start: true

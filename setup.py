@@ -1,0 +1,67 @@
+import os
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'slungload_ros'
+
+# One console_script per node (what `ros2 run slungload_ros <node>` starts), plus the
+# `slungload` tool that stands in for the ros2 CLI on a pip-only machine.
+NODES = {
+    'sim': 'slungload_ros.nodes.sim_node:main',
+    'mocap_bridge': 'slungload_ros.nodes.mocap_bridge:main',
+    'drone_bridge': 'slungload_ros.nodes.drone_bridge:main',
+    'estimator': 'slungload_ros.nodes.estimator_node:main',
+    'controller': 'slungload_ros.nodes.controller_node:main',
+    'mission': 'slungload_ros.nodes.mission_node:main',
+    'recorder': 'slungload_ros.nodes.recorder_node:main',
+    'teleop': 'slungload_ros.nodes.teleop:main',
+}
+
+
+def _existing_nodes():
+    # A node is only exported once its module exists, so a partial checkout still installs.
+    here = os.path.dirname(os.path.abspath(__file__))
+    out = []
+    for exe, target in NODES.items():
+        module = target.split(':')[0].replace('.', os.sep) + '.py'
+        if os.path.exists(os.path.join(here, module)):
+            out.append(f'{exe} = {target}')
+    return out
+
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml') + glob('config/*.csv')),
+        ('share/' + package_name + '/msg_docs', glob('msg_docs/*.md')),
+        ('share/' + package_name + '/scripts', glob('scripts/*.sh')),
+    ],
+    package_data={package_name: ['data/*.csv', 'data/*.yaml']},
+    install_requires=[
+        'setuptools',
+        'numpy',
+        'scipy',
+        'proxsuite',
+        'pymavlink',
+        'pyyaml',
+        'matplotlib',
+        'rosbags',
+    ],
+    extras_require={
+        'test': ['pytest', 'flake8', 'natnetsdk'],
+        'bench': ['osqp', 'daqp'],
+    },
+    zip_safe=True,
+    maintainer='slungload_ros developers',
+    maintainer_email='dev@slungload.example',
+    description='Swing-free slung-load transport with a quadrotor: ROS 2 nodes, MPC, simulator.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': ['slungload = slungload_ros.tools.cli:main'] + _existing_nodes(),
+    },
+)

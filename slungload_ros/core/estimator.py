@@ -1,0 +1,237 @@
+"""Dual-rate Kalman filter (thesis Sec. 3-2, Eq. 3-3 to 3-5).
+
+The filter predicts every control step and corrects only with the measurement groups that are
+new in that step: motion capture (x_Q, y_Q, z_Q, theta_L, phi_L) at its own rate and attitude
+telemetry (phi, theta) at its own. Selecting the rows of C and R of the groups that arrived is
+Eq. 3-5 with one ``a`` per group, and it keeps P consistent (the thesis's single ``a`` would
+still shrink P with no measurement).
+
+With ``disturbance_states=True`` the state is augmented with a constant input disturbance d
+(``xi+ = A xi + B (u + d)``, ``d+ = d``), so ``u_hat = u_applied + d_hat`` is *estimated*, as
+MPC-du needs (Sec. 3-4-4), not copied from the last command.
+"""
+
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+from scipy.linalg import solve_discrete_are
+
+from .errors import ShapeError, check_shape
+from .linear import LinearModel
+from .model import N_INPUTS, N_STATES
+from .params import EstimatorParams
+
+__all__ = ['StateEstimate', 'EstimatorStats', 'DualRateKalman', 'MOCAP', 'ATTITUDE']
+
+MOCAP = 'mocap'
+ATTITUDE = 'attitude'
+_ROWS = {MOCAP: slice(0, 5), ATTITUDE: slice(5, 7)}
+
+
+@dataclass
+class StateEstimate:
+    """Filtered state at one control step.
+
+    Attributes:
+        stamp: Filter time [s].
+        xi: The 14 model states (absolute positions, deviation attitude states), shape (14,).
+        u_hat: Estimated effective input [N, rad, rad] (absolute), or None without
+            disturbance states.
+        disturbance: Estimated input disturbance d_hat, shape (3,) (zeros without them).
+        covariance_diag: Diagonal of P, shape (14,) or (17,).
+        mocap_used: Whether a motion-capture correction was applied this step.
+        attitude_used: Whether an attitude correction was applied this step.
+    """
+
+    stamp: float
+    xi: np.ndarray
+    u_hat: Optional[np.ndarray]
+    disturbance: np.ndarray
+    covariance_diag: np.ndarray
+    mocap_used: bool = False
+    attitude_used: bool = False
+
+
+@dataclass
+class EstimatorStats:
+    """Counters and innovation statistics (normalised innovation squared, NIS)."""
+
+    predictions: int = 0
+    mocap_updates: int = 0
+    attitude_updates: int = 0
+    rejected_stale: int = 0
+    rejected_out_of_order: int = 0
+    rejected_invalid: int = 0
+    nis_mocap_mean: float = 0.0
+    nis_attitude_mean: float = 0.0
+    innovation_rms: dict = field(default_factory=dict)
+
+
+class DualRateKalman:
+    """Kalman filter on the discrete linear model, with per-group measurement updates.
+
+    Args:
+        model: Discrete linear model (A (14,14), B (14,3), C (7,14), u_eq).
+        params: Q, R, P0, Qd, gain type and maximum measurement age.
+        disturbance_states: Augment with 3 input-disturbance states (MPC-du).
+    """
+
+    def __init__(self, model: LinearModel, params: EstimatorParams,
+                 disturbance_states: bool = False):
+        check_shape('model.A', model.A, (N_STATES, N_STATES))
+        check_shape('model.B', model.B, (N_STATES, N_INPUTS))
+        self.model = model
+        self.params = params
+        self.with_disturbance = disturbance_states
+        n = N_STATES + (N_INPUTS if disturbance_states else 0)
+        self.n = n
+        A = np.zeros((n, n))
+        A[:N_STATES, :N_STATES] = model.A
+        B = np.zeros((n, N_INPUTS))
+        B[:N_STATES] = model.B
+        C = np.zeros((7, n))
+        C[:, :N_STATES] = model.C
+        Q = np.zeros((n, n))
+        Q[:N_STATES, :N_STATES] = params.Q
+        if disturbance_states:
+            A[:N_STATES, N_STATES:] = model.B
+            A[N_STATES:, N_STATES:] = np.eye(N_INPUTS)
+            Q[N_STATES:, N_STATES:] = params.Qd
+        self.A, self.B, self.C, self.Q, self.R = A, B, C, Q, params.R
+        self._steady = None
+        if params.gain == 'steady_state':
+            self._steady = self._steady_state_gains()
+        self.stats = EstimatorStats()
+        self.reset()
+
+    def reset(self, xi0: Optional[np.ndarray] = None, stamp: float = 0.0) -> None:
+        """Restart from xi0 (default zeros) with P = P0 I."""
+        self.x = np.zeros(self.n)
+        if xi0 is not None:
+            check_shape('xi0', np.asarray(xi0, dtype=float), (N_STATES,))
+            self.x[:N_STATES] = xi0
+        self.P = self.params.P0 * np.eye(self.n)
+        self.stamp = stamp
+        self._pending = {}
+        self._last_stamp = {MOCAP: -np.inf, ATTITUDE: -np.inf}
+        self._nis = {MOCAP: [0, 0.0], ATTITUDE: [0, 0.0]}
+        self._sq = {MOCAP: np.zeros(5), ATTITUDE: np.zeros(2)}
+        self.initialised = xi0 is not None
+
+    def _steady_state_gains(self):
+        # Stationary gains per measurement group from the DARE of the filter (dual of dlqr).
+        gains = {}
+        for key, rows in (('both', slice(0, 7)), (MOCAP, _ROWS[MOCAP]),
+                          (ATTITUDE, _ROWS[ATTITUDE])):
+            C = self.C[rows]
+            R = self.R[rows, rows]
+            P = solve_discrete_are(self.A.T, C.T, self.Q + 1e-12 * np.eye(self.n), R)
+            S = C @ P @ C.T + R
+            gains[key] = (P @ C.T @ np.linalg.inv(S), S)
+        return gains
+
+    def add_measurement(self, kind: str, stamp: float, values) -> bool:
+        """Queue a measurement for the next step.
+
+        Args:
+            kind: MOCAP (values = [x_Q, y_Q, z_Q, theta_L, phi_L]) or ATTITUDE ([phi, theta]).
+            stamp: Measurement time [s] on the filter's clock.
+            values: The measured values (m, rad).
+
+        Returns:
+            True if accepted; False if rejected as stale, out of order or invalid (counted).
+        """
+        v = np.asarray(values, dtype=float).reshape(-1)
+        expected = 5 if kind == MOCAP else 2
+        if kind not in _ROWS:
+            raise ShapeError(f'measurement kind must be {MOCAP!r} or {ATTITUDE!r}, got {kind!r}')
+        if v.shape != (expected,) or not np.all(np.isfinite(v)):
+            self.stats.rejected_invalid += 1
+            return False
+        if stamp <= self._last_stamp[kind]:
+            self.stats.rejected_out_of_order += 1
+            return False
+        if self.initialised and stamp < self.stamp - self.params.max_age_s:
+            self.stats.rejected_stale += 1
+            return False
+        self._last_stamp[kind] = stamp
+        # Several attitude samples may arrive per step: the newest one carries the most news.
+        self._pending[kind] = v
+        if kind == MOCAP and not self.initialised:
+            self.x[:5] = v
+            self.initialised = True
+        return True
+
+    def predict(self, u_applied) -> None:
+        """Time update (Eq. 3-3) with the absolute input applied over the last period."""
+        u = np.asarray(u_applied, dtype=float) - self.model.u_eq
+        self.x = self.A @ self.x + self.B @ u
+        self.P = self.A @ self.P @ self.A.T + self.Q
+        self.stats.predictions += 1
+
+    def correct(self) -> tuple:
+        """Measurement update (Eq. 3-4, 3-5) with the groups that are new since last step."""
+        kinds = [k for k in (MOCAP, ATTITUDE) if k in self._pending]
+        if not kinds:
+            return False, False
+        y = np.concatenate([self._pending[k] for k in kinds])
+        rows = np.concatenate([np.arange(7)[_ROWS[k]] for k in kinds])
+        C = self.C[rows]
+        innov = y - C @ self.x
+        if self._steady is not None:
+            key = 'both' if len(kinds) == 2 else kinds[0]
+            K, S = self._steady[key]
+            self.x = self.x + K @ innov
+        else:
+            S = C @ self.P @ C.T + self.R[np.ix_(rows, rows)]
+            K = np.linalg.solve(S, C @ self.P).T
+            self.x = self.x + K @ innov
+            # Joseph form: keeps P symmetric and positive over long runs.
+            ikc = np.eye(self.n) - K @ C
+            self.P = ikc @ self.P @ ikc.T + K @ self.R[np.ix_(rows, rows)] @ K.T
+        offset = 0
+        for k in kinds:
+            n = 5 if k == MOCAP else 2
+            e = innov[offset:offset + n]
+            Sk = S[offset:offset + n, offset:offset + n]
+            cnt, mean = self._nis[k]
+            nis = float(e @ np.linalg.solve(Sk, e))
+            self._nis[k] = [cnt + 1, mean + (nis - mean) / (cnt + 1)]
+            self._sq[k] += e * e
+            offset += n
+        self._pending.clear()
+        m = MOCAP in kinds
+        a = ATTITUDE in kinds
+        self.stats.mocap_updates += int(m)
+        self.stats.attitude_updates += int(a)
+        self.stats.nis_mocap_mean = self._nis[MOCAP][1]
+        self.stats.nis_attitude_mean = self._nis[ATTITUDE][1]
+        return m, a
+
+    def step(self, stamp: float, u_applied) -> StateEstimate:
+        """Predict with the input applied since the last step, then correct with what is new."""
+        self.stamp = stamp
+        self.predict(u_applied)
+        m, a = self.correct()
+        return self.estimate(np.asarray(u_applied, dtype=float), m, a)
+
+    def estimate(self, u_applied=None, mocap_used=False, attitude_used=False) -> StateEstimate:
+        """The current estimate as a :class:`StateEstimate`."""
+        xi = self.x[:N_STATES].copy()
+        if self.with_disturbance:
+            d = self.x[N_STATES:].copy()
+            u_hat = None if u_applied is None else np.asarray(u_applied, dtype=float) + d
+        else:
+            d = np.zeros(N_INPUTS)
+            u_hat = None
+        return StateEstimate(self.stamp, xi, u_hat, d, np.diag(self.P).copy(),
+                             mocap_used, attitude_used)
+
+    def innovation_rms(self) -> dict:
+        """RMS innovation per output group since reset (m and rad)."""
+        out = {}
+        for k in (MOCAP, ATTITUDE):
+            n = self._nis[k][0]
+            out[k] = (np.sqrt(self._sq[k] / n) if n else np.zeros_like(self._sq[k])).tolist()
+        return out

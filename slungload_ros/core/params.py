@@ -1,0 +1,380 @@
+"""Parameters of the vehicle, the estimator and the controllers, read from ROS 2 YAML files.
+
+The files in ``config/`` are ordinary ROS 2 parameter files (``node: ros__parameters: ...``, with
+shared values under ``/**``). The core reads them without ROS: nested keys are flattened to the
+dotted names a node declares (``vehicle.mass_quad_kg``), so the nodes and ``slungload evaluate``
+see exactly the same numbers.
+"""
+
+from dataclasses import dataclass, field
+import os
+from typing import Dict, Iterable, Optional, Sequence, Tuple
+
+import numpy as np
+import yaml
+
+from .errors import ParameterError
+from .thrust_map import ThrustMap
+
+__all__ = [
+    'AttitudeModel', 'VehicleParams', 'EstimatorParams', 'ControllerParams', 'SolverParams',
+    'load_param_files', 'flatten', 'default_config_dir', 'default_config_files',
+]
+
+CONFIG_FILES = ('vehicle.yaml', 'estimator.yaml', 'controller.yaml', 'evaluate.yaml')
+
+
+def default_config_dir() -> str:
+    """The installed ``share/slungload_ros/config`` if the ament index knows the package,
+    else the ``config/`` folder of the source tree."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        share = get_package_share_directory('slungload_ros')
+        path = os.path.join(share, 'config')
+        if os.path.isdir(path):
+            return path
+    except Exception:  # noqa: BLE001 - any ament failure means "not installed", fall back.
+        pass
+    here = os.path.dirname(os.path.abspath(__file__))
+    src = os.path.normpath(os.path.join(here, '..', '..', 'config'))
+    if os.path.isdir(src):
+        return src
+    raise ParameterError('config: no installed share/slungload_ros/config and no source '
+                         'config/ folder; set AMENT_PREFIX_PATH to the install prefix')
+
+
+def default_config_files(names: Sequence[str] = CONFIG_FILES) -> list:
+    """Paths of the default parameter files, in load order."""
+    d = default_config_dir()
+    return [os.path.join(d, n) for n in names]
+
+
+def flatten(tree: dict, prefix: str = '') -> Dict[str, object]:
+    """Flatten nested dicts to dotted keys, as ROS 2 does for parameter names."""
+    out: Dict[str, object] = {}
+    for key, value in tree.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, dict):
+            out.update(flatten(value, name + '.'))
+        else:
+            out[name] = value
+    return out
+
+
+def load_param_files(paths: Iterable[str], node: Optional[str] = None) -> Dict[str, object]:
+    """Read ROS 2 parameter files into one flat dict.
+
+    Args:
+        paths: Files, later ones overriding earlier ones.
+        node: Only take ``/**`` and this node's section; None takes every section.
+
+    Raises:
+        ParameterError: unreadable file, or a file that is not a ROS 2 parameter file.
+    """
+    out: Dict[str, object] = {}
+    for path in paths:
+        try:
+            with open(path) as fh:
+                doc = yaml.safe_load(fh) or {}
+        except (OSError, yaml.YAMLError) as exc:
+            raise ParameterError(f'{path}: cannot read parameter file: {exc}') from exc
+        if not isinstance(doc, dict):
+            raise ParameterError(f'{path}: top level must be a mapping of node names')
+        sections = sorted(doc.items(), key=lambda kv: kv[0] != '/**')
+        for name, body in sections:
+            if node is not None and name not in ('/**', node, '/' + node):
+                continue
+            if not isinstance(body, dict) or 'ros__parameters' not in body:
+                raise ParameterError(f'{path}: section {name!r} has no ros__parameters')
+            out.update(flatten(body['ros__parameters'] or {}))
+    return out
+
+
+def _get(p: dict, key: str, default=None):
+    if key in p:
+        return p[key]
+    if default is None:
+        raise ParameterError(f'{key}: missing parameter')
+    return default
+
+
+def _float(p: dict, key: str, default=None, lo=None, hi=None, strict_lo=False) -> float:
+    raw = _get(p, key, default)
+    try:
+        v = float(raw)
+    except (TypeError, ValueError) as exc:
+        raise ParameterError(f'{key}: expected a number, got {raw!r}') from exc
+    if not np.isfinite(v):
+        raise ParameterError(f'{key}: must be finite, got {v}')
+    if lo is not None and (v < lo or (strict_lo and v == lo)):
+        raise ParameterError(f'{key}: must be {">" if strict_lo else ">="} {lo}, got {v}')
+    if hi is not None and v > hi:
+        raise ParameterError(f'{key}: must be <= {hi}, got {v}')
+    return v
+
+
+def _vector(p: dict, key: str, n: int, default=None) -> np.ndarray:
+    raw = _get(p, key, default)
+    try:
+        v = np.asarray(raw, dtype=float).reshape(-1)
+    except (TypeError, ValueError) as exc:
+        raise ParameterError(f'{key}: expected a list of numbers, got {raw!r}') from exc
+    if v.shape != (n,):
+        raise ParameterError(f'{key}: expected {n} values (shape ({n},)), got shape {v.shape}')
+    if not np.all(np.isfinite(v)):
+        raise ParameterError(f'{key}: values must be finite')
+    return v
+
+
+def _weights(p: dict, key: str, n: int, default=None, positive=False) -> np.ndarray:
+    """A diagonal weight given as its n diagonal entries, or a full n x n matrix (row-major)."""
+    raw = np.asarray(_get(p, key, default), dtype=float).reshape(-1)
+    if raw.shape == (n,):
+        m = np.diag(raw)
+    elif raw.shape == (n * n,):
+        m = raw.reshape(n, n)
+        if not np.allclose(m, m.T):
+            raise ParameterError(f'{key}: matrix ({n}, {n}) is not symmetric')
+    else:
+        raise ParameterError(
+            f'{key}: expected {n} diagonal entries or {n * n} matrix entries, got {raw.shape}')
+    eig = np.linalg.eigvalsh(m)
+    if eig.min() < -1e-12 or (positive and eig.min() <= 0):
+        kind = 'positive definite' if positive else 'positive semidefinite'
+        raise ParameterError(f'{key}: must be {kind}, smallest eigenvalue {eig.min():.3g}')
+    return m
+
+
+@dataclass(frozen=True)
+class AttitudeModel:
+    """Identified closed-loop attitude subsystem (Eq. 2-25 to 2-27), continuous time.
+
+    ``x' = A x + B ref``, ``angle = C x``; ``K`` is the innovation gain of the identified
+    innovation form (kept for reference, not used by the simulator).
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    K: np.ndarray
+
+    @classmethod
+    def from_params(cls, p: dict, prefix: str) -> 'AttitudeModel':
+        A = _vector(p, prefix + 'a', 4).reshape(2, 2)
+        if np.any(np.linalg.eigvals(A).real >= 0):
+            raise ParameterError(f'{prefix}a: identified closed loop must be stable, '
+                                 f'eigenvalues {np.linalg.eigvals(A)}')
+        return cls(A, _vector(p, prefix + 'b', 2), _vector(p, prefix + 'c', 2),
+                   _vector(p, prefix + 'k', 2))
+
+    @property
+    def dc_gain(self) -> float:
+        """Steady-state angle per unit reference: -C A^-1 B."""
+        return float(-self.C @ np.linalg.solve(self.A, self.B))
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """Quadrotor, load and limits (Sec. 2-2, 3-4-2, 4-1-1).
+
+    Attributes:
+        m_q: Quadrotor mass [kg].
+        m_l: Load mass [kg].
+        l: Cable length [m].
+        g: Gravity [m/s^2].
+        yaw: Held heading [rad] (psi_0, ENU).
+        roll, pitch: Identified closed-loop attitude models (Eq. 2-26, 2-27).
+        f_min, f_max: Collective thrust limits [N].
+        angle_max: Bound on |phi_ref| and |theta_ref| [rad].
+        thrust_map: Newton-to-autopilot map (Eq. 4-1).
+    """
+
+    m_q: float = 0.451
+    m_l: float = 0.045
+    l: float = 1.12
+    g: float = 9.81
+    yaw: float = 0.0
+    roll: AttitudeModel = None
+    pitch: AttitudeModel = None
+    f_min: float = 0.4
+    f_max: float = 8.0
+    angle_max: float = np.deg2rad(5.0)
+    thrust_map: ThrustMap = field(default_factory=ThrustMap)
+
+    @property
+    def f_eq(self) -> float:
+        """Hover thrust (m_Q + m_L) g [N]."""
+        return (self.m_q + self.m_l) * self.g
+
+    @property
+    def u_eq(self) -> np.ndarray:
+        """Hover input [f, phi_ref, theta_ref] (Sec. 2-4)."""
+        return np.array([self.f_eq, 0.0, 0.0])
+
+    @property
+    def u_min(self) -> np.ndarray:
+        """Lower input bound in absolute units (Eq. 3-13)."""
+        return np.array([self.f_min, -self.angle_max, -self.angle_max])
+
+    @property
+    def u_max(self) -> np.ndarray:
+        """Upper input bound in absolute units (Eq. 3-13)."""
+        return np.array([self.f_max, self.angle_max, self.angle_max])
+
+    @property
+    def pendulum_frequency(self) -> float:
+        """sqrt(g (m_Q + m_L) / (m_Q l)) [rad/s], the swing pair of the linear model."""
+        return float(np.sqrt(self.g * (self.m_q + self.m_l) / (self.m_q * self.l)))
+
+    def with_masses(self, m_q: float = None, m_l: float = None) -> 'VehicleParams':
+        """A copy with other masses (for a mass-mismatched plant)."""
+        import dataclasses
+        return dataclasses.replace(self, m_q=self.m_q if m_q is None else m_q,
+                                   m_l=self.m_l if m_l is None else m_l)
+
+    @classmethod
+    def from_params(cls, p: dict) -> 'VehicleParams':
+        m_q = _float(p, 'vehicle.mass_quad_kg', lo=0.0, strict_lo=True)
+        m_l = _float(p, 'vehicle.mass_load_kg', lo=0.0, strict_lo=True)
+        length = _float(p, 'vehicle.cable_length_m', lo=0.0, strict_lo=True)
+        g = _float(p, 'vehicle.gravity_mps2', 9.81, lo=0.0, strict_lo=True)
+        f_min = _float(p, 'bounds.thrust_min_n', lo=0.0)
+        f_max = _float(p, 'bounds.thrust_max_n', lo=0.0)
+        if not f_max > f_min:
+            raise ParameterError(f'bounds.thrust_max_n: inverted bound, max {f_max} <= '
+                                 f'min {f_min} (bounds.thrust_min_n)')
+        if not f_min < (m_q + m_l) * g < f_max:
+            raise ParameterError(f'bounds.thrust_*_n: hover thrust {(m_q + m_l) * g:.3f} N '
+                                 f'is outside [{f_min}, {f_max}]')
+        angle = _float(p, 'bounds.angle_max_rad', lo=0.0, hi=np.pi / 2, strict_lo=True)
+        return cls(m_q=m_q, m_l=m_l, l=length, g=g,
+                   yaw=_float(p, 'vehicle.yaw_rad', 0.0),
+                   roll=AttitudeModel.from_params(p, 'attitude.roll.'),
+                   pitch=AttitudeModel.from_params(p, 'attitude.pitch.'),
+                   f_min=f_min, f_max=f_max, angle_max=angle,
+                   thrust_map=ThrustMap.from_params(p))
+
+
+@dataclass(frozen=True)
+class EstimatorParams:
+    """Dual-rate Kalman filter tuning (Sec. 3-2).
+
+    Attributes:
+        Q: Process noise covariance of the 14 model states.
+        R: Measurement noise covariance of the 7 outputs.
+        P0: Initial covariance (scalar times identity in the thesis).
+        Qd: Process noise of the 3 input-disturbance states (MPC-du mode).
+        gain: 'time_varying' (Eq. 3-3 to 3-5 every step) or 'steady_state'.
+        max_age_s: Measurements older than this (w.r.t. the filter clock) are rejected.
+    """
+
+    Q: np.ndarray
+    R: np.ndarray
+    P0: float = 1.0
+    Qd: np.ndarray = None
+    gain: str = 'time_varying'
+    max_age_s: float = 0.1
+
+    @classmethod
+    def from_params(cls, p: dict) -> 'EstimatorParams':
+        gain = str(_get(p, 'estimator.gain', 'time_varying'))
+        if gain not in ('time_varying', 'steady_state'):
+            raise ParameterError(f'estimator.gain: expected time_varying or steady_state, '
+                                 f'got {gain!r}')
+        return cls(Q=_weights(p, 'estimator.q_diag', 14),
+                   R=_weights(p, 'estimator.r_diag', 7, positive=True),
+                   P0=_float(p, 'estimator.p0', 1.0, lo=0.0, strict_lo=True),
+                   Qd=_weights(p, 'estimator.qd_diag', 3, default=[1e-4, 1e-6, 1e-6]),
+                   gain=gain,
+                   max_age_s=_float(p, 'estimator.max_age_s', 0.1, lo=0.0, strict_lo=True))
+
+
+@dataclass(frozen=True)
+class SolverParams:
+    """ProxSuite settings and the real-time budget of one solve."""
+
+    eps_abs: float = 1e-6
+    max_iter: int = 200
+    time_budget_ms: float = 8.0
+    warm_start: bool = True
+
+    @classmethod
+    def from_params(cls, p: dict) -> 'SolverParams':
+        return cls(eps_abs=_float(p, 'solver.eps_abs', 1e-6, lo=0.0, strict_lo=True),
+                   max_iter=int(_float(p, 'solver.max_iter', 200, lo=1)),
+                   time_budget_ms=_float(p, 'solver.time_budget_ms', 8.0, lo=0.0,
+                                         strict_lo=True),
+                   warm_start=bool(_get(p, 'solver.warm_start', True)))
+
+
+@dataclass(frozen=True)
+class ControllerParams:
+    """Weights, horizon and formulation (Sec. 3-3, 3-4, 3-6).
+
+    Attributes:
+        kind: 'lqi', 'mpc_i' or 'mpc_du'.
+        feedback: 'error' (feed xi - xi_ref, Eq. 3-9) or 'position' (feed xi).
+        Q: State weight (14 x 14). R: input weight (3 x 3). Qi: integral weight (3 x 3).
+        Qu: Weight on the previous-input states of MPC-du (3 x 3).
+        horizon: N, prediction steps.
+        ts: Control period [s].
+        discretisation: 'zoh' (exact, default) or 'euler' (the thesis's A = I + Ts Ac).
+        du_constraint: MPC-du constraint handling: 'soft' (exact-penalty slack) or
+            'first_step' (the thesis's relaxation of the first step).
+        slack_weight: Exact-penalty weight rho on the slack (linear) of the soft variant.
+        du_max: Optional slew bound on |du| per step (3 values, <= 0 means none).
+    """
+
+    kind: str = 'mpc_du'
+    feedback: str = 'error'
+    Q: np.ndarray = None
+    R: np.ndarray = None
+    Qi: np.ndarray = None
+    Qu: np.ndarray = None
+    horizon: int = 20
+    ts: float = 0.01
+    discretisation: str = 'zoh'
+    du_constraint: str = 'soft'
+    slack_weight: float = 1e4
+    du_max: np.ndarray = None
+    solver: SolverParams = field(default_factory=SolverParams)
+
+    @classmethod
+    def from_params(cls, p: dict, kind: str = None, feedback: str = None) -> 'ControllerParams':
+        kind = kind or str(_get(p, 'controller.type', 'mpc_du'))
+        if kind not in ('lqi', 'mpc_i', 'mpc_du'):
+            raise ParameterError(f'controller.type: expected lqi, mpc_i or mpc_du, got {kind!r}')
+        feedback = feedback or str(_get(p, 'controller.feedback', 'error'))
+        if feedback not in ('error', 'position'):
+            raise ParameterError(f'controller.feedback: expected error or position, '
+                                 f'got {feedback!r}')
+        horizon = _float(p, 'controller.horizon', 20, lo=1)
+        if horizon != int(horizon):
+            raise ParameterError(f'controller.horizon: must be an integer >= 1, got {horizon}')
+        disc = str(_get(p, 'controller.discretisation', 'zoh'))
+        if disc not in ('zoh', 'euler'):
+            raise ParameterError(f'controller.discretisation: expected zoh or euler, got {disc!r}')
+        du_c = str(_get(p, 'controller.du_constraint', 'soft'))
+        if du_c not in ('soft', 'first_step'):
+            raise ParameterError(f'controller.du_constraint: expected soft or first_step, '
+                                 f'got {du_c!r}')
+        du_max = _vector(p, 'controller.du_max', 3, default=[0.0, 0.0, 0.0])
+        return cls(kind=kind, feedback=feedback,
+                   Q=_weights(p, 'controller.q_diag', 14),
+                   R=_weights(p, 'controller.r_diag', 3, positive=True),
+                   Qi=_weights(p, 'controller.qi_diag', 3),
+                   Qu=_weights(p, 'controller.qu_diag', 3, default=[0.0, 0.0, 0.0]),
+                   horizon=int(horizon),
+                   ts=_float(p, 'rates.control_hz', 100.0, lo=0.0, strict_lo=True) ** -1,
+                   discretisation=disc, du_constraint=du_c,
+                   slack_weight=_float(p, 'controller.slack_weight', 1e4, lo=0.0,
+                                       strict_lo=True),
+                   du_max=du_max,
+                   solver=SolverParams.from_params(p))
+
+
+def rates(p: dict) -> Tuple[float, float, float]:
+    """(control_hz, mocap_hz, attitude_hz) from ``rates.*``."""
+    return (_float(p, 'rates.control_hz', 100.0, lo=0.0, strict_lo=True),
+            _float(p, 'rates.mocap_hz', 50.0, lo=0.0, strict_lo=True),
+            _float(p, 'rates.attitude_hz', 500.0, lo=0.0, strict_lo=True))

@@ -1,0 +1,252 @@
+"""Closed loop faster than real time, with no ROS and no sockets (`slungload evaluate`).
+
+The nonlinear plant (Eq. 2-29) is integrated with RK4 at ``plant_hz``; motion capture is
+sampled at ``rates.mocap_hz`` and attitude telemetry at ``rates.attitude_hz``, both with
+Gaussian noise; the dual-rate Kalman filter and the controller run at ``rates.control_hz``
+and the command is held between control steps. This is the same core the nodes run.
+"""
+
+from dataclasses import dataclass, field
+import dataclasses
+import time
+from typing import Callable, Dict, Optional
+
+import numpy as np
+
+from ..core.commands import Reference
+from ..core.errors import ParameterError
+from ..core.estimator import ATTITUDE, MOCAP
+from ..core.factory import build_controller, build_estimator, build_model
+from ..core.kinematics import swing_angles
+from ..core.metrics import cable_angle, percentiles, step_metrics, windup_overshoot
+from ..core.model import Disturbance, SlungLoadModel, hover_state
+from ..core.params import ControllerParams, EstimatorParams, VehicleParams, rates
+
+__all__ = ['Scenario', 'Trace', 'run_closed_loop', 'step_scenario', 'disturbance_scenario',
+           'summarise']
+
+
+@dataclass
+class Scenario:
+    """What the plant does and what the controller is asked to do.
+
+    Attributes:
+        name: 'step' or 'disturbance'.
+        x0: Initial 14-state of the plant.
+        reference: Set point as a function of time [s] -> position (3,).
+        duration_s: Simulated time [s].
+        input_offset: Disturbance on u as a function of time -> (3,) [N, rad, rad].
+        info: Scenario constants used by the metrics.
+    """
+
+    name: str
+    x0: np.ndarray
+    reference: Callable[[float], np.ndarray]
+    duration_s: float
+    input_offset: Optional[Callable[[float], np.ndarray]] = None
+    info: Dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
+class Trace:
+    """Time series of one closed-loop run, one row per control step."""
+
+    t: np.ndarray
+    x: np.ndarray            # plant state (n, 14)
+    load: np.ndarray         # load position (n, 3)
+    attitude: np.ndarray     # achieved roll, pitch (n, 2)
+    u: np.ndarray            # applied command (n, 3)
+    u_hat: np.ndarray        # estimated effective input (n, 3), nan without it
+    xi_hat: np.ndarray       # estimate (n, 14)
+    ref: np.ndarray          # set point (n, 3)
+    disturbance: np.ndarray  # input offset (n, 3)
+    solve_ms: np.ndarray
+    fallbacks: int
+    wall_time_s: float
+    u_min: np.ndarray
+    u_max: np.ndarray
+
+
+def _p(p, key, default):
+    return p.get(key, default)
+
+
+def step_scenario(p: dict, vehicle: VehicleParams) -> Scenario:
+    """Hover at start with the thesis's initial swing, then a step in x_ref and y_ref."""
+    start = np.asarray(_p(p, 'evaluate.step.start_m', [0.0, 0.0, 1.0]), dtype=float)
+    step = np.asarray(_p(p, 'evaluate.step.step_m', [1.0, 1.0, 0.0]), dtype=float)
+    t_step = float(_p(p, 'evaluate.step.t_step_s', 0.0))
+    x0 = hover_state(start, float(_p(p, 'evaluate.step.theta_l0_rad', np.pi / 10)),
+                     float(_p(p, 'evaluate.step.phi_l0_rad', -np.pi / 10)))
+    target = start + step
+    return Scenario('step', x0, lambda t: target if t >= t_step else start,
+                    float(_p(p, 'evaluate.step.duration_s', 30.0)),
+                    info={'t_step': t_step, 'start': start, 'target': target})
+
+
+def disturbance_scenario(p: dict, vehicle: VehicleParams) -> Scenario:
+    """Hover; a ramp on phi_ref rises, holds and is removed (Sec. 3-8-4)."""
+    start = np.asarray(_p(p, 'evaluate.disturbance.start_m', [0.0, 0.0, 1.0]), dtype=float)
+    t0 = float(_p(p, 'evaluate.disturbance.ramp_start_s', 5.0))
+    t1 = float(_p(p, 'evaluate.disturbance.ramp_end_s', 15.0))
+    t2 = float(_p(p, 'evaluate.disturbance.off_s', 20.0))
+    amp = float(_p(p, 'evaluate.disturbance.amplitude_rad', np.deg2rad(2.0)))
+    if not t0 < t1 <= t2:
+        raise ParameterError(f'evaluate.disturbance: need ramp_start_s < ramp_end_s <= off_s, '
+                             f'got {t0}, {t1}, {t2}')
+
+    def offset(t):
+        if t < t0 or t >= t2:
+            return np.zeros(3)
+        return np.array([0.0, amp * min(1.0, (t - t0) / (t1 - t0)), 0.0])
+    return Scenario('disturbance', hover_state(start), lambda t: start,
+                    float(_p(p, 'evaluate.disturbance.duration_s', 40.0)), offset,
+                    info={'t_on': t0, 't_off': t2, 'start': start})
+
+
+def run_closed_loop(p: dict, scenario: Scenario, kind: str = None, feedback: str = None,
+                    mass_mismatch: float = None,
+                    progress: Optional[Callable[[float], None]] = None) -> Trace:
+    """Run one scenario and return its trace.
+
+    Args:
+        p: Flat parameters (vehicle, estimator, controller, evaluate).
+        scenario: See :func:`step_scenario`, :func:`disturbance_scenario`.
+        kind: Controller override ('lqi', 'mpc_i', 'mpc_du').
+        feedback: Feedback override ('error', 'position').
+        mass_mismatch: Plant quadrotor mass is (1 + this) times the model's.
+        progress: Called with the fraction done, about 20 times per run.
+    """
+    vehicle = VehicleParams.from_params(p)
+    ctrl_p = ControllerParams.from_params(p, kind=kind, feedback=feedback)
+    est_p = EstimatorParams.from_params(p)
+    control_hz, mocap_hz, att_hz = rates(p)
+    plant_hz = float(_p(p, 'evaluate.plant_hz', 1000.0))
+    mm = float(_p(p, 'evaluate.mass_mismatch', 0.1)) if mass_mismatch is None else mass_mismatch
+    if mm <= -1.0:
+        raise ParameterError(f'mass_mismatch: plant mass must stay positive, got {mm}')
+    sub = int(round(plant_hz / control_hz))
+    if sub < 1 or abs(sub * control_hz - plant_hz) > 1e-6:
+        raise ParameterError(f'evaluate.plant_hz: must be a multiple of rates.control_hz '
+                             f'({plant_hz} vs {control_hz})')
+    dt = 1.0 / plant_hz
+    ts = 1.0 / control_hz
+    mocap_every = max(1, int(round(plant_hz / mocap_hz)))
+    att_every = max(1, int(round(plant_hz / att_hz)))
+    rng = np.random.default_rng(int(_p(p, 'evaluate.seed', 1)))
+    sig_m = float(_p(p, 'evaluate.mocap_noise_m', 0.001))
+    sig_a = float(_p(p, 'evaluate.attitude_noise_rad', 0.001))
+
+    model = build_model(vehicle, ctrl_p)
+    ctrl = build_controller(vehicle, ctrl_p, model)
+    kf = build_estimator(vehicle, ctrl_p, est_p, model)
+    dist = Disturbance()
+    plant = SlungLoadModel(vehicle.with_masses(m_q=vehicle.m_q * (1.0 + mm)), dist)
+
+    x = scenario.x0.copy()
+    u = vehicle.u_eq.copy()
+    ctrl.reset(u) if ctrl.kind == 'mpc_du' else ctrl.reset()
+    n_ctrl = int(round(scenario.duration_s * control_hz))
+    rec = {k: [] for k in ('t', 'x', 'load', 'att', 'u', 'uh', 'xh', 'ref', 'd')}
+    wall0 = time.perf_counter()
+    i_plant = 0
+    for k in range(n_ctrl):
+        t = k * ts
+        est = kf.step(t, u)
+        ref = Reference(np.asarray(scenario.reference(t), dtype=float), vehicle.yaw)
+        cmd = ctrl.compute(est, ref)
+        u = cmd.u
+        d_now = scenario.input_offset(t) if scenario.input_offset else np.zeros(3)
+        rec['t'].append(t)
+        rec['x'].append(x.copy())
+        rec['load'].append(plant.load_position(x))
+        rec['att'].append(plant.attitude(x))
+        rec['u'].append(u.copy())
+        rec['uh'].append(est.u_hat if est.u_hat is not None else np.full(3, np.nan))
+        rec['xh'].append(est.xi.copy())
+        rec['ref'].append(ref.position.copy())
+        rec['d'].append(d_now)
+        for _ in range(sub):
+            tp = i_plant * dt
+            if scenario.input_offset is not None:
+                dist.input_offset = scenario.input_offset(tp)
+            x = plant.step(x, u, dt)
+            i_plant += 1
+            tp = i_plant * dt
+            if i_plant % mocap_every == 0:
+                pq = x[0:3] + rng.normal(0.0, sig_m, 3)
+                pl = plant.load_position(x) + rng.normal(0.0, sig_m, 3)
+                th, ph = swing_angles(pq, pl)
+                kf.add_measurement(MOCAP, tp, [pq[0], pq[1], pq[2], th, ph])
+            if i_plant % att_every == 0:
+                kf.add_measurement(ATTITUDE, tp,
+                                   np.asarray(plant.attitude(x)) + rng.normal(0.0, sig_a, 2))
+        if progress is not None and k % max(1, n_ctrl // 20) == 0:
+            progress(k / n_ctrl)
+    wall = time.perf_counter() - wall0
+    if progress is not None:
+        progress(1.0)
+    solve = np.asarray(ctrl.stats.solve_times_ms, dtype=float)
+    return Trace(np.asarray(rec['t']), np.asarray(rec['x']), np.asarray(rec['load']),
+                 np.asarray(rec['att']), np.asarray(rec['u']), np.asarray(rec['uh']),
+                 np.asarray(rec['xh']), np.asarray(rec['ref']), np.asarray(rec['d']),
+                 solve, ctrl.stats.fallbacks, wall, vehicle.u_min, vehicle.u_max)
+
+
+def summarise(trace: Trace, scenario: Scenario) -> dict:
+    """The metrics `slungload evaluate --json` prints (see :mod:`slungload_ros.core.metrics`).
+
+    For the step scenario, rise, settling and overshoot are the worse of x and y; the
+    steady-state error is the norm of the mean 3-D position error over the last 3 s. For the
+    disturbance scenario, ``max_deviation_m`` is the largest y excursion while the ramp acts,
+    ``windup_overshoot_m`` the excursion past the set point after it is removed (integral
+    windup), ``settling_time_s`` the time after removal until y stays within 2 cm, and rise
+    time and percentage overshoot are null. Swing is the cable angle from the vertical.
+    Metrics that never happened (no settling) are null.
+    """
+    t = trace.t
+    swing = np.rad2deg(cable_angle(trace.x[:, 3], trace.x[:, 4]))
+    out = {}
+    if scenario.name == 'step':
+        t_step = scenario.info['t_step']
+        start, target = scenario.info['start'], scenario.info['target']
+        ms = [step_metrics(t, trace.x[:, i], start[i], target[i], t_step)
+              for i in (0, 1) if target[i] != start[i]]
+        rise = max(m.rise_time_s for m in ms)
+        settle = max(m.settling_time_s for m in ms)
+        over = max(m.overshoot_pct for m in ms)
+        tail = t >= t[-1] - 3.0
+        sse = float(np.linalg.norm(np.mean(trace.x[tail, 0:3] - target, axis=0)))
+        after = t >= (t_step + settle) if np.isfinite(settle) else np.zeros_like(t, bool)
+        out.update(rise_time_s=rise, settling_time_s=settle, overshoot_pct=over,
+                   steady_state_error_m=sse)
+    else:
+        t_on, t_off = scenario.info['t_on'], scenario.info['t_off']
+        start = scenario.info['start']
+        e = trace.x[:, 1] - start[1]
+        during = (t >= t_on) & (t < t_off)
+        i_max = np.argmax(np.abs(e[during]))
+        dev = float(e[during][i_max])
+        wind = windup_overshoot(t, e, t_off, np.sign(dev))
+        # Back inside a 2 cm band around the set point after removal, and staying there.
+        back = np.abs(e) <= 0.02
+        after_off = t >= t_off
+        bad = np.nonzero(after_off & ~back)[0]
+        settle = 0.0 if bad.size == 0 else (
+            float(t[bad[-1] + 1] - t_off) if bad[-1] + 1 < t.size else float('nan'))
+        tail = t >= t[-1] - 3.0
+        sse = float(np.linalg.norm(np.mean(trace.x[tail, 0:3] - start, axis=0)))
+        after = t >= t_off + settle if np.isfinite(settle) else np.zeros_like(t, bool)
+        # Rise and percentage overshoot describe a step; a disturbance has neither.
+        out.update(rise_time_s=None, settling_time_s=settle, overshoot_pct=None,
+                   steady_state_error_m=sse, max_deviation_m=abs(dev),
+                   windup_overshoot_m=wind)
+    out['max_swing_deg'] = float(swing.max())
+    out['swing_after_settling_deg'] = float(swing[after].max()) if after.any() else float('nan')
+    out['solve_time_ms'] = percentiles(trace.solve_ms)
+    out['fallbacks'] = int(trace.fallbacks)
+    out['sim_time_s'] = float(t[-1] + (t[1] - t[0]))
+    out['wall_time_s'] = float(trace.wall_time_s)
+    # JSON has no NaN: a metric that never happened (never settled) is null.
+    return {k: (None if isinstance(v, float) and not np.isfinite(v) else v)
+            for k, v in out.items()}
