@@ -1,0 +1,1 @@
+"""rclpy nodes: each turns messages into core calls and back, nothing more."""
