@@ -594,3 +594,21 @@ def test_forged_future_timestamp_does_not_lock_out_the_genuine_stream():
     replay = sender.encode(hb)
     assert len(receiver.decode_datagram(replay).messages) == 1
     assert receiver.decode_datagram(replay).bad_signature == 1  # a true replay still fails
+
+
+def test_vehicle_receive_hook_applies_faults_on_the_way_in():
+    with link('px4', ep={'command_timeout_s': 0.1, 'command_retries': 1}) as (ep, veh, runner):
+        ft_in = FaultyTransport(lambda d, a: veh.handle_datagram(d, a),
+                                FaultConfig(delay_ms=30.0), clock=time.perf_counter)
+
+        def install(v):
+            v.receive_hook = ft_in.send
+            runner.each_tick = ft_in.pump
+        runner.read(install)
+        res = ep.arm()  # 30 ms in, immediate ACK back: fits in the first 100 ms attempt
+        assert res.ok, res
+        runner.read(lambda v: setattr(ft_in, 'config', FaultConfig(loss_pct=100.0)))
+        res = ep.disarm()
+        assert (res.ok, res.result) == (False, 'timeout')
+        assert runner.read(lambda v: v.state.armed)
+        assert runner.read(lambda v: ft_in.stats().dropped_loss) >= 2
