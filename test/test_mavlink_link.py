@@ -388,6 +388,7 @@ def test_udpout_mode_vehicle_learns_the_endpoint_address():
         assert ep.request_attitude_stream().ok
         assert wait_for(lambda: ep.stats().attitude_received > 10)
         assert runner.read(lambda v: v.state.peer) == ('127.0.0.1', ep.local_address[1])
+        assert runner.read(lambda v: v.stats().heartbeats_received) >= 1  # our 1 Hz heartbeat
 
 
 # ---- rates and round trips ---------------------------------------------------------------
@@ -419,7 +420,8 @@ def test_quaternion_and_thrust_round_trip():
     with link('px4', ep={'setpoint_timeout_s': 0.0}) as (ep, veh, runner):
         ep.set_streaming(True)
         for roll, pitch, yaw, thrust in cases:
-            ep.set_setpoint(AttitudeSetpoint(roll, pitch, yaw, thrust))
+            ep.set_setpoint(AttitudeSetpoint(roll, pitch, yaw, thrust, stamp=12.5))
+            assert ep.latest_setpoint().stamp == 12.5
 
             def arrived(v):
                 sp = v.state.setpoint

@@ -767,6 +767,7 @@ class MavlinkEndpoint:
         # Setpoint state, guarded by _sp_lock.
         self._sp_lock = threading.Lock()
         self._sp_fields: Optional[Tuple[Tuple[float, float, float, float], float]] = None
+        self._sp_obj: Optional[AttitudeSetpoint] = None
         self._sp_set_at = 0.0
         self._streaming = False
         self._stream_start: Optional[float] = None
@@ -845,7 +846,13 @@ class MavlinkEndpoint:
         thrust = self.thrust_command(sp.thrust_n)
         with self._sp_lock:
             self._sp_fields = (q, thrust)
+            self._sp_obj = sp
             self._sp_set_at = self._clock()
+
+    def latest_setpoint(self) -> Optional[AttitudeSetpoint]:
+        """The setpoint being streamed (with the caller's stamp, for latency tracing), or None."""
+        with self._sp_lock:
+            return self._sp_obj
 
     def thrust_command(self, thrust_n: float) -> float:
         """Normalised SET_ATTITUDE_TARGET.thrust for a thrust [N] under this profile."""
