@@ -569,8 +569,9 @@ class NatNetServerThread:
         return self._server
 
     def start(self) -> 'NatNetServerThread':
-        """Start the thread (once)."""
+        """Start the thread; a no-op while it runs, a restart after :meth:`stop`."""
         if self._thread is None:
+            self._stop.clear()
             self._thread = threading.Thread(target=self._run, name='natnet-server', daemon=True)
             self._thread.start()
         return self
