@@ -454,3 +454,29 @@ def test_configs_from_params_and_validation():
             server.publish(0.0, {'ball': QUAD})
         with pytest.raises(ParameterError, match=r'\(3,\).*\(2,\)'):
             server.publish(0.0, {'quad': ((0.0, 0.0), (0, 0, 0, 1), True)})
+
+
+def test_documented_fault_injection_wiring_with_faulty_transport():
+    from slungload_ros.links.faults import FaultConfig, FaultyTransport
+    rec = Recorder()
+    with running(Poses(quad=QUAD, load=LOAD), server_kw=dict(rate_hz=50),
+                 recorder=rec) as (server, thread, client):
+        assert _wait(lambda: client.stats().frames > 0)
+        thread.stop()
+        base = server.frame_number
+        assert _wait(lambda: client.stats().last_frame_number == base)
+        ft = FaultyTransport(lambda d, a: server.raw_send(d, *a),
+                             FaultConfig(loss_pct=30.0, seed=4))
+        server.send_hook = lambda p, addr, ch: ft.send(p, (addr, ch))
+        before = client.stats()
+        for k in range(1, 101):
+            server.publish(200.0 + k, {'quad': QUAD, 'load': LOAD})
+            ft.pump()
+        ft.flush()
+        lost = ft.stats().dropped_loss
+        assert 10 < lost < 50
+        assert _wait(lambda: client.stats().frames - before.frames == 100 - lost)
+        after = client.stats()
+    # Lost frames inside the sequence are gaps; lost ones after the last delivered are not seen.
+    trailing = base + 100 - after.last_frame_number
+    assert after.gaps - before.gaps == lost - trailing
