@@ -13,3 +13,21 @@ from .mavlink_endpoint import MavlinkConfig  # noqa: F401
 from .mavlink_endpoint import MavlinkEndpoint  # noqa: F401
 from .mavlink_endpoint import MavlinkStats  # noqa: F401
 from .mavlink_endpoint import VehicleStatus  # noqa: F401
+from .natnet_client import NatNetClient  # noqa: F401
+from .natnet_client import NatNetConfig  # noqa: F401
+from .natnet_client import NatNetConnectionError  # noqa: F401
+from .natnet_client import NatNetStats  # noqa: F401
+from .natnet_protocol import MocapFrame  # noqa: F401
+from .natnet_protocol import NatNetProtocolError  # noqa: F401
+from .natnet_protocol import NatNetVersion  # noqa: F401
+from .natnet_protocol import RigidBodySample  # noqa: F401
+from .natnet_protocol import ServerInfo  # noqa: F401
+
+__all__ = [
+    'enu_rpy_to_ned_quaternion', 'ned_quaternion_to_enu_rpy', 'ned_rpy_to_enu_rpy',
+    'FaultConfig', 'FaultStats', 'FaultyTransport',
+    'AttitudeSample', 'AttitudeSetpoint', 'CommandResult', 'MavlinkConfig', 'MavlinkEndpoint',
+    'MavlinkStats', 'VehicleStatus',
+    'NatNetClient', 'NatNetConfig', 'NatNetConnectionError', 'NatNetStats',
+    'MocapFrame', 'NatNetProtocolError', 'NatNetVersion', 'RigidBodySample', 'ServerInfo',
+]
