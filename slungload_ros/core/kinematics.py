@@ -28,7 +28,8 @@ def load_position(p_q: Sequence[float], theta_l: float, phi_l: float, l: float) 
                      p_q[2] - l * ct * math.cos(phi_l)])
 
 
-def swing_angles(p_q: Sequence[float], p_l: Sequence[float], l: float = None) -> Tuple[float, float]:
+def swing_angles(p_q: Sequence[float], p_l: Sequence[float],
+                 l: float = None) -> Tuple[float, float]:
     """Swing angles from the measured quadrotor and load positions (inverse of Eq. 2-16).
 
     Eq. 2-17 and 2-18 use atan and asin of ratios that break down when the load swings above

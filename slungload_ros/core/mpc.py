@@ -91,9 +91,14 @@ class CondensedQP:
         self.qp.solve()
         self.x = np.zeros(n)
         self.z = np.zeros(self.n_in)
+        self.H, self.C = H, C
+        #: Set to a list to keep every (g, l, u, x_guess, z_guess) solved (for benchmarks).
+        self.record = None
 
     def solve(self, g, l, u, x_guess=None, z_guess=None):
         """Update g, l, u and solve; returns (x, ok, status, ms, iterations)."""
+        if self.record is not None:
+            self.record.append((g, l, u, x_guess, z_guess))
         t0 = time.perf_counter()
         self.qp.update(g=g, l=l, u=u)
         if self.warm:
@@ -184,14 +189,21 @@ class MPCDuController(_MPCBase):
     ``u_hat`` is the estimator's input-disturbance estimate; the applied input integrates du
     outside the model, ``u_app,k = u_app,k-1 + du_k`` (Eq. 3-18).
 
+    The cost is the thesis's (weights on the augmented state and on du), but the QP is written
+    in the planned *applied* inputs relative to the last one, ``v_i = u_i - u_app,k-1 =
+    sum_{j<=i} du_j``, so that ``du = D v`` with D the block difference matrix. Bounds on the
+    applied inputs then become plain bounds on v, which ProxSuite solves several times faster
+    than the cumulative-sum rows of the du variables (same optimum, see the tests).
+
     Constraint handling (``params.du_constraint``):
         'first_step': the thesis's relaxation: bounds on ``u_hat + sum du`` for i = 1..N-1 only,
             so the first applied step may leave the bounds.
-        'soft': bounds on the *applied* inputs ``u_app,k-1 + sum du`` for i = 0..N-1, softened by
-            one slack per input channel under an exact penalty ``rho * s + s^2``. The QP is
-            always feasible, and for rho above the constraint multipliers the slack is zero
-            whenever a feasible input exists, so bounds are violated only where no input could
-            meet them (e.g. with a slew bound du_max and a set point change too fast for it).
+        'soft': bounds on the *applied* inputs for i = 0..N-1. Without a slew bound (du_max) a
+            feasible input always exists, so the bounds are imposed exactly and hold at every
+            step. With a slew bound the bounds are softened by one slack per input channel under
+            an exact penalty ``rho * s + s^2``: the QP is always feasible, and for rho above the
+            constraint multipliers the slack is zero whenever a feasible input exists, so
+            bounds are violated only where no input could meet them.
     """
 
     kind = 'mpc_du'
@@ -201,26 +213,35 @@ class MPCDuController(_MPCBase):
         A, B = du_model(model)
         Q = block_diag(params.Q, params.Qu)
         self.K, P = dlqr(A, B, Q, params.R)
-        _, _, H, self.F = condense(A, B, Q, params.R, P, self.N)
+        _, _, H, F = condense(A, B, Q, params.R, P, self.N)
         N = self.N
+        n = 3 * N
+        D = np.eye(n) - np.eye(n, k=-3)
+        self.D = D
+        H = D.T @ H @ D
+        H = 0.5 * (H + H.T)
+        self.F = D.T @ F
         self.soft = params.du_constraint == 'soft'
-        S = np.kron(np.tril(np.ones((N, N))), np.eye(3))
+        self.slew = bool(np.any(params.du_max > 0))
+        self.slack = self.soft and self.slew
         rows = []
-        if self.soft:
-            # z = [du (3N); s (3)]: lo <= u_prev + S du + s, u_prev + S du - s <= hi, s >= 0.
+        if self.slack:
+            # z = [v (3N); s (3)]: lo - u_prev <= v + s, v - s <= hi - u_prev, s >= 0.
             E = np.kron(np.ones((N, 1)), np.eye(3))
-            rows += [np.hstack([S, E]), np.hstack([S, -E]),
-                     np.hstack([np.zeros((3, 3 * N)), np.eye(3)])]
+            rows += [np.hstack([np.eye(n), E]), np.hstack([np.eye(n), -E]),
+                     np.hstack([np.zeros((3, n)), np.eye(3)])]
             H = block_diag(H, 2.0 * np.eye(3))
             self.g_slack = np.full(3, params.slack_weight)
-            nz = 3 * N + 3
+            nz = n + 3
+        elif self.soft:
+            rows.append(np.eye(n))
+            nz = n
         else:
-            # The thesis: bounds on u_hat + S du from the second step on.
-            rows.append(S[3:])
-            nz = 3 * N
-        self.slew = bool(np.any(params.du_max > 0))
+            # The thesis: bounds on u_hat + sum du from the second step on.
+            rows.append(np.eye(n)[3:])
+            nz = n
         if self.slew:
-            rows.append(np.eye(3 * N, nz))
+            rows.append(np.hstack([D, np.zeros((n, nz - n))]))
             lim = np.where(params.du_max > 0, params.du_max, _INF)
             self.slew_lo, self.slew_hi = np.tile(-lim, N), np.tile(lim, N)
         C = np.vstack(rows)
@@ -232,35 +253,42 @@ class MPCDuController(_MPCBase):
         """Restart Eq. 3-18 from the input currently applied (u_eq if unknown)."""
         self.u_app = self.vehicle.u_eq.copy() if u_applied is None else \
             np.asarray(u_applied, dtype=float).copy()
+        self.qp.x = np.zeros(self.qp.n)
+        self.qp.z = np.zeros(self.qp.n_in)
 
     def compute(self, est: StateEstimate, ref: Reference) -> Command:
         """Command for the current estimate and set point."""
         if est.u_hat is None:
             raise SlungLoadError('MPC-du needs u_hat from an estimator with disturbance states '
                                  '(DualRateKalman(..., disturbance_states=True))')
-        v = self.vehicle
-        x0 = np.concatenate([est.xi - ref.xi_ref(), est.u_hat - v.u_eq])
+        veh = self.vehicle
+        x0 = np.concatenate([est.xi - ref.xi_ref(), est.u_hat - veh.u_eq])
         N = self.N
+        n = 3 * N
         g = self.F @ x0
-        lo_abs = np.tile(v.u_min, N)
-        hi_abs = np.tile(v.u_max, N)
+        lo = np.tile(veh.u_min - self.u_app, N)
+        hi = np.tile(veh.u_max - self.u_app, N)
         x, z = self.qp.x, self.qp.z
-        zero = np.zeros(3)
-        if self.soft:
-            off = np.tile(self.u_app, N)
+        # Shift: the previous plan relative to the input it would have applied first.
+        v = x[:n]
+        xg = shift(v) - np.tile(v[:3], N)
+        if self.slack:
             g = np.concatenate([g, self.g_slack])
-            ls = [lo_abs - off, np.full(3 * N, -_INF), zero]
-            us = [np.full(3 * N, _INF), hi_abs - off, np.full(3, _INF)]
-            xg = np.concatenate([shift(x[:3 * N], fill=zero), x[3 * N:]])
-            zg = [shift(z[:3 * N]), shift(z[3 * N:6 * N]), z[6 * N:6 * N + 3]]
-            used = 6 * N + 3
+            ls = [lo, np.full(n, -_INF), np.zeros(3)]
+            us = [np.full(n, _INF), hi, np.full(3, _INF)]
+            xg = np.concatenate([xg, x[n:]])
+            zg = [shift(z[:n]), shift(z[n:2 * n]), z[2 * n:2 * n + 3]]
+            used = 2 * n + 3
+        elif self.soft:
+            ls, us = [lo], [hi]
+            zg = [shift(z[:n])]
+            used = n
         else:
-            off = np.tile(est.u_hat, N - 1)
-            ls = [lo_abs[3:] - off]
-            us = [hi_abs[3:] - off]
-            xg = shift(x, fill=zero)
-            zg = [shift(z[:3 * (N - 1)])]
-            used = 3 * (N - 1)
+            off = np.tile(est.u_hat - self.u_app, N - 1)
+            ls = [lo[3:] - off]
+            us = [hi[3:] - off]
+            zg = [shift(z[:n - 3])]
+            used = n - 3
         if self.slew:
             ls.append(self.slew_lo)
             us.append(self.slew_hi)
@@ -270,7 +298,7 @@ class MPCDuController(_MPCBase):
         prev = self.u_app.copy()
 
         def fallback():
-            return np.clip(prev - self.K @ x0, v.u_min, v.u_max)
+            return np.clip(prev - self.K @ x0, veh.u_min, veh.u_max)
         cmd = self._finish(prev + Z[0:3], ok, status, ms, iters, fallback, est, ref)
         self.u_app = cmd.u
         return cmd

@@ -37,7 +37,8 @@ class ThrustMap:
     def __post_init__(self):
         if len(self.coefficients) < 2:
             raise ParameterError(
-                f'thrust_map.coefficients: need at least 2 coefficients, got {len(self.coefficients)}')
+                'thrust_map.coefficients: need at least 2 coefficients, '
+                f'got {len(self.coefficients)}')
         if not self.scale_max > 0:
             raise ParameterError(f'thrust_map.scale_max: must be > 0, got {self.scale_max}')
         lo, hi = self.f_range_n

@@ -7,7 +7,6 @@ and the command is held between control steps. This is the same core the nodes r
 """
 
 from dataclasses import dataclass, field
-import dataclasses
 import time
 from typing import Callable, Dict, Optional
 

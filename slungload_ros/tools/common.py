@@ -1,0 +1,61 @@
+"""Argument helpers shared by the subcommands."""
+
+import json
+import math
+import os
+import sys
+
+from ..core.errors import ParameterError
+from ..core.params import default_config_files, load_param_files
+
+__all__ = ['add_config_args', 'load_config', 'emit_json', 'parse_set']
+
+
+def add_config_args(parser, default_names=None) -> None:
+    parser.add_argument('--config', action='append', default=None, metavar='FILE',
+                        help='ROS 2 parameter file (repeatable; later files override). '
+                        'Default: the installed config/*.yaml.')
+    parser.add_argument('--set', action='append', default=[], metavar='KEY=VALUE',
+                        help='override one parameter, VALUE in YAML syntax '
+                        '(e.g. --set controller.horizon=40)')
+
+
+def parse_set(items) -> dict:
+    """KEY=VALUE strings (VALUE parsed as YAML) to a dict."""
+    import yaml
+    out = {}
+    for item in items or []:
+        if '=' not in item:
+            raise ParameterError(f'--set {item!r}: expected KEY=VALUE')
+        key, value = item.split('=', 1)
+        try:
+            out[key.strip()] = yaml.safe_load(value)
+        except yaml.YAMLError as exc:
+            raise ParameterError(f'--set {key}: bad value {value!r}: {exc}') from exc
+    return out
+
+
+def load_config(args, names=None) -> dict:
+    """Flat parameters from --config files (or the defaults) plus --set overrides."""
+    files = args.config or (default_config_files(names) if names else default_config_files())
+    for f in files:
+        if not os.path.isfile(f):
+            raise ParameterError(f'--config {f}: no such file')
+    p = load_param_files(files)
+    p.update(parse_set(getattr(args, 'set', [])))
+    return p
+
+
+def _clean(obj):
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, dict):
+        return {k: _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    return obj
+
+
+def emit_json(obj, stream=None) -> None:
+    """Print strict JSON (NaN and inf become null)."""
+    (stream or sys.stdout).write(json.dumps(_clean(obj), indent=2, allow_nan=False) + '\n')
