@@ -15,7 +15,6 @@ from dataclasses import dataclass, field
 from typing import Optional
 
 import numpy as np
-from scipy.linalg import solve_discrete_are
 
 from .errors import ShapeError, check_shape
 from .linear import LinearModel
@@ -120,15 +119,39 @@ class DualRateKalman:
         self.initialised = xi0 is not None
 
     def _steady_state_gains(self):
-        # Stationary gains per measurement group from the DARE of the filter (dual of dlqr).
+        # The measurement pattern is periodic (mocap every `mocap_every` steps, attitude every
+        # step), so the stationary filter is periodic too. Iterate the Riccati recursion over
+        # that pattern until it converges and keep the gain of each measurement subset at the
+        # phase where it occurs. (A plain DARE has no solution for the attitude-only subset:
+        # positions are not detectable from attitude alone.)
+        k = self.params.mocap_every
+        both = slice(0, 7)
+        P = self.params.P0 * np.eye(self.n)
         gains = {}
-        for key, rows in (('both', slice(0, 7)), (MOCAP, _ROWS[MOCAP]),
-                          (ATTITUDE, _ROWS[ATTITUDE])):
-            C = self.C[rows]
-            R = self.R[rows, rows]
-            P = solve_discrete_are(self.A.T, C.T, self.Q + 1e-12 * np.eye(self.n), R)
-            S = C @ P @ C.T + R
-            gains[key] = (P @ C.T @ np.linalg.inv(S), S)
+        for it in range(5000):
+            P_prev = P.copy()
+            for phase in range(k):
+                Pm = self.A @ P @ self.A.T + self.Q
+                rows = both if phase == 0 else _ROWS[ATTITUDE]
+                C = self.C[rows]
+                R = self.R[rows, rows]
+                S = C @ Pm @ C.T + R
+                K = np.linalg.solve(S, C @ Pm).T
+                gains['both' if phase == 0 else ATTITUDE] = (K, S)
+                if phase == 0:
+                    Cm = self.C[_ROWS[MOCAP]]
+                    Sm = Cm @ Pm @ Cm.T + self.R[_ROWS[MOCAP], _ROWS[MOCAP]]
+                    gains[MOCAP] = (np.linalg.solve(Sm, Cm @ Pm).T, Sm)
+                ikc = np.eye(self.n) - K @ C
+                P = ikc @ Pm @ ikc.T + K @ R @ K.T
+            if it > 10 and np.max(np.abs(P - P_prev)) < 1e-12 * max(1.0, np.max(np.abs(P))):
+                break
+        if ATTITUDE not in gains:
+            Pm = self.A @ P @ self.A.T + self.Q
+            C = self.C[_ROWS[ATTITUDE]]
+            S = C @ Pm @ C.T + self.R[_ROWS[ATTITUDE], _ROWS[ATTITUDE]]
+            gains[ATTITUDE] = (np.linalg.solve(S, C @ Pm).T, S)
+        self.P_steady = P
         return gains
 
     def add_measurement(self, kind: str, stamp: float, values) -> bool:
@@ -183,6 +206,7 @@ class DualRateKalman:
             key = 'both' if len(kinds) == 2 else kinds[0]
             K, S = self._steady[key]
             self.x = self.x + K @ innov
+            self.P = self.P_steady.copy()
         else:
             S = C @ self.P @ C.T + self.R[np.ix_(rows, rows)]
             K = np.linalg.solve(S, C @ self.P).T

@@ -65,11 +65,11 @@ def shift(v: np.ndarray, m: int = 3, fill: Optional[np.ndarray] = None) -> np.nd
 class CondensedQP:
     """A ProxSuite dense QP ``min 1/2 z'Hz + g'z  s.t.  l <= C z <= u``, built once.
 
-    Every step updates only g, l and u and warm-starts from a guess of the primal and the
-    inequality duals (the previous solution shifted by one step). Bounds on z are written as
-    identity rows of C rather than ProxSuite's box constraints: in ProxSuite 0.8.0 a
-    ``WARM_START`` solve with ``box_constraints=True`` rejects box duals in the guess and then
-    returns NaN and corrupts the heap, so rows are the form that warm-starts safely.
+    Every step updates only g, l and u and warm-starts from the previous solution shifted by
+    one step (primal) and the previous duals, reusing the previous factorisation. Bounds on z
+    are written as identity rows of C rather than ProxSuite's box constraints: in ProxSuite
+    0.8.0 a ``WARM_START`` solve with ``box_constraints=True`` rejects box duals in the guess,
+    then returns NaN and corrupts the heap.
     """
 
     def __init__(self, H: np.ndarray, C: np.ndarray, l: np.ndarray, u: np.ndarray, solver):
@@ -82,7 +82,18 @@ class CondensedQP:
         s.eps_rel = 0.0
         s.max_iter = solver.max_iter
         s.verbose = False
-        s.initial_guess = (proxsuite.proxqp.InitialGuess.WARM_START if solver.warm_start
+        # ProxSuite 0.8's infeasibility test (default tolerance 1e-4) reports PRIMAL_INFEASIBLE
+        # on some feasible, badly scaled problems (the soft MPC-du with slack). Our QPs are
+        # feasible by construction, so the test is made strict; a QP that still cannot be
+        # solved ends at max_iter and falls back like any other failure.
+        s.eps_primal_inf = 1e-12
+        s.eps_dual_inf = 1e-12
+        # WARM_START_WITH_PREVIOUS_RESULT keeps the previous KKT factorisation as well as the
+        # iterate; the primal iterate is replaced by the shifted plan before each solve.
+        # (Plain WARM_START refactorises every time and, with box constraints, corrupts the
+        # heap in 0.8.0; measured with `slungload bench solver`.)
+        s.initial_guess = (proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+                           if solver.warm_start
                            else proxsuite.proxqp.InitialGuess.NO_INITIAL_GUESS)
         self.warm = solver.warm_start
         self.qp.init(H, np.zeros(n), None, None, C, l, u)
@@ -101,11 +112,11 @@ class CondensedQP:
             self.record.append((g, l, u, x_guess, z_guess))
         t0 = time.perf_counter()
         self.qp.update(g=g, l=l, u=u)
-        if self.warm:
-            self.qp.solve(self.x if x_guess is None else x_guess, None,
-                          self.z if z_guess is None else z_guess)
-        else:
-            self.qp.solve()
+        if self.warm and x_guess is not None:
+            # The duals stay those of the previous solve: measured, shifting them as well
+            # costs iterations rather than saving them.
+            self.qp.results.x[:] = x_guess
+        self.qp.solve()
         ms = (time.perf_counter() - t0) * 1e3
         r = self.qp.results
         status = r.info.status
@@ -117,6 +128,8 @@ class CondensedQP:
             # Never warm-start from a failed solve.
             self.x = np.zeros(self.n)
             self.z = np.zeros(self.n_in)
+            self.qp.results.x[:] = 0.0
+            self.qp.results.z[:] = 0.0
         return np.array(r.x), ok, str(status).split('.')[-1], ms, int(r.info.iter)
 
 

@@ -266,6 +266,8 @@ class EstimatorParams:
         Qd: Process noise of the 3 input-disturbance states (MPC-du mode).
         gain: 'time_varying' (Eq. 3-3 to 3-5 every step) or 'steady_state'.
         max_age_s: Measurements older than this (w.r.t. the filter clock) are rejected.
+        mocap_every: Control steps per mocap frame (rates.control_hz / rates.mocap_hz), the
+            period of the measurement pattern the steady-state gains are computed for.
     """
 
     Q: np.ndarray
@@ -274,6 +276,7 @@ class EstimatorParams:
     Qd: np.ndarray = None
     gain: str = 'time_varying'
     max_age_s: float = 0.1
+    mocap_every: int = 2
 
     @classmethod
     def from_params(cls, p: dict) -> 'EstimatorParams':
@@ -286,7 +289,8 @@ class EstimatorParams:
                    P0=_float(p, 'estimator.p0', 1.0, lo=0.0, strict_lo=True),
                    Qd=_weights(p, 'estimator.qd_diag', 3, default=[1e-4, 1e-6, 1e-6]),
                    gain=gain,
-                   max_age_s=_float(p, 'estimator.max_age_s', 0.1, lo=0.0, strict_lo=True))
+                   max_age_s=_float(p, 'estimator.max_age_s', 0.1, lo=0.0, strict_lo=True),
+                   mocap_every=max(1, int(round(rates(p)[0] / rates(p)[1]))))
 
 
 @dataclass(frozen=True)

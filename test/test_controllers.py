@@ -1,0 +1,131 @@
+"""LQI, MPC-I and MPC-du: structure, constraints, warm start, fallback."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from slungload_ros.core.commands import Reference
+from slungload_ros.core.estimator import StateEstimate
+from slungload_ros.core.factory import build_controller, build_model
+from slungload_ros.core.mpc import MPCDuController, MPCIController
+from slungload_ros.core.params import ControllerParams, SolverParams
+
+
+def _est(xi, u_hat=None):
+    return StateEstimate(0.0, np.asarray(xi, float), u_hat, np.zeros(3), np.ones(14))
+
+
+@pytest.fixture
+def cp(params):
+    return ControllerParams.from_params(params)
+
+
+def test_mpc_i_equals_lq_when_unconstrained(vehicle, cp):
+    p = dataclasses.replace(cp, kind='mpc_i')
+    mpc = build_controller(vehicle, p)
+    lqi = build_controller(vehicle, dataclasses.replace(p, kind='lqi'))
+    xi = np.zeros(14)
+    xi[0:3] = [0.01, -0.02, 1.005]
+    ref = Reference(np.array([0.0, 0.0, 1.0]))
+    a = mpc.compute(_est(xi), ref)
+    b = lqi.compute(_est(xi), ref)
+    # Terminal cost = DARE solution, so the unconstrained MPC is the LQ law.
+    assert np.allclose(a.u, b.u, atol=1e-4)
+
+
+def test_mpc_i_respects_bounds(vehicle, cp):
+    mpc = build_controller(vehicle, dataclasses.replace(cp, kind='mpc_i'))
+    xi = np.zeros(14)
+    xi[3:5] = [0.3, -0.3]
+    cmd = mpc.compute(_est(xi), Reference(np.array([2.0, 2.0, 0.0])))
+    assert np.all(cmd.u >= vehicle.u_min - 1e-6) and np.all(cmd.u <= vehicle.u_max + 1e-6)
+    assert not cmd.fallback
+
+
+def test_mpc_du_soft_keeps_applied_inputs_in_bounds(vehicle, cp):
+    mpc = build_controller(vehicle, cp)
+    assert isinstance(mpc, MPCDuController)
+    mpc.reset(vehicle.u_eq)
+    xi = np.zeros(14)
+    for _ in range(30):
+        cmd = mpc.compute(_est(xi, vehicle.u_eq), Reference(np.array([3.0, -3.0, 0.0])))
+        assert np.all(cmd.u >= vehicle.u_min - 1e-5) and np.all(cmd.u <= vehicle.u_max + 1e-5)
+    # Eq. 3-18: the applied input integrates du.
+    assert np.allclose(mpc.u_app, cmd.u)
+
+
+def test_mpc_du_first_step_relaxation_can_leave_bounds(vehicle, cp):
+    mpc = build_controller(vehicle, dataclasses.replace(cp, du_constraint='first_step'))
+    mpc.reset(vehicle.u_eq)
+    xi = np.zeros(14)
+    xi[3:5] = [0.3, -0.3]
+    # u_hat already at the bound: the thesis form only bounds the plan from i = 1.
+    u_hat = vehicle.u_eq + np.array([0.0, vehicle.angle_max, 0.0])
+    worst = 0.0
+    for _ in range(10):
+        cmd = mpc.compute(_est(xi, u_hat), Reference(np.array([3.0, 3.0, 0.0])))
+        worst = max(worst, np.max(np.abs(cmd.u[1:])))
+    assert worst > vehicle.angle_max + 1e-3
+
+
+def test_mpc_du_soft_slack_only_when_infeasible(vehicle, cp):
+    # With a slew bound the hard problem can be infeasible: start far outside the bounds.
+    p = dataclasses.replace(cp, du_max=np.array([0.05, 0.005, 0.005]),
+                            solver=SolverParams(time_budget_ms=1e3))
+    mpc = build_controller(vehicle, p)
+    start = vehicle.u_eq + np.array([0.0, 0.2, 0.0])          # 11 deg, outside 5 deg
+    mpc.reset(start)
+    xi = np.zeros(14)
+    cmd = mpc.compute(_est(xi, start), Reference(np.zeros(3)))
+    # It moves back as fast as the slew bound allows, and the QP stays solvable.
+    assert not cmd.fallback
+    assert cmd.phi_ref == pytest.approx(0.2 - 0.005, abs=1e-4)
+    # Once a feasible input exists, the slack is zero and bounds hold.
+    mpc.reset(vehicle.u_eq)
+    cmd = mpc.compute(_est(xi, vehicle.u_eq), Reference(np.array([1.0, 0.0, 0.0])))
+    assert np.all(np.abs(cmd.u[1:]) <= vehicle.angle_max + 1e-5)
+    assert mpc.qp.x[-3:].max() < 1e-4
+
+
+def test_mpc_du_requires_estimated_u_hat(vehicle, cp):
+    from slungload_ros.core.errors import SlungLoadError
+    mpc = build_controller(vehicle, cp)
+    with pytest.raises(SlungLoadError, match='u_hat'):
+        mpc.compute(_est(np.zeros(14)), Reference())
+
+
+def test_fallback_on_time_budget_is_counted(vehicle, cp):
+    p = dataclasses.replace(cp, kind='mpc_i', solver=SolverParams(time_budget_ms=1e-6))
+    mpc = build_controller(vehicle, p)
+    assert isinstance(mpc, MPCIController)
+    cmd = mpc.compute(_est(np.zeros(14)), Reference(np.array([0.5, 0.0, 0.0])))
+    assert cmd.fallback and mpc.stats.fallbacks == 1
+    assert mpc.stats.fallback_reasons == {'time_budget': 1}
+    assert np.all(cmd.u >= vehicle.u_min) and np.all(cmd.u <= vehicle.u_max)
+
+
+def test_fallback_on_solver_failure(vehicle, cp):
+    p = dataclasses.replace(cp, kind='mpc_i', solver=SolverParams(max_iter=1, eps_abs=1e-12))
+    mpc = build_controller(vehicle, p)
+    xi = np.zeros(14)
+    xi[3] = 0.3
+    cmd = mpc.compute(_est(xi), Reference(np.array([2.0, 0.0, 0.0])))
+    assert cmd.fallback and 'MAX_ITER' in cmd.status
+    assert mpc.stats.fallbacks == 1
+
+
+def test_warm_start_is_used(vehicle, cp):
+    # Re-solving the problem just solved: from the previous result it is already optimal.
+    iters = {}
+    for warm in (True, False):
+        p = dataclasses.replace(cp, kind='mpc_i', solver=SolverParams(warm_start=warm))
+        mpc = build_controller(vehicle, p)
+        xi = np.zeros(14)
+        xi[3:5] = [0.3, -0.3]
+        g = mpc.F @ np.concatenate([xi, np.zeros(3)])
+        mpc.qp.solve(g, mpc.lo, mpc.hi)
+        _, ok, _, _, n = mpc.qp.solve(g, mpc.lo, mpc.hi, mpc.qp.x)
+        assert ok
+        iters[warm] = n
+    assert iters[True] <= 1 < iters[False]
