@@ -7,7 +7,7 @@ import pytest
 
 from slungload_ros.core.commands import Reference
 from slungload_ros.core.estimator import StateEstimate
-from slungload_ros.core.factory import build_controller, build_model
+from slungload_ros.core.factory import build_controller
 from slungload_ros.core.mpc import MPCDuController, MPCIController
 from slungload_ros.core.params import ControllerParams, SolverParams
 

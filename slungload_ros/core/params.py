@@ -25,8 +25,12 @@ CONFIG_FILES = ('vehicle.yaml', 'estimator.yaml', 'controller.yaml', 'evaluate.y
 
 
 def default_config_dir() -> str:
-    """The installed ``share/slungload_ros/config`` if the ament index knows the package,
-    else the ``config/`` folder of the source tree."""
+    """Where the default parameter files are.
+
+    In order: the ament index (a colcon or apt install, or AMENT_PREFIX_PATH set), the
+    ``share/slungload_ros/config`` of the running Python's prefix (a pip install into a venv,
+    where nothing sets AMENT_PREFIX_PATH), then the ``config/`` folder of a source checkout.
+    """
     try:
         from ament_index_python.packages import get_package_share_directory
         share = get_package_share_directory('slungload_ros')
@@ -35,6 +39,10 @@ def default_config_dir() -> str:
             return path
     except Exception:  # noqa: BLE001 - any ament failure means "not installed", fall back.
         pass
+    import sys
+    prefixed = os.path.join(sys.prefix, 'share', 'slungload_ros', 'config')
+    if os.path.isdir(prefixed):
+        return prefixed
     here = os.path.dirname(os.path.abspath(__file__))
     src = os.path.normpath(os.path.join(here, '..', '..', 'config'))
     if os.path.isdir(src):
