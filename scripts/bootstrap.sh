@@ -11,9 +11,10 @@ if [ ! -x "$VENV/bin/python" ]; then
   echo "bootstrap: creating $VENV" >&2
   "$PY" -m venv "$VENV"
 fi
-"$VENV/bin/python" -m pip install -q --upgrade pip 'setuptools<80' wheel
+pipq() { "$VENV/bin/python" -m pip install -q "$@" 2> >(grep -v '^WARNING: Location' >&2); }
+pipq --upgrade pip 'setuptools<80' wheel
 # The rmw wheel is not pulled in by rclpy, but `import rclpy` fails without it.
-"$VENV/bin/python" -m pip install -q ros-jazzy-rclpy ros-jazzy-rmw-fastrtps-cpp \
+pipq ros-jazzy-rclpy ros-jazzy-rmw-fastrtps-cpp \
   ros-jazzy-common-interfaces ros-jazzy-std-srvs
-"$VENV/bin/python" -m pip install -q '.[test,bench]'
+pipq '.[test,bench]'
 echo "bootstrap: ready ($("$VENV/bin/python" --version), $VENV/bin/slungload)" >&2

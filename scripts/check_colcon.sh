@@ -9,11 +9,12 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SRC=$PWD
-VENV=${VENV:-.venv}
-PY="$SRC/$VENV/bin/python"
+VENV=$(cd "${VENV:-.venv}" && pwd)
+PY="$VENV/bin/python"
 if ! "$PY" -c 'import colcon_core' 2>/dev/null; then
   echo "check_colcon: installing colcon from PyPI into $VENV" >&2
-  "$PY" -m pip install -q colcon-common-extensions ros-jazzy-ament-package 'setuptools<80'
+  "$PY" -m pip install -q colcon-common-extensions ros-jazzy-ament-package 'setuptools<80' \
+    2> >(grep -v '^WARNING: Location' >&2)
 fi
 WS=$(mktemp -d)
 trap 'rm -rf "$WS"' EXIT
@@ -21,7 +22,7 @@ mkdir -p "$WS/src"
 # A copy, not a link: colcon must build from the package files alone.
 git ls-files -z | (cd "$SRC" && xargs -0 tar cf -) | (mkdir -p "$WS/src/slungload_ros" && \
   tar xf - -C "$WS/src/slungload_ros")
-(cd "$WS" && PATH="$SRC/$VENV/bin:$PATH" "$SRC/$VENV/bin/colcon" build \
+(cd "$WS" && PATH="$VENV/bin:$PATH" "$VENV/bin/colcon" build \
    --event-handlers console_cohesion- summary+ > "$WS/build.log" 2>&1) || {
   cat "$WS/build.log" >&2; echo "check_colcon: colcon build failed" >&2; exit 1; }
 INST="$WS/install/slungload_ros"
@@ -61,7 +62,7 @@ done
 # What `ros2 run` does: source the workspace, exec lib/<pkg>/<exe>. The venv prefix is added
 # for rclpy's own share/ (environment.md). Run from / so the source tree cannot be found.
 found=$(cd / && env -u PYTHONPATH bash -c "source '$WS/install/setup.bash' && \
-  export AMENT_PREFIX_PATH=\"\$AMENT_PREFIX_PATH:$SRC/$VENV\" && \
+  export AMENT_PREFIX_PATH=\"\$AMENT_PREFIX_PATH:$VENV\" && \
   '$INST/lib/slungload_ros/slungload' paths --json" | "$PY" -c \
   'import json,sys; print(json.load(sys.stdin)["config_dir"])')
 if [ "$found" = "$INST/share/slungload_ros/config" ]; then
@@ -71,7 +72,7 @@ else
 fi
 if [ -x "$INST/lib/slungload_ros/estimator" ]; then
   log=$(cd / && env -u PYTHONPATH timeout 8 bash -c "source '$WS/install/setup.bash' && \
-    export AMENT_PREFIX_PATH=\"\$AMENT_PREFIX_PATH:$SRC/$VENV\" ROS_DOMAIN_ID=97 && \
+    export AMENT_PREFIX_PATH=\"\$AMENT_PREFIX_PATH:$VENV\" ROS_DOMAIN_ID=97 && \
     '$INST/lib/slungload_ros/estimator' --print-config-dir" 2>&1 || true)
   if grep -q "$INST/share/slungload_ros/config" <<<"$log"; then
     echo "ok   lib/slungload_ros/estimator finds its default config via ament_index_python"

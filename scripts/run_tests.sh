@@ -4,9 +4,9 @@
 # build check when colcon is available (scripts/check_colcon.sh).
 set -uo pipefail
 cd "$(dirname "$0")/.."
-VENV=${VENV:-.venv}
-export PATH="$PWD/$VENV/bin:$PATH"
-export AMENT_PREFIX_PATH="$PWD/$VENV${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
+VENV=$(cd "${VENV:-.venv}" && pwd)
+export PATH="$VENV/bin:$PATH"
+export AMENT_PREFIX_PATH="$VENV${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
 status=0
 echo "== flake8" >&2
 python -m flake8 slungload_ros test setup.py || status=1
