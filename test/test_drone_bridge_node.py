@@ -1,0 +1,292 @@
+"""drone_bridge node in-process against the simulated PX4-like MAVLink vehicle on loopback.
+
+The vehicle runs its poll/tick loop at 1 kHz in a thread. The bridge (udpin on an ephemeral
+port) spins in a multi-threaded executor in a background thread, as in its main(): its arm
+service blocks a worker thread during the warm-up. The probe node is spun with spin_once in
+the test thread until a deadline. Everything runs on a private context and domain.
+"""
+
+import math
+import threading
+import time
+
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticStatus
+from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import Imu, JointState
+from std_srvs.srv import Trigger
+
+from slungload_ros.core.thrust_map import ThrustMap
+from slungload_ros.nodes.drone_bridge import (COMMAND_NAMES, DroneBridge, rpy_to_quaternion,
+                                              stamp_to_ms)
+from slungload_ros.nodes.qos import LATCHED, STREAM
+from slungload_ros.sim.mavlink_vehicle import AttitudeState, MavlinkVehicle, MavlinkVehicleConfig
+
+DOMAIN_ID = 72
+ATTITUDE = AttitudeState(0.05, -0.03, 0.2, 0.1, -0.2, 0.3)
+THRUST_MAP = ThrustMap(f_range_n=(0.4, 8.0))
+
+
+@pytest.fixture(scope='module')
+def context():
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=DOMAIN_ID)
+    yield ctx
+    rclpy.shutdown(context=ctx)
+
+
+class VehicleLoop:
+    """The simulated vehicle ticking at 1 kHz in a thread (all access under one lock)."""
+
+    def __init__(self, remote_port: int, profile: str = 'px4'):
+        cfg = MavlinkVehicleConfig(bind='127.0.0.1:0', remote=f'127.0.0.1:{remote_port}',
+                                   profile=profile)
+        self.vehicle = MavlinkVehicle(cfg, THRUST_MAP)
+        self.lock = threading.Lock()
+        self.setpoints = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name='vehicle-loop', daemon=True)
+        self._thread.start()
+
+    def _run(self):
+        next_t = time.monotonic()
+        while not self._stop.is_set():
+            now = time.monotonic()
+            with self.lock:
+                self.vehicle.poll(now)
+                sp = self.vehicle.state.setpoint
+                if sp is not None and (not self.setpoints or self.setpoints[-1] is not sp):
+                    self.setpoints.append(sp)
+                self.vehicle.tick(now, ATTITUDE)
+            next_t += 0.001
+            delay = next_t - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            else:
+                next_t = time.monotonic()
+
+    def state(self):
+        with self.lock:
+            return self.vehicle.state
+
+    def close(self):
+        self._stop.set()
+        self._thread.join()
+        self.vehicle.close()
+
+
+class Probe:
+    def __init__(self, context):
+        self.node = rclpy.create_node('probe', context=context)
+        self.imu = []
+        self.status = []
+        self.node.create_subscription(Imu, 'drone/attitude',
+                                      lambda m: self.imu.append((m, time.monotonic())), STREAM)
+        self.node.create_subscription(DiagnosticStatus, 'drone/status', self.status.append,
+                                      LATCHED)
+        self.cmd = self.node.create_publisher(JointState, 'control/attitude_thrust', STREAM)
+        self.clients = {n: self.node.create_client(Trigger, f'drone/{n}')
+                        for n in ('arm', 'disarm', 'kill')}
+
+    def status_values(self):
+        return {kv.key: kv.value for kv in self.status[-1].values} if self.status else {}
+
+    def command(self, thrust, phi, theta, psi=0.0, names=COMMAND_NAMES, stamp=None):
+        msg = JointState()
+        msg.header.stamp = stamp or self.node.get_clock().now().to_msg()
+        msg.name = list(names)
+        msg.position = [float(thrust), float(phi), float(theta), float(psi)]
+        self.cmd.publish(msg)
+        return msg
+
+
+def _spin(ex, seconds, until=None):
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        ex.spin_once(timeout_sec=0.01)
+        if until is not None and until():
+            return True
+    return until is None
+
+
+def _call(ex, probe, name, timeout=8.0):
+    client = probe.clients[name]
+    assert _spin(ex, 3.0, client.service_is_ready), f'drone/{name} not available'
+    future = client.call_async(Trigger.Request())
+    assert _spin(ex, timeout, future.done), f'drone/{name} did not answer'
+    return future.result()
+
+
+class Running:
+    """The bridge spinning in a multi-threaded executor in a background thread."""
+
+    def __init__(self, context, bridge):
+        self.bridge = bridge
+        self.executor = MultiThreadedExecutor(num_threads=4, context=context)
+        self.executor.add_node(bridge)
+        self.thread = threading.Thread(target=self.executor.spin, name='bridge-spin')
+        self.thread.start()
+
+    def close(self):
+        self.executor.shutdown()
+        self.thread.join()
+        self.bridge.destroy_node()
+
+
+def _probe_executor(context, probe):
+    ex = SingleThreadedExecutor(context=context)
+    ex.add_node(probe.node)
+    return ex
+
+
+@pytest.fixture
+def rig(context):
+    bridge = DroneBridge(context=context, parameter_overrides=[
+        Parameter('mavlink.url', value='udpin:127.0.0.1:0'),
+        Parameter('diagnostics.period_s', value=0.5)])
+    port = bridge.endpoint.local_address[1]
+    vehicle = VehicleLoop(port)
+    running = Running(context, bridge)
+    probe = Probe(context)
+    ex = _probe_executor(context, probe)
+    yield bridge, vehicle, probe, ex
+    ex.shutdown()
+    probe.node.destroy_node()
+    running.close()
+    vehicle.close()
+
+
+def test_telemetry_at_500_hz_and_status(rig):
+    bridge, vehicle, probe, ex = rig
+    assert _spin(ex, 8.0, lambda: len(probe.imu) > 50), 'no drone/attitude'
+    n0, t0 = len(probe.imu), time.monotonic()
+    _spin(ex, 1.5)
+    rate = (len(probe.imu) - n0) / (time.monotonic() - t0)
+    assert 400.0 < rate < 600.0, rate
+    msg = probe.imu[-1][0]
+    assert msg.header.frame_id == 'base_link'
+    q = rpy_to_quaternion(ATTITUDE.roll, ATTITUDE.pitch, ATTITUDE.yaw)
+    got = (msg.orientation.x, msg.orientation.y, msg.orientation.z, msg.orientation.w)
+    assert all(abs(a - b) < 1e-5 for a, b in zip(got, q)), (got, q)
+    assert abs(msg.angular_velocity.x - ATTITUDE.roll_rate) < 1e-5
+    assert abs(msg.angular_velocity.y - ATTITUDE.pitch_rate) < 1e-5
+    assert abs(msg.angular_velocity.z - ATTITUDE.yaw_rate) < 1e-5
+    assert msg.orientation_covariance[0] != -1.0
+    assert msg.linear_acceleration_covariance[0] == -1.0
+    stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+    assert abs(stamp - time.time()) < 1.0
+    values = probe.status_values()
+    assert probe.status[-1].name == 'drone'
+    assert values['link'] == 'up' and values['armed'] == 'false'
+    assert values['mode'] == 'MANUAL' and values['profile'] == 'px4'
+    for key in ('battery_v', 'battery_pct', 'heartbeat_age_s'):
+        assert key in values
+
+
+def test_arm_px4_commands_reach_the_vehicle_and_kill(rig):
+    bridge, vehicle, probe, ex = rig
+    assert _spin(ex, 8.0, lambda: probe.status_values().get('link') == 'up')
+    t0 = time.monotonic()
+    res = _call(ex, probe, 'arm')
+    assert res.success, res.message
+    assert time.monotonic() - t0 >= 1.0  # PX4 needs the setpoint stream before OFFBOARD
+    st = vehicle.state()
+    assert st.armed and st.mode == 'OFFBOARD'
+    # Idle thrust (bounds.thrust_min_n) was streamed for the warm-up.
+    assert abs(st.setpoint.thrust_n - 0.4) < 1e-3
+    assert _spin(ex, 3.0, lambda: probe.status_values().get('armed') == 'true')
+
+    stamp = probe.node.get_clock().now().to_msg()
+    probe.command(5.0, 0.03, -0.02, 0.0, stamp=stamp)
+
+    def arrived():
+        with vehicle.lock:
+            return any(abs(s.thrust_n - 5.0) < 1e-3 for s in vehicle.setpoints)
+    assert _spin(ex, 2.0, arrived)
+    with vehicle.lock:
+        sp = [s for s in vehicle.setpoints if abs(s.thrust_n - 5.0) < 1e-3][0]
+    assert abs(sp.roll - 0.03) < 1e-5 and abs(sp.pitch + 0.02) < 1e-5 and abs(sp.yaw) < 1e-5
+    assert sp.time_boot_ms == stamp_to_ms(stamp)
+    assert bridge.endpoint.immediate_sends >= 1
+
+    # Out-of-bounds thrust and angles are clamped (and counted), not passed on.
+    probe.command(20.0, 0.5, -0.5)
+
+    def clamped():
+        with vehicle.lock:
+            return any(abs(s.thrust_n - 8.0) < 1e-3 for s in vehicle.setpoints)
+    assert _spin(ex, 2.0, clamped)
+    with vehicle.lock:
+        sp = [s for s in vehicle.setpoints if abs(s.thrust_n - 8.0) < 1e-3][0]
+    assert abs(sp.roll - math.radians(5.0)) < 1e-5 and abs(sp.pitch + math.radians(5.0)) < 1e-5
+    assert bridge.command_counters().clamped == 1
+
+    # Without new commands the bridge keeps the stream alive at ~100 Hz.
+    with vehicle.lock:
+        n0 = vehicle.vehicle.stats().setpoints_received
+    _spin(ex, 0.3)
+    with vehicle.lock:
+        n1 = vehicle.vehicle.stats().setpoints_received
+    assert 20 <= n1 - n0 <= 40, n1 - n0
+
+    res = _call(ex, probe, 'kill')
+    assert res.success, res.message
+    st = vehicle.state()
+    assert st.killed and not st.armed
+    assert not bridge.endpoint.vehicle_status().streaming
+
+
+def test_malformed_commands_are_rejected_and_counted(rig):
+    bridge, vehicle, probe, ex = rig
+    assert _spin(ex, 8.0, lambda: probe.status_values().get('link') == 'up')
+    assert _call(ex, probe, 'arm').success
+    probe.command(4.0, 0.0, 0.0)
+    assert _spin(ex, 2.0, lambda: bridge.command_counters().accepted >= 1)
+    probe.command(3.0, 0.0, 0.0, names=('thrust', 'phi', 'theta', 'yaw'))
+    probe.command(3.0, math.nan, 0.0)
+    bad = JointState()
+    bad.name = list(COMMAND_NAMES)
+    bad.position = [3.0, 0.0]
+    probe.cmd.publish(bad)
+    assert _spin(ex, 2.0, lambda: bridge.command_counters().rejected_total == 3)
+    c = bridge.command_counters()
+    assert c.rejected == {'names': 1, 'non_finite': 1, 'length': 1}
+    assert c.accepted == 1
+    _spin(ex, 0.2)
+    with vehicle.lock:
+        assert not any(abs(s.thrust_n - 3.0) < 1e-3 for s in vehicle.setpoints)
+    assert _call(ex, probe, 'kill').success
+
+
+def test_arm_refusal_changes_nothing(rig):
+    bridge, vehicle, probe, ex = rig
+    assert _spin(ex, 8.0, lambda: probe.status_values().get('link') == 'up')
+    with vehicle.lock:
+        vehicle.vehicle.arming_blocked_reason = 'preflight check'
+    res = _call(ex, probe, 'arm')
+    assert not res.success and 'preflight check' in res.message, res.message
+    assert not vehicle.state().armed
+    assert not bridge.endpoint.vehicle_status().streaming
+    res = _call(ex, probe, 'disarm')
+    assert res.success, res.message
+
+
+def test_arm_refused_without_link(context):
+    bridge = DroneBridge(context=context, parameter_overrides=[
+        Parameter('mavlink.url', value='udpin:127.0.0.1:0')])
+    running = Running(context, bridge)
+    probe = Probe(context)
+    ex = _probe_executor(context, probe)
+    try:
+        res = _call(ex, probe, 'arm')
+        assert not res.success and 'link down' in res.message
+        assert _spin(ex, 2.0, lambda: bool(probe.status))
+        assert probe.status[-1].level == bytes([2])
+        assert probe.status_values()['link'] == 'down'
+    finally:
+        ex.shutdown()
+        probe.node.destroy_node()
+        running.close()
+    assert not [t for t in threading.enumerate() if t.name.startswith(('mavlink-', 'drone-'))]
