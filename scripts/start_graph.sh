@@ -1,0 +1,96 @@
+#!/usr/bin/env bash
+# Start the simulator and every node of one vehicle as separate processes (msg_docs/bridges.md).
+#
+#   scripts/start_graph.sh [--ns NAME] [--controller lqi|mpc_i|mpc_du] [--log-dir DIR]
+#                          [--port-offset N] [--no-sim] [--set KEY=VALUE]... [--sim-set KEY=VALUE]...
+#
+# Each node runs in its own session/process group (setsid), so scripts/stop_graph.sh can stop
+# it together with any child. Nodes start with `ros2 run slungload_ros <node>` when the ros2 CLI
+# knows the package, else with the installed console scripts (<prefix>/lib/slungload_ros/<node>),
+# else (a source checkout) with this Python importing the node module. Parameter files are
+# generated into DIR/params from the installed share/slungload_ros/config (one file per node,
+# under `/**`, so they apply in any namespace). PIDs go to DIR/graph.pids ("name pid pgid").
+set -euo pipefail
+
+NS=''
+CONTROLLER=''
+LOG_DIR=''
+PORT_OFFSET=0
+WITH_SIM=1
+SETS=()
+SIM_SETS=()
+usage() { sed -n '2,12p' "$0" | sed 's/^# \{0,1\}//'; }
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --ns) NS="${2:?--ns needs a name}"; shift 2 ;;
+    --controller) CONTROLLER="${2:?--controller needs lqi, mpc_i or mpc_du}"; shift 2 ;;
+    --log-dir) LOG_DIR="${2:?--log-dir needs a directory}"; shift 2 ;;
+    --port-offset) PORT_OFFSET="${2:?--port-offset needs a number}"; shift 2 ;;
+    --no-sim) WITH_SIM=0; shift ;;
+    --set) SETS+=(--set "${2:?--set needs KEY=VALUE}"); shift 2 ;;
+    --sim-set) SIM_SETS+=(--sim-set "${2:?--sim-set needs KEY=VALUE}"); shift 2 ;;
+    -h|--help) usage; exit 0 ;;
+    *) echo "start_graph.sh: unknown argument $1" >&2; usage >&2; exit 2 ;;
+  esac
+done
+case "$CONTROLLER" in
+  ''|lqi|mpc_i|mpc_du) ;;
+  *) echo "start_graph.sh: --controller must be lqi, mpc_i or mpc_du" >&2; exit 2 ;;
+esac
+[ -n "$CONTROLLER" ] && SETS+=(--set "controller.type=$CONTROLLER")
+
+HERE="$(cd "$(dirname "$0")" && pwd)"
+PYTHON="${PYTHON:-$(command -v python3 || command -v python)}"
+# A source checkout (scripts/ next to slungload_ros/) imports the package from the tree.
+if [ -d "$HERE/../slungload_ros" ]; then
+  export PYTHONPATH="$(cd "$HERE/.." && pwd)${PYTHONPATH:+:$PYTHONPATH}"
+fi
+CONFIG_DIR="$("$PYTHON" -c 'from slungload_ros.core.params import default_config_dir; print(default_config_dir())')"
+PREFIX="$(cd "$CONFIG_DIR/../../.." && pwd)"
+LOG_DIR="${LOG_DIR:-${TMPDIR:-/tmp}/slungload_graph${NS:+_$NS}}"
+mkdir -p "$LOG_DIR"
+PID_FILE="$LOG_DIR/graph.pids"
+if [ -s "$PID_FILE" ]; then
+  while read -r _ _ pgid; do
+    if kill -0 -- "-$pgid" 2>/dev/null; then
+      echo "start_graph.sh: a graph from $PID_FILE is still running; run scripts/stop_graph.sh --log-dir $LOG_DIR first" >&2
+      exit 1
+    fi
+  done < "$PID_FILE"
+fi
+: > "$PID_FILE"
+
+"$PYTHON" -m slungload_ros.tools.graph write-params "$LOG_DIR/params" --config-dir "$CONFIG_DIR" \
+  --port-offset "$PORT_OFFSET" ${SETS[@]+"${SETS[@]}"} ${SIM_SETS[@]+"${SIM_SETS[@]}"} > /dev/null
+
+declare -A MODULE=([sim]=sim_node [mocap_bridge]=mocap_bridge [drone_bridge]=drone_bridge
+                   [estimator]=estimator_node [controller]=controller_node [mission]=mission_node)
+NODES=(mocap_bridge drone_bridge estimator controller mission)
+[ "$WITH_SIM" = 1 ] && NODES=(sim "${NODES[@]}")
+
+if command -v ros2 > /dev/null 2>&1 && ros2 pkg prefix slungload_ros > /dev/null 2>&1; then
+  LAUNCH=ros2
+elif [ -x "$PREFIX/lib/slungload_ros/mocap_bridge" ]; then
+  LAUNCH=scripts
+else
+  LAUNCH=python
+fi
+
+ROS_ARGS_NS=()
+[ -n "$NS" ] && ROS_ARGS_NS=(-r "__ns:=/${NS#/}")
+for node in "${NODES[@]}"; do
+  params="$LOG_DIR/params/$node.yaml"
+  case "$LAUNCH" in
+    ros2) cmd=(ros2 run slungload_ros "$node") ;;
+    scripts) cmd=("$PREFIX/lib/slungload_ros/$node") ;;
+    python) cmd=("$PYTHON" -c "import sys; from slungload_ros.nodes.${MODULE[$node]} import main; sys.exit(main())") ;;
+  esac
+  cmd+=(--ros-args --params-file "$params" ${ROS_ARGS_NS[@]+"${ROS_ARGS_NS[@]}"})
+  echo "\$ ${cmd[*]}" > "$LOG_DIR/$node.log"
+  # setsid: a new session, so the node leads its own process group (pgid = pid).
+  PYTHONUNBUFFERED=1 RCUTILS_COLORIZED_OUTPUT=0 setsid "${cmd[@]}" >> "$LOG_DIR/$node.log" 2>&1 < /dev/null &
+  pid=$!
+  echo "$node $pid $pid" >> "$PID_FILE"
+  echo "started $node (pid $pid, log $LOG_DIR/$node.log)"
+done
+echo "graph${NS:+ /$NS} started ($LAUNCH); PIDs in $PID_FILE; stop with: $HERE/stop_graph.sh --log-dir $LOG_DIR"
