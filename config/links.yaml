@@ -1,4 +1,6 @@
-# Wire links of the ground station (msg_docs/mavlink.md). ROS 2 parameter file.
+# Wire links of the ground station (msg_docs/bridges.md, msg_docs/mavlink.md, msg_docs/natnet.md).
+# ROS 2 parameter file; the bridges also read the `/**` keys of vehicle.yaml (bounds.*,
+# thrust_map.*, rates.*, vehicle.yaw_rad) and mission.yaml (diagnostics.*).
 drone_bridge:
   ros__parameters:
     mavlink:
@@ -23,3 +25,44 @@ drone_bridge:
       offboard_warmup_s: 1.0       # stream this long before asking PX4 for OFFBOARD [s]
       setpoint_timeout_s: 0.5      # stop streaming a setpoint older than this [s]; 0 = never
       heartbeat_timeout_s: 3.0     # vehicle counts as connected while its heartbeat is younger
+    bridge:
+      arm_timeout_s: 5.0           # drone/arm gives up after the PX4 warm-up plus this [s]
+      idle_hold_s: 2.0             # after arming, stream idle thrust until the first command [s]
+      sys_status_rate_hz: 2.0      # SYS_STATUS (battery) rate asked from the vehicle [Hz]
+      stream_request_period_s: 2.0 # retry period of the telemetry stream requests [s]
+    status:
+      attitude_timeout_s: 0.5      # drone/status WARN when ATTITUDE is older than this [s]
+      battery_warn_pct: 20         # drone/status WARN below this remaining charge [%]
+
+mocap_bridge:
+  ros__parameters:
+    mocap:
+      source: natnet               # natnet (NatNet client) | relay (republish PoseStamped)
+      quad_body: quad              # NatNet rigid body name (or streaming id) of the quadrotor
+      load_body: load              # ... and of the load
+      reconnect_period_s: 1.0      # wait between NatNet connection attempts [s]
+      reconnect_after_s: 3.0       # no frame for this long while connected: reconnect [s]
+    natnet:                        # NatNet client (msg_docs/natnet.md, Configuration keys)
+      server_address: 127.0.0.1    # Motive's Local Interface
+      local_address: 127.0.0.1     # own address on the mocap network
+      command_port: 1510
+      data_port: 1511
+      multicast_group: 239.255.42.99
+      use_multicast: false         # unicast (Motive: Transmission Type Unicast)
+      natnet_version: ''           # '' = the server's bitstream; e.g. '3.1' requests it
+      up_axis: y                   # y: Motive Y-up converted to ENU; z: already ENU
+      connect_timeout_s: 1.0
+      connect_attempts: 3
+      keepalive_period_s: 1.0
+      modeldef_refresh_s: 1.0
+      receive_poll_s: 0.05
+      receive_buffer_bytes: 4194304
+    relay:                         # source: relay (another driver publishes PoseStamped)
+      quad_topic: /vrpn_mocap/quad/pose   # vrpn_mocap: /vrpn_mocap/<body>/pose
+      load_topic: /vrpn_mocap/load/pose   # mocap4r2 / natnet_ros2: set their topic names
+      frame_conversion: none       # none (ENU) | yup_to_enu (raw Motive) | ned_to_enu
+      stamp: source                # source: keep the driver's stamp | receive: restamp now
+    diagnostics:                   # with period_s, rate_*_ratio from mission.yaml `/**`
+      drop_warn_ratio: 0.02        # lost / received frames above this in a period: WARN
+      drop_error_ratio: 0.2        # ... above this: ERROR
+      stale_error_s: 0.5           # newest pose of a body older than this: ERROR [s]
