@@ -52,6 +52,10 @@ def main(argv=None) -> int:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:
+        # Output piped into `head` and closed early: not an error of the command.
+        sys.stderr.close()
+        return 0
     except Exception as exc:  # noqa: BLE001 - the CLI's contract: a message, not a traceback.
         from ..core.errors import SlungLoadError
         if isinstance(exc, (SlungLoadError, OSError)):
