@@ -38,8 +38,8 @@ sim:
         setpoint_timeout_s: 0.5     # armed in offboard without a setpoint this long: failsafe [s]
         action: land                # land | level_descend
         land_speed_mps: 0.5         # land: descent speed [m/s]
-        land_kp: 1.0                # land: thrust per vertical speed error [N/(m/s)]
-        land_ki: 0.5                # land: thrust per integrated speed error [N/m]
+        land_kp: 2.0                # land: thrust per vertical speed error [N/(m/s)]
+        land_ki: 2.0                # land: thrust per integrated speed error [N/m]
         disarm_delay_s: 1.0         # land: disarm after standing on the floor this long [s]
         descend_thrust_fraction: 0.95  # level_descend: thrust / nominal hover thrust
       trace:

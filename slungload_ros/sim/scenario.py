@@ -108,9 +108,9 @@ _OWN = (
               'level attitude, descend_thrust_fraction of hover thrust, stay armed'),
     ParamSpec('sim.failsafe.land_speed_mps', 0.5, 'descent speed of the land failsafe [m/s]',
               0.05, 5.0),
-    ParamSpec('sim.failsafe.land_kp', 1.0,
+    ParamSpec('sim.failsafe.land_kp', 2.0,
               'land failsafe: thrust per vertical speed error [N/(m/s)]', 0.0, 100.0),
-    ParamSpec('sim.failsafe.land_ki', 0.5,
+    ParamSpec('sim.failsafe.land_ki', 2.0,
               'land failsafe: thrust per integrated vertical speed error [N/m]', 0.0, 100.0),
     ParamSpec('sim.failsafe.descend_thrust_fraction', 0.95,
               'level_descend: thrust as a fraction of the nominal hover thrust', 0.0, 1.0),
@@ -350,8 +350,8 @@ class FailsafeConfig:
     setpoint_timeout_s: float = 0.5
     action: str = 'land'
     land_speed_mps: float = 0.5
-    land_kp: float = 1.0
-    land_ki: float = 0.5
+    land_kp: float = 2.0
+    land_ki: float = 2.0
     descend_thrust_fraction: float = 0.95
     disarm_delay_s: float = 1.0
 

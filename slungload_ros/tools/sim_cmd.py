@@ -11,7 +11,6 @@ stops the loop, closes every socket and exits 0.
 of the telemetry; the exit status is 1 if a p99 reaches 1 ms.
 """
 
-import argparse
 import json
 import logging
 import signal
@@ -41,8 +40,7 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         'sim', help='run the simulated world (MAVLink vehicle, NatNet server, plant)',
         description='Run the simulated world in real time until SIGINT/SIGTERM (or for '
-        '--duration), or check its real-time behaviour with --realtime-check.',
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        '--duration), or check its real-time behaviour with --realtime-check.')
     p.add_argument('--config', action='append', default=[], metavar='FILE',
                    help='parameter file read after vehicle.yaml and sim.yaml (repeatable; '
                    'later files win)')
