@@ -1,0 +1,32 @@
+# recorder node and `slungload record` (msg_docs/tools.md): what goes into the rosbag2 folder.
+# Each topic is name[:pkg/msg/Type[:qos]]; relative names resolve in the node's namespace.
+# With type and QoS (stream = best effort, latched = reliable + transient local, events =
+# reliable + volatile; nodes/qos.py) the subscription is made at once, so nothing published
+# after the recorder started is missed; a bare name (or a glob pattern) waits for a publisher
+# and takes the type and the QoS it offers.
+recorder:
+  ros__parameters:
+    output: ''                   # bag folder, must not exist; '' = rosbag2_<date>-<time>
+    storage: mcap                # mcap (Jazzy default) | sqlite3
+    all_topics: false            # also record every other topic (ros2 bag record -a)
+    duration_s: 0.0              # stop after this long; 0 = until SIGINT/SIGTERM [s]
+    depth: 1000                  # history depth of volatile subscriptions
+    discovery_period_s: 0.2      # graph poll period [s]
+    queue_limit: 200000          # messages waiting for the writer thread before drops
+    topics:
+      - mocap/quad/pose:geometry_msgs/msg/PoseStamped:stream
+      - mocap/load/pose:geometry_msgs/msg/PoseStamped:stream
+      - drone/attitude:sensor_msgs/msg/Imu:stream
+      - drone/status:diagnostic_msgs/msg/DiagnosticStatus:latched
+      - control/attitude_thrust:sensor_msgs/msg/JointState:stream
+      - control/solver:sensor_msgs/msg/JointState:stream
+      - estimator/state:sensor_msgs/msg/JointState:stream
+      - estimator/odometry:nav_msgs/msg/Odometry:stream
+      - estimator/swing:sensor_msgs/msg/JointState:stream
+      - mission/state:std_msgs/msg/String:latched
+      - mission/phase:std_msgs/msg/String:latched
+      - mission/reference:geometry_msgs/msg/PointStamped:latched
+      - mission/goal:geometry_msgs/msg/PointStamped:events
+      - /diagnostics:diagnostic_msgs/msg/DiagnosticArray:events
+      - sim/ground_truth           # type and QoS from the sim's publisher (msg_docs/sim.md)
+      - sim/ground_truth/*         # its companions (load, ...)

@@ -1,0 +1,449 @@
+"""recorder node: the topics of config/recorder.yaml into a rosbag2 folder (``ros2 bag record``).
+
+* Subscriptions are raw (``raw=True``): the serialized CDR bytes go into a queue with their
+  receive time (the middleware's ``received_timestamp``; the node clock under sim time) and
+  are never decoded. A writer thread, not the executor, writes them with rosbags
+  (:class:`~slungload_ros.tools.bag.BagWriter`), so a slow disk never delays a callback.
+* Topics are ``name[:pkg/msg/Type[:qos]]`` (relative names resolve in the node's namespace).
+  With a type and a QoS the subscription is made at once, so the first sample of a stream
+  and the latched state are recorded even when the recorder starts before the graph; without
+  them the recorder waits until the graph shows a publisher and adapts to its offered QoS
+  (reliable only if every publisher is, transient-local only if every publisher is). A
+  publisher whose offer is incompatible with an early subscription (e.g. a volatile
+  publisher on a topic configured latched) makes the recorder subscribe again, adapted.
+* The offered QoS of the publishers and the type hash go into metadata.yaml, so ``ros2 bag
+  play`` republishes latched topics latched.
+* On SIGINT/SIGTERM or after ``duration_s`` the writer drains its queue, the storage file is
+  finished and metadata.yaml written; the per-topic counts are logged.
+
+Parameters (config/recorder.yaml): ``output`` (bag folder, '' = rosbag2_<date>-<time> in the
+working directory), ``storage`` (mcap | sqlite3), ``topics``, ``all_topics``, ``duration_s``,
+``depth``, ``discovery_period_s``, ``queue_limit``. See msg_docs/tools.md.
+"""
+
+from dataclasses import dataclass, field
+import datetime
+import fnmatch
+import os
+import signal
+import sys
+import queue
+import threading
+from typing import Dict, List, Optional
+
+import rclpy
+import rclpy.exceptions
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+
+from ..core.errors import ParameterError, SlungLoadError
+from ..tools.bag import STORAGES, BagError, BagWriter, TopicSpec, known_type, parse_topic_spec
+from ..tools.rosutil import adapt_qos, import_type, named_qos, qos_spec
+
+__all__ = ['Recorder', 'RecorderStats', 'StopSignals', 'default_topics', 'default_bag_name',
+           'spin_until_stopped', 'main']
+
+_STOP = object()
+
+
+def default_topics() -> List[str]:
+    """The ``topics`` list of the installed config/recorder.yaml ([] if there is none)."""
+    from ..core.params import default_config_dir, load_param_files
+    try:
+        path = os.path.join(default_config_dir(), 'recorder.yaml')
+        return list(load_param_files([path], node='recorder').get('topics', []))
+    except ParameterError:
+        return []
+
+
+def default_bag_name() -> str:
+    """'rosbag2_YYYY_MM_DD-HH_MM_SS', the folder name ``ros2 bag record`` picks."""
+    return datetime.datetime.now().strftime('rosbag2_%Y_%m_%d-%H_%M_%S')
+
+
+@dataclass
+class RecorderStats:
+    """What the recorder did, per fully qualified topic.
+
+    Attributes:
+        received: Messages taken by the subscription callbacks.
+        written: Messages written to the bag.
+        subscribed: Topic -> type of every subscription made.
+        resubscribed: Subscriptions made again after an incompatible publisher appeared.
+        dropped_queue_full: Messages dropped because the writer queue was full.
+        write_errors: Messages the bag refused (unknown type, storage error).
+    """
+
+    received: Dict[str, int] = field(default_factory=dict)
+    written: Dict[str, int] = field(default_factory=dict)
+    subscribed: Dict[str, str] = field(default_factory=dict)
+    resubscribed: int = 0
+    dropped_queue_full: int = 0
+    write_errors: int = 0
+
+
+class Recorder(Node):
+    """The recorder node (module docstring, msg_docs/tools.md).
+
+    Args:
+        node_name: ROS node name.
+        **kwargs: Passed to rclpy Node (``parameter_overrides``, ``namespace``, ``context``).
+
+    Raises:
+        ParameterError: Bad parameter (storage, topic spec).
+        BagError: The output folder exists.
+    """
+
+    def __init__(self, node_name: str = 'recorder', **kwargs):
+        super().__init__(node_name, **kwargs)
+        self._declare()
+        gp = self.get_parameter
+        storage = gp('storage').value
+        if storage not in STORAGES:
+            raise ParameterError(f'storage: expected one of {", ".join(STORAGES)}, '
+                                 f'got {storage!r}')
+        self._specs: Dict[str, TopicSpec] = {}
+        self._patterns: Dict[str, TopicSpec] = {}
+        try:
+            for text in gp('topics').value or []:
+                spec = parse_topic_spec(text)
+                if any(c in spec.name for c in '*?['):
+                    self._patterns[self._resolve_pattern(spec.name)] = spec
+                else:
+                    self._specs[self.resolve_topic_name(spec.name)] = spec
+        except (BagError, rclpy.exceptions.InvalidTopicNameException) as exc:
+            raise ParameterError(f'topics: {exc}') from exc
+        self._all = bool(gp('all_topics').value)
+        if not self._specs and not self._patterns and not self._all:
+            raise ParameterError('topics: empty and all_topics is false: nothing to record')
+        self._depth = int(gp('depth').value)
+        self._queue_limit = int(gp('queue_limit').value)
+        output = gp('output').value or default_bag_name()
+        self._bag = BagWriter(output, storage)
+        self.bag_path = self._bag.path
+        self.finished = Future()
+
+        self._lock = threading.Lock()
+        self._stats = RecorderStats()
+        self._subs: Dict[str, tuple] = {}
+        self._offered: Dict[str, tuple] = {}
+        self._skipped: Dict[str, str] = {}
+        self._queue: 'queue.Queue' = queue.Queue()
+        self._closed = False
+        self._writer = threading.Thread(target=self._write_loop, name='recorder-writer',
+                                        daemon=True)
+        self._writer.start()
+
+        self._discover()
+        self.create_timer(float(gp('discovery_period_s').value), self._discover)
+        duration = float(gp('duration_s').value)
+        if duration > 0.0:
+            self._stop_timer = self.create_timer(duration, self._on_duration)
+        self.get_logger().info(
+            f'recording to {self.bag_path} ({storage}): '
+            f'{"all topics" if self._all else ", ".join([*self._specs, *self._patterns])}'
+            f'{f" for {duration:g} s" if duration > 0 else ""}')
+
+    # ---- parameters --------------------------------------------------------------------
+
+    def _declare(self) -> None:
+        def d(name, default, text, rng=None, read_only=True):
+            desc = ParameterDescriptor(description=text, read_only=read_only)
+            if rng is not None and isinstance(default, float):
+                desc.floating_point_range = [FloatingPointRange(from_value=rng[0],
+                                                                to_value=rng[1])]
+            elif rng is not None and isinstance(default, int):
+                desc.integer_range = [IntegerRange(from_value=rng[0], to_value=rng[1])]
+            self.declare_parameter(name, default, desc)
+        d('output', '', "bag folder to create (must not exist); '' = rosbag2_<date>-<time>")
+        d('storage', 'mcap', 'storage plugin: mcap | sqlite3')
+        d('topics', default_topics() or ['/diagnostics'],
+          'name[:pkg/msg/Type[:stream|latched|events]] to record; relative names resolve '
+          'in the namespace')
+        d('all_topics', False, 'also record every other topic that appears (ros2 bag -a)')
+        d('duration_s', 0.0, 'stop after this long; 0 = until SIGINT/SIGTERM [s]',
+          (0.0, 1e7))
+        d('depth', 1000, 'history depth of volatile subscriptions (absorbs bursts)',
+          (1, 100000))
+        d('discovery_period_s', 0.2, 'graph poll period for new publishers [s]', (0.01, 10.0))
+        d('queue_limit', 200000, 'messages waiting for the writer before new ones are '
+          'dropped (counted)', (100, 10000000))
+
+    # ---- public helpers ----------------------------------------------------------------
+
+    def stats(self) -> RecorderStats:
+        """A copy of the counters."""
+        with self._lock:
+            s = self._stats
+            return RecorderStats(dict(s.received), dict(s.written), dict(s.subscribed),
+                                 s.resubscribed, s.dropped_queue_full, s.write_errors)
+
+    # ---- discovery (executor thread) ---------------------------------------------------
+
+    def _resolve_pattern(self, pattern: str) -> str:
+        if pattern.startswith('/'):
+            return pattern
+        ns = self.get_namespace().rstrip('/')
+        return f'{ns}/{pattern}'
+
+    def _wanted(self) -> Dict[str, TopicSpec]:
+        wanted = dict(self._specs)
+        if self._all or self._patterns:
+            for name, _types in self.get_topic_names_and_types():
+                if name in wanted:
+                    continue
+                if self._all or any(fnmatch.fnmatchcase(name, pat) for pat in self._patterns):
+                    wanted[name] = TopicSpec(name)
+        return wanted
+
+    def _discover(self) -> None:
+        if self._closed:
+            return
+        graph_types = None
+        for topic, spec in self._wanted().items():
+            pubs = self.get_publishers_info_by_topic(topic)
+            if pubs:
+                with self._lock:
+                    self._offered[topic] = (tuple(qos_spec(p.qos_profile) for p in pubs),
+                                            str(pubs[0].topic_type_hash))
+            current = self._subs.get(topic)
+            if current is not None:
+                if pubs and not _compatible(current[1], pubs):
+                    self._resubscribe(topic, current, pubs)
+                continue
+            if topic in self._skipped:
+                continue
+            msgtype = spec.msgtype
+            if not msgtype and pubs:
+                if graph_types is None:
+                    graph_types = dict(self.get_topic_names_and_types())
+                types = graph_types.get(topic) or [pubs[0].topic_type]
+                msgtype = types[0]
+                if len(types) > 1:
+                    self.get_logger().warning(f'{topic}: several types {types}; recording '
+                                              f'{msgtype}')
+            if not msgtype:
+                continue
+            if pubs:
+                qos = adapt_qos(pubs, self._depth)
+            elif spec.qos:
+                qos = _deeper(named_qos(spec.qos), self._depth)
+            else:
+                continue
+            self._subscribe(topic, msgtype, qos)
+
+    def _subscribe(self, topic: str, msgtype: str, qos: QoSProfile) -> None:
+        if not known_type(msgtype):
+            self._skipped[topic] = msgtype
+            self.get_logger().error(f'{topic}: type {msgtype} is not in the Jazzy typestore '
+                                    'of rosbags; not recorded')
+            return
+        try:
+            cls = import_type(msgtype)
+        except BagError as exc:
+            self._skipped[topic] = msgtype
+            self.get_logger().error(f'{topic}: {exc}; not recorded')
+            return
+
+        def callback(data, info, topic=topic):
+            self._enqueue(topic, data, info)
+        sub = self.create_subscription(cls, topic, callback, qos, raw=True)
+        self._subs[topic] = (sub, qos, msgtype)
+        with self._lock:
+            self._stats.subscribed[topic] = msgtype
+            self._stats.received.setdefault(topic, 0)
+        self.get_logger().info(f'subscribed {topic} [{msgtype}] '
+                               f'{_qos_text(qos)}')
+
+    def _resubscribe(self, topic: str, current: tuple, pubs) -> None:
+        sub, old, msgtype = current
+        qos = adapt_qos(pubs, self._depth)
+        self.destroy_subscription(sub)
+        del self._subs[topic]
+        with self._lock:
+            self._stats.resubscribed += 1
+        self.get_logger().warning(f'{topic}: a publisher offers QoS incompatible with '
+                                  f'{_qos_text(old)}; subscribing again with {_qos_text(qos)}')
+        self._subscribe(topic, msgtype, qos)
+
+    # ---- hot path (executor thread): no decoding, no disk ------------------------------
+
+    def _enqueue(self, topic: str, data: bytes, info) -> None:
+        clock = self.get_clock()
+        t_ns = 0
+        if not clock.ros_time_is_active and isinstance(info, dict):
+            t_ns = int(info.get('received_timestamp') or 0)
+        if t_ns <= 0:
+            t_ns = clock.now().nanoseconds
+        with self._lock:
+            self._stats.received[topic] = self._stats.received.get(topic, 0) + 1
+            if self._queue.qsize() >= self._queue_limit:
+                self._stats.dropped_queue_full += 1
+                return
+        self._queue.put((topic, t_ns, data))
+
+    # ---- writer thread -----------------------------------------------------------------
+
+    def _write_loop(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is _STOP:
+                return
+            topic, t_ns, data = item
+            try:
+                if not self._bag.has_topic(topic):
+                    self._add_connection(topic)
+                self._bag.write(topic, t_ns, data)
+            except (BagError, OSError, ValueError, KeyError) as exc:
+                with self._lock:
+                    self._stats.write_errors += 1
+                self.get_logger().error(f'{topic}: not written: {exc}',
+                                        throttle_duration_sec=1.0)
+                continue
+            with self._lock:
+                self._stats.written[topic] = self._stats.written.get(topic, 0) + 1
+
+    def _add_connection(self, topic: str) -> None:
+        with self._lock:
+            offered, rihs01 = self._offered.get(topic, ((), None))
+        _sub, qos, msgtype = self._subs[topic]
+        if not offered:
+            # The first sample beat the graph poll: the subscription profile is the offer.
+            offered = (qos_spec(qos),)
+        self._bag.add_topic(topic, msgtype, offered, rihs01)
+
+    # ---- shutdown ----------------------------------------------------------------------
+
+    def _on_duration(self) -> None:
+        self._stop_timer.cancel()
+        if not self.finished.done():
+            self.finished.set_result(True)
+
+    def close(self) -> None:
+        """Stop recording: drain the queue, finish the bag, log the counts (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        for sub, _qos, _type in list(self._subs.values()):
+            self.destroy_subscription(sub)
+        self._subs.clear()
+        self._queue.put(_STOP)
+        self._writer.join()
+        try:
+            self._bag.close()
+        except (OSError, ValueError) as exc:
+            self.get_logger().error(f'{self.bag_path}: closing failed: {exc}')
+        s = self.stats()
+        lines = [f'{t}: {s.written.get(t, 0)} written / {s.received.get(t, 0)} received'
+                 for t in sorted(s.subscribed)]
+        silent = sorted(set(self._specs) - set(s.subscribed))
+        self.get_logger().info(
+            f'bag closed: {self.bag_path}, {sum(s.written.values())} messages\n  '
+            + '\n  '.join(lines or ['(no messages)'])
+            + (f'\n  never published: {", ".join(silent)}' if silent else '')
+            + (f'\n  dropped (queue full): {s.dropped_queue_full}'
+               if s.dropped_queue_full else '')
+            + (f'\n  write errors: {s.write_errors}' if s.write_errors else ''))
+
+    def destroy_node(self):
+        self.close()
+        return super().destroy_node()
+
+
+def _deeper(profile: QoSProfile, depth: int) -> QoSProfile:
+    if profile.durability == DurabilityPolicy.TRANSIENT_LOCAL:
+        return profile
+    return QoSProfile(history=profile.history, depth=max(int(profile.depth), depth),
+                      reliability=profile.reliability, durability=profile.durability)
+
+
+def _compatible(sub_qos: QoSProfile, pubs) -> bool:
+    """True when every publisher's offer satisfies the subscription's request."""
+    for p in pubs:
+        q = p.qos_profile
+        if (sub_qos.reliability == ReliabilityPolicy.RELIABLE
+                and q.reliability != ReliabilityPolicy.RELIABLE):
+            return False
+        if (sub_qos.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                and q.durability != DurabilityPolicy.TRANSIENT_LOCAL):
+            return False
+    return True
+
+
+def _qos_text(q: QoSProfile) -> str:
+    rel = 'reliable' if q.reliability == ReliabilityPolicy.RELIABLE else 'best_effort'
+    dur = ('transient_local' if q.durability == DurabilityPolicy.TRANSIENT_LOCAL
+           else 'volatile')
+    return f'({rel}, {dur}, depth {q.depth})'
+
+
+class StopSignals:
+    """SIGINT and SIGTERM request a stop instead of killing the context mid-write.
+
+    rclpy's own handlers shut the context down from the signal, so the bag would be closed
+    with a dead context (its last log lines lost) and a SIGTERM can surface as an RCLError
+    from the executor. Here the signal only sets a flag that :func:`spin_until_stopped`
+    checks between callbacks; the previous handlers come back on :meth:`restore`.
+    """
+
+    def __init__(self):
+        self.requested = None
+        self._old = {s: signal.signal(s, self._handle) for s in (signal.SIGINT, signal.SIGTERM)}
+
+    def _handle(self, signum, _frame) -> None:
+        self.requested = signal.Signals(signum).name
+
+    def restore(self) -> None:
+        """Put the previous handlers back."""
+        for s, h in self._old.items():
+            signal.signal(s, h)
+
+
+def spin_until_stopped(node: Recorder, executor, stop: StopSignals,
+                       poll_s: float = 0.2) -> str:
+    """Spin until a stop signal, ``duration_s`` elapsed or the context shut down.
+
+    Returns:
+        Why it stopped: 'SIGINT', 'SIGTERM', 'duration' or 'shutdown'.
+    """
+    while True:
+        if stop.requested:
+            return stop.requested
+        if node.finished.done():
+            return 'duration'
+        if not node.context.ok():
+            return 'shutdown'
+        executor.spin_once(timeout_sec=poll_s)
+
+
+def main(args: Optional[List[str]] = None) -> None:
+    """``ros2 run slungload_ros recorder [--ros-args -p output:=DIR ...]``."""
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = StopSignals()
+    try:
+        node = Recorder()
+    except SlungLoadError as exc:
+        # A bad parameter or an existing folder: one line, not a traceback.
+        sys.stderr.write(f'recorder: error: {exc}\n')
+        rclpy.try_shutdown()
+        sys.exit(2)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        why = spin_until_stopped(node, executor, stop)
+        node.get_logger().info(f'stopping ({why})')
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        executor.shutdown()
+        stop.restore()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()
