@@ -149,8 +149,10 @@ class LandingParams:
         With thrust ``ratio * f_eq`` the vehicle sinks at about ``g (1 - ratio)``, so it needs
         ``sqrt(2 h / a)`` to reach the ground; the margin covers the unknown initial velocity.
         """
+        if not math.isfinite(height_m):
+            return self.open_loop_max_s
         a = g * (1.0 - self.open_loop_thrust_ratio)
-        h = max(0.0, float(height_m)) if math.isfinite(height_m) else self.open_loop_max_s
+        h = max(0.0, float(height_m))
         return min(math.sqrt(2.0 * h / a) + self.open_loop_margin_s, self.open_loop_max_s)
 
 
@@ -338,7 +340,7 @@ class LandingController:
         return self.detector.touched
 
     def reset(self, est: StateEstimate, u_last: Optional[Sequence[float]] = None) -> None:
-        """Begin a descent from the estimate; bumpless from the last applied command."""
+        """Begin a descent from the estimate, keeping the thrust trim of the last command."""
         xi = _check(est)
         self.detector.reset()
         self.hold_xy = xi[0:2].copy()
@@ -348,8 +350,11 @@ class LandingController:
         self._ol_start = None
         integral = 0.0
         if u_last is not None:
-            integral = self.alt.bumpless_integral(float(u_last[0]), self.z0, -self.p.rate_mps,
-                                                  xi[2], xi[7])
+            # The integral takes over the trim of the law before; the descent's velocity
+            # feed-forward is left out so that the thrust dips to start the descent instead
+            # of the integral carrying (and slowly unwinding) that dip.
+            integral = self.alt.bumpless_integral(float(u_last[0]), self.z0, xi[7], xi[2],
+                                                  xi[7])
         self.alt.reset(integral)
 
     def set_point(self, stamp: float) -> float:

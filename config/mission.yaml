@@ -1,0 +1,94 @@
+# Mission, flight laws, freshness and diagnostics of the estimator, controller and mission
+# nodes (msg_docs/topics.md). ROS 2 parameter file; each node takes `/**` plus its own section.
+# Pass it to all three nodes (with vehicle.yaml and their own file):
+#   estimator:  vehicle.yaml estimator.yaml mission.yaml   (+ controller.type, see below)
+#   controller: vehicle.yaml controller.yaml mission.yaml
+#   mission:    vehicle.yaml mission.yaml
+# The estimator needs controller.type (disturbance states for mpc_du) and
+# controller.discretisation (same model as the controller). With no parameter file it reads
+# them from controller.yaml; to switch formulation give both nodes the same value, e.g.
+# `-p controller.type:=lqi` on each, or a file with a `/**: ros__parameters: controller:` block.
+#
+# World z: the thesis's runs hover at z = 1 m (evaluate.yaml). The load hangs
+# vehicle.cable_length_m (1.12 m) below the quadrotor, so in an arena with the floor at the
+# mocap origin raise mission.hover_height_m and the plan above cable length + clearance.
+/**:
+  ros__parameters:
+    frames:
+      world: map                 # frame_id of mocap poses, goals, references, odometry
+      base: base_link            # frame_id of drone/attitude
+      child: quad                # child_frame_id of estimator/odometry
+    freshness:
+      # Link loss while flying (Hover, Auto, Manual) -> land. The controller also descends
+      # open-loop when its estimate is older than estimate_timeout_s.
+      mocap_timeout_s: 0.5       # no pose of either body for this long [s]
+      attitude_timeout_s: 0.5    # no drone/attitude for this long [s]
+      estimate_timeout_s: 0.3    # no estimator/state for this long [s]
+    flight:
+      takeoff_rate_mps: 0.3      # climb rate of the hover law's altitude set point [m/s]
+      landing_rate_mps: 0.2      # descent rate of the landing law [m/s]
+      ground_z_m: 0.0            # world z of the quadrotor standing on the ground [m]
+    landing:
+      touchdown_height_m: 0.05   # touchdown once z - ground_z <= this [m]
+      touchdown_speed_mps: 0.1   # ... or once stalled: |vz| below this
+      touchdown_hold_s: 0.5      #     for this long
+      stall_error_m: 0.2         #     while this far above the descending set point [m]
+      open_loop_thrust_ratio: 0.95  # no estimate: thrust = ratio * (m_Q + m_L) g, zero tilt
+      open_loop_margin_s: 1.0    # ... for sqrt(2 h / (g (1 - ratio))) + margin [s]
+      open_loop_max_s: 6.0       # ... but never longer, then minimum thrust [s]
+    diagnostics:
+      period_s: 1.0              # /diagnostics publication period [s]
+      rate_warn_ratio: 0.8       # measured / expected rate below this -> WARN
+      rate_error_ratio: 0.5      # ... below this -> ERROR
+      rejected_warn_ratio: 0.0   # rejected / received inputs above this -> WARN
+      rejected_error_ratio: 0.1  # ... above this -> ERROR
+      nis_warn: 3.0              # mean NIS per measured value above this -> WARN
+      nis_error: 10.0            # ... above this -> ERROR
+      solver_warn_ms: 5.0        # p99 solve time above this -> WARN [ms]
+      solver_error_ms: 8.0       # ... above this -> ERROR [ms]
+      fallback_warn_ratio: 0.0   # fallbacks / solves above this -> WARN
+      fallback_error_ratio: 0.1  # ... above this -> ERROR
+
+estimator:
+  ros__parameters:
+    estimator_node:
+      pair_tolerance_s: 0.001    # quad and load poses within this are the same mocap frame [s]
+      phase_lock_ratio: 0.75     # a mocap frame triggers a step once this * Ts has passed
+      command_timeout_s: 0.1     # predict with u_eq when the last command is older [s]
+
+controller:
+  ros__parameters:
+    hover_law:
+      # Take-off/hover: PI on altitude with velocity damping, PD on x/y (core/flight_laws.py).
+      kp_z: 4.0                  # [N/m]
+      ki_z: 1.0                  # [N/(m s)]
+      kd_z: 3.0                  # [N s/m]
+      i_limit_n: 1.0             # |integral contribution| <= this [N] (anti-windup)
+      kp_xy: 0.1                 # tilt per metre of position error [rad/m]
+      kd_xy: 0.15                # tilt per m/s of velocity [rad s/m]
+      k_swing_rate: 0.05         # swing damping [rad per rad/s]
+      k_swing_angle: 0.2         # phase lead on the swing angle [rad per rad]
+      max_angle_rad: 0.0872664626  # tilt bound of this law (bounds.angle_max_rad also applies)
+
+mission:
+  ros__parameters:
+    mission:
+      hover_height_m: 1.0        # take-off altitude above flight.ground_z_m [m]
+      altitude_tolerance_m: 0.1  # take-off complete within this of the hover altitude [m]
+      free_swing_rad: 0.1        # "load hangs free": cable angle from vertical below this [rad]
+      free_hold_s: 1.0           # ... with altitude and taut cable, for this long [s]
+      cable_taut_ratio: 0.9      # taut: measured quad-load distance >= ratio * cable length
+      takeoff_timeout_s: 30.0    # land if the take-off has not completed by then [s]
+      drone_timeout_s: 5.0       # wait this long for drone/arm and drone/kill [s]
+      update_hz: 50.0            # state machine update and freshness checks [Hz]
+    plan:
+      # Carry the load from (0, 0, 1) to (1.5, 1.0, 1), hold, come back to (0, 0, 1), hold.
+      waypoints_m: [0.0, 0.0, 1.0, 1.5, 1.0, 1.0, 0.0, 0.0, 1.0]   # x, y, z triples [m]
+      dwell_s: [2.0, 5.0, 5.0]   # settled time at each waypoint [s]
+      position_tolerance_m: 0.1  # arrival radius [m]
+      swing_threshold_rad: 0.05  # arrival: cable angle below this for the dwell [rad]
+      land_at_end: false         # true: land after the last waypoint instead of holding
+    geofence:
+      min_m: [-2.5, -2.5, 0.5]   # box corners, world frame [m]
+      max_m: [2.5, 2.5, 2.0]
+      breach_margin_m: 0.3       # land when the vehicle is this far outside [m]

@@ -1,0 +1,520 @@
+"""Mission state machine (thesis Sec. 4-2, Fig. 4-3), as a plain class with no clock.
+
+States Off, Idle, Hover, Auto, Manual; events init, takeoff, manual, automatic, land, kill.
+Every method that depends on time takes ``now`` [s], so the same object runs in the mission
+node (ROS clock) and in tests (any numbers). Transitions:
+
+=========  =====================  ============================================================
+event      from                   guard (a refused event changes nothing and says why)
+=========  =====================  ============================================================
+init       Off                    motion capture of both bodies and telemetry are fresh
+takeoff    Idle                   not landing (phase idle or landed); links and estimate fresh
+manual     Hover, Auto            Hover only once hovering; links fresh
+automatic  Hover, Manual          Hover only once hovering; links fresh
+land       Hover, Auto, Manual    none (landing must always be possible)
+kill       any                    none: the emergency stop (the thesis allowed it only on
+                                  the ground; here it stops the motors wherever the vehicle is)
+=========  =====================  ============================================================
+
+While flying (Hover, Auto, Manual) the mission lands by itself, and says why, on link loss
+(no motion capture of either body, no telemetry or no estimate for longer than its timeout),
+on leaving the geofence, when the take-off does not complete in time, and after the last
+waypoint if the plan says so. Phases: 'off', 'idle', 'taking_off', 'hovering',
+'waypoint i/n', 'holding', 'manual', 'landing', 'landed'.
+"""
+
+from dataclasses import dataclass
+import enum
+import math
+from typing import Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from .errors import ParameterError
+from .flight_laws import LandingParams, TouchdownDetector
+from .flight_plan import FlightPlan, Geofence, PlanProgress, swing_magnitude
+
+__all__ = ['MissionState', 'Event', 'Phase', 'TRANSITIONS', 'MissionConfig', 'VehicleSnapshot',
+           'Decision', 'Notice', 'Mission', 'FLYING']
+
+
+class MissionState(str, enum.Enum):
+    """The five states of Fig. 4-3; the value is what mission/state carries."""
+
+    OFF = 'Off'
+    IDLE = 'Idle'
+    HOVER = 'Hover'
+    AUTO = 'Auto'
+    MANUAL = 'Manual'
+
+
+class Event(str, enum.Enum):
+    """The six events of Table 4-1; the value is the service name under mission/."""
+
+    INIT = 'init'
+    TAKEOFF = 'takeoff'
+    MANUAL = 'manual'
+    AUTOMATIC = 'automatic'
+    LAND = 'land'
+    KILL = 'kill'
+
+
+class Phase:
+    """Sub-phases published on mission/phase ('waypoint i/n' is built by the plan)."""
+
+    OFF = 'off'
+    IDLE = 'idle'
+    TAKING_OFF = 'taking_off'
+    HOVERING = 'hovering'
+    HOLDING = 'holding'
+    MANUAL = 'manual'
+    LANDING = 'landing'
+    LANDED = 'landed'
+
+
+_S = MissionState
+_E = Event
+#: (state, event) -> next state, before guards. Kill is allowed from every state.
+TRANSITIONS: Dict[Tuple[MissionState, Event], MissionState] = {
+    (_S.OFF, _E.INIT): _S.IDLE,
+    (_S.IDLE, _E.TAKEOFF): _S.HOVER,
+    (_S.HOVER, _E.MANUAL): _S.MANUAL,
+    (_S.AUTO, _E.MANUAL): _S.MANUAL,
+    (_S.HOVER, _E.AUTOMATIC): _S.AUTO,
+    (_S.MANUAL, _E.AUTOMATIC): _S.AUTO,
+    (_S.HOVER, _E.LAND): _S.IDLE,
+    (_S.AUTO, _E.LAND): _S.IDLE,
+    (_S.MANUAL, _E.LAND): _S.IDLE,
+    **{(s, _E.KILL): _S.OFF for s in MissionState},
+}
+#: States in which the vehicle is (or may be) in the air under a flight law.
+FLYING = (_S.HOVER, _S.AUTO, _S.MANUAL)
+
+_LINKS = ('quad', 'load', 'attitude')
+_LINK_TEXT = {'quad': 'motion capture of the quadrotor', 'load': 'motion capture of the load',
+              'attitude': 'attitude telemetry', 'estimate': 'state estimate'}
+
+
+def _num(p: dict, key: str, default: float, lo: float = 0.0, strict: bool = True) -> float:
+    raw = p.get(key, default)
+    try:
+        v = float(raw)
+    except (TypeError, ValueError) as exc:
+        raise ParameterError(f'{key}: expected a number, got {raw!r}') from exc
+    if not math.isfinite(v) or v < lo or (strict and v == lo):
+        raise ParameterError(f'{key}: must be {">" if strict else ">="} {lo}, got {v}')
+    return v
+
+
+@dataclass(frozen=True)
+class MissionConfig:
+    """Thresholds and timeouts of the mission.
+
+    Attributes:
+        hover_height_m: Take-off altitude above ``flight.ground_z_m`` [m].
+        altitude_tolerance_m: Take-off is complete within this of the hover altitude [m].
+        free_swing_rad: Cable angle from vertical below which the load hangs free [rad].
+        free_hold_s: How long altitude, taut cable and small swing must hold together [s].
+        cable_taut_ratio: Measured quad-to-load distance over the cable length that counts
+            as a taut cable (a load still on the floor gives a shorter distance) [-].
+        takeoff_timeout_s: Land if the take-off has not completed after this [s].
+        mocap_timeout_s: Link loss after this long without a pose of either body [s].
+        attitude_timeout_s: Link loss after this long without attitude telemetry [s].
+        estimate_timeout_s: Link loss after this long without a state estimate [s].
+        breach_margin_m: The vehicle may leave the geofence by this much before it lands [m].
+        cable_length_m: l [m] (vehicle.cable_length_m).
+    """
+
+    hover_height_m: float = 1.0
+    altitude_tolerance_m: float = 0.1
+    free_swing_rad: float = 0.1
+    free_hold_s: float = 1.0
+    cable_taut_ratio: float = 0.9
+    takeoff_timeout_s: float = 30.0
+    mocap_timeout_s: float = 0.5
+    attitude_timeout_s: float = 0.5
+    estimate_timeout_s: float = 0.3
+    breach_margin_m: float = 0.3
+    cable_length_m: float = 1.12
+
+    @classmethod
+    def from_params(cls, p: dict) -> 'MissionConfig':
+        ratio = _num(p, 'mission.cable_taut_ratio', cls.cable_taut_ratio)
+        if ratio > 1.0:
+            raise ParameterError(f'mission.cable_taut_ratio: must be <= 1, got {ratio}')
+        return cls(hover_height_m=_num(p, 'mission.hover_height_m', cls.hover_height_m),
+                   altitude_tolerance_m=_num(p, 'mission.altitude_tolerance_m',
+                                             cls.altitude_tolerance_m),
+                   free_swing_rad=_num(p, 'mission.free_swing_rad', cls.free_swing_rad),
+                   free_hold_s=_num(p, 'mission.free_hold_s', cls.free_hold_s, strict=False),
+                   cable_taut_ratio=ratio,
+                   takeoff_timeout_s=_num(p, 'mission.takeoff_timeout_s',
+                                          cls.takeoff_timeout_s),
+                   mocap_timeout_s=_num(p, 'freshness.mocap_timeout_s', cls.mocap_timeout_s),
+                   attitude_timeout_s=_num(p, 'freshness.attitude_timeout_s',
+                                           cls.attitude_timeout_s),
+                   estimate_timeout_s=_num(p, 'freshness.estimate_timeout_s',
+                                           cls.estimate_timeout_s),
+                   breach_margin_m=_num(p, 'geofence.breach_margin_m', cls.breach_margin_m,
+                                        strict=False),
+                   cable_length_m=_num(p, 'vehicle.cable_length_m', cls.cable_length_m))
+
+
+@dataclass
+class VehicleSnapshot:
+    """What the mission needs from one estimate (estimator/state).
+
+    Attributes:
+        stamp: Time the estimate is valid at [s].
+        position: Quadrotor position, ENU [m], shape (3,).
+        velocity: Quadrotor velocity, ENU [m/s], shape (3,).
+        theta_l, phi_l: Swing angles [rad].
+    """
+
+    stamp: float
+    position: np.ndarray
+    velocity: np.ndarray
+    theta_l: float = 0.0
+    phi_l: float = 0.0
+
+    @classmethod
+    def from_xi(cls, stamp: float, xi: Sequence[float]) -> 'VehicleSnapshot':
+        x = np.asarray(xi, dtype=float)
+        return cls(stamp, x[0:3].copy(), x[5:8].copy(), float(x[3]), float(x[4]))
+
+
+@dataclass
+class Decision:
+    """Answer to an event or a goal: accepted or not, and why."""
+
+    accepted: bool
+    reason: str
+    state: MissionState
+    phase: str
+
+
+@dataclass
+class Notice:
+    """Something the mission did on its own (to be logged by the node)."""
+
+    level: str
+    message: str
+
+
+@dataclass
+class MissionCounters:
+    """Running counts for diagnostics."""
+
+    accepted_events: int = 0
+    refused_events: int = 0
+    accepted_goals: int = 0
+    refused_goals: int = 0
+    automatic_landings: int = 0
+    last_refusal: str = ''
+    last_landing_reason: str = ''
+
+
+class Mission:
+    """The mission state machine.
+
+    Args:
+        config: Thresholds and timeouts.
+        plan: The automatic flight plan.
+        fence: The geofence for goals and the vehicle.
+        landing: Descent rate, ground height and touchdown detection (shared with the
+            controller's landing law).
+        world_frame: The only frame id accepted for goals.
+    """
+
+    def __init__(self, config: MissionConfig, plan: FlightPlan, fence: Geofence,
+                 landing: LandingParams, world_frame: str = 'map'):
+        plan.check_inside(fence)
+        self.cfg = config
+        self.plan = plan
+        self.fence = fence
+        self.landing = landing
+        self.world_frame = world_frame
+        self.state = MissionState.OFF
+        self.phase = Phase.OFF
+        self.reference: Optional[np.ndarray] = None
+        self.takeoff_point: Optional[np.ndarray] = None
+        self.progress = PlanProgress(plan)
+        self.counters = MissionCounters()
+        self.snapshot: Optional[VehicleSnapshot] = None
+        self._seen: Dict[str, float] = {}
+        self._pose: Dict[str, np.ndarray] = {}
+        self._drone_armed: Optional[bool] = None
+        self._drone_link: Optional[bool] = None
+        self._t_takeoff = 0.0
+        self._free_since: Optional[float] = None
+        self._detector = TouchdownDetector(landing)
+        self._land_t0 = 0.0
+        self._land_z0 = 0.0
+        self._stale_since: Optional[float] = None
+
+    # ----------------------------------------------------------------- inputs
+    def on_mocap(self, now: float, body: str, position: Sequence[float]) -> None:
+        """A tracking-valid pose of ``body`` ('quad' or 'load') arrived at ``now``."""
+        if body not in ('quad', 'load'):
+            raise ParameterError(f"mocap body must be 'quad' or 'load', got {body!r}")
+        self._seen[body] = now
+        self._pose[body] = np.asarray(position, dtype=float).copy()
+
+    def on_attitude(self, now: float) -> None:
+        """Attitude telemetry arrived at ``now``."""
+        self._seen['attitude'] = now
+
+    def on_estimate(self, now: float, snapshot: VehicleSnapshot) -> None:
+        """A state estimate arrived at ``now``."""
+        self._seen['estimate'] = now
+        self.snapshot = snapshot
+
+    def on_drone_status(self, now: float, armed: Optional[bool],
+                        link_up: Optional[bool]) -> List[Notice]:
+        """drone/status: a disarm reported by the vehicle while the mission is not Off
+        means the motors stopped, so the mission follows to Off."""
+        notices = []
+        was = self._drone_armed
+        if armed is not None:
+            self._drone_armed = armed
+        if link_up is not None:
+            self._drone_link = link_up
+        if was is True and armed is False and self.state != MissionState.OFF:
+            old = self.state
+            self._to_off()
+            notices.append(Notice('warn', f'drone reports disarmed: {old.value} -> Off'))
+        return notices
+
+    # ----------------------------------------------------------------- queries
+    def age(self, now: float, what: str) -> float:
+        """Seconds since ``what`` ('quad', 'load', 'attitude', 'estimate') was last seen."""
+        t = self._seen.get(what)
+        return math.inf if t is None else now - t
+
+    def _timeout(self, what: str) -> float:
+        return {'quad': self.cfg.mocap_timeout_s, 'load': self.cfg.mocap_timeout_s,
+                'attitude': self.cfg.attitude_timeout_s,
+                'estimate': self.cfg.estimate_timeout_s}[what]
+
+    def links_ok(self, now: float, with_estimate: bool = True) -> Tuple[bool, str]:
+        """Whether motion capture, telemetry (and the estimate) are fresh, else why not."""
+        names = _LINKS + (('estimate',) if with_estimate else ())
+        for what in names:
+            age = self.age(now, what)
+            if age > self._timeout(what):
+                when = 'never received' if math.isinf(age) else f'none for {age:.2f} s'
+                return False, (f'{_LINK_TEXT[what]}: {when} (timeout '
+                               f'{self._timeout(what):.2f} s)')
+        return True, ''
+
+    def hover_altitude(self) -> float:
+        """World z of the hover set point [m]."""
+        return self.landing.ground_z_m + self.cfg.hover_height_m
+
+    def cable_distance(self) -> Optional[float]:
+        """Measured quadrotor-to-load distance [m], if both bodies were seen."""
+        if 'quad' not in self._pose or 'load' not in self._pose:
+            return None
+        return float(np.linalg.norm(self._pose['quad'] - self._pose['load']))
+
+    # ----------------------------------------------------------------- events
+    def check(self, event: Event, now: float) -> Decision:
+        """Whether ``event`` would be accepted now (changes nothing)."""
+        event = Event(event)
+        target = TRANSITIONS.get((self.state, event))
+        if target is None:
+            return self._no(self._not_allowed(event))
+        if event == Event.INIT:
+            ok, why = self.links_ok(now, with_estimate=False)
+            if not ok:
+                return self._no(f'init refused: {why}')
+            if self._drone_link is False:
+                return self._no('init refused: drone/status reports the link down')
+        elif event == Event.TAKEOFF:
+            if self.phase == Phase.LANDING:
+                return self._no("takeoff refused: still landing; wait for phase 'landed'")
+            ok, why = self.links_ok(now)
+            if not ok:
+                return self._no(f'takeoff refused: {why}')
+        elif event in (Event.MANUAL, Event.AUTOMATIC):
+            if self.state == MissionState.HOVER and self.phase != Phase.HOVERING:
+                return self._no(f'{event.value} refused: take-off not complete (phase '
+                                f"{self.phase}); wait for phase 'hovering'")
+            ok, why = self.links_ok(now)
+            if not ok:
+                return self._no(f'{event.value} refused: {why}')
+        return Decision(True, f'{self.state.value} -> {target.value}', self.state, self.phase)
+
+    def _not_allowed(self, event: Event) -> str:
+        s = self.state
+        if event == Event.LAND and s == MissionState.IDLE:
+            return ('land refused: already landing' if self.phase == Phase.LANDING
+                    else 'land refused: already on the ground (Idle)')
+        if event == Event.LAND and s == MissionState.OFF:
+            return 'land refused: motors are off (Off)'
+        allowed = [k[0].value for k in TRANSITIONS if k[1] == event]
+        return f'{event.value} refused: not allowed in {s.value} (only from {", ".join(allowed)})'
+
+    def refuse(self, reason: str) -> Decision:
+        """Record a refusal decided outside the state machine (e.g. the drone said no)."""
+        self.counters.refused_events += 1
+        self.counters.last_refusal = reason
+        return self._no(reason)
+
+    def _no(self, reason: str) -> Decision:
+        return Decision(False, reason, self.state, self.phase)
+
+    def request(self, event: Event, now: float) -> Decision:
+        """Apply ``event`` if its guard passes; a refusal changes nothing but the counters."""
+        event = Event(event)
+        d = self.check(event, now)
+        if not d.accepted:
+            return self.refuse(d.reason)
+        old = self.state
+        if event == Event.KILL:
+            self._to_off()
+        elif event == Event.INIT:
+            self.state = MissionState.IDLE
+            self.phase = Phase.IDLE
+        elif event == Event.TAKEOFF:
+            snap = self.snapshot
+            self.takeoff_point = snap.position[0:2].copy()
+            self.reference = np.array([snap.position[0], snap.position[1],
+                                       self.hover_altitude()])
+            self.state = MissionState.HOVER
+            self.phase = Phase.TAKING_OFF
+            self._t_takeoff = now
+            self._free_since = None
+        elif event == Event.AUTOMATIC:
+            self.progress.restart()
+            self.reference = self.progress.target.copy()
+            self.state = MissionState.AUTO
+            self.phase = self.progress.phase
+        elif event == Event.MANUAL:
+            self.state = MissionState.MANUAL
+            self.phase = Phase.MANUAL
+        elif event == Event.LAND:
+            self._begin_landing(now)
+        self.counters.accepted_events += 1
+        return Decision(True, f'{old.value} -> {self.state.value} ({self.phase})', self.state,
+                        self.phase)
+
+    def set_goal(self, now: float, point: Sequence[float], frame_id: str = 'map') -> Decision:
+        """A Manual-mode set point: accepted only in Manual, in the world frame, in the fence."""
+        if self.state != MissionState.MANUAL:
+            return self._refuse_goal(f'goal refused: goals are taken in Manual only, mission '
+                                     f'is {self.state.value}')
+        if frame_id != self.world_frame:
+            return self._refuse_goal(f"goal refused: frame_id {frame_id!r}, expected "
+                                     f"{self.world_frame!r}")
+        ok, why = self.fence.check(point)
+        if not ok:
+            return self._refuse_goal(f'goal refused: outside the geofence: {why}')
+        self.reference = np.asarray(point, dtype=float).copy()
+        self.counters.accepted_goals += 1
+        return Decision(True, f'goal {np.round(self.reference, 3).tolist()} accepted',
+                        self.state, self.phase)
+
+    def _refuse_goal(self, reason: str) -> Decision:
+        self.counters.refused_goals += 1
+        self.counters.last_refusal = reason
+        return self._no(reason)
+
+    def _to_off(self) -> None:
+        self.state = MissionState.OFF
+        self.phase = Phase.OFF
+
+    def _begin_landing(self, now: float) -> None:
+        snap = self.snapshot
+        self.state = MissionState.IDLE
+        self.phase = Phase.LANDING
+        self._detector.reset()
+        self._land_t0 = now
+        self._stale_since = None
+        if snap is not None:
+            self._land_z0 = float(snap.position[2])
+            self.reference = np.array([snap.position[0], snap.position[1],
+                                       self.landing.ground_z_m])
+        else:
+            self._land_z0 = self.hover_altitude()
+
+    def _auto_land(self, now: float, reason: str) -> Notice:
+        old = self.state
+        self._begin_landing(now)
+        self.counters.automatic_landings += 1
+        self.counters.last_landing_reason = reason
+        return Notice('warn', f'landing ({old.value} -> Idle): {reason}')
+
+    # ----------------------------------------------------------------- periodic
+    def update(self, now: float) -> List[Notice]:
+        """Advance phases and apply the automatic landings; returns what happened."""
+        if self.state in FLYING:
+            ok, why = self.links_ok(now)
+            if not ok:
+                return [self._auto_land(now, f'link loss: {why}')]
+            snap = self.snapshot
+            if self.phase != Phase.TAKING_OFF:
+                inside, why = self.fence.check(snap.position, self.cfg.breach_margin_m)
+                if not inside:
+                    return [self._auto_land(now, f'geofence breach: {why}')]
+        if self.state == MissionState.HOVER and self.phase == Phase.TAKING_OFF:
+            return self._update_takeoff(now)
+        if self.state == MissionState.AUTO:
+            return self._update_plan(now)
+        if self.state == MissionState.IDLE and self.phase == Phase.LANDING:
+            return self._update_landing(now)
+        return []
+
+    def _update_takeoff(self, now: float) -> List[Notice]:
+        snap = self.snapshot
+        cfg = self.cfg
+        dist = self.cable_distance()
+        free = (abs(snap.position[2] - self.hover_altitude()) <= cfg.altitude_tolerance_m
+                and swing_magnitude(snap.theta_l, snap.phi_l) <= cfg.free_swing_rad
+                and dist is not None and dist >= cfg.cable_taut_ratio * cfg.cable_length_m)
+        if free:
+            if self._free_since is None:
+                self._free_since = now
+            if now - self._free_since >= cfg.free_hold_s:
+                self.phase = Phase.HOVERING
+                return [Notice('info', f'take-off complete after {now - self._t_takeoff:.1f} s:'
+                                       f' load hangs free at z {snap.position[2]:.2f} m')]
+        else:
+            self._free_since = None
+        if now - self._t_takeoff > cfg.takeoff_timeout_s:
+            d = 'unknown' if dist is None else f'{dist:.2f} m'
+            return [self._auto_land(now, f'take-off not complete after '
+                                         f'{cfg.takeoff_timeout_s:.0f} s (z '
+                                         f'{snap.position[2]:.2f} m, cable distance {d}, swing '
+                                         f'{swing_magnitude(snap.theta_l, snap.phi_l):.3f} rad)')]
+        return []
+
+    def _update_plan(self, now: float) -> List[Notice]:
+        snap = self.snapshot
+        before = self.progress.phase
+        if not self.progress.update(now, snap.position, snap.theta_l, snap.phi_l):
+            return []
+        self.reference = self.progress.target.copy()
+        self.phase = self.progress.phase
+        notices = [Notice('info', f'{before} reached and settled; now {self.phase}')]
+        if self.progress.done and self.plan.land_at_end:
+            notices.append(self._auto_land(now, 'flight plan complete'))
+        return notices
+
+    def _update_landing(self, now: float) -> List[Notice]:
+        if self.age(now, 'estimate') <= self.cfg.estimate_timeout_s:
+            self._stale_since = None
+            snap = self.snapshot
+            z_sp = self._land_z0 - self.landing.rate_mps * (now - self._land_t0)
+            if self._detector.update(now, snap.position[2], snap.velocity[2], z_sp):
+                self.phase = Phase.LANDED
+                return [Notice('info', f'landed: {self._detector.reason}')]
+            return []
+        if self._stale_since is None:
+            self._stale_since = now
+        if now - self._stale_since >= self.landing.open_loop_max_s:
+            self.phase = Phase.LANDED
+            return [Notice('warn', f'landed (assumed): no estimate for '
+                                   f'{now - self._stale_since:.1f} s, the open-loop descent '
+                                   f'has ended')]
+        return []

@@ -1,0 +1,380 @@
+"""Mission state machine without ROS: every transition, guards, kill, automatic landings."""
+
+import itertools
+import os
+
+import numpy as np
+import pytest
+
+from slungload_ros.core.errors import ParameterError
+from slungload_ros.core.flight_laws import LandingParams
+from slungload_ros.core.flight_plan import FlightPlan, Geofence
+from slungload_ros.core.mission import (TRANSITIONS, Event, Mission, MissionConfig,
+                                        MissionState, Phase, VehicleSnapshot)
+from slungload_ros.core.params import load_param_files
+
+CONFIG = os.path.join(os.path.dirname(__file__), '..', 'config')
+S = MissionState
+
+
+@pytest.fixture(scope='module')
+def params():
+    return load_param_files([os.path.join(CONFIG, f) for f in ('vehicle.yaml', 'mission.yaml')])
+
+
+def make(params, **patch):
+    p = {**params, **patch}
+    return Mission(MissionConfig.from_params(p), FlightPlan.from_params(p),
+                   Geofence.from_params(p), LandingParams.from_params(p), 'map')
+
+
+class Rig:
+    """Feeds the mission fresh links and estimates on a fake clock."""
+
+    def __init__(self, mission, l=1.12):
+        self.m = mission
+        self.t = 100.0
+        self.l = l
+        self.pos = np.array([0.0, 0.0, 0.0])
+        self.vel = np.zeros(3)
+        self.swing = (0.0, 0.0)
+        self.live = {'quad', 'load', 'attitude', 'estimate'}
+
+    def feed(self):
+        m, t = self.m, self.t
+        load = self.pos - [0.0, 0.0, self.l]
+        if 'quad' in self.live:
+            m.on_mocap(t, 'quad', self.pos)
+        if 'load' in self.live:
+            m.on_mocap(t, 'load', load)
+        if 'attitude' in self.live:
+            m.on_attitude(t)
+        if 'estimate' in self.live:
+            m.on_estimate(t, VehicleSnapshot(t, self.pos.copy(), self.vel.copy(), *self.swing))
+
+    def run(self, seconds, dt=0.02):
+        notices = []
+        for _ in range(int(round(seconds / dt))):
+            self.t += dt
+            self.feed()
+            notices += self.m.update(self.t)
+        return notices
+
+    def request(self, event):
+        self.feed()
+        return self.m.request(event, self.t)
+
+    def to(self, state, phase=None):
+        """Drive the mission to ``state`` (and Hover's phase) through accepted events."""
+        m = self.m
+        self.feed()
+        if state == S.OFF:
+            return
+        if state == S.IDLE and phase == Phase.LANDING:
+            self.to(S.HOVER, Phase.HOVERING)
+            assert self.request(Event.LAND).accepted
+            return
+        assert self.request(Event.INIT).accepted
+        if state == S.IDLE:
+            return
+        assert self.request(Event.TAKEOFF).accepted
+        if phase == Phase.TAKING_OFF:
+            return
+        self.pos = np.array([0.0, 0.0, m.hover_altitude()])
+        self.run(m.cfg.free_hold_s + 0.2)
+        assert m.phase == Phase.HOVERING
+        if state == S.HOVER:
+            return
+        ev = Event.AUTOMATIC if state == S.AUTO else Event.MANUAL
+        assert self.request(ev).accepted
+        assert m.state == state
+
+
+STATES = [(S.OFF, None), (S.IDLE, None), (S.IDLE, Phase.LANDING), (S.HOVER, Phase.TAKING_OFF),
+          (S.HOVER, Phase.HOVERING), (S.AUTO, None), (S.MANUAL, None)]
+
+
+@pytest.mark.parametrize('start,event', list(itertools.product(STATES, list(Event))))
+def test_every_transition_table_entry(params, start, event):
+    m = make(params)
+    rig = Rig(m)
+    rig.to(*start)
+    before = (m.state, m.phase, None if m.reference is None else m.reference.copy())
+    refused = m.counters.refused_events
+    d = rig.request(event)
+    target = TRANSITIONS.get((start[0], event))
+    guarded = (start == (S.HOVER, Phase.TAKING_OFF) and event in (Event.MANUAL, Event.AUTOMATIC)
+               or start == (S.IDLE, Phase.LANDING) and event == Event.TAKEOFF)
+    if target is None or guarded:
+        assert not d.accepted and d.reason
+        assert event.value in d.reason
+        after = (m.state, m.phase, None if m.reference is None else m.reference.copy())
+        assert after[:2] == before[:2]
+        assert (after[2] is None and before[2] is None) or np.array_equal(after[2], before[2])
+        assert m.counters.refused_events == refused + 1
+        if guarded:
+            assert ('hovering' in d.reason) or ('landed' in d.reason)
+    else:
+        assert d.accepted, d.reason
+        assert m.state == target
+        expected_phase = {Event.INIT: Phase.IDLE, Event.TAKEOFF: Phase.TAKING_OFF,
+                          Event.MANUAL: Phase.MANUAL, Event.AUTOMATIC: 'waypoint 1/3',
+                          Event.LAND: Phase.LANDING, Event.KILL: Phase.OFF}[event]
+        assert m.phase == expected_phase
+
+
+def test_table_covers_the_thesis_machine():
+    assert all((s, Event.KILL) in TRANSITIONS for s in MissionState)
+    assert TRANSITIONS[(S.OFF, Event.INIT)] == S.IDLE
+    assert TRANSITIONS[(S.IDLE, Event.TAKEOFF)] == S.HOVER
+    assert {s for (s, e) in TRANSITIONS if e == Event.LAND} == {S.HOVER, S.AUTO, S.MANUAL}
+    assert len(TRANSITIONS) == 9 + 5
+
+
+@pytest.mark.parametrize('start', STATES + [(S.AUTO, 'waypoint 2/3')])
+def test_kill_from_every_state_and_phase(params, start):
+    m = make(params, **{'plan.dwell_s': [0.2]})
+    rig = Rig(m)
+    rig.to(start[0], start[1] if start[0] != S.AUTO else None)
+    if start[1] == 'waypoint 2/3':
+        rig.run(0.5)
+        assert m.phase == 'waypoint 2/3'
+    # Kill needs nothing: not even live links.
+    rig.live.clear()
+    rig.t += 10.0
+    d = m.request(Event.KILL, rig.t)
+    assert d.accepted and m.state == S.OFF and m.phase == Phase.OFF
+
+
+def test_init_and_takeoff_need_fresh_links(params):
+    m = make(params)
+    rig = Rig(m)
+    rig.live = {'quad', 'attitude'}
+    d = rig.request(Event.INIT)
+    assert not d.accepted and 'motion capture of the load' in d.reason and 'never' in d.reason
+    rig.live = {'quad', 'load', 'attitude'}
+    assert rig.request(Event.INIT).accepted
+    d = rig.request(Event.TAKEOFF)
+    assert not d.accepted and 'state estimate' in d.reason and m.state == S.IDLE
+    rig.live.add('estimate')
+    rig.feed()
+    rig.t += 0.6
+    d = m.request(Event.TAKEOFF, rig.t)
+    assert not d.accepted and 'none for 0.60 s' in d.reason
+    assert rig.request(Event.TAKEOFF).accepted
+
+
+def test_init_refused_when_the_drone_reports_its_link_down(params):
+    m = make(params)
+    rig = Rig(m)
+    m.on_drone_status(rig.t, armed=False, link_up=False)
+    d = rig.request(Event.INIT)
+    assert not d.accepted and 'link down' in d.reason
+
+
+def test_takeoff_sets_the_hover_reference_over_the_takeoff_point(params):
+    m = make(params)
+    rig = Rig(m)
+    rig.pos = np.array([0.4, -0.3, 0.02])
+    rig.to(S.HOVER, Phase.TAKING_OFF)
+    np.testing.assert_allclose(m.reference, [0.4, -0.3, m.hover_altitude()])
+    np.testing.assert_allclose(m.takeoff_point, [0.4, -0.3])
+
+
+def test_takeoff_completes_only_when_the_load_hangs_free(params):
+    m = make(params)
+    rig = Rig(m)
+    rig.to(S.HOVER, Phase.TAKING_OFF)
+    # At altitude, but the load still lies on the floor: slack cable (short distance).
+    rig.pos = np.array([0.0, 0.0, 1.0])
+    rig.l = 0.8
+    rig.run(3.0)
+    assert m.phase == Phase.TAKING_OFF
+    # Cable taut but the load swings.
+    rig.l = 1.12
+    rig.swing = (0.15, 0.0)
+    rig.run(3.0)
+    assert m.phase == Phase.TAKING_OFF
+    # Below the altitude tolerance.
+    rig.swing = (0.02, 0.0)
+    rig.pos = np.array([0.0, 0.0, 0.85])
+    rig.run(3.0)
+    assert m.phase == Phase.TAKING_OFF
+    rig.pos = np.array([0.0, 0.0, 0.95])
+    t0 = rig.t
+    notices = rig.run(2.0)
+    assert m.phase == Phase.HOVERING and m.state == S.HOVER
+    assert any('take-off complete' in n.message for n in notices)
+    assert rig.t - t0 >= m.cfg.free_hold_s
+
+
+def test_takeoff_timeout_lands(params):
+    m = make(params, **{'mission.takeoff_timeout_s': 2.0})
+    rig = Rig(m)
+    rig.to(S.HOVER, Phase.TAKING_OFF)
+    rig.pos = np.array([0.0, 0.0, 0.5])  # cannot climb any further
+    notices = rig.run(2.5)
+    assert m.state == S.IDLE and m.phase == Phase.LANDING
+    assert any(n.level == 'warn' and 'take-off not complete' in n.message for n in notices)
+
+
+@pytest.mark.parametrize('lost,text', [('load', 'motion capture of the load'),
+                                       ('quad', 'motion capture of the quadrotor'),
+                                       ('attitude', 'attitude telemetry'),
+                                       ('estimate', 'state estimate')])
+@pytest.mark.parametrize('state', [S.HOVER, S.AUTO, S.MANUAL])
+def test_link_loss_lands_and_says_why(params, lost, text, state):
+    m = make(params)
+    rig = Rig(m)
+    rig.to(state, Phase.HOVERING)
+    rig.live.discard(lost)
+    timeout = {'load': m.cfg.mocap_timeout_s, 'quad': m.cfg.mocap_timeout_s,
+               'attitude': m.cfg.attitude_timeout_s, 'estimate': m.cfg.estimate_timeout_s}[lost]
+    assert rig.run(timeout - 0.05) == [] and m.state == state
+    notices = rig.run(0.1)
+    assert m.state == S.IDLE and m.phase == Phase.LANDING
+    assert len(notices) == 1 and notices[0].level == 'warn'
+    assert 'link loss' in notices[0].message and text in notices[0].message
+    assert m.counters.automatic_landings == 1 and text in m.counters.last_landing_reason
+    # The landing reference is under the vehicle, at ground height.
+    np.testing.assert_allclose(m.reference, [0.0, 0.0, m.landing.ground_z_m])
+
+
+def test_link_loss_on_the_ground_does_not_land(params):
+    m = make(params)
+    rig = Rig(m)
+    rig.to(S.IDLE)
+    rig.live.clear()
+    assert rig.run(2.0) == [] and (m.state, m.phase) == (S.IDLE, Phase.IDLE)
+
+
+def test_landing_ends_at_touchdown(params):
+    m = make(params)
+    rig = Rig(m)
+    rig.to(S.IDLE, Phase.LANDING)
+    rate = m.landing.rate_mps
+    rig.vel = np.array([0.0, 0.0, -rate])
+    notices = []
+    while rig.pos[2] > 0.0 and m.phase == Phase.LANDING:
+        rig.pos = rig.pos + rig.vel * 0.02
+        notices += rig.run(0.02)
+    assert m.phase == Phase.LANDED and m.state == S.IDLE
+    assert rig.pos[2] <= m.landing.ground_z_m + m.landing.touchdown_height_m + 1e-9
+    assert any('landed' in n.message for n in notices)
+    # Landed: take-off is allowed again.
+    assert rig.request(Event.TAKEOFF).accepted
+
+
+def test_landing_without_estimate_ends_after_the_open_loop_time(params):
+    m = make(params)
+    rig = Rig(m)
+    rig.to(S.IDLE, Phase.LANDING)
+    rig.live.discard('estimate')
+    rig.run(m.cfg.estimate_timeout_s + m.landing.open_loop_max_s - 0.1)
+    assert m.phase == Phase.LANDING
+    notices = rig.run(0.4)
+    assert m.phase == Phase.LANDED
+    assert notices[0].level == 'warn' and 'no estimate' in notices[0].message
+
+
+def test_automatic_flies_the_plan_with_swing_damped_arrivals(params):
+    m = make(params, **{'plan.dwell_s': [0.5]})
+    rig = Rig(m)
+    rig.to(S.AUTO)
+    phases = [m.phase]
+    refs = [m.reference.tolist()]
+    for wp in m.plan.waypoints:
+        rig.pos = wp.position.copy()
+        rig.swing = (0.08, 0.0)  # still swinging: no arrival
+        rig.run(1.5)
+        assert m.phase == phases[-1]
+        rig.swing = (0.01, 0.0)
+        rig.run(0.7)
+        phases.append(m.phase)
+        refs.append(m.reference.tolist())
+    assert phases == ['waypoint 1/3', 'waypoint 2/3', 'waypoint 3/3', 'holding']
+    assert refs[0] == [0.0, 0.0, 1.0] and refs[1] == [1.5, 1.0, 1.0] and refs[3] == [0, 0, 1]
+    assert m.state == S.AUTO
+
+
+def test_plan_land_at_end(params):
+    m = make(params, **{'plan.dwell_s': [0.2], 'plan.land_at_end': True})
+    rig = Rig(m)
+    rig.to(S.AUTO)
+    notices = []
+    for wp in m.plan.waypoints:
+        rig.pos = wp.position.copy()
+        notices += rig.run(0.4)
+    assert m.state == S.IDLE and m.phase == Phase.LANDING
+    assert any('flight plan complete' in n.message for n in notices)
+
+
+def test_manual_goals_inside_the_fence_only(params):
+    m = make(params)
+    rig = Rig(m)
+    rig.to(S.AUTO)
+    d = m.set_goal(rig.t, [0.5, 0.5, 1.0])
+    assert not d.accepted and 'Manual only' in d.reason
+    assert rig.request(Event.MANUAL).accepted
+    ref = m.reference.copy()
+    d = m.set_goal(rig.t, [0.5, 9.0, 1.0])
+    assert not d.accepted and 'geofence' in d.reason and 'y = 9.000' in d.reason
+    np.testing.assert_array_equal(m.reference, ref)
+    d = m.set_goal(rig.t, [0.5, 0.5, 1.0], frame_id='odom')
+    assert not d.accepted and 'odom' in d.reason
+    d = m.set_goal(rig.t, [0.5, 0.5, 1.2])
+    assert d.accepted
+    np.testing.assert_allclose(m.reference, [0.5, 0.5, 1.2])
+    assert m.counters.refused_goals == 3 and m.counters.accepted_goals == 1
+
+
+def test_geofence_breach_lands(params):
+    m = make(params)
+    rig = Rig(m)
+    rig.to(S.MANUAL)
+    hi = np.array(params['geofence.max_m'])
+    rig.pos = np.array([hi[0] + m.cfg.breach_margin_m - 0.05, 0.0, 1.0])
+    assert rig.run(0.5) == []
+    rig.pos = np.array([hi[0] + m.cfg.breach_margin_m + 0.05, 0.0, 1.0])
+    notices = rig.run(0.1)
+    assert m.state == S.IDLE and 'geofence breach' in notices[0].message
+
+
+def test_drone_disarm_means_off(params):
+    m = make(params)
+    rig = Rig(m)
+    assert m.on_drone_status(rig.t, armed=False, link_up=True) == []
+    rig.to(S.HOVER, Phase.HOVERING)
+    assert m.on_drone_status(rig.t, armed=True, link_up=True) == []
+    notices = m.on_drone_status(rig.t, armed=False, link_up=True)
+    assert m.state == S.OFF and 'disarmed' in notices[0].message
+
+
+def test_full_flight_visits_off_idle_hover_auto_idle_off(params):
+    m = make(params, **{'plan.dwell_s': [0.2]})
+    rig = Rig(m)
+    visited = [m.state]
+    rig.to(S.AUTO)
+    for wp in m.plan.waypoints:
+        rig.pos = wp.position.copy()
+        rig.run(0.4)
+    assert m.phase == 'holding'
+    assert rig.request(Event.LAND).accepted
+    rig.vel = np.array([0.0, 0.0, -0.2])
+    while m.phase == Phase.LANDING:
+        rig.pos = rig.pos + rig.vel * 0.02
+        rig.run(0.02)
+    assert rig.request(Event.KILL).accepted
+    visited += [S.IDLE, S.HOVER, S.AUTO, S.IDLE, m.state]
+    assert visited == [S.OFF, S.IDLE, S.HOVER, S.AUTO, S.IDLE, S.OFF]
+
+
+def test_config_validation(params):
+    with pytest.raises(ParameterError, match='cable_taut_ratio'):
+        MissionConfig.from_params({**params, 'mission.cable_taut_ratio': 1.5})
+    with pytest.raises(ParameterError, match='mocap_timeout_s'):
+        MissionConfig.from_params({**params, 'freshness.mocap_timeout_s': 0.0})
+    with pytest.raises(ParameterError, match='outside the geofence'):
+        make(params, **{'geofence.max_m': [1.0, 1.0, 2.0]})
+    with pytest.raises(ParameterError, match='body'):
+        make(params).on_mocap(0.0, 'payload', [0, 0, 0])
