@@ -73,7 +73,7 @@ sim:
         app_name: Motive
         app_version: '3.1.0.0'
         rate_hz: 50.0               # mocap rate [Hz], up to 360
-        up_axis: y                  # y (Motive default, Y-up) | z
+        up_axis: 'y'                # 'y' (Motive default, Y-up) | 'z'; quoted: YAML 1.1 reads y as true
         position_noise_std_m: 0.0   # white position noise per axis [m]
         seed: 0
         clock_frequency_hz: 10000000

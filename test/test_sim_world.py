@@ -451,3 +451,81 @@ def test_cli_rejects_bad_options():
     proc = _start_cli('--seconds', '3')
     _, err = proc.communicate(timeout=20)
     assert proc.returncode == 2 and '--realtime-check' in err
+
+
+# ---- the ROS node (in process, private context) ------------------------------------------
+
+def test_sim_node_publishes_ground_truth_and_guards_its_parameters():
+    import rclpy
+    from nav_msgs.msg import Odometry
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import JointState
+
+    from slungload_ros.nodes.qos import STREAM
+    from slungload_ros.nodes.sim_node import STATUS_NAMES, SimNode
+
+    sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sink.bind(('127.0.0.1', 0))
+    flat = load_param_files([os.path.join(REPO, 'config', 'vehicle.yaml')])
+    flat.update({**EPHEMERAL, 'sim.mavlink.remote': f'127.0.0.1:{sink.getsockname()[1]}',
+                 'sim.start_xy_m': [0.25, -0.5]})
+    overrides = [Parameter(k, value=v) for k, v in flat.items()]
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=74)
+    node = probe = None
+    try:
+        with pytest.raises(ParameterError, match='vehicle.'):
+            SimNode(context=ctx, namespace='bare', parameter_overrides=[
+                Parameter(k, value=v) for k, v in EPHEMERAL.items()])
+        node = SimNode(context=ctx, namespace='uav1', parameter_overrides=overrides)
+        probe = rclpy.create_node('probe', context=ctx, namespace='uav1')
+        got = {'quad': [], 'load': [], 'swing': [], 'status': []}
+        probe.create_subscription(Odometry, 'sim/ground_truth', got['quad'].append, STREAM)
+        probe.create_subscription(Odometry, 'sim/ground_truth/load', got['load'].append,
+                                  STREAM)
+        probe.create_subscription(JointState, 'sim/ground_truth/swing', got['swing'].append,
+                                  STREAM)
+        probe.create_subscription(JointState, 'sim/ground_truth/status',
+                                  got['status'].append, STREAM)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        ex.add_node(probe)
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline and min(len(v) for v in got.values()) < 20:
+            ex.spin_once(timeout_sec=0.02)
+        assert min(len(v) for v in got.values()) >= 20
+        q, ld = got['quad'][-1], got['load'][-1]
+        assert (q.header.frame_id, q.child_frame_id) == ('map', 'quad')
+        assert (ld.header.frame_id, ld.child_frame_id) == ('map', 'load')
+        assert (q.pose.pose.position.x, q.pose.pose.position.y,
+                q.pose.pose.position.z) == pytest.approx((0.25, -0.5, -0.45))
+        assert ld.pose.pose.position.z == pytest.approx(-0.5)
+        assert ld.pose.pose.orientation.w == 1.0
+        assert list(got['swing'][-1].name) == ['theta_l', 'phi_l']
+        st = got['status'][-1]
+        assert tuple(st.name) == STATUS_NAMES
+        flags = dict(zip(st.name, st.position))
+        assert flags['quad_on_ground'] == 1.0 and flags['armed'] == 0.0
+        stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in got['quad']]
+        assert abs(stamps[-1] - time.time()) < 1.0
+        # Ports are read-only, start-up keys refuse changes, disturbances are live.
+        res = node.set_parameters([Parameter('sim.mavlink.bind', value='127.0.0.1:1')])
+        assert not res[0].successful
+        res = node.set_parameters([Parameter('sim.mass_mismatch', value=0.1)])
+        assert not res[0].successful and 'restart' in res[0].reason
+        res = node.set_parameters([Parameter('sim.force_quad_n', value=[0.1, 0.0, 0.0])])
+        assert res[0].successful
+        np.testing.assert_array_equal(node.world.plant.disturbance.force_quad, [0.1, 0, 0])
+        res = node.set_parameters([Parameter('sim.force_quad_n', value=[99.0, 0.0, 0.0])])
+        assert not res[0].successful and 'sim.force_quad_n' in res[0].reason
+        d = node.describe_parameters(['sim.natnet.rate_hz'])[0]
+        assert d.floating_point_range[0].to_value == 360.0 and d.description
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if probe is not None:
+            probe.destroy_node()
+        rclpy.shutdown(context=ctx)
+        sink.close()
+    assert not node.world.running

@@ -1,0 +1,300 @@
+"""sim node: the simulated world in a ROS graph, and its ground truth (msg_docs/sim.md).
+
+The node declares every ``sim.*`` parameter of :data:`~slungload_ros.sim.scenario.SIM_PARAMETERS`
+(default, description, range; ports and addresses read-only) and the shared vehicle keys of
+``config/vehicle.yaml`` (typed, no default: pass the file with ``--params-file``), builds a
+:class:`~slungload_ros.sim.world.SimWorld` from the parameter values and starts it. The world
+serves MAVLink and NatNet on UDP like a real vehicle and Motive; the node only adds:
+
+* ``sim/ground_truth`` (nav_msgs/Odometry, the quadrotor), ``sim/ground_truth/load``
+  (nav_msgs/Odometry), ``sim/ground_truth/swing`` (sensor_msgs/JointState) and
+  ``sim/ground_truth/status`` (sensor_msgs/JointState, labelled flags) at
+  ``sim.ground_truth_rate_hz``, STREAM QoS, published from the world thread (rclpy's
+  ``publish`` is thread-safe) and stamped with the node clock;
+* ``/diagnostics`` once a second: real-time lateness, overruns, link and fault counters.
+
+Live parameters (disturbance forces, attitude bias) reach the running world; the others are
+read at start and a change is refused with the reason.
+"""
+
+import math
+import sys
+from typing import Any, Dict, List
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from nav_msgs.msg import Odometry
+import rclpy
+from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
+                              ParameterUninitializedException)
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+from sensor_msgs.msg import JointState
+
+from ..core.errors import ParameterError, SlungLoadError
+from ..sim.scenario import SIM_PARAMETERS, VEHICLE_PARAMETERS, ParamSpec, SimScenario
+from ..sim.world import GroundTruth, SimWorld, quaternion_from_rpy
+from .qos import EVENTS, STREAM
+
+__all__ = ['SimNode', 'main', 'STATUS_NAMES', 'WORLD_FRAME']
+
+WORLD_FRAME = 'map'
+#: Labels of ``sim/ground_truth/status`` (JointState.position; flags are 0.0 or 1.0).
+STATUS_NAMES = ('thrust_n', 'tension_n', 'roll', 'pitch', 'armed', 'killed', 'cable_taut',
+                'quad_on_ground', 'load_on_ground', 'failsafe', 'held')
+
+_TYPES = {bool: Parameter.Type.BOOL, int: Parameter.Type.INTEGER,
+          float: Parameter.Type.DOUBLE, str: Parameter.Type.STRING}
+_ARRAY_TYPES = {int: Parameter.Type.INTEGER_ARRAY, float: Parameter.Type.DOUBLE_ARRAY,
+                str: Parameter.Type.STRING_ARRAY}
+
+
+def _descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    text = spec.description + ('' if not spec.live else ' (changes apply at once)')
+    desc = ParameterDescriptor(description=text, read_only=spec.read_only)
+    d = spec.default
+    if spec.lo is not None and spec.hi is not None and not isinstance(d, (bool, list)):
+        if isinstance(d, float):
+            desc.floating_point_range = [FloatingPointRange(
+                from_value=float(spec.lo), to_value=float(spec.hi), step=0.0)]
+        elif isinstance(d, int):
+            desc.integer_range = [IntegerRange(from_value=int(spec.lo), to_value=int(spec.hi),
+                                               step=1)]
+    elif spec.lo is not None and spec.hi is not None:
+        desc.additional_constraints = f'each element in [{spec.lo:g}, {spec.hi:g}]'
+    return desc
+
+
+def _param_type(default: Any) -> Parameter.Type:
+    if isinstance(default, list):
+        return _ARRAY_TYPES[type(default[0])]
+    return _TYPES[type(default)]
+
+
+def _plain(value: Any) -> Any:
+    """ROS parameter value to plain Python (arrays come back as array.array)."""
+    if isinstance(value, (str, bool, int, float)) or value is None:
+        return value
+    return list(value)
+
+
+class SimNode(Node):
+    """The ``sim`` node; see the module docstring.
+
+    Args:
+        **kwargs: Passed to :class:`rclpy.node.Node` (context, parameter_overrides, namespace).
+
+    Raises:
+        ParameterError: A parameter is missing or invalid, or a port cannot be bound.
+    """
+
+    def __init__(self, **kwargs):
+        super().__init__('sim', **kwargs)
+        self._world = None
+        self._declare()
+        flat = self._flat_values()
+        self._live = {s.name for s in SIM_PARAMETERS if s.live}
+        self._world = SimWorld(flat)
+        try:
+            self._pub_quad = self.create_publisher(Odometry, 'sim/ground_truth', STREAM)
+            self._pub_load = self.create_publisher(Odometry, 'sim/ground_truth/load', STREAM)
+            self._pub_swing = self.create_publisher(JointState, 'sim/ground_truth/swing',
+                                                    STREAM)
+            self._pub_status = self.create_publisher(JointState, 'sim/ground_truth/status',
+                                                     STREAM)
+            self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', EVENTS)
+            self.add_on_set_parameters_callback(self._on_set_parameters)
+            self._world.on_ground_truth = self._publish_ground_truth
+            self.create_timer(1.0, self._publish_diagnostics)
+            self._world.start()
+        except BaseException:
+            self._world.stop()
+            raise
+        self.get_logger().info('sim serving: ' + self._world.describe_ports())
+
+    @property
+    def world(self) -> SimWorld:
+        """The running world."""
+        return self._world
+
+    # ---- parameters --------------------------------------------------------------------
+
+    def _declare(self) -> None:
+        for spec in SIM_PARAMETERS + VEHICLE_PARAMETERS:
+            desc = _descriptor(spec)
+            if spec in VEHICLE_PARAMETERS:
+                desc.read_only = True
+                desc.description += ' (from config/vehicle.yaml)'
+                value = _param_type(spec.default)
+            else:
+                value = list(spec.default) if isinstance(spec.default, list) else spec.default
+            try:
+                self.declare_parameter(spec.name, value, desc)
+            except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
+                # A wrong type in a parameter file (1 for 1.0, or YAML 1.1's y for true).
+                raise ParameterError(f'{spec.name}: {exc}') from None
+
+    def _flat_values(self) -> Dict[str, Any]:
+        flat: Dict[str, Any] = {}
+        missing: List[str] = []
+        for spec in SIM_PARAMETERS + VEHICLE_PARAMETERS:
+            try:
+                flat[spec.name] = _plain(self.get_parameter(spec.name).value)
+            except ParameterUninitializedException:
+                missing.append(spec.name)
+        if missing:
+            raise ParameterError(f'{missing[0]}: missing parameter ({len(missing)} vehicle '
+                                 'keys unset); pass --ros-args --params-file '
+                                 'config/vehicle.yaml')
+        return flat
+
+    def _on_set_parameters(self, params: List[Parameter]) -> SetParametersResult:
+        changes: Dict[str, Any] = {}
+        for p in params:
+            if p.name not in self._live:
+                return SetParametersResult(
+                    successful=False,
+                    reason=f'{p.name}: read at start only; restart the sim node to change it')
+            try:
+                changes[p.name] = SimScenario.check_live(p.name, _plain(p.value))
+            except ParameterError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+        if self._world is not None:
+            self._world.set_disturbance(
+                force_quad=changes.get('sim.force_quad_n'),
+                force_load=changes.get('sim.force_load_n'),
+                attitude_bias=changes.get('sim.attitude_bias_rad'))
+        return SetParametersResult(successful=True)
+
+    # ---- publishing --------------------------------------------------------------------
+
+    def _publish_ground_truth(self, gt: GroundTruth) -> None:
+        stamp = self.get_clock().now().to_msg()
+        quad = Odometry()
+        quad.header.stamp = stamp
+        quad.header.frame_id = WORLD_FRAME
+        quad.child_frame_id = 'quad'
+        pos = quad.pose.pose.position
+        pos.x, pos.y, pos.z = gt.quad_pos
+        o = quad.pose.pose.orientation
+        o.x, o.y, o.z, o.w = quaternion_from_rpy(gt.roll, gt.pitch, gt.yaw)
+        # nav_msgs/Odometry: the twist is in the child frame (body FLU).
+        v_body = _world_to_body(gt.quad_vel, gt.roll, gt.pitch, gt.yaw)
+        lin = quad.twist.twist.linear
+        lin.x, lin.y, lin.z = v_body
+        cph, sph = math.cos(gt.roll), math.sin(gt.roll)
+        ang = quad.twist.twist.angular
+        ang.x, ang.y, ang.z = gt.roll_rate, cph * gt.pitch_rate, -sph * gt.pitch_rate
+        self._pub_quad.publish(quad)
+
+        load = Odometry()
+        load.header.stamp = stamp
+        load.header.frame_id = WORLD_FRAME
+        load.child_frame_id = 'load'
+        pos = load.pose.pose.position
+        pos.x, pos.y, pos.z = gt.load_pos
+        load.pose.pose.orientation.w = 1.0
+        lin = load.twist.twist.linear
+        lin.x, lin.y, lin.z = gt.load_vel
+        self._pub_load.publish(load)
+
+        swing = JointState()
+        swing.header.stamp = stamp
+        swing.header.frame_id = WORLD_FRAME
+        swing.name = ['theta_l', 'phi_l']
+        swing.position = [gt.theta_l, gt.phi_l]
+        swing.velocity = [gt.dtheta_l, gt.dphi_l]
+        self._pub_swing.publish(swing)
+
+        status = JointState()
+        status.header.stamp = stamp
+        status.header.frame_id = WORLD_FRAME
+        status.name = list(STATUS_NAMES)
+        status.position = [float(gt.thrust_n), float(gt.tension_n), gt.roll, gt.pitch,
+                           float(gt.armed), float(gt.killed), float(gt.cable_taut),
+                           float(gt.quad_on_ground), float(gt.load_on_ground),
+                           float(gt.failsafe), float(gt.held)]
+        self._pub_status.publish(status)
+
+    def _publish_diagnostics(self) -> None:
+        w = self._world
+        rep = w.realtime_report()
+        st = w.stats()
+        gt = w.ground_truth()
+        ok = w.running and rep.integration.p99_ms < 1.0
+        status = DiagnosticStatus(
+            level=DiagnosticStatus.OK if ok else (
+                DiagnosticStatus.WARN if w.running else DiagnosticStatus.ERROR),
+            name=f'{self.get_fully_qualified_name()}: sim',
+            message='running in real time' if ok else (
+                'steps late (p99 >= 1 ms)' if w.running else 'world loop stopped'),
+            hardware_id='sim')
+        values = {
+            'mode': gt.mode if gt else '', 'armed': str(bool(gt and gt.armed)),
+            'failsafe': str(bool(gt and gt.failsafe)),
+            'cable_taut': str(bool(gt and gt.cable_taut)),
+            'step_p50_ms': f'{rep.integration.p50_ms:.3f}',
+            'step_p99_ms': f'{rep.integration.p99_ms:.3f}',
+            'step_max_ms': f'{rep.integration.max_ms:.3f}',
+            'overruns': str(rep.integration.overruns), 'resyncs': str(rep.resyncs),
+            'telemetry_p99_ms': f'{rep.telemetry.p99_ms:.3f}',
+            'telemetry_sent': str(rep.telemetry.count),
+            'frames_published': str(st.frames_published),
+            'setpoints_received': str(st.vehicle.setpoints_received),
+            'natnet_clients': str(st.natnet.clients),
+            'failsafe_activations': str(st.failsafe_activations),
+        }
+        for link, f in st.faults.items():
+            values[f'faults_{link}_dropped'] = str(f.dropped_loss + f.dropped_overflow)
+        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+        w.reset_realtime_stats()
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        arr.status = [status]
+        self._pub_diag.publish(arr)
+
+    def destroy_node(self) -> None:
+        """Stop the world (joins its thread, frees the ports), then destroy the node."""
+        if self._world is not None:
+            self._world.on_ground_truth = None
+            self._world.stop()
+        super().destroy_node()
+
+
+def _world_to_body(v, roll: float, pitch: float, yaw: float):
+    """R^T v for R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    # Columns of R are the body axes in the world; R^T v takes their dot products with v.
+    bx = (cy * cp, sy * cp, -sp)
+    by = (cy * sp * sr - sy * cr, sy * sp * sr + cy * cr, cp * sr)
+    bz = (cy * sp * cr + sy * sr, sy * sp * cr - cy * sr, cp * cr)
+    return tuple(float(a[0] * v[0] + a[1] * v[1] + a[2] * v[2]) for a in (bx, by, bz))
+
+
+def main(args=None) -> None:
+    """Entry point of ``ros2 run slungload_ros sim``."""
+    rclpy.init(args=args)
+    node = None
+    failed = False
+    try:
+        node = SimNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except SlungLoadError as exc:
+        print(f'sim: {exc}', file=sys.stderr)
+        failed = True
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    if failed:
+        sys.exit(1)
+
+
+if __name__ == '__main__':
+    main()
