@@ -48,6 +48,7 @@ __all__ = ['Recorder', 'RecorderStats', 'StopSignals', 'default_topics', 'defaul
            'spin_until_stopped', 'main']
 
 _STOP = object()
+_FALLBACK_QOS = QoSProfile(depth=10)
 
 
 def default_topics() -> List[str]:
@@ -252,8 +253,8 @@ class Recorder(Node):
         def callback(data, info, topic=topic):
             self._enqueue(topic, data, info)
         sub = self.create_subscription(cls, topic, callback, qos, raw=True)
-        self._subs[topic] = (sub, qos, msgtype)
         with self._lock:
+            self._subs[topic] = (sub, qos, msgtype)
             self._stats.subscribed[topic] = msgtype
             self._stats.received.setdefault(topic, 0)
         self.get_logger().info(f'subscribed {topic} [{msgtype}] '
@@ -263,8 +264,8 @@ class Recorder(Node):
         sub, old, msgtype = current
         qos = adapt_qos(pubs, self._depth)
         self.destroy_subscription(sub)
-        del self._subs[topic]
         with self._lock:
+            del self._subs[topic]
             self._stats.resubscribed += 1
         self.get_logger().warning(f'{topic}: a publisher offers QoS incompatible with '
                                   f'{_qos_text(old)}; subscribing again with {_qos_text(qos)}')
@@ -307,10 +308,14 @@ class Recorder(Node):
             with self._lock:
                 self._stats.written[topic] = self._stats.written.get(topic, 0) + 1
 
-    def _add_connection(self, topic: str) -> None:
+    def _add_connection(self, topic: str, msgtype: Optional[str] = None) -> None:
         with self._lock:
             offered, rihs01 = self._offered.get(topic, ((), None))
-        _sub, qos, msgtype = self._subs[topic]
+            sub = self._subs.get(topic)
+        if sub is not None:
+            _sub, qos, msgtype = sub
+        else:
+            qos = _FALLBACK_QOS
         if not offered:
             # The first sample beat the graph poll: the subscription profile is the offer.
             offered = (qos_spec(qos),)
@@ -330,12 +335,15 @@ class Recorder(Node):
         self._closed = True
         for sub, _qos, _type in list(self._subs.values()):
             self.destroy_subscription(sub)
-        self._subs.clear()
         self._queue.put(_STOP)
         self._writer.join()
         try:
+            # As ros2 bag record: every subscribed topic is listed, even with no message.
+            for topic in sorted(self.stats().subscribed):
+                if not self._bag.has_topic(topic):
+                    self._add_connection(topic, self._stats.subscribed[topic])
             self._bag.close()
-        except (OSError, ValueError) as exc:
+        except (BagError, OSError, ValueError) as exc:
             self.get_logger().error(f'{self.bag_path}: closing failed: {exc}')
         s = self.stats()
         lines = [f'{t}: {s.written.get(t, 0)} written / {s.received.get(t, 0)} received'
