@@ -28,5 +28,9 @@ recorder:
       - mission/reference:geometry_msgs/msg/PointStamped:latched
       - mission/goal:geometry_msgs/msg/PointStamped:events
       - /diagnostics:diagnostic_msgs/msg/DiagnosticArray:events
-      - sim/ground_truth           # type and QoS from the sim's publisher (msg_docs/sim.md)
-      - sim/ground_truth/*         # its companions (load, ...)
+      # simulator only (msg_docs/sim.md); never published on a real flight
+      - sim/ground_truth:nav_msgs/msg/Odometry:stream
+      - sim/ground_truth/load:nav_msgs/msg/Odometry:stream
+      - sim/ground_truth/swing:sensor_msgs/msg/JointState:stream
+      - sim/ground_truth/status:sensor_msgs/msg/JointState:stream
+      - sim/ground_truth/*         # any other companion: type and QoS from its publisher
