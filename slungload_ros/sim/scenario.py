@@ -199,14 +199,14 @@ def _dataclass_default(f) -> Any:
 def _build_specs() -> Tuple[ParamSpec, ...]:
     specs = list(_OWN)
     for f in fields(MavlinkVehicleConfig):
-        desc, ro = _MAVLINK_DOC[f.name]
+        desc, ro = _MAVLINK_DOC.get(f.name, (f.name.replace('_', ' '), False))
         lo, hi = _MAVLINK_RANGE.get(f.name, (None, None))
         specs.append(ParamSpec('sim.mavlink.' + f.name, _dataclass_default(f), desc, lo, hi,
                                read_only=ro))
     for f in fields(NatNetServerConfig):
         if f.name == 'bodies':
             continue
-        desc, ro = _NATNET_DOC[f.name]
+        desc, ro = _NATNET_DOC.get(f.name, (f.name.replace('_', ' '), False))
         lo, hi = _NATNET_RANGE.get(f.name, (None, None))
         specs.append(ParamSpec('sim.natnet.' + f.name, _dataclass_default(f), desc, lo, hi,
                                read_only=ro))
@@ -217,7 +217,7 @@ def _build_specs() -> Tuple[ParamSpec, ...]:
                            'their streaming ids', 0, 2 ** 31 - 1, read_only=True))
     for link in FAULT_LINKS:
         for f in fields(FaultConfig):
-            desc, (lo, hi) = _FAULT_DOC[f.name]
+            desc, (lo, hi) = _FAULT_DOC.get(f.name, (f.name.replace('_', ' '), (None, None)))
             specs.append(ParamSpec(f'sim.faults.{link}.{f.name}', _dataclass_default(f),
                                    f'{_LINK_DOC[link]}: {desc}', lo, hi))
     return tuple(specs)
