@@ -50,7 +50,7 @@ mocap_bridge:
       multicast_group: 239.255.42.99
       use_multicast: false         # unicast (Motive: Transmission Type Unicast)
       natnet_version: ''           # '' = the server's bitstream; e.g. '3.1' requests it
-      up_axis: y                   # y: Motive Y-up converted to ENU; z: already ENU
+      up_axis: 'y'                 # 'y': Motive Y-up to ENU; 'z': already ENU (quoted: YAML 1.1 bool)
       connect_timeout_s: 1.0
       connect_attempts: 3
       keepalive_period_s: 1.0

@@ -504,7 +504,8 @@ class DroneBridge(Node):
         msg.angular_velocity.y = s.pitch_rate
         msg.angular_velocity.z = s.yaw_rate
         msg.linear_acceleration_covariance[0] = -1.0
-        self._imu_pub.publish(msg)
+        if not _publish_unless_shut_down(self, self._imu_pub, msg):
+            return
         with self._lock:
             self._attitude_count += 1
             self._attitude_last = time.monotonic()
@@ -659,6 +660,20 @@ class DroneBridge(Node):
             self._link_thread = None
         self._endpoint.close()
         super().destroy_node()
+
+
+def _publish_unless_shut_down(node: Node, publisher, msg) -> bool:
+    """Publish from a non-executor thread; False (and nothing raised) once the context is
+    shut down, which SIGINT does before destroy_node() can stop the link threads."""
+    if not node.context.ok():
+        return False
+    try:
+        publisher.publish(msg)
+    except Exception:  # noqa: BLE001 - rclpy raises RCLError (private type) on a dead context
+        if node.context.ok():
+            raise
+        return False
+    return True
 
 
 def main(args=None) -> None:

@@ -395,8 +395,8 @@ class MocapBridge(Node):
                     c.last_pose_time[key] = now
             c.last_frame_time = now
         for key, msg in out:
-            if msg is not None:
-                self._pubs[key].publish(msg)
+            if msg is not None and not _publish_unless_shut_down(self, self._pubs[key], msg):
+                return
 
     # ---- relay source (executor thread) ------------------------------------------------
 
@@ -548,6 +548,20 @@ class MocapBridge(Node):
         if client is not None:
             client.close()
         super().destroy_node()
+
+
+def _publish_unless_shut_down(node: Node, publisher, msg) -> bool:
+    """Publish from the NatNet thread; False (nothing raised) once the context is shut down,
+    which SIGINT does before destroy_node() can stop the client."""
+    if not node.context.ok():
+        return False
+    try:
+        publisher.publish(msg)
+    except Exception:  # noqa: BLE001 - rclpy raises RCLError (private type) on a dead context
+        if node.context.ok():
+            raise
+        return False
+    return True
 
 
 def _fill_pose(msg: PoseStamped, position, quat) -> None:

@@ -17,6 +17,7 @@ from the shell. ROS-free (only subprocess, signals and YAML), so it can be impor
 
 from dataclasses import dataclass, field
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -71,10 +72,23 @@ def _coerce_like(old, new):
     return new
 
 
+# PyYAML (YAML 1.1) reads 1.0e4 as a string, rcl reads it as a double: the exponent needs a
+# sign in YAML 1.1. The files are written for rcl, so such strings are numbers here too.
+_UNSIGNED_EXPONENT = re.compile(r'^[-+]?(\d+\.?\d*|\.\d+)[eE]\d+$')
+
+
+def _as_rcl_reads_it(value):
+    if isinstance(value, str) and _UNSIGNED_EXPONENT.match(value.strip()):
+        return float(value)
+    if isinstance(value, list):
+        return [_as_rcl_reads_it(v) for v in value]
+    return value
+
+
 def node_parameters(node: str, files: Sequence[str],
                     overrides: Optional[Mapping[str, object]] = None) -> Dict[str, object]:
     """The flat parameters a node gets: ``/**`` and its section of ``files``, then overrides."""
-    flat = load_param_files(files, node=node)
+    flat = {k: _as_rcl_reads_it(v) for k, v in load_param_files(files, node=node).items()}
     for key, value in (overrides or {}).items():
         flat[key] = _coerce_like(flat[key], value) if key in flat else value
     return flat
@@ -89,9 +103,18 @@ def write_node_params(node: str, files: Sequence[str], path: str,
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     with open(path, 'w') as fh:
         fh.write(f'# Generated for node {node!r} from: {", ".join(files)}\n')
-        yaml.safe_dump({'/**': {'ros__parameters': flat}}, fh, default_flow_style=None,
-                       sort_keys=True)
+        yaml.dump({'/**': {'ros__parameters': flat}}, fh, Dumper=_QuotingDumper,
+                  default_flow_style=None, sort_keys=True)
     return path
+
+
+class _QuotingDumper(yaml.SafeDumper):
+    """Quotes every string: rcl reads YAML 1.1, where a bare y, n, on or off is a bool."""
+
+
+_QuotingDumper.add_representer(
+    str, lambda dumper, value: dumper.represent_scalar('tag:yaml.org,2002:str', value,
+                                                       style="'"))
 
 
 def port_offset_overrides(offset: int, files: Sequence[str]) -> Tuple[Dict, Dict]:

@@ -1,0 +1,594 @@
+"""`slungload fly --sim`: fly one mission through the real node graph against the simulator.
+
+Every node and the simulator run as separate processes (:mod:`slungload_ros.tools.graph`). An
+rclpy probe node inside this process waits until the graph is ready, calls the mission
+services in order (init, takeoff, automatic, land once the plan has finished and the residual
+swing has been sampled, kill), watches ``mission/state``, ``mission/phase``, the commands and
+the simulator's ground truth (this harness is its only reader), then stops every process and
+prints a summary (``--json``: one object with exactly the keys of :data:`SUMMARY_KEYS`).
+
+Definitions (msg_docs/bridges.md):
+
+* delivery waypoint: ``--delivery-index`` (0-based), by default the waypoint farthest from the
+  first one; delivery error: ground-truth distance of the QUADROTOR to that waypoint when its
+  dwell ends (the phase ``waypoint i/n`` is left), because the plan commands the quadrotor.
+* arrival: the first ground-truth sample within ``plan.position_tolerance_m`` of the delivery
+  waypoint while it is the target; transport: from entering Auto to arrival.
+* swing: the ground-truth cable angle from vertical, acos(cos theta_L cos phi_L).
+* max swing during transport: its maximum over the transport; residual swing: its value
+  ``--residual-delay`` (5 s) after arrival.
+* latency: mocap frame on the wire to the SET_ATTITUDE_TARGET computed from it at the vehicle,
+  as matched by the simulator (msg_docs/sim.md); control period: inter-arrival of
+  ``control/attitude_thrust`` at the probe from take-off to the land call; fallbacks:
+  ``fallbacks_total`` of ``control/solver`` at the end.
+"""
+
+import math
+import os
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+import yaml
+
+from ..core.errors import ParameterError, SlungLoadError
+from .common import emit_json, parse_set
+from .graph import (Graph, GraphError, config_files, graph_specs, node_parameters,
+                    port_offset_overrides)
+from .progress import Progress
+
+__all__ = ['register', 'run', 'SUMMARY_KEYS', 'FlightRecord', 'summarise_flight',
+           'load_plan_file', 'delivery_index', 'cable_angle']
+
+SUMMARY_KEYS = ('success', 'states_visited', 'delivery_error_m', 'max_swing_transport_deg',
+                'residual_swing_deg', 'latency_ms', 'control_period_ms', 'fallbacks',
+                'duration_s')
+#: The state sequence of a complete flight (graph contract).
+EXPECTED_STATES = ['Off', 'Idle', 'Hover', 'Auto', 'Idle', 'Off']
+
+
+def register(subparsers) -> None:
+    """Add the ``fly`` subcommand."""
+    p = subparsers.add_parser(
+        'fly', help='fly one mission through the node graph against the simulator',
+        description='Start the simulator and every node as separate processes, fly init, '
+        'takeoff, automatic (the plan), land and kill, stop everything and print a summary.')
+    p.add_argument('--sim', action='store_true', required=True,
+                   help='fly against the simulator (required: real flights use '
+                   'scripts/start_graph.sh --no-sim and scripts/mission.sh)')
+    p.add_argument('--controller', choices=('lqi', 'mpc_i', 'mpc_du'), default=None,
+                   help='controller.type (default: config/controller.yaml)')
+    p.add_argument('--feedback', choices=('error', 'position'), default=None,
+                   help='controller.feedback (default: config/controller.yaml)')
+    p.add_argument('--plan', metavar='FILE', default=None,
+                   help='YAML with plan.* keys (waypoints_m, dwell_s, ...), either bare or '
+                   'as a ROS 2 parameter file')
+    p.add_argument('--ns', metavar='NAME', default='', help='ROS namespace of the vehicle')
+    p.add_argument('--set', action='append', default=[], metavar='KEY=VALUE',
+                   help='parameter for every node but the simulator (YAML value); repeatable')
+    p.add_argument('--sim-set', action='append', default=[], metavar='KEY=VALUE',
+                   help='parameter of the simulator (e.g. sim.natnet.rate_hz=100); repeatable')
+    p.add_argument('--port-offset', type=int, default=0, metavar='N',
+                   help='move every MAVLink and NatNet port of this vehicle by N (a second '
+                   'vehicle on the same host)')
+    p.add_argument('--domain-id', type=int, default=None, metavar='ID',
+                   help='ROS_DOMAIN_ID of the graph and the probe (default: $ROS_DOMAIN_ID '
+                   'or 0)')
+    p.add_argument('--log-dir', metavar='DIR', default=None,
+                   help='per-process logs, generated parameter files and graph.pids '
+                   '(default: a new directory under the temp dir, kept)')
+    p.add_argument('--launcher', choices=('python', 'ros2', 'auto'), default='python',
+                   help="python: this interpreter runs each node module; ros2: 'ros2 run'")
+    p.add_argument('--delivery-index', type=int, default=None, metavar='I',
+                   help='0-based delivery waypoint (default: farthest from the first)')
+    p.add_argument('--residual-delay', type=float, default=5.0, metavar='S',
+                   help='residual swing is sampled this long after arrival [s]')
+    p.add_argument('--ready-timeout', type=float, default=60.0, metavar='S',
+                   help='wait this long for the graph to come up [s]')
+    p.add_argument('--timeout', type=float, default=300.0, metavar='S',
+                   help='give up (land, kill) when the flight takes longer [s]')
+    p.add_argument('--json', action='store_true',
+                   help='print one JSON object on stdout and no progress lines')
+    p.set_defaults(func=run)
+
+
+# --------------------------------------------------------------------------------------------
+# Plan and metrics (ROS-free)
+# --------------------------------------------------------------------------------------------
+
+def load_plan_file(path: str) -> Dict[str, object]:
+    """``plan.*`` overrides from a YAML file: ``plan: {...}``, bare keys, or a ROS 2
+    parameter file (any section).
+
+    Raises:
+        ParameterError: If the file cannot be read or holds no plan keys.
+    """
+    try:
+        with open(path) as fh:
+            doc = yaml.safe_load(fh) or {}
+    except (OSError, yaml.YAMLError) as exc:
+        raise ParameterError(f'--plan {path}: {exc}') from None
+    if not isinstance(doc, dict):
+        raise ParameterError(f'--plan {path}: expected a mapping')
+    from ..core.params import flatten
+    if any(isinstance(v, dict) and 'ros__parameters' in v for v in doc.values()):
+        flat = {}
+        for v in doc.values():
+            if isinstance(v, dict):
+                flat.update(flatten(v.get('ros__parameters') or {}))
+    else:
+        flat = flatten(doc)
+    out = {}
+    for key, value in flat.items():
+        key = key if key.startswith('plan.') else 'plan.' + key
+        out[key] = value
+    if 'plan.waypoints_m' not in out:
+        raise ParameterError(f'--plan {path}: no waypoints_m (x, y, z triples)')
+    return out
+
+
+def delivery_index(waypoints: np.ndarray, index: Optional[int] = None) -> int:
+    """The delivery waypoint: ``index`` if given, else the one farthest from the first."""
+    n = len(waypoints)
+    if index is not None:
+        if not -n <= index < n:
+            raise ParameterError(f'--delivery-index {index}: the plan has {n} waypoints')
+        return index % n
+    d = np.linalg.norm(waypoints - waypoints[0], axis=1)
+    return int(np.argmax(d)) if n > 1 else 0
+
+
+def cable_angle(theta_l: float, phi_l: float) -> float:
+    """Cable angle from vertical [rad]: acos(cos(theta_L) cos(phi_L))."""
+    return math.acos(min(max(math.cos(theta_l) * math.cos(phi_l), -1.0), 1.0))
+
+
+@dataclass
+class FlightRecord:
+    """What the probe saw, on the wall clock of this process (``time.time()``) [s].
+
+    Attributes:
+        states: (t, state) on every change of mission/state.
+        phases: (t, phase) on every change of mission/phase.
+        truth: (t, quad position (3,), cable angle [rad]) per ground-truth sample.
+        command_times: Receive times of control/attitude_thrust.
+        fallbacks_total: Latest ``fallbacks_total`` of control/solver (None if never seen).
+        latency_s: Mocap-to-setpoint latencies reported by the simulator [s].
+        events: (t, event name) of the service calls that succeeded.
+    """
+
+    states: List[Tuple[float, str]] = field(default_factory=list)
+    phases: List[Tuple[float, str]] = field(default_factory=list)
+    truth: List[Tuple[float, Tuple[float, float, float], float]] = field(default_factory=list)
+    command_times: List[float] = field(default_factory=list)
+    fallbacks_total: Optional[int] = None
+    latency_s: List[float] = field(default_factory=list)
+    events: List[Tuple[float, str]] = field(default_factory=list)
+
+
+def _percentiles_ms(values_s: Sequence[float]) -> Dict[str, Optional[float]]:
+    if len(values_s) == 0:
+        return {'p50': None, 'p99': None}
+    a = np.asarray(values_s, dtype=float) * 1e3
+    return {'p50': round(float(np.percentile(a, 50)), 3),
+            'p99': round(float(np.percentile(a, 99)), 3)}
+
+
+def _first_after(items, t0, pred=lambda v: True):
+    for t, v in items:
+        if t >= t0 and pred(v):
+            return t
+    return None
+
+
+def _truth_at(truth, t):
+    """The ground-truth sample nearest to time t (None without samples)."""
+    if not truth or t is None:
+        return None
+    times = [s[0] for s in truth]
+    i = int(np.searchsorted(times, t))
+    cands = [j for j in (i - 1, i) if 0 <= j < len(truth)]
+    j = min(cands, key=lambda k: abs(times[k] - t))
+    return truth[j] if abs(times[j] - t) < 0.5 else None
+
+
+def summarise_flight(rec: FlightRecord, waypoints: np.ndarray, tolerance_m: float,
+                     delivery: int, residual_delay_s: float, success: bool,
+                     duration_s: float) -> Dict[str, object]:
+    """The summary object (keys :data:`SUMMARY_KEYS`; unknown values are None)."""
+    states = []
+    for _, s in rec.states:
+        if not states or states[-1] != s:
+            states.append(s)
+    n = len(waypoints)
+    target = np.asarray(waypoints[delivery], dtype=float)
+    phase_name = f'waypoint {delivery + 1}/{n}'
+    auto_t = _first_after(rec.states, -math.inf, lambda s: s == 'Auto')
+    start = _first_after(rec.phases, auto_t if auto_t is not None else math.inf,
+                         lambda p: p == phase_name)
+    end = None
+    if start is not None:
+        end = _first_after(rec.phases, start, lambda p: p != phase_name)
+    arrival = None
+    if start is not None:
+        stop = end if end is not None else math.inf
+        for t, pos, _ in rec.truth:
+            if start <= t <= stop and np.linalg.norm(np.asarray(pos) - target) <= tolerance_m:
+                arrival = t
+                break
+    delivery_error = None
+    sample = _truth_at(rec.truth, end)
+    if sample is not None:
+        delivery_error = round(float(np.linalg.norm(np.asarray(sample[1]) - target)), 4)
+    max_swing = None
+    if auto_t is not None and arrival is not None:
+        angles = [a for t, _, a in rec.truth if auto_t <= t <= arrival]
+        if angles:
+            max_swing = round(math.degrees(max(angles)), 3)
+    residual = None
+    sample = _truth_at(rec.truth, None if arrival is None else arrival + residual_delay_s)
+    if sample is not None:
+        residual = round(math.degrees(sample[2]), 3)
+    takeoff_t = next((t for t, e in rec.events if e == 'takeoff'), None)
+    land_t = next((t for t, e in rec.events if e == 'land'), math.inf)
+    if takeoff_t is not None:
+        cmds = [t for t in rec.command_times if takeoff_t <= t <= land_t]
+    else:
+        cmds = []
+    periods = np.diff(cmds) if len(cmds) > 1 else []
+    return {
+        'success': bool(success),
+        'states_visited': states,
+        'delivery_error_m': delivery_error,
+        'max_swing_transport_deg': max_swing,
+        'residual_swing_deg': residual,
+        'latency_ms': _percentiles_ms(rec.latency_s),
+        'control_period_ms': _percentiles_ms(periods),
+        'fallbacks': rec.fallbacks_total,
+        'duration_s': round(float(duration_s), 2),
+    }
+
+
+def arrival_time(rec: FlightRecord, waypoints: np.ndarray, tolerance_m: float,
+                 delivery: int) -> Optional[float]:
+    """When the quadrotor arrived at the delivery waypoint (see the module docstring)."""
+    phase_name = f'waypoint {delivery + 1}/{len(waypoints)}'
+    target = np.asarray(waypoints[delivery], dtype=float)
+    start = _first_after(rec.phases, -math.inf, lambda p: p == phase_name)
+    if start is None:
+        return None
+    for t, pos, _ in rec.truth:
+        if t >= start and np.linalg.norm(np.asarray(pos) - target) <= tolerance_m:
+            return t
+    return None
+
+
+# --------------------------------------------------------------------------------------------
+# The probe node (rclpy is imported here, not at module import: the CLI loads every module)
+# --------------------------------------------------------------------------------------------
+
+class _Probe:
+    """Subscriptions and service clients of the harness, spun in a background thread."""
+
+    MISSION_EVENTS = ('init', 'takeoff', 'automatic', 'land', 'kill')
+
+    def __init__(self, domain_id: int, namespace: str):
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticStatus
+        from geometry_msgs.msg import PoseStamped
+        from nav_msgs.msg import Odometry
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import String
+        from std_srvs.srv import Trigger
+        from ..nodes.qos import LATCHED, STREAM
+
+        self._rclpy = rclpy
+        self._Trigger = Trigger
+        self.ctx = rclpy.Context()
+        rclpy.init(args=[], context=self.ctx, domain_id=domain_id,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node('fly_probe', context=self.ctx,
+                                      namespace=namespace or None)
+        self.lock = threading.Lock()
+        self.rec = FlightRecord()
+        self.state: Optional[str] = None
+        self.phase: Optional[str] = None
+        self.link_up = False
+        self.seen = {'mocap': False, 'estimate': False, 'truth': False}
+        n = self.node
+        n.create_subscription(String, 'mission/state', self._on_state, LATCHED)
+        n.create_subscription(String, 'mission/phase', self._on_phase, LATCHED)
+        n.create_subscription(DiagnosticStatus, 'drone/status', self._on_status, LATCHED)
+        self._mocap_stamps: Dict[int, bool] = {}
+        self._quad_truth: Optional[Tuple[float, float, float]] = None
+        n.create_subscription(PoseStamped, 'mocap/quad/pose', self._on_mocap, STREAM)
+        n.create_subscription(JointState, 'estimator/state',
+                              lambda m: self._seen('estimate'), STREAM)
+        n.create_subscription(JointState, 'control/attitude_thrust', self._on_command, STREAM)
+        n.create_subscription(JointState, 'control/solver', self._on_solver, STREAM)
+        n.create_subscription(Odometry, 'sim/ground_truth', self._on_truth_quad, STREAM)
+        n.create_subscription(JointState, 'sim/ground_truth/swing', self._on_truth_swing,
+                              STREAM)
+        self.clients = {e: n.create_client(Trigger, f'mission/{e}')
+                        for e in self.MISSION_EVENTS}
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(n)
+        self._thread = threading.Thread(target=self._spin, name='fly-probe', daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        try:
+            self.executor.spin()
+        except Exception:  # noqa: BLE001 - shutdown races end the spin; nothing to report
+            pass
+
+    # ---- callbacks (probe thread) ------------------------------------------------------
+
+    def _seen(self, what: str) -> None:
+        self.seen[what] = True
+
+    def _on_state(self, msg) -> None:
+        with self.lock:
+            self.state = msg.data
+            self.rec.states.append((time.time(), msg.data))
+
+    def _on_phase(self, msg) -> None:
+        with self.lock:
+            self.phase = msg.data
+            self.rec.phases.append((time.time(), msg.data))
+
+    def _on_status(self, msg) -> None:
+        values = {kv.key: kv.value for kv in msg.values}
+        self.link_up = values.get('link') == 'up'
+
+    def _on_mocap(self, msg) -> None:
+        self.seen['mocap'] = True
+        ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        with self.lock:
+            self._mocap_stamps[ns] = False
+            if len(self._mocap_stamps) > 2000:
+                # Commands refer to recent frames only; keep the map small.
+                for key in list(self._mocap_stamps)[:1000]:
+                    del self._mocap_stamps[key]
+
+    def _on_command(self, msg) -> None:
+        now_ns = time.time_ns()
+        ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        with self.lock:
+            self.rec.command_times.append(now_ns * 1e-9)
+            # The first command carrying a mocap frame's stamp was computed from that frame.
+            if self._mocap_stamps.get(ns) is False:
+                self._mocap_stamps[ns] = True
+                self.rec.latency_s.append((now_ns - ns) * 1e-9)
+
+    def _on_solver(self, msg) -> None:
+        if 'fallbacks_total' in msg.name:
+            i = list(msg.name).index('fallbacks_total')
+            if i < len(msg.position) and math.isfinite(msg.position[i]):
+                with self.lock:
+                    self.rec.fallbacks_total = int(msg.position[i])
+
+    def _on_truth_quad(self, msg) -> None:
+        p = msg.pose.pose.position
+        self._quad_truth = (p.x, p.y, p.z)
+
+    def _on_truth_swing(self, msg) -> None:
+        # sim/ground_truth and .../swing come from the same world sample, quad first.
+        names = list(msg.name)
+        if self._quad_truth is None or 'theta_l' not in names or 'phi_l' not in names:
+            return
+        theta = msg.position[names.index('theta_l')]
+        phi = msg.position[names.index('phi_l')]
+        self.seen['truth'] = True
+        with self.lock:
+            self.rec.truth.append((time.time(), self._quad_truth, cable_angle(theta, phi)))
+
+    # ---- used by the flight sequence (main thread) -------------------------------------
+
+    def missing(self) -> List[str]:
+        """What the graph still lacks before a flight can start."""
+        out = [f'service mission/{e}' for e, c in self.clients.items()
+               if not c.service_is_ready()]
+        if self.state is None:
+            out.append('mission/state')
+        if not self.link_up:
+            out.append('drone/status link up')
+        out += [{'mocap': 'mocap/quad/pose', 'estimate': 'estimator/state',
+                 'truth': 'sim ground truth'}[k] for k, v in self.seen.items() if not v]
+        return out
+
+    def call(self, event: str, timeout_s: float) -> Tuple[bool, str]:
+        """Call mission/<event>; (success, message)."""
+        done = threading.Event()
+        future = self.clients[event].call_async(self._Trigger.Request())
+        future.add_done_callback(lambda f: done.set())
+        if not done.wait(timeout_s):
+            future.cancel()
+            return False, f'mission/{event}: no answer within {timeout_s:g} s'
+        res = future.result()
+        if res is None:
+            return False, f'mission/{event}: call failed'
+        if res.success:
+            with self.lock:
+                self.rec.events.append((time.time(), event))
+        return bool(res.success), str(res.message)
+
+    def snapshot(self) -> FlightRecord:
+        """A copy of the record so far."""
+        with self.lock:
+            r = self.rec
+            return FlightRecord(list(r.states), list(r.phases), list(r.truth),
+                                list(r.command_times), r.fallbacks_total, list(r.latency_s),
+                                list(r.events))
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=2.0)
+        self._thread.join(timeout=5.0)
+        self.node.destroy_node()
+        self._rclpy.try_shutdown(context=self.ctx)
+
+
+# --------------------------------------------------------------------------------------------
+# The flight
+# --------------------------------------------------------------------------------------------
+
+class _FlightFailed(SlungLoadError):
+    """The mission did not complete; the message says why."""
+
+
+def _wait(graph: Graph, probe: _Probe, pred, timeout_s: float, what: str) -> None:
+    """Wait for pred() while every process lives; the state machine may not land on its own."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        graph.check()
+        if pred():
+            return
+        if time.monotonic() > deadline:
+            raise _FlightFailed(f'timed out after {timeout_s:g} s waiting for {what} (state '
+                                f'{probe.state!r}, phase {probe.phase!r})')
+        time.sleep(0.05)
+
+
+def _step(graph, probe, progress, event, want_state, timeout_s, want_phase=None) -> None:
+    progress.phase(f'mission/{event}')
+    ok, message = probe.call(event, timeout_s=15.0)
+    if not ok:
+        raise _FlightFailed(f'mission/{event} refused: {message}')
+    _wait(graph, probe, lambda: probe.state == want_state, timeout_s,
+          f'mission/state {want_state} after {event}')
+    if want_phase is not None:
+        _wait(graph, probe, lambda: probe.phase == want_phase, timeout_s,
+              f'mission/phase {want_phase} after {event}')
+
+
+def _fly(graph: Graph, probe: _Probe, progress: Progress, plan: dict, args) -> None:
+    waypoints, tol, delivery = plan['waypoints'], plan['tolerance'], plan['delivery']
+    t_end = time.monotonic() + args.timeout
+    _step(graph, probe, progress, 'init', 'Idle', 15.0)
+    _step(graph, probe, progress, 'takeoff', 'Hover', plan['takeoff_timeout'] + 15.0,
+          'hovering')
+    _step(graph, probe, progress, 'automatic', 'Auto', 15.0)
+    progress.phase(f'flying the plan ({len(waypoints)} waypoints, delivery at waypoint '
+                   f'{delivery + 1})')
+    last_phase = None
+
+    def plan_done():
+        nonlocal last_phase
+        if probe.phase != last_phase:
+            last_phase = probe.phase
+            progress.phase(f'mission/phase {last_phase}')
+        if probe.state != 'Auto':
+            raise _FlightFailed(f'mission left Auto on its own (state {probe.state!r}, phase '
+                                f'{probe.phase!r}); see {graph.log_dir}/mission.log')
+        if probe.phase != 'holding':
+            return False
+        arrived = arrival_time(probe.snapshot(), waypoints, tol, delivery)
+        return arrived is not None and time.time() >= arrived + args.residual_delay
+
+    _wait(graph, probe, plan_done, max(t_end - time.monotonic(), 1.0),
+          'the plan to finish (phase holding)')
+    _step(graph, probe, progress, 'land', 'Idle', 15.0)
+    _wait(graph, probe, lambda: probe.phase == 'landed', max(t_end - time.monotonic(), 30.0),
+          'mission/phase landed')
+    _step(graph, probe, progress, 'kill', 'Off', 15.0)
+
+
+def _plan_info(params: dict, args) -> dict:
+    from ..core.flight_plan import FlightPlan
+    plan = FlightPlan.from_params(params)
+    waypoints = np.array([wp.position for wp in plan.waypoints], dtype=float)
+    return {'waypoints': waypoints, 'tolerance': plan.position_tolerance_m,
+            'delivery': delivery_index(waypoints, args.delivery_index),
+            'takeoff_timeout': float(params.get('mission.takeoff_timeout_s', 30.0))}
+
+
+def run(args) -> int:
+    """Fly; returns 0 when the mission completed, 1 when it failed (reason on stderr)."""
+    t0 = time.monotonic()
+    progress = Progress('fly', enabled=not args.json)
+    files = config_files()
+    node_ov, sim_ov = port_offset_overrides(args.port_offset, files)
+    if args.controller:
+        node_ov['controller.type'] = args.controller
+    if args.feedback:
+        node_ov['controller.feedback'] = args.feedback
+    if args.plan:
+        node_ov.update(load_plan_file(args.plan))
+    node_ov.update(parse_set(args.set))
+    sim_ov.update(parse_set(args.sim_set))
+    plan = _plan_info(node_parameters('mission', files, node_ov), args)
+    domain = args.domain_id if args.domain_id is not None else int(
+        os.environ.get('ROS_DOMAIN_ID', '0') or 0)
+    log_dir = args.log_dir or tempfile.mkdtemp(prefix='slungload_fly_')
+    specs = graph_specs(log_dir, args.ns, node_ov, sim_ov, files=files)
+    graph = Graph(specs, log_dir, env={'ROS_DOMAIN_ID': str(domain)}, launcher=args.launcher)
+    failure = None
+    probe = None
+    try:
+        progress.phase(f'starting {len(specs)} processes (logs in {log_dir})')
+        graph.start()
+        probe = _Probe(domain, args.ns)
+        progress.phase('waiting for the graph')
+        graph.wait_for(lambda: not probe.missing(), args.ready_timeout,
+                       'the graph (still missing: see below)')
+        _fly(graph, probe, progress, plan, args)
+    except GraphError as exc:
+        missing = probe.missing() if probe is not None else []
+        failure = str(exc) + (f'; still missing: {", ".join(missing)}' if missing else '')
+    except _FlightFailed as exc:
+        failure = str(exc)
+    except KeyboardInterrupt:
+        failure = 'interrupted'
+    finally:
+        if probe is not None and failure is not None and probe.state not in (None, 'Off'):
+            # Whatever went wrong, stop the motors before the graph goes away.
+            probe.call('kill', timeout_s=5.0)
+        progress.phase('stopping the graph')
+        record = probe.snapshot() if probe is not None else FlightRecord()
+        try:
+            if probe is not None:
+                probe.close()
+        finally:
+            try:
+                graph.stop()
+            except GraphError as exc:
+                failure = failure or str(exc)
+    summary = summarise_flight(record, plan['waypoints'], plan['tolerance'], plan['delivery'],
+                               args.residual_delay, failure is None, time.monotonic() - t0)
+    if failure is None and summary['states_visited'] != EXPECTED_STATES:
+        failure = f'states visited {summary["states_visited"]}, expected {EXPECTED_STATES}'
+        summary['success'] = False
+    if args.json:
+        emit_json(summary)
+    else:
+        _print_summary(summary, log_dir)
+    if failure is not None:
+        print(f'slungload fly: mission failed: {failure}', file=sys.stderr)
+        return 1
+    return 0
+
+
+def _print_summary(s: dict, log_dir: str) -> None:
+    def fmt(v, unit=''):
+        return 'n/a' if v is None else f'{v:g}{unit}'
+    lines = [
+        f"result:                  {'success' if s['success'] else 'FAILED'}",
+        f"states visited:          {' -> '.join(s['states_visited']) or 'none'}",
+        f"delivery error:          {fmt(s['delivery_error_m'], ' m')}",
+        f"max swing in transport:  {fmt(s['max_swing_transport_deg'], ' deg')}",
+        f"residual swing:          {fmt(s['residual_swing_deg'], ' deg')}",
+        f"latency p50 / p99:       {fmt(s['latency_ms']['p50'])} / "
+        f"{fmt(s['latency_ms']['p99'], ' ms')}",
+        f"control period p50/p99:  {fmt(s['control_period_ms']['p50'])} / "
+        f"{fmt(s['control_period_ms']['p99'], ' ms')}",
+        f"solver fallbacks:        {fmt(s['fallbacks'])}",
+        f"duration:                {fmt(s['duration_s'], ' s')}",
+        f'logs:                    {log_dir}',
+    ]
+    print('\n'.join(lines))
