@@ -1,0 +1,695 @@
+"""Metrics and thesis-style figures of a recorded flight, from the bag alone (no ROS).
+
+Works on any rosbag2 folder with the graph contract's topics (msg_docs/tools.md), recorded
+here or elsewhere, namespaced or not. Every time is the bag's receive time, in seconds from
+the first message of the bag.
+
+Sources, best first: the quadrotor and load positions from ``sim/ground_truth`` (+
+``/load``) when the bag has them, else from ``mocap/quad/pose`` and ``mocap/load/pose``; the
+swing angles from ``sim/ground_truth/swing``, else from the two positions (inverse of Eq.
+2-16, :func:`swing_from_positions`), else from ``estimator/swing``; the attitude from
+``drone/attitude``, else the ground-truth orientation.
+
+Metric definitions (:func:`flight_metrics`):
+
+* A *transport leg* starts when ``mission/reference`` changes by more than ``min_step_m``
+  while the mission state is Auto (or up to ``lead_s`` before Auto is entered), and ends at
+  the next change or when Auto is left. Overshoot, rise and settling time (2 % band) of a leg
+  are :func:`~slungload_ros.core.metrics.step_metrics` of the quadrotor position projected on
+  the leg's direction, from the leg start.
+* Delivery error: horizontal distance between the load position averaged over the last
+  ``tail_s`` of the last leg and that leg's reference (the quadrotor's if the bag has no load).
+* Maximum swing during transport: the largest cable angle acos(cos theta_L cos phi_L) over all
+  legs; residual swing: the largest over the last ``residual_s`` of the last leg.
+* Latency: for each ``control/attitude_thrust``, its receive time minus its header.stamp.
+  The stamp is that of the mocap frame the estimate was corrected with, so the commands whose
+  stamp equals a recorded ``mocap/quad/pose`` stamp are the traced ones (mocap time of the
+  frame -> command on the wire); the others were predicted steps. Also the mocap and
+  estimator hops (receive time - stamp).
+* Fallbacks: ``control/solver`` samples with ``fallback`` = 1, and the controller's own
+  ``fallbacks_total`` at the end.
+"""
+
+from dataclasses import asdict, dataclass, field
+import json
+import math
+import os
+from typing import Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from ..core.metrics import cable_angle, percentiles, step_metrics
+from .bag import BagError, Messages, read_bag
+
+__all__ = ['Series', 'FlightData', 'Leg', 'FlightMetrics', 'load_flight', 'flight_from_messages',
+           'flight_metrics', 'plot_flight', 'write_report', 'make_report',
+           'swing_from_positions', 'rpy_from_quaternion', 'STATE_COLOURS']
+
+#: Shading of the mission states on every time plot.
+STATE_COLOURS = {'Off': '#bbbbbb', 'Idle': '#9ecae1', 'Hover': '#fdd49e', 'Auto': '#a1d99b',
+                 'Manual': '#fcbba1'}
+COMMAND_NAMES = ('thrust_n', 'phi_ref_rad', 'theta_ref_rad', 'yaw_ref_rad')
+SOLVER_NAMES = ('solve_time_ms', 'iterations', 'fallbacks_total', 'fallback', 'law')
+
+
+@dataclass
+class Series:
+    """Samples of one signal: ``t`` [s from the bag start] (n,), ``v`` (n, k)."""
+
+    t: np.ndarray
+    v: np.ndarray
+
+    @classmethod
+    def empty(cls, k: int) -> 'Series':
+        return cls(np.zeros(0), np.zeros((0, k)))
+
+    def __len__(self) -> int:
+        return int(self.t.size)
+
+    def window(self, t0: float, t1: float) -> 'Series':
+        """Samples with t0 <= t <= t1."""
+        m = (self.t >= t0) & (self.t <= t1)
+        return Series(self.t[m], self.v[m])
+
+
+@dataclass
+class FlightData:
+    """The signals of one flight (see the module docstring for the sources).
+
+    Attributes:
+        t0_ns: Receive time of the first message of the bag [ns since epoch].
+        t_end: Last receive time [s].
+        quad, load: Positions ENU (n, 3) [m]; ``sources`` says where they came from.
+        swing: (theta_L, phi_L) [rad]; swing_est: the estimator's, if recorded.
+        reference: Set points (n, 3) [m], each held until the next.
+        states: (state, t_start, t_end) intervals of mission/state.
+        phases: (t, phase) of mission/phase.
+        attitude: (roll, pitch) [rad].
+        command: (thrust_n, phi_ref, theta_ref, yaw_ref); command_stamp_ns their stamps.
+        solver: SOLVER_NAMES columns.
+        thrust_true: Thrust applied by the simulated plant [N], if recorded.
+        mocap_lat_ms, est_lat_ms: Receive time - stamp of mocap/quad/pose, estimator/state.
+        command_lat_ms: Receive time - stamp of every command; command_traced: stamp is a
+            recorded mocap stamp.
+        counts: Messages per topic.
+        sources: Which topic each signal came from.
+    """
+
+    t0_ns: int
+    t_end: float
+    quad: Series
+    load: Series
+    swing: Series
+    swing_est: Series
+    reference: Series
+    states: List[Tuple[str, float, float]]
+    phases: List[Tuple[float, str]]
+    attitude: Series
+    command: Series
+    command_stamp_ns: np.ndarray
+    solver: Series
+    thrust_true: Series
+    mocap_lat_ms: np.ndarray
+    est_lat_ms: np.ndarray
+    command_lat_ms: np.ndarray
+    command_traced: np.ndarray
+    counts: Dict[str, int]
+    sources: Dict[str, str]
+
+
+@dataclass
+class Leg:
+    """One transport leg and its step metrics (quadrotor, projected on the leg direction)."""
+
+    t_start: float
+    t_end: float
+    start: Tuple[float, float, float]
+    target: Tuple[float, float, float]
+    length_m: float
+    rise_time_s: float
+    settling_time_s: float
+    overshoot_pct: float
+    max_swing_deg: float
+
+
+@dataclass
+class FlightMetrics:
+    """The numbers of report.md (nan where the bag cannot tell)."""
+
+    duration_s: float
+    states_visited: List[str]
+    legs: List[Leg]
+    delivery_error_m: float
+    delivery_source: str
+    quad_final_error_m: float
+    max_swing_transport_deg: float
+    residual_swing_deg: float
+    max_overshoot_pct: float
+    max_settling_time_s: float
+    command_latency_ms: Dict[str, float]
+    commands_traced: int
+    commands_total: int
+    mocap_latency_ms: Dict[str, float]
+    estimator_latency_ms: Dict[str, float]
+    solve_time_ms: Dict[str, float]
+    fallback_samples: int
+    fallbacks_total: float
+    counts: Dict[str, int] = field(default_factory=dict)
+    sources: Dict[str, str] = field(default_factory=dict)
+
+
+# ---- extraction ----------------------------------------------------------------------
+
+
+def rpy_from_quaternion(x, y, z, w) -> np.ndarray:
+    """(roll, pitch, yaw) of R = Rz(yaw) Ry(pitch) Rx(roll) (Eq. 2-1), arrays allowed."""
+    x, y, z, w = (np.asarray(a, dtype=float) for a in (x, y, z, w))
+    roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
+    yaw = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return np.stack([roll, pitch, yaw], axis=-1)
+
+
+def swing_from_positions(quad: np.ndarray, load: np.ndarray) -> np.ndarray:
+    """(theta_L, phi_L) (n, 2) from positions (n, 3): the inverse of Eq. 2-16.
+
+    Same formula as :func:`slungload_ros.core.kinematics.swing_angles`, vectorised.
+    """
+    d = np.asarray(load, dtype=float) - np.asarray(quad, dtype=float)
+    theta = np.arctan2(d[:, 1], np.hypot(d[:, 0], d[:, 2]))
+    phi = np.arctan2(d[:, 0], -d[:, 2])
+    return np.stack([theta, phi], axis=1)
+
+
+def _topic(messages: Messages, name: str, ns: str) -> Optional[str]:
+    """The bag topic for a contract name: '/<ns>/<name>', else '/<name>', else a unique
+    '*/<name>' (a bag of one namespaced vehicle)."""
+    if name.startswith('/'):
+        return name if name in messages else None
+    if ns:
+        full = '/' + ns.strip('/') + '/' + name
+        return full if full in messages else None
+    if '/' + name in messages:
+        return '/' + name
+    hits = [t for t in messages if t.endswith('/' + name)]
+    return hits[0] if len(hits) == 1 else None
+
+
+def _stamp_ns(msg) -> int:
+    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+
+
+def _times(items, t0_ns: int) -> np.ndarray:
+    return np.array([(t - t0_ns) * 1e-9 for t, _ in items], dtype=float)
+
+
+def _points(items, t0_ns: int, get) -> Series:
+    if not items:
+        return Series.empty(3)
+    v = np.array([[float(c) for c in (get(m).x, get(m).y, get(m).z)] for _, m in items])
+    return Series(_times(items, t0_ns), v)
+
+
+def _joint(items, t0_ns: int, names: Sequence[str]) -> Series:
+    if not items:
+        return Series.empty(len(names))
+    rows = []
+    for _, m in items:
+        by = dict(zip(list(m.name), [float(p) for p in m.position]))
+        rows.append([by.get(n, math.nan) for n in names])
+    return Series(_times(items, t0_ns), np.array(rows, dtype=float))
+
+
+def _latency_ms(items) -> np.ndarray:
+    return np.array([(t - _stamp_ns(m)) * 1e-6 for t, m in items if _stamp_ns(m) > 0])
+
+
+def flight_from_messages(messages: Messages, ns: str = '') -> FlightData:
+    """Build :class:`FlightData` from :func:`~slungload_ros.tools.bag.read_bag` output.
+
+    Raises:
+        BagError: The bag has no quadrotor position (neither ground truth nor mocap).
+    """
+    every = [t for items in messages.values() for t, _ in items]
+    if not every:
+        raise BagError('flight report: the bag has no messages')
+    t0 = min(every)
+    t_end = (max(every) - t0) * 1e-9
+
+    def items(name):
+        topic = _topic(messages, name, ns)
+        return (messages.get(topic) or []) if topic else []
+
+    def src(name):
+        return _topic(messages, name, ns)
+    sources = {}
+    if items('sim/ground_truth'):
+        quad = _points(items('sim/ground_truth'), t0, lambda m: m.pose.pose.position)
+        sources['quad'] = src('sim/ground_truth')
+        load_items = items('sim/ground_truth/load')
+        load = _points(load_items, t0, lambda m: m.pose.pose.position)
+        sources['load'] = src('sim/ground_truth/load') if load_items else ''
+    elif items('mocap/quad/pose'):
+        quad = _points(items('mocap/quad/pose'), t0, lambda m: m.pose.position)
+        sources['quad'] = src('mocap/quad/pose')
+        load = _points(items('mocap/load/pose'), t0, lambda m: m.pose.position)
+        sources['load'] = src('mocap/load/pose') if len(load) else ''
+    else:
+        raise BagError('flight report: no sim/ground_truth and no mocap/quad/pose in the bag')
+
+    swing_est = _joint(items('estimator/swing'), t0, ('theta_l', 'phi_l'))
+    if items('sim/ground_truth/swing'):
+        swing = _joint(items('sim/ground_truth/swing'), t0, ('theta_l', 'phi_l'))
+        sources['swing'] = src('sim/ground_truth/swing')
+    elif len(load) and len(quad):
+        at = np.column_stack([np.interp(quad.t, load.t, load.v[:, i]) for i in range(3)])
+        inside = (quad.t >= load.t[0]) & (quad.t <= load.t[-1])
+        swing = Series(quad.t[inside], swing_from_positions(quad.v[inside], at[inside]))
+        sources['swing'] = f'{sources["quad"]} + {sources["load"]}'
+    else:
+        swing = swing_est
+        sources['swing'] = src('estimator/swing') or ''
+
+    reference = _points(items('mission/reference'), t0, lambda m: m.point)
+    sources['reference'] = src('mission/reference') or ''
+    state_items = items('mission/state')
+    states = []
+    for i, (t, m) in enumerate(state_items):
+        t1 = state_items[i + 1][0] if i + 1 < len(state_items) else None
+        states.append((str(m.data), (t - t0) * 1e-9,
+                       t_end if t1 is None else (t1 - t0) * 1e-9))
+    phases = [((t - t0) * 1e-9, str(m.data)) for t, m in items('mission/phase')]
+
+    att_items = items('drone/attitude')
+    if att_items:
+        q = np.array([[m.orientation.x, m.orientation.y, m.orientation.z, m.orientation.w]
+                      for _, m in att_items], dtype=float)
+        attitude = Series(_times(att_items, t0), rpy_from_quaternion(*q.T)[:, :2])
+        sources['attitude'] = src('drone/attitude')
+    elif items('sim/ground_truth'):
+        gt = items('sim/ground_truth')
+        q = np.array([[m.pose.pose.orientation.x, m.pose.pose.orientation.y,
+                       m.pose.pose.orientation.z, m.pose.pose.orientation.w]
+                      for _, m in gt], dtype=float)
+        attitude = Series(_times(gt, t0), rpy_from_quaternion(*q.T)[:, :2])
+        sources['attitude'] = src('sim/ground_truth')
+    else:
+        attitude = Series.empty(2)
+        sources['attitude'] = ''
+
+    cmd_items = items('control/attitude_thrust')
+    command = _joint(cmd_items, t0, COMMAND_NAMES)
+    cmd_stamps = np.array([_stamp_ns(m) for _, m in cmd_items], dtype=np.int64)
+    cmd_recv = np.array([t for t, _ in cmd_items], dtype=np.int64)
+    mocap_stamps = {_stamp_ns(m) for _, m in items('mocap/quad/pose')}
+    valid = cmd_stamps > 0
+    command_lat = (cmd_recv[valid] - cmd_stamps[valid]) * 1e-6
+    traced = np.array([s in mocap_stamps for s in cmd_stamps[valid]], dtype=bool)
+
+    return FlightData(
+        t0_ns=int(t0), t_end=float(t_end), quad=quad, load=load, swing=swing,
+        swing_est=swing_est, reference=reference, states=states, phases=phases,
+        attitude=attitude, command=command, command_stamp_ns=cmd_stamps,
+        solver=_joint(items('control/solver'), t0, SOLVER_NAMES),
+        thrust_true=_joint(items('sim/ground_truth/status'), t0, ('thrust_n',)),
+        mocap_lat_ms=_latency_ms(items('mocap/quad/pose')),
+        est_lat_ms=_latency_ms(items('estimator/state')),
+        command_lat_ms=command_lat, command_traced=traced,
+        counts={t: len(v) for t, v in messages.items()}, sources=sources)
+
+
+def load_flight(path: str, ns: str = '') -> FlightData:
+    """Read a bag folder and extract the flight (see :func:`flight_from_messages`)."""
+    return flight_from_messages(read_bag(path), ns)
+
+
+# ---- metrics -------------------------------------------------------------------------
+
+
+def _ref_at(reference: Series, t: float) -> Optional[np.ndarray]:
+    i = np.searchsorted(reference.t, t, side='right') - 1
+    return None if i < 0 else reference.v[i]
+
+
+def _legs(data: FlightData, min_step_m: float, lead_s: float) -> List[Tuple[float, float,
+                                                                            np.ndarray,
+                                                                            np.ndarray]]:
+    out = []
+    ref = data.reference
+    for state, a0, a1 in data.states:
+        if state != 'Auto' or not len(ref):
+            continue
+        idx = np.nonzero((ref.t >= a0 - lead_s) & (ref.t < a1))[0]
+        prev = _ref_at(ref, a0 - lead_s - 1e-9)
+        changes = []
+        for i in idx:
+            p = ref.v[i]
+            if prev is None:
+                prev = p
+                continue
+            if np.linalg.norm(p - prev) > min_step_m:
+                changes.append((float(ref.t[i]), prev.copy(), p.copy()))
+            prev = p
+        for j, (tc, p0, p1) in enumerate(changes):
+            te = changes[j + 1][0] if j + 1 < len(changes) else a1
+            out.append((tc, float(te), p0, p1))
+    return out
+
+
+def _pct(samples) -> Dict[str, float]:
+    s = np.asarray(samples, dtype=float)
+    if s.size == 0:
+        return {'p50': math.nan, 'p99': math.nan, 'max': math.nan, 'n': 0}
+    return {**percentiles(s), 'n': int(s.size)}
+
+
+def flight_metrics(data: FlightData, tail_s: float = 1.0, residual_s: float = 2.0,
+                   band: float = 0.02, min_step_m: float = 0.01,
+                   lead_s: float = 0.25) -> FlightMetrics:
+    """The flight's metrics (definitions in the module docstring)."""
+    legs = []
+    for tc, te, p0, p1 in _legs(data, min_step_m, lead_s):
+        d = p1 - p0
+        length = float(np.linalg.norm(d))
+        q = data.quad.window(tc, te)
+        if len(q) < 2:
+            continue
+        s = (q.v - p0) @ (d / length)
+        sm = step_metrics(q.t, s, 0.0, length, t_step=tc, band=band,
+                          tail_s=min(tail_s, te - tc))
+        sw = data.swing.window(tc, te)
+        swing = float(np.rad2deg(cable_angle(sw.v[:, 0], sw.v[:, 1]).max())) if len(sw) \
+            else math.nan
+        legs.append(Leg(tc, te, tuple(p0.tolist()), tuple(p1.tolist()), length,
+                        sm.rise_time_s, sm.settling_time_s, sm.overshoot_pct, swing))
+    delivery = quad_err = residual = math.nan
+    source = ''
+    if legs:
+        last = legs[-1]
+        target = np.asarray(last.target)
+        body = data.load if len(data.load.window(last.t_end - tail_s, last.t_end)) else data.quad
+        source = 'load' if body is data.load else 'quad'
+        w = body.window(last.t_end - tail_s, last.t_end)
+        delivery = float(np.linalg.norm(w.v[:, :2].mean(axis=0) - target[:2]))
+        wq = data.quad.window(last.t_end - tail_s, last.t_end)
+        if len(wq):
+            quad_err = float(np.linalg.norm(wq.v.mean(axis=0) - target))
+        sw = data.swing.window(last.t_end - residual_s, last.t_end)
+        if len(sw):
+            residual = float(np.rad2deg(cable_angle(sw.v[:, 0], sw.v[:, 1]).max()))
+    swings = [leg.max_swing_deg for leg in legs if math.isfinite(leg.max_swing_deg)]
+    solver = data.solver
+    solve = solver.v[:, 0] if len(solver) else np.zeros(0)
+    if len(solver) and np.any(np.isfinite(solver.v[:, 4])):
+        solve = solver.v[solver.v[:, 4] == 3, 0]
+    solve = solve[np.isfinite(solve)]
+    fallback_samples = int(np.sum(solver.v[:, 3] >= 0.5)) if len(solver) else 0
+    totals = solver.v[:, 2][np.isfinite(solver.v[:, 2])] if len(solver) else np.zeros(0)
+    traced = data.command_lat_ms[data.command_traced]
+    visited = []
+    for state, _a, _b in data.states:
+        if not visited or visited[-1] != state:
+            visited.append(state)
+    return FlightMetrics(
+        duration_s=data.t_end, states_visited=visited, legs=legs,
+        delivery_error_m=delivery, delivery_source=source, quad_final_error_m=quad_err,
+        max_swing_transport_deg=max(swings) if swings else math.nan,
+        residual_swing_deg=residual,
+        max_overshoot_pct=max((leg.overshoot_pct for leg in legs), default=math.nan),
+        max_settling_time_s=(max(leg.settling_time_s for leg in legs) if legs else math.nan),
+        command_latency_ms=_pct(traced), commands_traced=int(traced.size),
+        commands_total=int(data.command_lat_ms.size),
+        mocap_latency_ms=_pct(data.mocap_lat_ms), estimator_latency_ms=_pct(data.est_lat_ms),
+        solve_time_ms=_pct(solve), fallback_samples=fallback_samples,
+        fallbacks_total=float(totals[-1]) if totals.size else math.nan,
+        counts=dict(data.counts), sources=dict(data.sources))
+
+
+# ---- figures -------------------------------------------------------------------------
+
+
+def _mpl():
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _bands(ax, data: FlightData) -> None:
+    """Shade the mission states (labelled once each, for :func:`_legends`)."""
+    seen = set()
+    for state, a, b in data.states:
+        ax.axvspan(a, b, color=STATE_COLOURS.get(state, '#eeeeee'), alpha=0.35, lw=0,
+                   label=None if state in seen else state)
+        seen.add(state)
+
+
+def _legends(ax, states: bool, loc: str = 'lower right') -> None:
+    """One legend for the signals and, if ``states``, one for the state bands."""
+    from matplotlib.lines import Line2D
+    handles, labels = ax.get_legend_handles_labels()
+    lines = [(h, lab) for h, lab in zip(handles, labels) if isinstance(h, Line2D)]
+    bands = [(h, lab) for h, lab in zip(handles, labels) if not isinstance(h, Line2D)]
+    if states and bands:
+        ax.add_artist(ax.legend(*zip(*bands), loc='upper right', fontsize=7,
+                                ncol=len(bands), title='mission state', title_fontsize=7))
+    if lines:
+        ax.legend(*zip(*lines), loc=loc, fontsize=7)
+
+
+def _finish(ax, ylabel):
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+
+
+def _step(ax, series: Series, col: int, t_end: float, **kw):
+    if not len(series):
+        return
+    t = np.append(series.t, t_end)
+    v = np.append(series.v[:, col], series.v[-1, col])
+    ax.step(t, v, where='post', **kw)
+
+
+def plot_flight(data: FlightData, outdir: str, bounds: Dict[str, float],
+                title: str = 'flight') -> List[str]:
+    """Write position, swing, attitude, thrust, solver (and xy, latency) PNGs.
+
+    Args:
+        data: The flight.
+        outdir: Folder (created).
+        bounds: 'thrust_min_n', 'thrust_max_n', 'angle_max_rad' (vehicle.yaml).
+        title: Figure title prefix.
+
+    Returns:
+        Paths of the PNGs written.
+    """
+    plt = _mpl()
+    os.makedirs(outdir, exist_ok=True)
+    paths = []
+
+    def save(fig, name):
+        path = os.path.join(outdir, name)
+        fig.tight_layout()
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+        paths.append(path)
+
+    fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+    for i, (ax, lab) in enumerate(zip(axes, 'xyz')):
+        _bands(ax, data)
+        if len(data.quad):
+            ax.plot(data.quad.t, data.quad.v[:, i], lw=1.0, label=f'{lab}_Q')
+        if len(data.load):
+            ax.plot(data.load.t, data.load.v[:, i], lw=0.9, alpha=0.8, label=f'{lab}_L')
+        _step(ax, data.reference, i, data.t_end, color='k', ls='--', lw=0.9,
+              label=f'{lab}_ref')
+        _finish(ax, f'{lab} [m]')
+        _legends(ax, states=(i == 0))
+    axes[0].set_title(f'{title}: quadrotor and load position ({data.sources.get("quad")})')
+    axes[-1].set_xlabel('time [s]')
+    save(fig, 'position.png')
+
+    fig, ax = plt.subplots(figsize=(9, 3.8))
+    _bands(ax, data)
+    if len(data.swing):
+        ax.plot(data.swing.t, np.rad2deg(data.swing.v[:, 0]), lw=1.0, label='theta_L')
+        ax.plot(data.swing.t, np.rad2deg(data.swing.v[:, 1]), lw=1.0, label='phi_L')
+    if len(data.swing_est) and data.swing is not data.swing_est:
+        ax.plot(data.swing_est.t, np.rad2deg(data.swing_est.v[:, 0]), ':', lw=0.8,
+                label='theta_L (estimate)')
+        ax.plot(data.swing_est.t, np.rad2deg(data.swing_est.v[:, 1]), ':', lw=0.8,
+                label='phi_L (estimate)')
+    _finish(ax, 'swing [deg]')
+    ax.set_xlabel('time [s]')
+    ax.set_title(f'{title}: swing angles')
+    _legends(ax, states=True)
+    save(fig, 'swing.png')
+
+    lim = math.degrees(bounds['angle_max_rad'])
+    fig, axes = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
+    for j, (ax, lab, col) in enumerate(((axes[0], 'phi', 1), (axes[1], 'theta', 2))):
+        _bands(ax, data)
+        if len(data.attitude):
+            ax.plot(data.attitude.t, np.rad2deg(data.attitude.v[:, j]), lw=0.9, label=lab)
+        if len(data.command):
+            ax.plot(data.command.t, np.rad2deg(data.command.v[:, col]), lw=0.9, alpha=0.85,
+                    label=f'{lab}_ref')
+        ax.axhline(lim, color='r', ls='--', lw=0.8, label='bound')
+        ax.axhline(-lim, color='r', ls='--', lw=0.8)
+        _finish(ax, f'{lab} [deg]')
+        _legends(ax, states=(j == 0))
+    axes[0].set_title(f'{title}: attitude and references')
+    axes[-1].set_xlabel('time [s]')
+    save(fig, 'attitude.png')
+
+    fig, ax = plt.subplots(figsize=(9, 3.8))
+    _bands(ax, data)
+    if len(data.command):
+        ax.plot(data.command.t, data.command.v[:, 0], lw=0.9, label='commanded f')
+    if len(data.thrust_true):
+        ax.plot(data.thrust_true.t, data.thrust_true.v[:, 0], lw=0.8, alpha=0.7,
+                label='applied f (sim)')
+    ax.axhline(bounds['thrust_min_n'], color='r', ls='--', lw=0.8, label='bounds')
+    ax.axhline(bounds['thrust_max_n'], color='r', ls='--', lw=0.8)
+    _finish(ax, 'thrust [N]')
+    ax.set_xlabel('time [s]')
+    ax.set_title(f'{title}: thrust')
+    _legends(ax, states=True, loc='center right')
+    save(fig, 'thrust.png')
+
+    fig, ax = plt.subplots(figsize=(9, 3.8))
+    _bands(ax, data)
+    if len(data.solver):
+        ax.plot(data.solver.t, data.solver.v[:, 0], lw=0.8, label='solve time')
+        fb = data.solver.v[:, 3] >= 0.5
+        if np.any(fb):
+            ax.plot(data.solver.t[fb], data.solver.v[fb, 0], 'rx', ms=5, label='fallback')
+    _finish(ax, 'solve time [ms]')
+    ax.set_xlabel('time [s]')
+    ax.set_title(f'{title}: controller computation')
+    _legends(ax, states=True, loc='center right')
+    save(fig, 'solver.png')
+
+    fig, ax = plt.subplots(figsize=(6, 6))
+    if len(data.quad):
+        ax.plot(data.quad.v[:, 0], data.quad.v[:, 1], lw=1.0, label='quadrotor')
+    if len(data.load):
+        ax.plot(data.load.v[:, 0], data.load.v[:, 1], lw=0.8, alpha=0.8, label='load')
+    if len(data.reference):
+        ax.plot(data.reference.v[:, 0], data.reference.v[:, 1], 'k+--', lw=0.6, ms=9,
+                label='set points')
+    ax.set_xlabel('x (east) [m]')
+    ax.set_ylabel('y (north) [m]')
+    ax.set_aspect('equal', adjustable='datalim')
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f'{title}: top view')
+    save(fig, 'xy.png')
+
+    if data.command_lat_ms.size:
+        fig, ax = plt.subplots(figsize=(7, 3.5))
+        traced = data.command_lat_ms[data.command_traced]
+        other = data.command_lat_ms[~data.command_traced]
+        if traced.size:
+            ax.hist(traced, bins=50, alpha=0.8, label='mocap -> command (traced)')
+        if other.size:
+            ax.hist(other, bins=50, alpha=0.5, label='predicted steps')
+        ax.set_xlabel('command receive time - stamp [ms]')
+        ax.set_ylabel('commands')
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3)
+        ax.set_title(f'{title}: latency')
+        save(fig, 'latency.png')
+    return paths
+
+
+# ---- report --------------------------------------------------------------------------
+
+
+def _f(v, digits):
+    return 'n/a' if v is None or not math.isfinite(v) else f'{v:.{digits}f}'
+
+
+def write_report(metrics: FlightMetrics, outdir: str, pngs: Sequence[str],
+                 bag: str = '') -> str:
+    """Write report.md and metrics.json into ``outdir``; returns the report's path."""
+    m = metrics
+    cl, ml, el, st = (m.command_latency_ms, m.mocap_latency_ms, m.estimator_latency_ms,
+                      m.solve_time_ms)
+    rows = [
+        ('flight duration', _f(m.duration_s, 3), 's'),
+        ('transport legs', str(len(m.legs)), ''),
+        ('delivery error', _f(m.delivery_error_m, 4), 'm'),
+        ('quadrotor final error', _f(m.quad_final_error_m, 4), 'm'),
+        ('max swing during transport', _f(m.max_swing_transport_deg, 3), 'deg'),
+        ('residual swing', _f(m.residual_swing_deg, 3), 'deg'),
+        ('max overshoot', _f(m.max_overshoot_pct, 2), '%'),
+        ('max settling time', _f(m.max_settling_time_s, 3), 's'),
+        ('command latency p50', _f(cl['p50'], 3), 'ms'),
+        ('command latency p99', _f(cl['p99'], 3), 'ms'),
+        ('command latency max', _f(cl['max'], 3), 'ms'),
+        ('commands traced to a mocap frame', f'{m.commands_traced} / {m.commands_total}', ''),
+        ('mocap latency p50', _f(ml['p50'], 3), 'ms'),
+        ('mocap latency p99', _f(ml['p99'], 3), 'ms'),
+        ('estimator latency p50', _f(el['p50'], 3), 'ms'),
+        ('estimator latency p99', _f(el['p99'], 3), 'ms'),
+        ('solve time p50', _f(st['p50'], 3), 'ms'),
+        ('solve time p99', _f(st['p99'], 3), 'ms'),
+        ('solve time max', _f(st['max'], 3), 'ms'),
+        ('fallback samples', str(m.fallback_samples), ''),
+        ('fallbacks total (controller)', _f(m.fallbacks_total, 0), ''),
+    ]
+    lines = ['# Flight report', '']
+    if bag:
+        lines += [f'Bag: `{bag}`', '']
+    lines += [f'Mission states: {" -> ".join(m.states_visited) or "n/a"}', '',
+              'Sources: ' + ', '.join(f'{k} `{v}`' for k, v in m.sources.items() if v), '',
+              '| metric | value | unit |', '|---|---|---|']
+    lines += [f'| {name} | {value} | {unit} |' for name, value, unit in rows]
+    lines += ['', '## Transport legs', '',
+              '| leg | start [s] | end [s] | from [m] | to [m] | length [m] | rise [s] | '
+              'settling [s] | overshoot [%] | max swing [deg] |',
+              '|---|---|---|---|---|---|---|---|---|---|']
+    for i, leg in enumerate(m.legs, 1):
+        lines.append(
+            f'| {i} | {leg.t_start:.3f} | {leg.t_end:.3f} | '
+            f'{", ".join(f"{c:.2f}" for c in leg.start)} | '
+            f'{", ".join(f"{c:.2f}" for c in leg.target)} | {leg.length_m:.3f} | '
+            f'{_f(leg.rise_time_s, 3)} | {_f(leg.settling_time_s, 3)} | '
+            f'{_f(leg.overshoot_pct, 2)} | {_f(leg.max_swing_deg, 3)} |')
+    lines += ['', 'Definitions: msg_docs/tools.md (flight report). Times are bag receive '
+              'times from the first message.', '', '## Figures', '']
+    lines += [f'![{os.path.basename(p)}]({os.path.basename(p)})' for p in pngs]
+    lines += ['', '## Messages per topic', '', '| topic | messages |', '|---|---|']
+    lines += [f'| {t} | {n} |' for t, n in sorted(m.counts.items())]
+    os.makedirs(outdir, exist_ok=True)
+    path = os.path.join(outdir, 'report.md')
+    with open(path, 'w') as fh:
+        fh.write('\n'.join(lines) + '\n')
+    with open(os.path.join(outdir, 'metrics.json'), 'w') as fh:
+        json.dump(_json_clean(asdict(m)), fh, indent=2, allow_nan=False)
+    return path
+
+
+def _json_clean(obj):
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, dict):
+        return {k: _json_clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_clean(v) for v in obj]
+    return obj
+
+
+def make_report(bag: str, outdir: str, bounds: Dict[str, float], ns: str = '',
+                **metric_options) -> Tuple[FlightMetrics, List[str]]:
+    """Read ``bag``, write the PNGs, report.md and metrics.json into ``outdir``.
+
+    Returns:
+        (metrics, [report path, png paths...]).
+    """
+    data = load_flight(bag, ns)
+    metrics = flight_metrics(data, **metric_options)
+    pngs = plot_flight(data, outdir, bounds, title=os.path.basename(os.path.normpath(bag)))
+    report = write_report(metrics, outdir, pngs, bag)
+    return metrics, [report, *pngs]

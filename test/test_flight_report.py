@@ -1,0 +1,330 @@
+"""`slungload plot` on a synthetic bag of a short simulated flight (no ROS needed).
+
+The flight is an offline closed loop (sim/offline.py, MPC-du: a step of 1.1 m that overshoots
+a little and settles in about 6 s, as in Table 3-1) embedded in a mission
+Off -> Idle -> Hover -> Auto -> Idle -> Off.
+Every contract topic is written with known receive times and stamps, so the expected metrics
+are computed here straight from the arrays that went into the bag, with formulas of their own
+(projection on the leg, the cable angle from the vector between the bodies, numpy
+percentiles), and compared with the numbers in report.md.
+"""
+
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from slungload_ros.core.params import VehicleParams, default_config_files, load_param_files
+from slungload_ros.sim.offline import run_closed_loop, step_scenario
+from slungload_ros.tools.bag import BagWriter, QosSpec, jazzy_typestore, read_bag
+from slungload_ros.tools.flight_report import flight_from_messages, flight_metrics
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+T0 = 1_800_000_000_000_000_000          # epoch ns of the first message
+START = np.array([0.0, 0.0, 1.0])
+TARGET = np.array([1.0, 0.5, 1.0])
+T_LEG = 2.01                             # reference step, relative to T0 [s]
+T_AUTO, T_LAND, T_OFF, T_BAG_END = 2.0, 12.013, 13.0, 13.5
+MOCAP_BIAS_X = 0.005                     # mocap vs ground truth, to tell the sources apart
+FALLBACK_AT = (300, 301, 700)
+
+
+def _ns(t):
+    return T0 + int(round(t * 1e9))
+
+
+@pytest.fixture(scope='module')
+def flight():
+    p = load_param_files(default_config_files())
+    p.update({'evaluate.step.duration_s': 10.0, 'evaluate.step.step_m': list(TARGET - START),
+              'evaluate.step.start_m': list(START), 'evaluate.step.theta_l0_rad': 0.0,
+              'evaluate.step.phi_l0_rad': 0.0})
+    v = VehicleParams.from_params(p)
+    return run_closed_loop(p, step_scenario(p, v), kind='mpc_du', feedback='error')
+
+
+def _trace_index(trace, t):
+    """Row of the trace at bag time t (hover before the leg, last row after it)."""
+    k = int(math.floor((t - T_LEG) / 0.01 + 1e-9))
+    return min(max(k, 0), trace.t.size - 1)
+
+
+class Synth:
+    """The arrays written into the bag, by topic."""
+
+    def __init__(self, trace):
+        self.trace = trace
+        self.mocap_t = np.round(np.arange(0.0, T_BAG_END, 0.02), 6)
+        rows = [_trace_index(trace, t) for t in self.mocap_t]
+        self.quad = trace.x[rows, :3]
+        self.load = trace.load[rows]
+        self.swing = trace.x[rows, 3:5]
+        self.mocap_lat_ms = 3.0 + 0.2 * (np.arange(self.mocap_t.size) % 5)
+        self.mocap_stamp = np.array([_ns(t) - int(round(d * 1e6))
+                                     for t, d in zip(self.mocap_t, self.mocap_lat_ms)])
+        self.cmd_t = np.round(0.005 + 0.01 * np.arange(int((T_BAG_END - 0.01) / 0.01)), 6)
+        self.cmd_u = trace.u[[_trace_index(trace, t) for t in self.cmd_t]]
+        stamps, traced = [], []
+        for k, t in enumerate(self.cmd_t):
+            i = int(np.searchsorted(self.mocap_t, t, side='right')) - 1
+            if k % 2 == 0:
+                stamps.append(int(self.mocap_stamp[i]))
+                traced.append(True)
+            else:
+                stamps.append(_ns(t) - 1_000_000)
+                traced.append(False)
+        self.cmd_stamp = np.array(stamps)
+        self.cmd_traced = np.array(traced)
+        self.law = np.array([3 if T_AUTO <= t < T_LAND else (1 if 1.0 <= t < T_AUTO else 0)
+                             for t in self.cmd_t])
+        self.solve_ms = 0.1 + 0.01 * (np.arange(self.cmd_t.size) % 7)
+        self.fallback = np.zeros(self.cmd_t.size)
+        self.fallback[list(FALLBACK_AT)] = 1.0
+        self.states = [(0.0, 'Off'), (0.5, 'Idle'), (1.0, 'Hover'), (T_AUTO, 'Auto'),
+                       (T_LAND, 'Idle'), (T_OFF, 'Off')]
+        self.refs = [(1.0, START), (T_LEG, TARGET)]
+
+
+def _msgs(store):
+    T = store.types
+
+    def header(ns, frame='map'):
+        return T['std_msgs/msg/Header'](
+            stamp=T['builtin_interfaces/msg/Time'](sec=ns // 10**9, nanosec=ns % 10**9),
+            frame_id=frame)
+
+    def point(p):
+        return T['geometry_msgs/msg/Point'](x=float(p[0]), y=float(p[1]), z=float(p[2]))
+
+    def quat(roll, pitch):
+        cr, sr, cp, sp = math.cos(roll / 2), math.sin(roll / 2), math.cos(pitch / 2), \
+            math.sin(pitch / 2)
+        return T['geometry_msgs/msg/Quaternion'](x=sr * cp, y=cr * sp, z=-sr * sp, w=cr * cp)
+
+    def pose(ns, p):
+        return T['geometry_msgs/msg/PoseStamped'](header=header(ns), pose=T[
+            'geometry_msgs/msg/Pose'](position=point(p), orientation=quat(0.0, 0.0)))
+
+    def odom(ns, p, child):
+        cov = np.zeros(36)
+        v3 = T['geometry_msgs/msg/Vector3'](x=0.0, y=0.0, z=0.0)
+        return T['nav_msgs/msg/Odometry'](
+            header=header(ns), child_frame_id=child,
+            pose=T['geometry_msgs/msg/PoseWithCovariance'](pose=T['geometry_msgs/msg/Pose'](
+                position=point(p), orientation=quat(0.0, 0.0)), covariance=cov),
+            twist=T['geometry_msgs/msg/TwistWithCovariance'](
+                twist=T['geometry_msgs/msg/Twist'](linear=v3, angular=v3), covariance=cov))
+
+    def joint(ns, names, values, velocity=()):
+        return T['sensor_msgs/msg/JointState'](
+            header=header(ns, ''), name=list(names),
+            position=np.asarray(values, dtype=float),
+            velocity=np.asarray(velocity, dtype=float), effort=np.zeros(0))
+
+    def imu(ns, roll, pitch):
+        v3 = T['geometry_msgs/msg/Vector3'](x=0.0, y=0.0, z=0.0)
+        cov = np.zeros(9)
+        return T['sensor_msgs/msg/Imu'](
+            header=header(ns, 'base_link'), orientation=quat(roll, pitch),
+            orientation_covariance=cov, angular_velocity=v3, angular_velocity_covariance=cov,
+            linear_acceleration=v3, linear_acceleration_covariance=np.full(9, -1.0))
+    return header, point, pose, odom, joint, imu
+
+
+def write_bag(path, synth, ground_truth=True, prefix=''):
+    """Write the synthetic flight; returns {topic: count}."""
+    store = jazzy_typestore()
+    T = store.types
+    header, point, pose, odom, joint, imu = _msgs(store)
+    out = []   # (t_ns, topic, type, msg)
+
+    def add(t_ns, topic, msgtype, msg):
+        out.append((int(t_ns), prefix + topic, msgtype, msg))
+    s = synth
+    for i, t in enumerate(s.mocap_t):
+        bias = np.array([MOCAP_BIAS_X, 0.0, 0.0])
+        add(_ns(t), '/mocap/quad/pose', 'geometry_msgs/msg/PoseStamped',
+            pose(int(s.mocap_stamp[i]), s.quad[i] + bias))
+        add(_ns(t), '/mocap/load/pose', 'geometry_msgs/msg/PoseStamped',
+            pose(int(s.mocap_stamp[i]), s.load[i] + bias))
+        if ground_truth:
+            add(_ns(t), '/sim/ground_truth', 'nav_msgs/msg/Odometry',
+                odom(_ns(t), s.quad[i], 'quad'))
+            add(_ns(t), '/sim/ground_truth/load', 'nav_msgs/msg/Odometry',
+                odom(_ns(t), s.load[i], 'load'))
+            add(_ns(t), '/sim/ground_truth/swing', 'sensor_msgs/msg/JointState',
+                joint(_ns(t), ('theta_l', 'phi_l'), s.swing[i]))
+    for k, t in enumerate(s.cmd_t):
+        u = s.cmd_u[k]
+        add(_ns(t), '/control/attitude_thrust', 'sensor_msgs/msg/JointState',
+            joint(int(s.cmd_stamp[k]), ('thrust_n', 'phi_ref_rad', 'theta_ref_rad',
+                                        'yaw_ref_rad'), [u[0], u[1], u[2], 0.0]))
+        total = float(np.sum(s.fallback[:k + 1]))
+        add(_ns(t), '/control/solver', 'sensor_msgs/msg/JointState',
+            joint(int(s.cmd_stamp[k]), ('solve_time_ms', 'iterations', 'fallbacks_total',
+                                        'fallback', 'law'),
+                  [s.solve_ms[k], 5.0, total, s.fallback[k], float(s.law[k])]))
+        row = _trace_index(s.trace, t)
+        add(_ns(t) - 500_000, '/drone/attitude', 'sensor_msgs/msg/Imu',
+            imu(_ns(t) - 500_000, *s.trace.attitude[row]))
+        add(_ns(t), '/estimator/state', 'sensor_msgs/msg/JointState',
+            joint(int(s.cmd_stamp[k]), ('x_q', 'y_q', 'z_q'), s.trace.xi_hat[row, :3]))
+        add(_ns(t), '/estimator/swing', 'sensor_msgs/msg/JointState',
+            joint(int(s.cmd_stamp[k]), ('theta_l', 'phi_l'), s.trace.xi_hat[row, 3:5]))
+    for t, state in s.states:
+        add(_ns(t), '/mission/state', 'std_msgs/msg/String', T['std_msgs/msg/String'](data=state))
+        add(_ns(t), '/mission/phase', 'std_msgs/msg/String',
+            T['std_msgs/msg/String'](data=state.lower()))
+    for t, p in s.refs:
+        add(_ns(t), '/mission/reference', 'geometry_msgs/msg/PointStamped',
+            T['geometry_msgs/msg/PointStamped'](header=header(_ns(t)), point=point(p)))
+    status = T['diagnostic_msgs/msg/DiagnosticStatus'](
+        level=0, name='drone', message='ok', hardware_id='', values=[])
+    add(_ns(1.0), '/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray',
+        T['diagnostic_msgs/msg/DiagnosticArray'](header=header(_ns(1.0)), status=[status]))
+    out.sort(key=lambda item: item[0])
+    counts = {}
+    with BagWriter(path, 'mcap') as w:
+        for t_ns, topic, msgtype, msg in out:
+            if not w.has_topic(topic):
+                latched = topic.endswith(('state', 'reference', 'phase')) and \
+                    'mission' in topic
+                w.add_topic(topic, msgtype, [QosSpec.named('latched' if latched else 'stream')])
+            w.write(topic, t_ns, bytes(store.serialize_cdr(msg, msgtype)))
+            counts[topic] = counts.get(topic, 0) + 1
+    return counts
+
+
+def expected(synth, truth: bool, tail_s=1.0, residual_s=2.0, band=0.02):
+    """The report's numbers, from the arrays that went into the bag."""
+    s = synth
+    bias = np.zeros(3) if truth else np.array([MOCAP_BIAS_X, 0.0, 0.0])
+    quad = s.quad + bias
+    load = s.load + bias
+    t = s.mocap_t
+    leg = (t >= T_LEG - 1e-9) & (t <= T_LAND + 1e-9)
+    d = TARGET - START
+    length = np.linalg.norm(d)
+    proj = (quad[leg] - START) @ d / length
+    overshoot = max(0.0, proj.max() / length - 1.0) * 100.0
+    outside = np.nonzero(np.abs(proj - length) > band * length)[0]
+    settling = t[leg][outside[-1] + 1] - T_LEG
+    tail = (t >= T_LAND - tail_s - 1e-9) & (t <= T_LAND + 1e-9)
+    delivery = np.linalg.norm(load[tail, :2].mean(axis=0) - TARGET[:2])
+    quad_err = np.linalg.norm(quad[tail].mean(axis=0) - TARGET)
+    if truth:
+        cable = np.degrees(np.arccos(np.cos(s.swing[:, 0]) * np.cos(s.swing[:, 1])))
+    else:
+        rel = load - quad
+        cable = np.degrees(np.arccos(-rel[:, 2] / np.linalg.norm(rel, axis=1)))
+    res = (t >= T_LAND - residual_s - 1e-9) & (t <= T_LAND + 1e-9)
+    lat = (_ns(0) + np.round(s.cmd_t * 1e9).astype(np.int64) - s.cmd_stamp)[s.cmd_traced] / 1e6
+    auto = s.law == 3
+    return {
+        'delivery error': delivery, 'quadrotor final error': quad_err,
+        'max swing during transport': cable[leg].max(), 'residual swing': cable[res].max(),
+        'max overshoot': overshoot, 'max settling time': settling,
+        'command latency p50': np.percentile(lat, 50),
+        'command latency p99': np.percentile(lat, 99), 'command latency max': lat.max(),
+        'mocap latency p50': np.percentile(s.mocap_lat_ms, 50),
+        'solve time p50': np.percentile(s.solve_ms[auto], 50),
+        'solve time p99': np.percentile(s.solve_ms[auto], 99),
+        'solve time max': s.solve_ms[auto].max(),
+        'fallback samples': len(FALLBACK_AT), 'fallbacks total (controller)': len(FALLBACK_AT),
+        'transport legs': 1,
+    }
+
+
+def parse_report(path):
+    values = {}
+    for line in open(path).read().splitlines():
+        cells = [c.strip() for c in line.strip().strip('|').split('|')]
+        if len(cells) == 3 and cells[0] not in ('metric', '---'):
+            values[cells[0]] = cells[1]
+    return values
+
+
+def _check(report, want):
+    for name, value in want.items():
+        text = report[name]
+        digits = len(text.split('.')[1]) if '.' in text else 0
+        assert abs(float(text) - value) <= 0.5 * 10 ** -digits + 1e-9, (name, text, value)
+
+
+@pytest.fixture(scope='module')
+def synth(flight):
+    return Synth(flight)
+
+
+def test_plot_cli_writes_figures_and_report_with_ground_truth(synth, tmp_path):
+    bag = str(tmp_path / 'flight')
+    counts = write_bag(bag, synth, ground_truth=True)
+    out = tmp_path / 'plots'
+    env = dict(os.environ, PYTHONPATH=ROOT)
+    res = subprocess.run([sys.executable, '-m', 'slungload_ros.tools.cli', 'plot', bag,
+                          '-o', str(out)], cwd=ROOT, env=env, capture_output=True, text=True,
+                         timeout=120)
+    assert res.returncode == 0, res.stderr
+    for name in ('position', 'swing', 'attitude', 'thrust', 'solver', 'xy', 'latency'):
+        png = out / f'{name}.png'
+        assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n', name
+        assert png.stat().st_size > 10_000
+    report = parse_report(out / 'report.md')
+    _check(report, expected(synth, truth=True))
+    text = (out / 'report.md').read_text()
+    assert 'Mission states: Off -> Idle -> Hover -> Auto -> Idle -> Off' in text
+    assert 'quad `/sim/ground_truth`' in text
+    assert f'| /drone/attitude | {counts["/drone/attitude"]} |' in text
+    traced = int(synth.cmd_traced.sum())
+    assert report['commands traced to a mocap frame'] == f'{traced} / {synth.cmd_t.size}'
+    assert (out / 'metrics.json').exists()
+
+
+def test_report_uses_mocap_when_the_bag_has_no_ground_truth(synth, tmp_path):
+    bag = str(tmp_path / 'flight')
+    write_bag(bag, synth, ground_truth=False)
+    out = tmp_path / 'plots'
+    env = dict(os.environ, PYTHONPATH=ROOT)
+    res = subprocess.run([sys.executable, '-m', 'slungload_ros.tools.cli', 'plot', bag,
+                          '-o', str(out)], cwd=ROOT, env=env, capture_output=True, text=True,
+                         timeout=120)
+    assert res.returncode == 0, res.stderr
+    report = parse_report(out / 'report.md')
+    want = expected(synth, truth=False)
+    _check(report, want)
+    # The mocap bias shows: the delivery error differs from the ground-truth one.
+    assert abs(want['delivery error'] - expected(synth, truth=True)['delivery error']) > 1e-3
+    assert 'quad `/mocap/quad/pose`' in (out / 'report.md').read_text()
+
+
+def test_namespaced_bag_gives_the_same_metrics(synth, tmp_path):
+    plain = str(tmp_path / 'plain')
+    spaced = str(tmp_path / 'spaced')
+    write_bag(plain, synth, ground_truth=False)
+    write_bag(spaced, synth, ground_truth=False, prefix='/uav1')
+    a = flight_metrics(flight_from_messages(read_bag(plain)))
+    b = flight_metrics(flight_from_messages(read_bag(spaced), ns='uav1'))
+    c = flight_metrics(flight_from_messages(read_bag(spaced)))
+    for m in (b, c):
+        assert m.delivery_error_m == a.delivery_error_m
+        assert m.max_overshoot_pct == a.max_overshoot_pct
+        assert m.command_latency_ms == a.command_latency_ms
+    assert a.states_visited == ['Off', 'Idle', 'Hover', 'Auto', 'Idle', 'Off']
+
+
+def test_plot_of_a_folder_without_positions_fails_with_a_message(tmp_path):
+    bag = str(tmp_path / 'empty')
+    store = jazzy_typestore()
+    with BagWriter(bag) as w:
+        w.add_topic('/mission/state', 'std_msgs/msg/String', [QosSpec.named('latched')])
+        w.write('/mission/state', T0, bytes(store.serialize_cdr(
+            store.types['std_msgs/msg/String'](data='Off'), 'std_msgs/msg/String')))
+    env = dict(os.environ, PYTHONPATH=ROOT)
+    res = subprocess.run([sys.executable, '-m', 'slungload_ros.tools.cli', 'plot', bag,
+                          '-o', str(tmp_path / 'p')], cwd=ROOT, env=env, capture_output=True,
+                         text=True, timeout=60)
+    assert res.returncode == 2
+    assert 'no sim/ground_truth and no mocap/quad/pose' in res.stderr
