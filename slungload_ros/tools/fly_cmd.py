@@ -442,13 +442,35 @@ class _FlightFailed(SlungLoadError):
     """The mission did not complete; the message says why."""
 
 
-def _wait(graph: Graph, probe: _Probe, pred, timeout_s: float, what: str) -> None:
-    """Wait for pred() while every process lives; the state machine may not land on its own."""
+def _last_warning(graph: Graph, name: str = 'mission') -> str:
+    """The last WARN/ERROR line of a node's log ('' if none), to say why a flight failed."""
+    path = os.path.join(graph.log_dir, f'{name}.log')
+    try:
+        with open(path, errors='replace') as fh:
+            lines = [ln.strip() for ln in fh if '[WARN]' in ln or '[ERROR]' in ln]
+    except OSError:
+        return ''
+    return lines[-1] if lines else ''
+
+
+def _wait(graph: Graph, probe: _Probe, pred, timeout_s: float, what: str,
+          allowed_states: Optional[Sequence[str]] = None) -> None:
+    """Wait for pred() while every process lives and the mission stays in ``allowed_states``.
+
+    Raises:
+        _FlightFailed: On timeout, or at once when the mission moved to another state on its
+            own (an automatic landing after link loss, geofence, take-off timeout).
+        GraphError: A process died.
+    """
     deadline = time.monotonic() + timeout_s
     while True:
         graph.check()
         if pred():
             return
+        if allowed_states is not None and probe.state not in allowed_states:
+            why = _last_warning(graph)
+            raise _FlightFailed(f'mission went to {probe.state!r} (phase {probe.phase!r}) '
+                                f'while waiting for {what}' + (f': {why}' if why else ''))
         if time.monotonic() > deadline:
             raise _FlightFailed(f'timed out after {timeout_s:g} s waiting for {what} (state '
                                 f'{probe.state!r}, phase {probe.phase!r})')
@@ -457,14 +479,15 @@ def _wait(graph: Graph, probe: _Probe, pred, timeout_s: float, what: str) -> Non
 
 def _step(graph, probe, progress, event, want_state, timeout_s, want_phase=None) -> None:
     progress.phase(f'mission/{event}')
+    before = probe.state
     ok, message = probe.call(event, timeout_s=15.0)
     if not ok:
         raise _FlightFailed(f'mission/{event} refused: {message}')
     _wait(graph, probe, lambda: probe.state == want_state, timeout_s,
-          f'mission/state {want_state} after {event}')
+          f'mission/state {want_state} after {event}', (before, want_state))
     if want_phase is not None:
         _wait(graph, probe, lambda: probe.phase == want_phase, timeout_s,
-              f'mission/phase {want_phase} after {event}')
+              f'mission/phase {want_phase} after {event}', (want_state,))
 
 
 def _fly(graph: Graph, probe: _Probe, progress: Progress, plan: dict, args) -> None:
@@ -483,19 +506,16 @@ def _fly(graph: Graph, probe: _Probe, progress: Progress, plan: dict, args) -> N
         if probe.phase != last_phase:
             last_phase = probe.phase
             progress.phase(f'mission/phase {last_phase}')
-        if probe.state != 'Auto':
-            raise _FlightFailed(f'mission left Auto on its own (state {probe.state!r}, phase '
-                                f'{probe.phase!r}); see {graph.log_dir}/mission.log')
         if probe.phase != 'holding':
             return False
         arrived = arrival_time(probe.snapshot(), waypoints, tol, delivery)
         return arrived is not None and time.time() >= arrived + args.residual_delay
 
     _wait(graph, probe, plan_done, max(t_end - time.monotonic(), 1.0),
-          'the plan to finish (phase holding)')
+          'the plan to finish (phase holding)', ('Auto',))
     _step(graph, probe, progress, 'land', 'Idle', 15.0)
     _wait(graph, probe, lambda: probe.phase == 'landed', max(t_end - time.monotonic(), 30.0),
-          'mission/phase landed')
+          'mission/phase landed', ('Idle',))
     _step(graph, probe, progress, 'kill', 'Off', 15.0)
 
 
