@@ -1,0 +1,414 @@
+"""Estimator node: the dual-rate Kalman filter of core/estimator.py on the ROS graph.
+
+Subscribes mocap/quad/pose and mocap/load/pose (paired by stamp: one mocap measurement needs
+both bodies of the same frame), drone/attitude (Imu quaternion -> thesis phi, theta) and
+control/attitude_thrust (the input applied over the last period; u_eq before the first
+command or when commands stop). Publishes estimator/state, estimator/odometry and
+estimator/swing, and /diagnostics at 1 Hz.
+
+Clock (msg_docs/topics.md): the filter steps every Ts, phase-locked to motion capture: a new
+mocap frame triggers a step when at least ``phase_lock_ratio * Ts`` has passed since the
+last one, otherwise a timer steps Ts after the last step. The estimate's header.stamp is the
+stamp of the mocap frame used in the step, else the step time.
+
+Bad input (NaN, wrong frame_id, out-of-order stamps, zero quaternions, malformed commands)
+is dropped with a throttled log and counted in /diagnostics; it never stops the node.
+"""
+
+import math
+import threading
+from typing import Dict, Optional
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry
+import numpy as np
+import rclpy
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from builtin_interfaces.msg import Time
+from sensor_msgs.msg import Imu, JointState
+
+from ..core.errors import ParameterError, SlungLoadError
+from ..core.estimator import ATTITUDE, MOCAP, DualRateKalman
+from ..core.kinematics import swing_angles
+from ..core.linear import discretise, linearise
+from ..core.model import STATE_NAMES
+from ..core.params import EstimatorParams, VehicleParams, rates
+from ..links.attitude_frames import AttitudeError, quaternion_to_matrix
+from .executors import GraphExecutor
+from .graph_diagnostics import (OK, WARN, DiagnosticThresholds, RateMeter, above_level,
+                                make_array, make_status, rate_level, ratio_level, worst)
+from .params import declare_flat, load_defaults, reject_runtime_changes
+from .qos import EVENTS, STREAM
+
+__all__ = ['EstimatorNode', 'STATE_FIELDS', 'COMMAND_NAMES', 'main']
+
+#: Names of estimator/state, in order (msg_docs/topics.md).
+STATE_FIELDS = tuple(STATE_NAMES) + ('u_hat_thrust', 'u_hat_phi', 'u_hat_theta',
+                                     'd_thrust', 'd_phi', 'd_theta')
+#: Names of control/attitude_thrust.
+COMMAND_NAMES = ('thrust_n', 'phi_ref_rad', 'theta_ref_rad', 'yaw_ref_rad')
+
+SOURCES = (('vehicle.yaml', 'estimator'), ('estimator.yaml', 'estimator'),
+           ('controller.yaml', 'controller'), ('mission.yaml', 'estimator'))
+PREFIXES = ('vehicle.', 'attitude.', 'bounds.', 'rates.', 'thrust_map.', 'estimator.',
+            'controller.type', 'controller.discretisation', 'frames.', 'estimator_node.',
+            'diagnostics.')
+_INPUTS = ('quad_pose', 'load_pose', 'attitude', 'command')
+
+
+def stamp_ns(stamp) -> int:
+    """builtin_interfaces/Time to integer nanoseconds."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def ns_to_time(ns: int) -> Time:
+    return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
+
+
+class EstimatorNode(Node):
+    """Dual-rate KF node. Keyword arguments go to :class:`rclpy.node.Node`."""
+
+    def __init__(self, **kwargs):
+        super().__init__('estimator', **kwargs)
+        self.params = declare_flat(self, load_defaults(SOURCES, PREFIXES))
+        p = self.params
+        kind = str(p['controller.type'])
+        if kind not in ('lqi', 'mpc_i', 'mpc_du'):
+            raise ParameterError(f'controller.type: expected lqi, mpc_i or mpc_du, got {kind!r}')
+        self.vehicle = VehicleParams.from_params(p)
+        control_hz, self.mocap_hz, self.attitude_hz = rates(p)
+        self.control_hz = control_hz
+        self.ts = 1.0 / control_hz
+        model = discretise(linearise(self.vehicle), self.ts, str(p['controller.discretisation']))
+        self.kf = DualRateKalman(model, EstimatorParams.from_params(p),
+                                 disturbance_states=kind == 'mpc_du')
+        self.world = str(p['frames.world'])
+        self.base = str(p['frames.base'])
+        self.child = str(p['frames.child'])
+        self.pair_tol_ns = int(float(p['estimator_node.pair_tolerance_s']) * 1e9)
+        self.lock_ratio = float(p['estimator_node.phase_lock_ratio'])
+        self.cmd_timeout_ns = int(float(p['estimator_node.command_timeout_s']) * 1e9)
+
+        self._lock = threading.Lock()
+        self._poses: Dict[str, list] = {'quad': [], 'load': []}
+        self._last_in: Dict[str, int] = {k: -1 for k in _INPUTS}
+        self._pending_mocap_ns: Optional[int] = None
+        self._last_step_ns: Optional[int] = None
+        self._last_est_ns = -1
+        self._u = self.vehicle.u_eq.copy()
+        self._u_ns: Optional[int] = None
+        self._orientation = None  # latest Imu quaternion (x, y, z, w)
+        self._rot = np.eye(3)
+        self.received = {k: 0 for k in _INPUTS}
+        self.rejected: Dict[str, Dict[str, int]] = {k: {} for k in _INPUTS}
+        self.unpaired = 0
+        t0 = self._now_ns() * 1e-9
+        self._meters = {k: RateMeter(t0) for k in ('pairs', 'attitude', 'command', 'steps')}
+        self._win = {'rx': dict(self.received), 'rej': 0, 'nis': (0, 0.0, 0, 0.0)}
+
+        self._fast = MutuallyExclusiveCallbackGroup()
+        self._slow = MutuallyExclusiveCallbackGroup()
+        self.create_subscription(PoseStamped, 'mocap/quad/pose',
+                                 lambda m: self._on_pose('quad', m), STREAM,
+                                 callback_group=self._fast)
+        self.create_subscription(PoseStamped, 'mocap/load/pose',
+                                 lambda m: self._on_pose('load', m), STREAM,
+                                 callback_group=self._fast)
+        self.create_subscription(Imu, 'drone/attitude', self._on_attitude, STREAM,
+                                 callback_group=self._fast)
+        self.create_subscription(JointState, 'control/attitude_thrust', self._on_command,
+                                 STREAM, callback_group=self._fast)
+        self.pub_state = self.create_publisher(JointState, 'estimator/state', STREAM)
+        self.pub_odom = self.create_publisher(Odometry, 'estimator/odometry', STREAM)
+        self.pub_swing = self.create_publisher(JointState, 'estimator/swing', STREAM)
+        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', EVENTS)
+        self._timer = self.create_timer(self.ts, self._on_timer, callback_group=self._fast)
+        th = DiagnosticThresholds.from_params(p)
+        self.create_timer(th.period_s, self._on_diagnostics, callback_group=self._slow)
+        reject_runtime_changes(self, self.params, dynamic_prefixes=('diagnostics.',))
+        self.get_logger().info(
+            f'estimator: Ts {self.ts * 1e3:.1f} ms, controller.type {kind} '
+            f'({"with" if self.kf.with_disturbance else "without"} disturbance states), '
+            f'gain {self.kf.params.gain}')
+
+    # ------------------------------------------------------------ input checks
+    def _now_ns(self) -> int:
+        return self.get_clock().now().nanoseconds
+
+    def _reject(self, what: str, reason: str, detail: str) -> None:
+        with self._lock:
+            self.rejected[what][reason] = self.rejected[what].get(reason, 0) + 1
+        self.get_logger().warning(f'{what} rejected ({reason}): {detail}',
+                                  throttle_duration_sec=1.0)
+
+    def _in_order(self, what: str, ns: int) -> bool:
+        if ns <= self._last_in[what]:
+            self._reject(what, 'out_of_order', f'stamp {ns * 1e-9:.6f} s is not after '
+                                               f'{self._last_in[what] * 1e-9:.6f} s')
+            return False
+        self._last_in[what] = ns
+        return True
+
+    def _on_pose(self, body: str, msg: PoseStamped) -> None:
+        what = f'{body}_pose'
+        self.received[what] += 1
+        if msg.header.frame_id != self.world:
+            self._reject(what, 'frame_id', f'{msg.header.frame_id!r}, expected {self.world!r}')
+            return
+        p = msg.pose.position
+        o = msg.pose.orientation
+        pos = (p.x, p.y, p.z)
+        if not all(math.isfinite(v) for v in pos + (o.x, o.y, o.z, o.w)):
+            self._reject(what, 'not_finite', f'position {pos}, orientation '
+                                             f'{(o.x, o.y, o.z, o.w)}')
+            return
+        ns = stamp_ns(msg.header.stamp)
+        if not self._in_order(what, ns):
+            return
+        mine, other = self._poses[body], self._poses['load' if body == 'quad' else 'quad']
+        match = next((o for o in other if abs(o[0] - ns) <= self.pair_tol_ns), None)
+        if match is None:
+            mine.append((ns, pos))
+            # A frame waits for its partner only briefly: a few frames cover any jitter.
+            while len(mine) > 4:
+                mine.pop(0)
+                self.unpaired += 1
+            return
+        quad = pos if body == 'quad' else match[1]
+        load = match[1] if body == 'quad' else pos
+        frame_ns = ns if body == 'quad' else match[0]
+        self.unpaired += sum(1 for o in other if o[0] < match[0])
+        other[:] = [o for o in other if o[0] > match[0]]
+        mine[:] = [m for m in mine if m[0] > ns]
+        self._add_mocap(frame_ns, quad, load)
+
+    def _add_mocap(self, frame_ns: int, quad, load) -> None:
+        try:
+            theta_l, phi_l = swing_angles(quad, load)
+        except SlungLoadError as exc:
+            self._reject('load_pose', 'geometry', str(exc))
+            return
+        with self._lock:
+            ok = self.kf.add_measurement(MOCAP, frame_ns * 1e-9,
+                                         [quad[0], quad[1], quad[2], theta_l, phi_l])
+        if not ok:
+            self.get_logger().warning(f'mocap frame at {frame_ns * 1e-9:.6f} s rejected by '
+                                      'the filter (stale or out of order)',
+                                      throttle_duration_sec=1.0)
+            return
+        self._meters['pairs'].tick()
+        self._pending_mocap_ns = frame_ns
+        now = self._now_ns()
+        if (self._last_step_ns is None
+                or now - self._last_step_ns >= self.lock_ratio * self.ts * 1e9):
+            self._step(now)
+            self._timer.reset()
+
+    def _on_attitude(self, msg: Imu) -> None:
+        what = 'attitude'
+        self.received[what] += 1
+        if msg.header.frame_id != self.base:
+            self._reject(what, 'frame_id', f'{msg.header.frame_id!r}, expected {self.base!r}')
+            return
+        q = msg.orientation
+        try:
+            R = quaternion_to_matrix((q.w, q.x, q.y, q.z))
+        except AttitudeError as exc:
+            self._reject(what, 'quaternion', str(exc))
+            return
+        ns = stamp_ns(msg.header.stamp)
+        if not self._in_order(what, ns):
+            return
+        # R = Rz(psi) Ry(theta) Rx(phi) (Eq. 2-1): row 3 is [-s_th, c_th s_phi, c_th c_phi].
+        phi = math.atan2(R[2, 1], R[2, 2])
+        theta = -math.asin(min(max(R[2, 0], -1.0), 1.0))
+        with self._lock:
+            ok = self.kf.add_measurement(ATTITUDE, ns * 1e-9, [phi, theta])
+            if ok:
+                self._orientation = (q.x, q.y, q.z, q.w)
+                self._rot = R
+        if ok:
+            self._meters['attitude'].tick()
+
+    def _on_command(self, msg: JointState) -> None:
+        what = 'command'
+        self.received[what] += 1
+        try:
+            idx = [list(msg.name).index(n) for n in COMMAND_NAMES[:3]]
+            u = np.array([float(msg.position[i]) for i in idx])
+        except (ValueError, IndexError):
+            self._reject(what, 'names', f'names {list(msg.name)} with {len(msg.position)} '
+                                        f'values, expected {list(COMMAND_NAMES)}')
+            return
+        if not np.all(np.isfinite(u)):
+            self._reject(what, 'not_finite', f'u {u.tolist()}')
+            return
+        ns = stamp_ns(msg.header.stamp)
+        if not self._in_order(what, ns):
+            return
+        self._u = u
+        self._u_ns = self._now_ns()
+        self._meters['command'].tick()
+
+    # ------------------------------------------------------------ filter clock
+    def _on_timer(self) -> None:
+        now = self._now_ns()
+        # The timer was reset at the last mocap-triggered step, so a fire sooner than half a
+        # period after it can only be jitter.
+        if self._last_step_ns is not None and now - self._last_step_ns < 0.5 * self.ts * 1e9:
+            return
+        self._step(now)
+
+    def _applied_input(self, now: int) -> np.ndarray:
+        if self._u_ns is None or now - self._u_ns > self.cmd_timeout_ns:
+            return self.vehicle.u_eq
+        return self._u
+
+    def _step(self, now: int) -> None:
+        self._last_step_ns = now
+        if not self.kf.initialised:
+            return
+        mocap = self._pending_mocap_ns
+        self._pending_mocap_ns = None
+        # The frame's own stamp traces latency from the camera to the command; it may be a
+        # few ms older than the previous (timer) step's time, which the consumers accept.
+        stamp = mocap if mocap is not None else now
+        self._last_est_ns = stamp
+        with self._lock:
+            est = self.kf.step(stamp * 1e-9, self._applied_input(now))
+            var = est.covariance_diag.copy()
+            rot = self._rot.copy()
+            orientation = self._orientation
+        self._meters['steps'].tick()
+        self._publish(stamp, est, var, rot, orientation)
+
+    def _publish(self, stamp: int, est, var, rot, orientation) -> None:
+        t = ns_to_time(stamp)
+        xi = est.xi
+        u_hat = est.u_hat if est.u_hat is not None else np.full(3, math.nan)
+        st = JointState()
+        st.header.stamp = t
+        st.header.frame_id = self.world
+        st.name = list(STATE_FIELDS)
+        st.position = [float(v) for v in np.concatenate([xi, u_hat, est.disturbance])]
+        self.pub_state.publish(st)
+
+        od = Odometry()
+        od.header.stamp = t
+        od.header.frame_id = self.world
+        od.child_frame_id = self.child
+        od.pose.pose.position.x, od.pose.pose.position.y, od.pose.pose.position.z = (
+            float(xi[0]), float(xi[1]), float(xi[2]))
+        if orientation is not None:
+            o = od.pose.pose.orientation
+            o.x, o.y, o.z, o.w = (float(v) for v in orientation)
+        # nav_msgs/Odometry carries the twist in the child (body) frame.
+        v_body = rot.T @ xi[5:8]
+        tw = od.twist.twist.linear
+        tw.x, tw.y, tw.z = (float(v) for v in v_body)
+        pc = [0.0] * 36
+        for i in range(3):
+            pc[i * 7] = float(var[i])
+        od.pose.covariance = pc
+        tcov = rot.T @ np.diag(var[5:8]) @ rot
+        tc = [0.0] * 36
+        for i in range(3):
+            for j in range(3):
+                tc[i * 6 + j] = float(tcov[i, j])
+        od.twist.covariance = tc
+        self.pub_odom.publish(od)
+
+        sw = JointState()
+        sw.header.stamp = t
+        sw.header.frame_id = self.world
+        sw.name = ['theta_l', 'phi_l']
+        sw.position = [float(xi[3]), float(xi[4])]
+        sw.velocity = [float(xi[8]), float(xi[9])]
+        self.pub_swing.publish(sw)
+
+    # ------------------------------------------------------------ diagnostics
+    def _on_diagnostics(self) -> None:
+        th = DiagnosticThresholds.from_params(
+            {n: self.get_parameter(n).value for n in self.params if n.startswith('diag')})
+        now = self._now_ns()
+        t = now * 1e-9
+        rates_now = {k: m.sample(t)[0] for k, m in self._meters.items()}
+        with self._lock:
+            stats = self.kf.stats
+            rms = self.kf.innovation_rms()
+            rejected = {k: dict(v) for k, v in self.rejected.items()}
+            received = dict(self.received)
+            initialised = self.kf.initialised
+            n_m, m_m = stats.mocap_updates, stats.nis_mocap_mean
+            n_a, m_a = stats.attitude_updates, stats.nis_attitude_mean
+            kf_rej = (stats.rejected_stale, stats.rejected_out_of_order, stats.rejected_invalid)
+        rej_total = sum(sum(v.values()) for v in rejected.values())
+        rx_total = sum(received.values())
+        w = self._win
+        d_rx = rx_total - sum(w['rx'].values())
+        d_rej = rej_total - w['rej']
+        pn_m, pm_m, pn_a, pm_a = w['nis']
+        # Windowed NIS from the running means: (n2 m2 - n1 m1) / (n2 - n1).
+        nis_m = (n_m * m_m - pn_m * pm_m) / (n_m - pn_m) / 5.0 if n_m > pn_m else 0.0
+        nis_a = (n_a * m_a - pn_a * pm_a) / (n_a - pn_a) / 2.0 if n_a > pn_a else 0.0
+        self._win = {'rx': received, 'rej': rej_total, 'nis': (n_m, m_m, n_a, m_a)}
+
+        levels = [rate_level(rates_now['pairs'], self.mocap_hz, th),
+                  rate_level(rates_now['attitude'], self.attitude_hz, th),
+                  ratio_level(d_rej, d_rx, th.rejected_warn_ratio, th.rejected_error_ratio)]
+        lv_in = worst(levels)
+        msg_in = ('inputs nominal' if lv_in == OK else
+                  f'mocap {rates_now["pairs"]:.0f}/{self.mocap_hz:.0f} Hz, attitude '
+                  f'{rates_now["attitude"]:.0f}/{self.attitude_hz:.0f} Hz, {d_rej} rejected')
+        vals = {'mocap_frames_hz': rates_now['pairs'], 'mocap_expected_hz': self.mocap_hz,
+                'attitude_hz': rates_now['attitude'], 'attitude_expected_hz': self.attitude_hz,
+                'command_hz': rates_now['command'], 'unpaired_poses': self.unpaired,
+                'rejected_total': rej_total}
+        for k in _INPUTS:
+            vals[f'{k}_received'] = received[k]
+            for reason, n in sorted(rejected[k].items()):
+                vals[f'{k}_rejected_{reason}'] = n
+        hw = self.get_fully_qualified_name()
+        s_in = make_status(f'{hw}: inputs', hw, lv_in, msg_in, vals)
+
+        lv_f = worst([rate_level(rates_now['steps'], self.control_hz, th),
+                      above_level(nis_m, th.nis_warn, th.nis_error),
+                      above_level(nis_a, th.nis_warn, th.nis_error)])
+        if not initialised:
+            lv_f, msg_f = WARN, 'waiting for the first motion-capture frame (both bodies)'
+        else:
+            msg_f = ('filter nominal' if lv_f == OK else
+                     f'steps {rates_now["steps"]:.0f}/{self.control_hz:.0f} Hz, NIS per value '
+                     f'mocap {nis_m:.2f} attitude {nis_a:.2f}')
+        fvals = {'steps_hz': rates_now['steps'], 'expected_hz': self.control_hz,
+                 'disturbance_states': self.kf.with_disturbance,
+                 'nis_per_value_mocap': nis_m, 'nis_per_value_attitude': nis_a,
+                 'mocap_updates': n_m, 'attitude_updates': n_a,
+                 'rejected_stale': kf_rej[0], 'rejected_out_of_order': kf_rej[1],
+                 'rejected_invalid': kf_rej[2]}
+        for i, name in enumerate(('x', 'y', 'z', 'theta_l', 'phi_l')):
+            fvals[f'innovation_rms_{name}'] = float(rms[MOCAP][i])
+        for i, name in enumerate(('phi', 'theta')):
+            fvals[f'innovation_rms_{name}'] = float(rms[ATTITUDE][i])
+        s_f = make_status(f'{hw}: filter', hw, lv_f, msg_f, fvals)
+        self.pub_diag.publish(make_array(ns_to_time(now), [s_in, s_f]))
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = EstimatorNode()
+    executor = GraphExecutor(num_threads=2)
+    try:
+        rclpy.spin(node, executor)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,62 @@
+"""A MultiThreadedExecutor that does not starve its own worker threads.
+
+rclpy's MultiThreadedExecutor (Jazzy 7.1.x, ros2/rclpy#1452) re-yields a callback that has been
+handed to the thread pool but has not started yet, and returns from ``wait`` at once while
+such a callback exists. The spinning thread then re-submits the same task in a tight loop,
+holding the GIL, and the workers barely run: measured here with the estimator node, 15 of 191
+mocap frames were processed in 4 s at 98 % CPU, against all of them at 28 % with a
+SingleThreadedExecutor. The upstream fix (ros2/rclpy#1547) is not in the Jazzy wheels.
+
+:class:`GraphExecutor` waits, after each submit, until the worker has actually started the
+callback, so a queued callback is never yielded twice. Callback groups keep their meaning:
+a slow callback in one group still runs in parallel with the others.
+"""
+
+import threading
+import time
+
+from rclpy.executors import (ConditionReachedException, ExternalShutdownException,
+                             MultiThreadedExecutor, ShutdownException, TimeoutException)
+
+__all__ = ['GraphExecutor']
+
+
+class GraphExecutor(MultiThreadedExecutor):
+    """MultiThreadedExecutor with the re-submission busy loop removed.
+
+    Args:
+        num_threads: Worker threads (at least 2).
+        context: rclpy context (default: the global one).
+    """
+
+    def __init__(self, num_threads: int = 2, *, context=None):
+        super().__init__(num_threads=max(2, int(num_threads)), context=context)
+
+    def _spin_once_impl(self, timeout_sec=None, wait_condition=lambda: False) -> None:
+        try:
+            handler, _entity, _node = self.wait_for_ready_callbacks(timeout_sec, None,
+                                                                    wait_condition)
+        except (ExternalShutdownException, ShutdownException, TimeoutException,
+                ConditionReachedException):
+            return
+        started = threading.Event()
+        finished = threading.Event()
+
+        def run():
+            started.set()
+            try:
+                handler()
+            finally:
+                finished.set()
+        self._executor.submit(run)
+        self._futures.append(handler)
+        while not started.wait(0.1):
+            if self._is_shutdown:
+                return
+        # A coroutine that awaits returns without being done: 'finished' ends the wait then.
+        while not (handler.executing() or handler.done() or finished.is_set()):
+            time.sleep(0)
+        for future in self._futures[:]:
+            if future.done():
+                self._futures.remove(future)
+                future.result()  # re-raise what the callback raised

@@ -1,0 +1,284 @@
+"""Estimator node in-process (tier 2): a probe node feeds poses, attitude and commands."""
+
+import math
+import os
+import time
+
+import numpy as np
+import pytest
+
+ENV = {'ROS_DOMAIN_ID': '171', 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'OFF'}
+CONFIG = os.path.join(os.path.dirname(__file__), '..', 'config')
+
+
+@pytest.fixture(scope='module')
+def ros():
+    """An rclpy context of this module only, isolated from other processes' graphs."""
+    saved = {k: os.environ.get(k) for k in ENV}
+    os.environ.update(ENV)
+    import rclpy
+    from rclpy.context import Context
+    ctx = Context()
+    rclpy.init(context=ctx)
+    yield ctx
+    rclpy.shutdown(context=ctx)
+    for k, v in saved.items():
+        if v is None:
+            os.environ.pop(k, None)
+        else:
+            os.environ[k] = v
+
+
+def params_args(*extra):
+    args = ['--ros-args']
+    for f in ('vehicle.yaml', 'estimator.yaml', 'mission.yaml'):
+        args += ['--params-file', os.path.join(CONFIG, f)]
+    return args + list(extra)
+
+
+class Rig:
+    def __init__(self, ctx, *extra_args):
+        from geometry_msgs.msg import PoseStamped
+        from nav_msgs.msg import Odometry
+        from rclpy.node import Node
+        from sensor_msgs.msg import Imu, JointState
+        from diagnostic_msgs.msg import DiagnosticArray
+        from slungload_ros.nodes.estimator_node import EstimatorNode
+        from slungload_ros.nodes.executors import GraphExecutor
+        from slungload_ros.nodes.qos import EVENTS, STREAM
+        self.node = EstimatorNode(context=ctx, cli_args=params_args(*extra_args))
+        self.probe = Node('probe', context=ctx)
+        self.ex = GraphExecutor(num_threads=2, context=ctx)
+        self.ex.add_node(self.node)
+        self.ex.add_node(self.probe)
+        pr = self.probe
+        self.pub_quad = pr.create_publisher(PoseStamped, 'mocap/quad/pose', STREAM)
+        self.pub_load = pr.create_publisher(PoseStamped, 'mocap/load/pose', STREAM)
+        self.pub_att = pr.create_publisher(Imu, 'drone/attitude', STREAM)
+        self.pub_cmd = pr.create_publisher(JointState, 'control/attitude_thrust', STREAM)
+        self.states, self.odom, self.swing, self.diag = [], [], [], []
+        pr.create_subscription(JointState, 'estimator/state', self.states.append, STREAM)
+        pr.create_subscription(Odometry, 'estimator/odometry', self.odom.append, STREAM)
+        pr.create_subscription(JointState, 'estimator/swing', self.swing.append, STREAM)
+        pr.create_subscription(DiagnosticArray, '/diagnostics', self.diag.append, EVENTS)
+        self.PoseStamped, self.Imu, self.JointState = PoseStamped, Imu, JointState
+
+    def close(self):
+        self.ex.shutdown()
+        self.node.destroy_node()
+        self.probe.destroy_node()
+
+    def now_ns(self):
+        return self.probe.get_clock().now().nanoseconds
+
+    def pose(self, ns, p, frame='map', q=(0.0, 0.0, 0.0, 1.0)):
+        from builtin_interfaces.msg import Time
+        m = self.PoseStamped()
+        m.header.stamp = Time(sec=ns // 10**9, nanosec=ns % 10**9)
+        m.header.frame_id = frame
+        m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(v) for v in p)
+        o = m.pose.orientation
+        o.x, o.y, o.z, o.w = q
+        return m
+
+    def imu(self, ns, phi, theta, frame='base_link', q=None):
+        from builtin_interfaces.msg import Time
+        m = self.Imu()
+        m.header.stamp = Time(sec=ns // 10**9, nanosec=ns % 10**9)
+        m.header.frame_id = frame
+        if q is None:
+            # Rz(0) Ry(theta) Rx(phi) as a quaternion.
+            cr, sr = math.cos(phi / 2), math.sin(phi / 2)
+            cp, sp = math.cos(theta / 2), math.sin(theta / 2)
+            q = (sr * cp, cr * sp, -sr * sp, cr * cp)
+        o = m.orientation
+        o.x, o.y, o.z, o.w = q
+        return m
+
+    def spin_until(self, pred, timeout=3.0):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            self.ex.spin_once(timeout_sec=0.01)
+            if pred():
+                return True
+        return pred()
+
+    def stream(self, seconds, quad, load, phi=0.01, theta=-0.02, mocap_hz=50.0, latency=0.004):
+        """Publish synchronised mocap pairs and attitude for ``seconds``; returns mocap stamps."""
+        stamps = []
+        end = time.monotonic() + seconds
+        next_m = next_a = time.monotonic()
+        while time.monotonic() < end:
+            t = time.monotonic()
+            if t >= next_m:
+                ns = self.now_ns() - int(latency * 1e9)
+                self.pub_quad.publish(self.pose(ns, quad))
+                self.pub_load.publish(self.pose(ns, load))
+                stamps.append(ns)
+                next_m += 1.0 / mocap_hz
+            if t >= next_a:
+                self.pub_att.publish(self.imu(self.now_ns(), phi, theta))
+                next_a += 0.01
+            self.ex.spin_once(timeout_sec=0.002)
+        return stamps
+
+    def diag_values(self, name_part):
+        for arr in reversed(self.diag):
+            for st in arr.status:
+                if name_part in st.name:
+                    return st, {kv.key: kv.value for kv in st.values}
+        return None, {}
+
+
+def stamp_of(msg):
+    return msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+
+
+@pytest.fixture
+def rig(ros):
+    r = Rig(ros, '-p', 'controller.type:=mpc_du')
+    yield r
+    r.close()
+
+
+def test_parameters_come_from_the_yaml_files(ros, tmp_path):
+    import yaml
+    with open(os.path.join(CONFIG, 'estimator.yaml')) as fh:
+        est_yaml = yaml.safe_load(fh)['estimator']['ros__parameters']['estimator']
+    over = tmp_path / 'over.yaml'
+    # An integer for a double (p0) must be accepted as the double it means.
+    over.write_text('estimator:\n  ros__parameters:\n    estimator:\n      p0: 2\n'
+                    '    controller:\n      type: lqi\n')
+    r = Rig(ros, '--params-file', str(over))
+    try:
+        p = r.node.params
+        assert p['estimator.p0'] == 2.0 and isinstance(p['estimator.p0'], float)
+        assert p['estimator.gain'] == est_yaml['gain']
+        assert p['estimator.max_age_s'] == est_yaml['max_age_s']
+        assert p['vehicle.mass_quad_kg'] == 0.451
+        assert p['estimator_node.phase_lock_ratio'] == 0.75
+        assert p['controller.type'] == 'lqi' and not r.node.kf.with_disturbance
+        desc = r.node.describe_parameter('estimator.max_age_s')
+        assert desc.description and desc.floating_point_range[0].to_value == 10.0
+        assert 'lqi' in r.node.describe_parameter('controller.type').additional_constraints
+        from rclpy.parameter import Parameter
+        res = r.node.set_parameters([Parameter('estimator.p0', value=3.0)])[0]
+        assert not res.successful and 'restart' in res.reason
+    finally:
+        r.close()
+
+
+def test_publishes_stamped_state_from_fed_poses(rig):
+    from slungload_ros.core.kinematics import swing_angles
+    from slungload_ros.nodes.estimator_node import STATE_FIELDS
+    quad = np.array([0.3, -0.2, 1.0])
+    load = quad + np.array([0.1, 0.05, -1.1])
+    stamps = rig.stream(1.2, quad, load)
+    assert rig.spin_until(lambda: len(rig.states) > 60, 1.0)
+    st = rig.states[-1]
+    assert list(st.name) == list(STATE_FIELDS) and st.header.frame_id == 'map'
+    x = np.array(st.position)
+    np.testing.assert_allclose(x[0:3], quad, atol=0.02)
+    th, ph = swing_angles(quad, load)
+    np.testing.assert_allclose(x[3:5], [th, ph], atol=0.01)
+    assert np.all(np.isfinite(x[14:17]))  # mpc_du: u_hat is estimated
+    # A mocap frame's stamp is the stamp of the estimate of the step that used it; the other
+    # steps carry their step time, which increases. (Best-effort delivery to the probe, and a
+    # second frame before the next step replacing the first, may lose a few.)
+    s = [stamp_of(m) for m in rig.states]
+    assert len(set(stamps) & set(s)) >= 0.9 * len(stamps)
+    timer = [v for v in s if v not in set(stamps)]
+    assert timer and all(b > a for a, b in zip(timer, timer[1:]))
+    # About 100 Hz.
+    span = (max(s) - min(s)) * 1e-9
+    assert 70 <= (len(s) - 1) / span <= 115
+    od = rig.odom[-1]
+    assert od.header.frame_id == 'map' and od.child_frame_id == 'quad'
+    assert od.pose.pose.position.x == pytest.approx(quad[0], abs=0.02)
+    assert od.pose.pose.orientation.w == pytest.approx(math.cos(0.01 / 2) * math.cos(0.01), 1e-3)
+    sw = rig.swing[-1]
+    assert list(sw.name) == ['theta_l', 'phi_l'] and len(sw.velocity) == 2
+    assert sw.position[0] == pytest.approx(th, abs=0.01)
+
+
+def test_a_mocap_frame_steps_the_filter_at_once_when_phase_allows(rig):
+    """The phase-locked clock: a mocap pair runs a step in its callback once 0.75 Ts have
+    passed since the last step; sooner, it waits for the timer."""
+    n = rig.node
+    quad, load = np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, -0.12])
+    rig.stream(0.3, quad, load)
+    ts_ns = n.ts * 1e9
+    for since, expect_step in ((0.8, True), (0.5, False)):
+        now = rig.now_ns()
+        n._last_step_ns = now - int(since * ts_ns)
+        before = n._last_step_ns
+        ns = now - 1_000_000
+        n._on_pose('quad', rig.pose(ns, quad))
+        n._on_pose('load', rig.pose(ns, load))
+        assert (n._last_step_ns != before) == expect_step
+        if expect_step:
+            assert n._last_est_ns == ns  # the estimate carries the frame's stamp
+        else:
+            assert n._pending_mocap_ns == ns
+            n._on_timer()  # the timer step then uses the waiting frame
+            assert n._last_est_ns == ns and n._pending_mocap_ns is None
+
+
+def test_unpaired_poses_give_no_estimate(rig):
+    end = time.monotonic() + 0.6
+    while time.monotonic() < end:
+        rig.pub_quad.publish(rig.pose(rig.now_ns(), (0.0, 0.0, 1.0)))
+        rig.spin_until(lambda: False, 0.02)
+    assert rig.states == []
+    assert rig.spin_until(lambda: rig.diag_values('filter')[0] is not None, 1.5)
+    st, vals = rig.diag_values('filter')
+    assert 'waiting' in st.message and st.level == b'\x01'
+    assert int(rig.diag_values('inputs')[1]['unpaired_poses']) > 10
+
+
+def test_bad_input_is_rejected_counted_and_survived(rig):
+    quad, load = np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, -0.12])
+    rig.stream(0.3, quad, load)
+    now = rig.now_ns()
+    rig.pub_quad.publish(rig.pose(now, (math.nan, 0.0, 1.0)))
+    rig.pub_load.publish(rig.pose(now, load, frame='world'))
+    rig.pub_quad.publish(rig.pose(now - 10**9, quad))  # older than the last one
+    rig.pub_att.publish(rig.imu(now, 0, 0, q=(0.0, 0.0, 0.0, 0.0)))
+    rig.pub_att.publish(rig.imu(now, 0, 0, frame='imu'))
+    bad = rig.JointState()
+    bad.name = ['thrust']
+    bad.position = [1.0]
+    rig.pub_cmd.publish(bad)
+    nan_cmd = rig.JointState()
+    nan_cmd.header.stamp.sec = now // 10**9
+    nan_cmd.name = ['thrust_n', 'phi_ref_rad', 'theta_ref_rad', 'yaw_ref_rad']
+    nan_cmd.position = [math.nan, 0.0, 0.0, 0.0]
+    rig.pub_cmd.publish(nan_cmd)
+    n0 = len(rig.states)
+    rig.stream(1.3, quad, load)
+    assert len(rig.states) > n0 + 50  # still estimating
+    _, vals = rig.diag_values('inputs')
+    for key in ('quad_pose_rejected_not_finite', 'load_pose_rejected_frame_id',
+                'quad_pose_rejected_out_of_order', 'attitude_rejected_quaternion',
+                'attitude_rejected_frame_id', 'command_rejected_names',
+                'command_rejected_not_finite'):
+        assert int(vals.get(key, 0)) == 1, (key, vals)
+    st, fvals = rig.diag_values('filter')
+    assert float(fvals['steps_hz']) > 50
+    assert 'innovation_rms_x' in fvals and 'nis_per_value_mocap' in fvals
+
+
+def test_applied_command_drives_the_prediction(rig):
+    """With thrust below hover the prediction sinks; u_eq once commands stop."""
+    n = rig.node
+    rig.stream(0.2, np.zeros(3) + [0, 0, 1.0], np.array([0.0, 0.0, -0.12]))
+    cmd = rig.JointState()
+    cmd.header.stamp.sec = rig.now_ns() // 10**9
+    cmd.header.stamp.nanosec = rig.now_ns() % 10**9
+    cmd.name = ['thrust_n', 'phi_ref_rad', 'theta_ref_rad', 'yaw_ref_rad']
+    cmd.position = [3.0, 0.01, -0.01, 0.0]
+    rig.pub_cmd.publish(cmd)
+    assert rig.spin_until(lambda: n._u[0] == 3.0, 1.0)
+    np.testing.assert_allclose(n._applied_input(rig.now_ns()), [3.0, 0.01, -0.01])
+    later = rig.now_ns() + int(n.params['estimator_node.command_timeout_s'] * 1e9) + 1
+    np.testing.assert_allclose(n._applied_input(later), n.vehicle.u_eq)
