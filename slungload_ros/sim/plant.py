@@ -443,7 +443,7 @@ class HybridPlant:
         """
         p = self.params
         d = self.disturbance
-        dx = self.model._f(list(x), list(u))
+        dx = self.model.derivatives(x, u)
         f = u[0] + float(d.input_offset[0])
         phi, theta = self.model.attitude(x)
         rd = _thrust_dir(phi, theta, p.yaw)
