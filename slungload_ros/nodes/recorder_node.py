@@ -25,10 +25,11 @@ from dataclasses import dataclass, field
 import datetime
 import fnmatch
 import os
+import queue
 import signal
 import sys
-import queue
 import threading
+import time
 from typing import Dict, List, Optional
 
 import rclpy
@@ -48,6 +49,8 @@ __all__ = ['Recorder', 'RecorderStats', 'StopSignals', 'default_topics', 'defaul
            'spin_until_stopped', 'main']
 
 _STOP = object()
+#: Longest wait for a topic's offered QoS before its first samples are written anyway [s].
+OFFER_WAIT_S = 2.0
 _FALLBACK_QOS = QoSProfile(depth=10)
 
 
@@ -290,34 +293,79 @@ class Recorder(Node):
     # ---- writer thread -----------------------------------------------------------------
 
     def _write_loop(self) -> None:
+        # Samples of a topic whose publishers' offered QoS is not known yet wait here (at
+        # most OFFER_WAIT_S): a latched sample can arrive before the graph cache shows its
+        # publisher, and the offer is what metadata.yaml must say.
+        pending: Dict[str, list] = {}
+        since: Dict[str, float] = {}
         while True:
-            item = self._queue.get()
-            if item is _STOP:
-                return
-            topic, t_ns, data = item
             try:
-                if not self._bag.has_topic(topic):
-                    self._add_connection(topic)
-                self._bag.write(topic, t_ns, data)
-            except (BagError, OSError, ValueError, KeyError) as exc:
-                with self._lock:
-                    self._stats.write_errors += 1
-                self.get_logger().error(f'{topic}: not written: {exc}',
-                                        throttle_duration_sec=1.0)
-                continue
-            with self._lock:
-                self._stats.written[topic] = self._stats.written.get(topic, 0) + 1
+                item = self._queue.get(timeout=0.05 if pending else None)
+            except queue.Empty:
+                item = None
+            if item is _STOP:
+                for topic in list(pending):
+                    self._flush(topic, pending.pop(topic), force=True)
+                return
+            if item is not None:
+                topic, t_ns, data = item
+                if self._bag.has_topic(topic):
+                    self._write(topic, t_ns, data)
+                else:
+                    pending.setdefault(topic, []).append((t_ns, data))
+                    since.setdefault(topic, time.monotonic())
+            for topic in list(pending):
+                force = time.monotonic() - since[topic] >= OFFER_WAIT_S
+                if self._flush(topic, pending[topic], force):
+                    del pending[topic]
+                    del since[topic]
 
-    def _add_connection(self, topic: str, msgtype: Optional[str] = None) -> None:
+    def _flush(self, topic: str, items: list, force: bool) -> bool:
+        """Add the topic's connection and write its waiting samples; False to wait more."""
+        if not force and not self._offer_known(topic):
+            return False
+        try:
+            self._add_connection(topic)
+        except (BagError, OSError, ValueError, KeyError) as exc:
+            with self._lock:
+                self._stats.write_errors += len(items)
+            self.get_logger().error(f'{topic}: not recorded: {exc}')
+            return True
+        for t_ns, data in items:
+            self._write(topic, t_ns, data)
+        return True
+
+    def _offer_known(self, topic: str) -> bool:
+        with self._lock:
+            if topic in self._offered:
+                return True
+        pubs = self.get_publishers_info_by_topic(topic)
+        if not pubs:
+            return False
+        with self._lock:
+            self._offered[topic] = (tuple(qos_spec(p.qos_profile) for p in pubs),
+                                    str(pubs[0].topic_type_hash))
+        return True
+
+    def _write(self, topic: str, t_ns: int, data: bytes) -> None:
+        try:
+            self._bag.write(topic, t_ns, data)
+        except (BagError, OSError, ValueError, KeyError) as exc:
+            with self._lock:
+                self._stats.write_errors += 1
+            self.get_logger().error(f'{topic}: not written: {exc}', throttle_duration_sec=1.0)
+            return
+        with self._lock:
+            self._stats.written[topic] = self._stats.written.get(topic, 0) + 1
+
+    def _add_connection(self, topic: str) -> None:
         with self._lock:
             offered, rihs01 = self._offered.get(topic, ((), None))
             sub = self._subs.get(topic)
-        if sub is not None:
-            _sub, qos, msgtype = sub
-        else:
-            qos = _FALLBACK_QOS
+            msgtype = self._stats.subscribed[topic]
+        qos = sub[1] if sub is not None else _FALLBACK_QOS
         if not offered:
-            # The first sample beat the graph poll: the subscription profile is the offer.
+            # No publisher ever showed up in the graph: the subscription profile is the offer.
             offered = (qos_spec(qos),)
         self._bag.add_topic(topic, msgtype, offered, rihs01)
 
@@ -341,7 +389,7 @@ class Recorder(Node):
             # As ros2 bag record: every subscribed topic is listed, even with no message.
             for topic in sorted(self.stats().subscribed):
                 if not self._bag.has_topic(topic):
-                    self._add_connection(topic, self._stats.subscribed[topic])
+                    self._add_connection(topic)
             self._bag.close()
         except (BagError, OSError, ValueError) as exc:
             self.get_logger().error(f'{self.bag_path}: closing failed: {exc}')

@@ -87,20 +87,15 @@ def _duration_ns(d) -> int:
 
 
 def qos_spec(profile) -> QosSpec:
-    """An rclpy ``QoSProfile`` as a :class:`QosSpec` (for metadata.yaml)."""
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, ReliabilityPolicy
-    rel = {ReliabilityPolicy.RELIABLE: 'reliable',
-           ReliabilityPolicy.BEST_EFFORT: 'best_effort'}.get(profile.reliability,
-                                                             'system_default')
-    dur = {DurabilityPolicy.TRANSIENT_LOCAL: 'transient_local',
-           DurabilityPolicy.VOLATILE: 'volatile'}.get(profile.durability, 'system_default')
-    hist = {HistoryPolicy.KEEP_LAST: 'keep_last',
-            HistoryPolicy.KEEP_ALL: 'keep_all'}.get(profile.history, 'system_default')
-    live = {LivelinessPolicy.AUTOMATIC: 'automatic',
-            LivelinessPolicy.MANUAL_BY_TOPIC: 'manual_by_topic'}.get(profile.liveliness,
-                                                                     'system_default')
-    return QosSpec(rel, dur, hist, int(profile.depth), _duration_ns(profile.deadline),
-                   _duration_ns(profile.lifespan), live,
+    """An rclpy ``QoSProfile`` as a :class:`QosSpec` (for metadata.yaml).
+
+    Profiles from graph discovery have history 'unknown' and depth 0 (DDS does not announce
+    them); they are kept so, as ``ros2 bag record`` writes them.
+    """
+    return QosSpec(profile.reliability.name.lower(), profile.durability.name.lower(),
+                   profile.history.name.lower(), int(profile.depth),
+                   _duration_ns(profile.deadline), _duration_ns(profile.lifespan),
+                   profile.liveliness.name.lower(),
                    _duration_ns(profile.liveliness_lease_duration))
 
 
