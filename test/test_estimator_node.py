@@ -37,7 +37,14 @@ def params_args(*extra):
 
 
 class Rig:
+    """The node under test and a probe, in a namespace of their own (names are relative, so
+    each rig is a separate vehicle and rigs never hear each other)."""
+
+    count = 0
+
     def __init__(self, ctx, *extra_args):
+        Rig.count += 1
+        self.ns = f'/vehicle{Rig.count}'
         from geometry_msgs.msg import PoseStamped
         from nav_msgs.msg import Odometry
         from rclpy.node import Node
@@ -46,8 +53,9 @@ class Rig:
         from slungload_ros.nodes.estimator_node import EstimatorNode
         from slungload_ros.nodes.executors import GraphExecutor
         from slungload_ros.nodes.qos import EVENTS, STREAM
-        self.node = EstimatorNode(context=ctx, cli_args=params_args(*extra_args))
-        self.probe = Node('probe', context=ctx)
+        self.node = EstimatorNode(context=ctx, namespace=self.ns,
+                                  cli_args=params_args(*extra_args))
+        self.probe = Node('probe', context=ctx, namespace=self.ns)
         self.ex = GraphExecutor(num_threads=2, context=ctx)
         self.ex.add_node(self.node)
         self.ex.add_node(self.probe)
@@ -125,7 +133,7 @@ class Rig:
     def diag_values(self, name_part):
         for arr in reversed(self.diag):
             for st in arr.status:
-                if name_part in st.name:
+                if st.name.startswith(self.ns + '/') and name_part in st.name:
                     return st, {kv.key: kv.value for kv in st.values}
         return None, {}
 
@@ -147,7 +155,7 @@ def test_parameters_come_from_the_yaml_files(ros, tmp_path):
         est_yaml = yaml.safe_load(fh)['estimator']['ros__parameters']['estimator']
     over = tmp_path / 'over.yaml'
     # An integer for a double (p0) must be accepted as the double it means.
-    over.write_text('estimator:\n  ros__parameters:\n    estimator:\n      p0: 2\n'
+    over.write_text('/**/estimator:\n  ros__parameters:\n    estimator:\n      p0: 2\n'
                     '    controller:\n      type: lqi\n')
     r = Rig(ros, '--params-file', str(over))
     try:

@@ -377,6 +377,11 @@ class LandingController:
         phi, theta = self.lat.angles(self.hold_xy, xi)
         return Command(f, phi, theta, yaw, est.stamp, status='landing')
 
+    def reset_open_loop(self) -> None:
+        """Forget an earlier descent (and its touchdown) before a new open-loop one."""
+        self.detector.reset()
+        self._ol_start = None
+
     def open_loop(self, now: float, height_m: float, yaw: float = 0.0) -> Command:
         """Open-loop descent command at time ``now`` [s] from ``height_m`` above ground."""
         if self._ol_start is None:

@@ -1,0 +1,298 @@
+"""Controller node in-process (tier 2): flight law per mission state, stamps, fallbacks."""
+
+import math
+import os
+import time
+
+import numpy as np
+import pytest
+
+ENV = {'ROS_DOMAIN_ID': '172', 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'OFF'}
+CONFIG = os.path.join(os.path.dirname(__file__), '..', 'config')
+
+
+@pytest.fixture(scope='module')
+def ros():
+    """An rclpy context of this module only, isolated from other processes' graphs."""
+    saved = {k: os.environ.get(k) for k in ENV}
+    os.environ.update(ENV)
+    import rclpy
+    from rclpy.context import Context
+    ctx = Context()
+    rclpy.init(context=ctx)
+    yield ctx
+    rclpy.shutdown(context=ctx)
+    for k, v in saved.items():
+        if v is None:
+            os.environ.pop(k, None)
+        else:
+            os.environ[k] = v
+
+
+def params_args(*extra):
+    args = ['--ros-args']
+    for f in ('vehicle.yaml', 'controller.yaml', 'mission.yaml'):
+        args += ['--params-file', os.path.join(CONFIG, f)]
+    return args + list(extra)
+
+
+class Rig:
+    """The node under test and a probe, in a namespace of their own (names are relative, so
+    each rig is a separate vehicle and rigs never hear each other)."""
+
+    count = 0
+
+    def __init__(self, ctx, *extra_args):
+        Rig.count += 1
+        self.ns = f'/vehicle{Rig.count}'
+        from geometry_msgs.msg import PointStamped
+        from rclpy.node import Node
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import String
+        from diagnostic_msgs.msg import DiagnosticArray
+        from slungload_ros.nodes.controller_node import ControllerNode
+        from slungload_ros.nodes.executors import GraphExecutor
+        from slungload_ros.nodes.qos import EVENTS, LATCHED, STREAM
+        self.node = ControllerNode(context=ctx, namespace=self.ns,
+                                   cli_args=params_args(*extra_args))
+        self.probe = Node('probe', context=ctx, namespace=self.ns)
+        self.ex = GraphExecutor(num_threads=2, context=ctx)
+        self.ex.add_node(self.node)
+        self.ex.add_node(self.probe)
+        pr = self.probe
+        self.pub_state = pr.create_publisher(String, 'mission/state', LATCHED)
+        self.pub_phase = pr.create_publisher(String, 'mission/phase', LATCHED)
+        self.pub_ref = pr.create_publisher(PointStamped, 'mission/reference', LATCHED)
+        self.pub_est = pr.create_publisher(JointState, 'estimator/state', STREAM)
+        self.cmds, self.solver, self.diag = [], [], []
+        pr.create_subscription(JointState, 'control/attitude_thrust',
+                               lambda m: self.cmds.append((time.monotonic(), m)), STREAM)
+        pr.create_subscription(JointState, 'control/solver', self.solver.append, STREAM)
+        pr.create_subscription(DiagnosticArray, '/diagnostics', self.diag.append, EVENTS)
+        self.String, self.PointStamped, self.JointState = String, PointStamped, JointState
+        self.vehicle = self.node.vehicle
+
+    def close(self):
+        self.ex.shutdown()
+        self.node.destroy_node()
+        self.probe.destroy_node()
+
+    def mission(self, state, phase, ref=None):
+        self.pub_state.publish(self.String(data=state))
+        self.pub_phase.publish(self.String(data=phase))
+        if ref is not None:
+            m = self.PointStamped()
+            m.header.frame_id = 'map'
+            m.point.x, m.point.y, m.point.z = (float(v) for v in ref)
+            self.pub_ref.publish(m)
+        node = self.node
+        self.spin_until(lambda: node.mission_state == state and node.mission_phase == phase
+                        and (ref is None or node.reference is not None
+                             and np.allclose(node.reference, ref)), 2.0)
+
+    def estimate(self, xi, u_hat=(math.nan,) * 3, ns=None):
+        from builtin_interfaces.msg import Time
+        from slungload_ros.nodes.estimator_node import STATE_FIELDS
+        ns = self.probe.get_clock().now().nanoseconds if ns is None else ns
+        m = self.JointState()
+        m.header.stamp = Time(sec=ns // 10**9, nanosec=ns % 10**9)
+        m.header.frame_id = 'map'
+        m.name = list(STATE_FIELDS)
+        m.position = [float(v) for v in list(xi) + list(u_hat) + [0.0, 0.0, 0.0]]
+        self.pub_est.publish(m)
+        return ns
+
+    def spin_until(self, pred, timeout=3.0):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            self.ex.spin_once(timeout_sec=0.01)
+            if pred():
+                return True
+        return pred()
+
+    def feed(self, seconds, xi, u_hat=(math.nan,) * 3, hz=100.0):
+        """Publish estimates at ``hz`` for ``seconds``; returns their stamps."""
+        stamps = []
+        end = time.monotonic() + seconds
+        nxt = time.monotonic()
+        while time.monotonic() < end:
+            if time.monotonic() >= nxt:
+                stamps.append(self.estimate(xi, u_hat))
+                nxt += 1.0 / hz
+            self.ex.spin_once(timeout_sec=0.002)
+        return stamps
+
+    def diag_values(self, part):
+        for arr in reversed(self.diag):
+            for st in arr.status:
+                if st.name.startswith(self.ns + '/') and part in st.name:
+                    return st, {kv.key: kv.value for kv in st.values}
+        return None, {}
+
+
+def stamp_of(msg):
+    return msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+
+
+def hover_xi(z=1.0):
+    xi = np.zeros(14)
+    xi[2] = z
+    return xi
+
+
+def kind_file(folder, kind):
+    """A parameter file that selects the formulation, for a controller in any namespace.
+
+    A `-p controller.type:=...` can lose against the `controller:` section of a file: rcl
+    merges overrides per node-name entry in the order the entries first appear, and `-p`
+    goes to the `/**` entry.
+    """
+    path = os.path.join(str(folder), f'{kind}.yaml')
+    with open(path, 'w') as fh:
+        fh.write(f'/**/controller:\n  ros__parameters:\n    controller:\n      type: {kind}\n')
+    return path
+
+
+@pytest.fixture(scope='module')
+def rig(ros, tmp_path_factory):
+    r = Rig(ros, '--params-file', kind_file(tmp_path_factory.mktemp('lqi'), 'lqi'))
+    yield r
+    r.close()
+
+
+def law_of(rig):
+    return int(rig.solver[-1].position[4])
+
+
+def test_parameters_from_yaml(rig):
+    p = rig.node.params
+    assert p['controller.type'] == 'lqi' and rig.node.tracker.kind == 'lqi'
+    assert p['controller.horizon'] == 20 and isinstance(p['controller.horizon'], int)
+    assert p['hover_law.kp_z'] == 4.0 and p['flight.landing_rate_mps'] == 0.2
+    assert p['controller.slack_weight'] == 1.0e4  # '1.0e4' is a string to PyYAML, not to rcl
+    assert rig.node.describe_parameter('controller.horizon').integer_range[0].to_value == 200
+
+
+def test_off_publishes_nothing(rig):
+    rig.mission('Off', 'off')
+    rig.cmds.clear()
+    rig.feed(0.4, hover_xi(0.0))
+    assert rig.cmds == []
+
+
+def test_idle_streams_idle_thrust_with_the_estimate_stamp(rig):
+    rig.mission('Idle', 'idle')
+    rig.cmds.clear()
+    stamps = rig.feed(0.4, hover_xi(0.0))
+    assert len(rig.cmds) >= 0.8 * len(stamps)
+    for _, m in rig.cmds:
+        assert list(m.name) == ['thrust_n', 'phi_ref_rad', 'theta_ref_rad', 'yaw_ref_rad']
+        assert list(m.position) == [rig.vehicle.f_min, 0.0, 0.0, 0.0]
+    assert {stamp_of(m) for _, m in rig.cmds} <= set(stamps)
+    assert law_of(rig) == 0
+    assert list(rig.solver[-1].name) == ['solve_time_ms', 'iterations', 'fallbacks_total',
+                                         'fallback', 'law']
+
+
+def test_hover_runs_the_hover_law_toward_the_reference(rig):
+    rig.mission('Hover', 'taking_off', (0.0, 0.0, 1.0))
+    rig.cmds.clear()
+    rig.feed(0.3, hover_xi(0.0))
+    assert law_of(rig) == 1
+    f = [m.position[0] for _, m in rig.cmds]
+    # On the ground below the reference: above-hover thrust, rising as the set point climbs.
+    assert f[-1] > rig.vehicle.f_eq and f[-1] >= f[0]
+    assert all(rig.vehicle.f_min <= v <= rig.vehicle.f_max for v in f)
+
+
+def test_auto_runs_the_configured_controller(rig):
+    rig.mission('Auto', 'waypoint 1/3', (0.5, 0.0, 1.0))
+    rig.cmds.clear()
+    rig.feed(0.3, hover_xi(1.0))
+    assert law_of(rig) == 3
+    # 0.5 m short in x: LQI pitches forward (positive theta accelerates +x), within bounds.
+    theta = [m.position[2] for _, m in rig.cmds]
+    assert theta[-1] > 0 and max(abs(t) for t in theta) <= rig.vehicle.angle_max + 1e-12
+
+
+def test_landing_then_landed(rig):
+    rig.mission('Idle', 'landing')
+    rig.cmds.clear()
+    rig.feed(0.3, hover_xi(1.0))
+    assert law_of(rig) == 2
+    assert abs(rig.cmds[-1][1].position[0] - rig.vehicle.f_eq) < 1.5
+    rig.feed(0.2, hover_xi(0.0))  # at ground height: touchdown, minimum thrust
+    assert rig.cmds[-1][1].position[0] == rig.vehicle.f_min
+    rig.mission('Idle', 'landed')
+    rig.feed(0.2, hover_xi(0.0))
+    assert law_of(rig) == 0
+
+
+def test_stale_estimate_in_flight_descends_open_loop(rig):
+    rig.mission('Hover', 'hovering', (0.0, 0.0, 1.0))
+    rig.feed(0.3, hover_xi(1.0))
+    rig.cmds.clear()
+    t0 = time.monotonic()
+    timeout = rig.node.params['freshness.estimate_timeout_s']
+    assert rig.spin_until(lambda: len(rig.cmds) > 20, timeout + 1.0)
+    first = rig.cmds[0][0] - t0
+    assert first >= timeout - 0.05
+    ratio = rig.node.params['landing.open_loop_thrust_ratio']
+    for _, m in rig.cmds:
+        assert m.position[0] == pytest.approx(ratio * rig.vehicle.f_eq)
+        assert m.position[1] == 0.0 and m.position[2] == 0.0
+    assert law_of(rig) == 2
+    # Estimates back: closed loop again.
+    rig.feed(0.2, hover_xi(1.0))
+    assert law_of(rig) == 1 and rig.node.mode == 'hover'
+
+
+def test_idle_without_estimates_keeps_idle_thrust_streaming(rig):
+    rig.mission('Idle', 'idle')
+    rig.feed(0.1, hover_xi(0.0))
+    rig.cmds.clear()
+    assert rig.spin_until(lambda: len(rig.cmds) > 10, 2.0)
+    assert all(m.position[0] == rig.vehicle.f_min for _, m in rig.cmds)
+
+
+def test_bad_estimates_are_rejected_and_counted(rig):
+    rig.mission('Idle', 'idle')
+    rig.feed(0.1, hover_xi(0.0))
+    n0 = len(rig.cmds)
+    bad = hover_xi(0.0)
+    bad[4] = math.nan
+    rig.estimate(bad)
+    short = rig.JointState()
+    short.name = ['x_q']
+    short.position = [0.0]
+    rig.pub_est.publish(short)
+    ns = rig.estimate(hover_xi(0.0))
+    rig.estimate(hover_xi(0.0), ns=ns)  # the same estimate again
+    rig.spin_until(lambda: len(rig.cmds) >= n0 + 1, 1.0)
+    rig.feed(1.2, hover_xi(0.0), hz=50.0)
+    _, vals = rig.diag_values('loop')
+    assert int(vals['rejected_not_finite']) >= 1 and int(vals['rejected_names']) >= 1
+    assert int(vals['rejected_out_of_order']) >= 1
+    st, svals = rig.diag_values('solver')
+    assert svals['type'] == 'lqi'
+
+
+def test_mpc_du_without_u_hat_holds_on_the_hover_law(ros, tmp_path):
+    r = Rig(ros, '--params-file', kind_file(tmp_path, 'mpc_du'))
+    try:
+        r.mission('Auto', 'waypoint 1/3', (0.0, 0.0, 1.0))
+        r.feed(0.3, hover_xi(1.0))  # u_hat NaN: an estimator without disturbance states
+        assert law_of(r) == 1 and r.solver[-1].position[3] == 1.0
+        assert r.solver[-1].position[2] >= 10  # fallbacks_total
+        r.mission('Manual', 'manual', (0.0, 0.0, 1.0))
+        r.mission('Auto', 'waypoint 1/3', (0.0, 0.0, 1.0))
+        r.mission('Hover', 'hovering', (0.0, 0.0, 1.0))
+        r.feed(0.1, hover_xi(1.0))
+        r.mission('Auto', 'waypoint 1/3', (0.0, 0.0, 1.0))
+        u_hat = tuple(r.vehicle.u_eq)
+        r.solver.clear()
+        r.feed(0.3, hover_xi(1.0), u_hat)
+        assert law_of(r) == 3 and r.solver[-1].position[3] == 0.0
+        assert r.solver[-1].position[0] > 0.0  # a real QP solve time
+    finally:
+        r.close()
