@@ -1,0 +1,337 @@
+"""Mission node: the state machine of core/mission.py behind six std_srvs/Trigger services.
+
+Services mission/init, takeoff, manual, automatic, land, kill answer success=false with the
+reason for a refused event and change nothing. init calls drone/arm and changes Off -> Idle
+only if the drone bridge says yes within mission.drone_timeout_s; kill goes to Off at once
+(the controller stops commanding) and then calls drone/kill, whose answer decides success.
+The drone calls run in a reentrant callback group on a MultiThreadedExecutor, so waiting for
+the bridge never blocks the freshness checks or the other services.
+
+Publishes mission/state, mission/phase and mission/reference (latched) on every change;
+subscribes mission/goal (Manual set points, refused outside the geofence), the mocap poses,
+drone/attitude and estimator/state (freshness for the link-loss landing, take-off completion
+and waypoint arrival) and drone/status (a disarm reported by the vehicle means Off).
+"""
+
+import math
+import threading
+from typing import Tuple
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PointStamped, PoseStamped
+import numpy as np
+import rclpy
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from ..core.flight_laws import LandingParams
+from ..core.flight_plan import FlightPlan, Geofence
+from ..core.mission import FLYING, Event, Mission, MissionConfig, VehicleSnapshot
+from ..core.model import STATE_NAMES
+from ..core.params import rates
+from .estimator_node import ns_to_time, stamp_ns
+from .executors import GraphExecutor
+from .graph_diagnostics import (ERROR, OK, WARN, DiagnosticThresholds, RateMeter, make_array,
+                                make_status, rate_level, worst)
+from .params import declare_flat, load_defaults, reject_runtime_changes
+from .qos import EVENTS, LATCHED, STREAM
+
+__all__ = ['MissionNode', 'main']
+
+SOURCES = (('vehicle.yaml', 'mission'), ('mission.yaml', 'mission'))
+PREFIXES = ('vehicle.cable_length_m', 'rates.', 'frames.', 'freshness.', 'flight.',
+            'landing.', 'diagnostics.', 'mission.', 'plan.', 'geofence.')
+
+
+class MissionNode(Node):
+    """Mission state-machine node. Keyword arguments go to :class:`rclpy.node.Node`."""
+
+    def __init__(self, **kwargs):
+        super().__init__('mission', **kwargs)
+        self.params = declare_flat(self, load_defaults(SOURCES, PREFIXES))
+        p = self.params
+        self.world = str(p['frames.world'])
+        self.base = str(p['frames.base'])
+        self.core = Mission(MissionConfig.from_params(p), FlightPlan.from_params(p),
+                            Geofence.from_params(p), LandingParams.from_params(p), self.world)
+        self.control_hz, self.mocap_hz, self.attitude_hz = rates(p)
+        self.drone_timeout = float(p['mission.drone_timeout_s'])
+        self._lock = threading.RLock()
+        self._arm_pending = False
+        self._published = (None, None, None)
+        self.rejected = {}
+        t0 = self._now()
+        self._meters = {k: RateMeter(t0) for k in ('quad', 'load', 'attitude', 'estimate')}
+
+        self._service_group = ReentrantCallbackGroup()
+        self._client_group = ReentrantCallbackGroup()
+        self._input_group = MutuallyExclusiveCallbackGroup()
+        self._diag_group = MutuallyExclusiveCallbackGroup()
+        for event in Event:
+            self.create_service(Trigger, f'mission/{event.value}', self._handler(event),
+                                callback_group=self._service_group)
+        self.arm_client = self.create_client(Trigger, 'drone/arm',
+                                             callback_group=self._client_group)
+        self.disarm_client = self.create_client(Trigger, 'drone/disarm',
+                                                callback_group=self._client_group)
+        self.kill_client = self.create_client(Trigger, 'drone/kill',
+                                              callback_group=self._client_group)
+        self.pub_state = self.create_publisher(String, 'mission/state', LATCHED)
+        self.pub_phase = self.create_publisher(String, 'mission/phase', LATCHED)
+        self.pub_ref = self.create_publisher(PointStamped, 'mission/reference', LATCHED)
+        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', EVENTS)
+        g = self._input_group
+        self.create_subscription(PoseStamped, 'mocap/quad/pose',
+                                 lambda m: self._on_pose('quad', m), STREAM, callback_group=g)
+        self.create_subscription(PoseStamped, 'mocap/load/pose',
+                                 lambda m: self._on_pose('load', m), STREAM, callback_group=g)
+        self.create_subscription(Imu, 'drone/attitude', self._on_attitude, STREAM,
+                                 callback_group=g)
+        self.create_subscription(JointState, 'estimator/state', self._on_estimate, STREAM,
+                                 callback_group=g)
+        self.create_subscription(DiagnosticStatus, 'drone/status', self._on_drone_status,
+                                 LATCHED, callback_group=g)
+        self.create_subscription(PointStamped, 'mission/goal', self._on_goal, EVENTS,
+                                 callback_group=g)
+        self.create_timer(1.0 / float(p['mission.update_hz']), self._on_update,
+                          callback_group=g)
+        th = DiagnosticThresholds.from_params(p)
+        self.create_timer(th.period_s, self._on_diagnostics, callback_group=self._diag_group)
+        reject_runtime_changes(self, self.params, dynamic_prefixes=('diagnostics.',))
+        self._publish()
+        self.get_logger().info(f'mission: {len(self.core.plan)} waypoints, hover at z '
+                               f'{self.core.hover_altitude():.2f} m')
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    # ------------------------------------------------------------ publication
+    def _publish(self) -> None:
+        with self._lock:
+            c = self.core
+            ref = None if c.reference is None else tuple(float(v) for v in c.reference)
+            now = (c.state.value, c.phase, ref)
+            if now == self._published:
+                return
+            last = self._published
+            self._published = now
+        if now[0] != last[0]:
+            self.pub_state.publish(String(data=now[0]))
+        if now[1] != last[1]:
+            self.pub_phase.publish(String(data=now[1]))
+        if ref is not None and ref != last[2]:
+            m = PointStamped()
+            m.header.stamp = self.get_clock().now().to_msg()
+            m.header.frame_id = self.world
+            m.point.x, m.point.y, m.point.z = ref
+            self.pub_ref.publish(m)
+
+    def _log_notices(self, notices) -> None:
+        for n in notices:
+            if n.level == 'info':
+                self.get_logger().info(n.message)
+            else:
+                self.get_logger().warning(n.message)
+
+    # ------------------------------------------------------------ services
+    def _handler(self, event: Event):
+        def cb(request, response):
+            if event == Event.INIT:
+                ok, text = self._init()
+            elif event == Event.KILL:
+                ok, text = self._kill()
+            else:
+                with self._lock:
+                    d = self.core.request(event, self._now())
+                ok, text = d.accepted, d.reason
+                self._publish()
+            # rclpy binds a severity to each logging call site, hence two calls.
+            if ok:
+                self.get_logger().info(f'mission/{event.value}: {text}')
+            else:
+                self.get_logger().warning(f'mission/{event.value}: {text}')
+            response.success = ok
+            response.message = text
+            return response
+        return cb
+
+    def _call_drone(self, client, name: str) -> Tuple[bool, str]:
+        """Call a drone_bridge Trigger, waiting at most mission.drone_timeout_s."""
+        deadline = self._now() + self.drone_timeout
+        if not client.wait_for_service(timeout_sec=min(1.0, self.drone_timeout)):
+            return False, f'{name} is not available (is drone_bridge running?)'
+        future = client.call_async(Trigger.Request())
+        done = threading.Event()
+        future.add_done_callback(lambda _f: done.set())
+        if not done.wait(max(0.0, deadline - self._now())):
+            client.remove_pending_request(future)
+            return False, f'{name} did not answer within {self.drone_timeout:.1f} s'
+        res = future.result()
+        if res is None:
+            return False, f'{name} failed: {future.exception()}'
+        return bool(res.success), str(res.message) or ('ok' if res.success else 'refused')
+
+    def _init(self) -> Tuple[bool, str]:
+        with self._lock:
+            if self._arm_pending:
+                d = self.core.refuse('init refused: an init is already in progress')
+                return False, d.reason
+            d = self.core.check(Event.INIT, self._now())
+            if not d.accepted:
+                return False, self.core.refuse(d.reason).reason
+            self._arm_pending = True
+        try:
+            ok, text = self._call_drone(self.arm_client, 'drone/arm')
+        finally:
+            with self._lock:
+                self._arm_pending = False
+        with self._lock:
+            if not ok:
+                return False, self.core.refuse(f'init refused: drone/arm: {text}').reason
+            d = self.core.request(Event.INIT, self._now())
+        if not d.accepted:
+            # Armed, but the mission may not follow (killed or links lost meanwhile).
+            dis_ok, dis_text = self._call_drone(self.disarm_client, 'drone/disarm')
+            return False, f'{d.reason}; drone/disarm: {"" if dis_ok else "FAILED "}{dis_text}'
+        self._publish()
+        return True, f'{d.reason}; drone/arm: {text}'
+
+    def _kill(self) -> Tuple[bool, str]:
+        with self._lock:
+            d = self.core.request(Event.KILL, self._now())
+        self._publish()
+        ok, text = self._call_drone(self.kill_client, 'drone/kill')
+        if ok:
+            return True, f'{d.reason}; drone/kill: {text}'
+        return False, (f'{d.reason} (controller stopped), but drone/kill failed: {text}; the '
+                       'motors may still run')
+
+    # ------------------------------------------------------------ inputs
+    def _reject(self, what: str, detail: str) -> None:
+        with self._lock:
+            self.rejected[what] = self.rejected.get(what, 0) + 1
+        self.get_logger().warning(f'{what} rejected: {detail}', throttle_duration_sec=1.0)
+
+    def _on_pose(self, body: str, msg: PoseStamped) -> None:
+        p = msg.pose.position
+        pos = (p.x, p.y, p.z)
+        if msg.header.frame_id != self.world or not all(math.isfinite(v) for v in pos):
+            self._reject(f'{body}_pose', f'frame {msg.header.frame_id!r}, position {pos}')
+            return
+        with self._lock:
+            self.core.on_mocap(self._now(), body, pos)
+        self._meters[body].tick()
+
+    def _on_attitude(self, msg: Imu) -> None:
+        q = msg.orientation
+        quat = (q.x, q.y, q.z, q.w)
+        if (msg.header.frame_id != self.base or not all(math.isfinite(v) for v in quat)
+                or sum(v * v for v in quat) < 1e-6):
+            self._reject('attitude', f'frame {msg.header.frame_id!r}, orientation {quat}')
+            return
+        with self._lock:
+            self.core.on_attitude(self._now())
+        self._meters['attitude'].tick()
+
+    def _on_estimate(self, msg: JointState) -> None:
+        names = list(msg.name)
+        try:
+            xi = np.array([msg.position[names.index(n)] for n in STATE_NAMES], dtype=float)
+        except (ValueError, IndexError):
+            self._reject('estimate', f'names {names[:4]}... with {len(msg.position)} values')
+            return
+        if not np.all(np.isfinite(xi)):
+            self._reject('estimate', 'state is not finite')
+            return
+        snap = VehicleSnapshot.from_xi(stamp_ns(msg.header.stamp) * 1e-9, xi)
+        with self._lock:
+            self.core.on_estimate(self._now(), snap)
+        self._meters['estimate'].tick()
+
+    def _on_drone_status(self, msg: DiagnosticStatus) -> None:
+        vals = {kv.key: kv.value for kv in msg.values}
+        armed = {'true': True, 'false': False}.get(vals.get('armed', '').lower())
+        link = {'up': True, 'down': False}.get(vals.get('link', '').lower())
+        with self._lock:
+            notices = self.core.on_drone_status(self._now(), armed, link)
+        self._log_notices(notices)
+        self._publish()
+
+    def _on_goal(self, msg: PointStamped) -> None:
+        pt = (msg.point.x, msg.point.y, msg.point.z)
+        with self._lock:
+            d = self.core.set_goal(self._now(), pt, msg.header.frame_id)
+        if d.accepted:
+            self.get_logger().info(f'mission/goal: {d.reason}')
+        else:
+            self.get_logger().warning(f'mission/goal {pt}: {d.reason}')
+        self._publish()
+
+    def _on_update(self) -> None:
+        with self._lock:
+            notices = self.core.update(self._now())
+        self._log_notices(notices)
+        if notices:
+            self._publish()
+
+    # ------------------------------------------------------------ diagnostics
+    def _on_diagnostics(self) -> None:
+        th = DiagnosticThresholds.from_params(
+            {n: self.get_parameter(n).value for n in self.params if n.startswith('diag')})
+        now = self._now()
+        rate = {k: m.sample(now)[0] for k, m in self._meters.items()}
+        with self._lock:
+            c = self.core
+            state, phase = c.state, c.phase
+            ref = None if c.reference is None else c.reference.tolist()
+            links_ok, why = c.links_ok(now)
+            ages = {k: c.age(now, k) for k in ('quad', 'load', 'attitude', 'estimate')}
+            cnt = c.counters
+            counters = dict(vars(cnt))
+            rejected = dict(self.rejected)
+            dist = c.cable_distance()
+        hw = self.get_fully_qualified_name()
+        flying = state in FLYING
+        lv_state = WARN if cnt.automatic_landings else OK
+        s_state = make_status(
+            f'{hw}: state', hw, lv_state, f'{state.value} ({phase})',
+            {'state': state.value, 'phase': phase,
+             'reference': '' if ref is None else str([round(v, 3) for v in ref]),
+             **counters})
+        expected = {'quad': self.mocap_hz, 'load': self.mocap_hz,
+                    'attitude': self.attitude_hz, 'estimate': self.control_hz}
+        lv = worst(rate_level(rate[k], expected[k], th) for k in expected)
+        if not links_ok:
+            lv = ERROR if flying else worst([lv, WARN])
+        msg = 'links nominal' if lv == OK else (why or 'stream rates below expected')
+        vals = {}
+        for k in expected:
+            vals[f'{k}_hz'] = rate[k]
+            vals[f'{k}_expected_hz'] = expected[k]
+            vals[f'{k}_age_s'] = ages[k] if math.isfinite(ages[k]) else -1.0
+        vals['cable_distance_m'] = -1.0 if dist is None else dist
+        for k, n in sorted(rejected.items()):
+            vals[f'rejected_{k}'] = n
+        s_links = make_status(f'{hw}: links', hw, lv, msg, vals)
+        self.pub_diag.publish(make_array(ns_to_time(int(now * 1e9)), [s_state, s_links]))
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = MissionNode()
+    executor = GraphExecutor(num_threads=4)
+    try:
+        rclpy.spin(node, executor)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,341 @@
+"""Mission node in-process (tier 2): services, drone calls, goals, link-loss landing."""
+
+import os
+import threading
+import time
+
+import numpy as np
+import pytest
+
+ENV = {'ROS_DOMAIN_ID': '173', 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'OFF'}
+CONFIG = os.path.join(os.path.dirname(__file__), '..', 'config')
+OVERRIDES = '''/**/mission:
+  ros__parameters:
+    mission:
+      drone_timeout_s: 0.5
+      free_hold_s: 0.3
+    plan:
+      dwell_s: [0.3]
+'''
+
+
+@pytest.fixture(scope='module')
+def ros(tmp_path_factory):
+    """An rclpy context of this module only, isolated from other processes' graphs."""
+    saved = {k: os.environ.get(k) for k in ENV}
+    os.environ.update(ENV)
+    import rclpy
+    from rclpy.context import Context
+    ctx = Context()
+    rclpy.init(context=ctx)
+    over = tmp_path_factory.mktemp('mission') / 'over.yaml'
+    over.write_text(OVERRIDES)
+    yield ctx, str(over)
+    rclpy.shutdown(context=ctx)
+    for k, v in saved.items():
+        if v is None:
+            os.environ.pop(k, None)
+        else:
+            os.environ[k] = v
+
+
+class Rig:
+    """Mission node plus a probe that plays drone_bridge, mocap_bridge and the estimator,
+    in a namespace of its own."""
+
+    count = 0
+
+    def __init__(self, ros):
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import PointStamped, PoseStamped
+        from rclpy.callback_groups import ReentrantCallbackGroup
+        from rclpy.node import Node
+        from sensor_msgs.msg import Imu, JointState
+        from std_msgs.msg import String
+        from std_srvs.srv import Trigger
+        from slungload_ros.nodes.executors import GraphExecutor
+        from slungload_ros.nodes.mission_node import MissionNode
+        from slungload_ros.nodes.qos import EVENTS, LATCHED, STREAM
+        ctx, over = ros
+        Rig.count += 1
+        self.ns = f'/vehicle{Rig.count}'
+        args = ['--ros-args']
+        for f in (os.path.join(CONFIG, 'vehicle.yaml'), os.path.join(CONFIG, 'mission.yaml'),
+                  over):
+            args += ['--params-file', f]
+        self.node = MissionNode(context=ctx, namespace=self.ns, cli_args=args)
+        self.probe = Node('probe', context=ctx, namespace=self.ns)
+        self.ex = GraphExecutor(num_threads=6, context=ctx)
+        self.ex.add_node(self.node)
+        self.ex.add_node(self.probe)
+        pr = self.probe
+        self.pub_quad = pr.create_publisher(PoseStamped, 'mocap/quad/pose', STREAM)
+        self.pub_load = pr.create_publisher(PoseStamped, 'mocap/load/pose', STREAM)
+        self.pub_att = pr.create_publisher(Imu, 'drone/attitude', STREAM)
+        self.pub_est = pr.create_publisher(JointState, 'estimator/state', STREAM)
+        self.pub_goal = pr.create_publisher(PointStamped, 'mission/goal', EVENTS)
+        self.states, self.phases, self.refs, self.diag = [], [], [], []
+        pr.create_subscription(String, 'mission/state', lambda m: self.states.append(m.data),
+                               LATCHED)
+        pr.create_subscription(String, 'mission/phase', lambda m: self.phases.append(m.data),
+                               LATCHED)
+        pr.create_subscription(PointStamped, 'mission/reference', self.refs.append, LATCHED)
+        pr.create_subscription(DiagnosticArray, '/diagnostics', self.diag.append, EVENTS)
+        # The drone bridge's services: answers are configurable, calls are recorded.
+        self.drone = {'arm': (True, 'armed, OFFBOARD'), 'disarm': (True, 'disarmed'),
+                      'kill': (True, 'motors stopped')}
+        self.delay = {'arm': 0.0, 'disarm': 0.0, 'kill': 0.0}
+        self.calls = []
+        group = ReentrantCallbackGroup()
+        self.drone_services = {}
+        for name in self.drone:
+            self.drone_services[name] = pr.create_service(
+                Trigger, f'drone/{name}', self._drone_cb(name), callback_group=group)
+        self.clients = {}
+        for ev in ('init', 'takeoff', 'manual', 'automatic', 'land', 'kill'):
+            self.clients[ev] = pr.create_client(Trigger, f'mission/{ev}', callback_group=group)
+        self.Trigger, self.PoseStamped, self.Imu = Trigger, PoseStamped, Imu
+        self.JointState, self.PointStamped, self.String = JointState, PointStamped, String
+        self.pos = np.zeros(3)
+        self.cable = 1.12
+        self.live = {'mocap', 'attitude', 'estimate'}
+
+    def _drone_cb(self, name):
+        def cb(request, response):
+            self.calls.append(name)
+            if self.delay[name]:
+                # A bridge that hangs (e.g. an autopilot that never ACKs).
+                threading.Event().wait(self.delay[name])
+            response.success, response.message = self.drone[name]
+            return response
+        return cb
+
+    def close(self):
+        self.ex.shutdown()
+        self.node.destroy_node()
+        self.probe.destroy_node()
+
+    def spin_until(self, pred, timeout=3.0):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            self.ex.spin_once(timeout_sec=0.01)
+            if pred():
+                return True
+        return pred()
+
+    def publish_links(self):
+        from slungload_ros.nodes.estimator_node import STATE_FIELDS
+        now = self.probe.get_clock().now().to_msg()
+        if 'mocap' in self.live:
+            for pub, p in ((self.pub_quad, self.pos), (self.pub_load,
+                                                       self.pos - [0.0, 0.0, self.cable])):
+                m = self.PoseStamped()
+                m.header.stamp = now
+                m.header.frame_id = 'map'
+                m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(v) for v in p)
+                m.pose.orientation.w = 1.0
+                pub.publish(m)
+        if 'attitude' in self.live:
+            m = self.Imu()
+            m.header.stamp = now
+            m.header.frame_id = 'base_link'
+            m.orientation.w = 1.0
+            self.pub_att.publish(m)
+        if 'estimate' in self.live:
+            m = self.JointState()
+            m.header.stamp = now
+            m.name = list(STATE_FIELDS)
+            xi = np.zeros(20)
+            xi[0:3] = self.pos
+            m.position = [float(v) for v in xi]
+            self.pub_est.publish(m)
+
+    def run(self, seconds, until=None, hz=50.0):
+        """Publish links at ``hz`` and spin, for ``seconds`` or until ``until()``."""
+        end = time.monotonic() + seconds
+        nxt = time.monotonic()
+        while time.monotonic() < end:
+            if time.monotonic() >= nxt:
+                self.publish_links()
+                nxt += 1.0 / hz
+            self.ex.spin_once(timeout_sec=0.005)
+            if until is not None and until():
+                return True
+        return until() if until is not None else True
+
+    def call(self, event, timeout=3.0):
+        """Call mission/<event> while the links keep streaming; returns (response, seconds)."""
+        cl = self.clients[event]
+        assert self.spin_until(cl.service_is_ready, 2.0)
+        t0 = time.monotonic()
+        fut = cl.call_async(self.Trigger.Request())
+        assert self.run(timeout, fut.done), f'mission/{event} did not answer'
+        return fut.result(), time.monotonic() - t0
+
+    def state(self):
+        return self.node.core.state.value, self.node.core.phase
+
+    def goal(self, x, y, z, frame='map'):
+        m = self.PointStamped()
+        m.header.frame_id = frame
+        m.point.x, m.point.y, m.point.z = float(x), float(y), float(z)
+        self.pub_goal.publish(m)
+
+    def hover(self):
+        """Off -> Idle -> Hover, and take-off complete."""
+        self.run(0.3)
+        assert self.call('init')[0].success
+        assert self.call('takeoff')[0].success
+        self.pos = np.array([0.0, 0.0, 1.0])
+        assert self.run(3.0, lambda: self.state() == ('Hover', 'hovering'))
+
+    def diag_values(self, part):
+        for arr in reversed(self.diag):
+            for st in arr.status:
+                if st.name.startswith(self.ns + '/') and part in st.name:
+                    return st, {kv.key: kv.value for kv in st.values}
+        return None, {}
+
+
+@pytest.fixture
+def rig(ros):
+    r = Rig(ros)
+    yield r
+    r.close()
+
+
+def test_parameters_from_yaml_and_override_file(rig):
+    p = rig.node.params
+    assert p['plan.waypoints_m'] == [0.0, 0.0, 1.0, 1.5, 1.0, 1.0, 0.0, 0.0, 1.0]
+    assert p['mission.hover_height_m'] == 1.0
+    assert p['mission.drone_timeout_s'] == 0.5 and p['plan.dwell_s'] == [0.3]
+    assert p['geofence.min_m'] == [-2.5, -2.5, 0.5]
+    assert rig.node.describe_parameter('plan.waypoints_m').type == 8  # DOUBLE_ARRAY
+    assert len(rig.node.core.plan) == 3
+
+
+def test_refused_event_answers_false_and_changes_nothing(rig):
+    rig.run(0.3)
+    assert rig.spin_until(lambda: rig.states == ['Off'] and rig.phases == ['off'], 2.0)
+    for ev in ('takeoff', 'manual', 'automatic', 'land'):
+        res, _ = rig.call(ev)
+        assert not res.success and f'{ev} refused' in res.message
+    rig.run(0.2)
+    assert rig.state() == ('Off', 'off') and rig.states == ['Off'] and rig.refs == []
+    assert rig.calls == []
+    assert rig.node.core.counters.refused_events == 4
+
+
+def test_init_arms_through_drone_arm(rig):
+    rig.live = set()
+    res, _ = rig.call('init')
+    assert not res.success and 'never received' in res.message  # no links yet
+    assert rig.calls == []
+    rig.live = {'mocap', 'attitude', 'estimate'}
+    rig.run(0.3)
+    res, _ = rig.call('init')
+    assert res.success and 'Off -> Idle' in res.message and 'armed, OFFBOARD' in res.message
+    assert rig.calls == ['arm']
+    assert rig.spin_until(lambda: rig.states[-1:] == ['Idle'], 1.0)
+    # A late joiner sees the latched state.
+    from slungload_ros.nodes.qos import LATCHED
+    got = []
+    rig.probe.create_subscription(rig.String, 'mission/state', lambda m: got.append(m.data),
+                                  LATCHED)
+    assert rig.spin_until(lambda: got == ['Idle'], 2.0)
+
+
+def test_init_refused_by_the_drone_changes_nothing(rig):
+    rig.drone['arm'] = (False, 'preflight checks failed')
+    rig.run(0.3)
+    res, _ = rig.call('init')
+    assert not res.success and 'preflight checks failed' in res.message
+    assert rig.state() == ('Off', 'off') and rig.calls == ['arm']
+
+
+def test_hanging_drone_bridge_times_out_without_blocking_the_mission(rig):
+    rig.delay['arm'] = 1.5
+    rig.run(0.3)
+    cl = rig.clients['init']
+    fut = cl.call_async(rig.Trigger.Request())
+    assert rig.run(1.0, lambda: 'arm' in rig.calls)
+    # While init waits for drone/arm, other services and the freshness checks go on.
+    res, took = rig.call('land')
+    assert not res.success and took < 0.4
+    t0 = time.monotonic()
+    assert rig.run(2.0, fut.done)
+    res = fut.result()
+    assert not res.success and 'did not answer within 0.5 s' in res.message
+    assert time.monotonic() - t0 < 1.0
+    assert rig.state() == ('Off', 'off')
+
+
+def test_flight_with_manual_goals_and_geofence(rig):
+    rig.hover()
+    ref = rig.refs[-1].point
+    assert (ref.x, ref.y, ref.z) == (0.0, 0.0, 1.0)
+    assert rig.call('manual')[0].success
+    n = len(rig.refs)
+    rig.goal(0.5, 9.0, 1.0)  # outside the fence
+    rig.run(0.4)
+    assert len(rig.refs) == n and rig.node.core.counters.refused_goals == 1
+    rig.goal(0.5, 0.5, 1.2)
+    assert rig.run(1.0, lambda: len(rig.refs) > n)
+    p = rig.refs[-1].point
+    assert (p.x, p.y, p.z) == (0.5, 0.5, 1.2) and rig.refs[-1].header.frame_id == 'map'
+    rig.goal(0.5, 0.5, 1.2, frame='odom')
+    rig.run(0.3)
+    assert rig.node.core.counters.refused_goals == 2
+    # Land, descend, landed, kill: Off.
+    assert rig.call('land')[0].success
+    while rig.pos[2] > 0.0 and rig.state()[1] == 'landing':
+        rig.pos = rig.pos - [0.0, 0.0, 0.05]
+        rig.run(0.05)
+    assert rig.run(1.0, lambda: rig.state() == ('Idle', 'landed'))
+    res, _ = rig.call('kill')
+    assert res.success and 'motors stopped' in res.message and rig.calls[-1] == 'kill'
+    assert rig.spin_until(lambda: rig.states[-1] == 'Off', 1.0)
+    assert rig.states == ['Off', 'Idle', 'Hover', 'Manual', 'Idle', 'Off']
+    assert 'taking_off' in rig.phases and 'landing' in rig.phases and 'landed' in rig.phases
+
+
+def test_automatic_plan_progresses(rig):
+    rig.hover()
+    assert rig.call('automatic')[0].success
+    for wp in rig.node.core.plan.waypoints:
+        rig.pos = wp.position.copy()
+        assert rig.run(2.0, lambda: rig.node.core.progress.target is not wp.position
+                       or rig.node.core.progress.done)
+    assert rig.spin_until(lambda: rig.phases[-1] == 'holding', 1.0)
+    assert [p for p in rig.phases if p.startswith('waypoint')] == \
+        ['waypoint 1/3', 'waypoint 2/3', 'waypoint 3/3']
+
+
+def test_link_loss_lands_when_mocap_stops(rig):
+    rig.hover()
+    rig.live.discard('mocap')
+    t0 = time.monotonic()
+    assert rig.run(2.0, lambda: rig.state() == ('Idle', 'landing'))
+    took = time.monotonic() - t0
+    timeout = rig.node.params['freshness.mocap_timeout_s']
+    assert timeout - 0.05 <= took <= timeout + 0.5
+    assert 'motion capture' in rig.node.core.counters.last_landing_reason
+    assert rig.run(1.5, lambda: rig.diag_values('state')[1].get('last_landing_reason'))
+    st, vals = rig.diag_values('state')
+    assert 'link loss' in vals['last_landing_reason'] and st.level == b'\x01'
+    links, lvals = rig.diag_values('links')
+    assert links.level == b'\x02' and 'motion capture' in links.message  # the stream is dead
+    assert float(lvals['quad_hz']) == 0.0 and float(lvals['attitude_hz']) > 0.0
+
+
+def test_kill_goes_off_even_when_drone_kill_fails(rig):
+    rig.hover()
+    rig.drone['kill'] = (False, 'link down')
+    res, _ = rig.call('kill')
+    assert not res.success and 'drone/kill failed: link down' in res.message
+    assert rig.state() == ('Off', 'off')
+    # And with no drone bridge at all.
+    rig.probe.destroy_service(rig.drone_services['arm'])
+    rig.run(0.2)
+    res, _ = rig.call('init')
+    assert not res.success and 'drone/arm' in res.message and 'not available' in res.message
