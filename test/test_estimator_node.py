@@ -290,3 +290,36 @@ def test_applied_command_drives_the_prediction(rig):
     np.testing.assert_allclose(n._applied_input(rig.now_ns()), [3.0, 0.01, -0.01])
     later = rig.now_ns() + int(n.params['estimator_node.command_timeout_s'] * 1e9) + 1
     np.testing.assert_allclose(n._applied_input(later), n.vehicle.u_eq)
+
+
+def test_parameter_helpers_convert_values_and_describe_every_key(ros):
+    from array import array
+    from rclpy.parameter import Parameter
+    from slungload_ros.nodes import controller_node, estimator_node, mission_node
+    from slungload_ros.nodes.params import (PARAMETERS, load_defaults,
+                                            parameter_value_to_python, to_python)
+    cases = [1.5, 3, True, 'map', [1.0, 2.5], [1, 2], [True, False], ['a', 'b']]
+    for v in cases:
+        pv = Parameter('x', value=v).get_parameter_value()
+        out = parameter_value_to_python(pv)
+        assert out == v and type(out) is type(v)
+        if isinstance(v, list):
+            assert all(type(a) is type(b) for a, b in zip(out, v))
+    assert to_python(array('d', [1.0, 2.0])) == [1.0, 2.0]
+    assert to_python(np.array([1.0, 2.0])) == [1.0, 2.0]
+    for mod in (estimator_node, controller_node, mission_node):
+        keys = load_defaults(mod.SOURCES, mod.PREFIXES)
+        missing = sorted(k for k in keys if k not in PARAMETERS)
+        assert not missing, f'{mod.__name__}: no description for {missing}'
+        assert all(PARAMETERS[k].description for k in keys)
+
+
+def test_diagnostic_thresholds_change_at_run_time_the_rest_does_not(rig):
+    from rclpy.parameter import Parameter
+    ok = rig.node.set_parameters([Parameter('diagnostics.nis_warn', value=5.0)])[0]
+    assert ok.successful and rig.node.get_parameter('diagnostics.nis_warn').value == 5.0
+    for name, value in (('diagnostics.period_s', 2.0), ('rates.control_hz', 50.0)):
+        res = rig.node.set_parameters([Parameter(name, value=value)])[0]
+        assert not res.successful and 'restart' in res.reason
+    res = rig.node.set_parameters([Parameter('diagnostics.nis_warn', value=-1.0)])[0]
+    assert not res.successful  # outside the declared range

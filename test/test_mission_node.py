@@ -249,7 +249,7 @@ def test_init_refused_by_the_drone_changes_nothing(rig):
     rig.drone['arm'] = (False, 'preflight checks failed')
     rig.run(0.3)
     res, _ = rig.call('init')
-    assert not res.success and 'preflight checks failed' in res.message
+    assert not res.success and 'drone/arm refused: preflight checks failed' in res.message
     assert rig.state() == ('Off', 'off') and rig.calls == ['arm']
 
 
@@ -265,7 +265,8 @@ def test_hanging_drone_bridge_times_out_without_blocking_the_mission(rig):
     t0 = time.monotonic()
     assert rig.run(2.0, fut.done)
     res = fut.result()
-    assert not res.success and 'did not answer within 0.5 s' in res.message
+    assert not res.success and 'init refused: drone/arm did not answer within 0.5 s' in \
+        res.message
     assert time.monotonic() - t0 < 1.0
     assert rig.state() == ('Off', 'off')
 
@@ -332,10 +333,10 @@ def test_kill_goes_off_even_when_drone_kill_fails(rig):
     rig.hover()
     rig.drone['kill'] = (False, 'link down')
     res, _ = rig.call('kill')
-    assert not res.success and 'drone/kill failed: link down' in res.message
+    assert not res.success and 'drone/kill refused: link down' in res.message
     assert rig.state() == ('Off', 'off')
     # And with no drone bridge at all.
     rig.probe.destroy_service(rig.drone_services['arm'])
     rig.run(0.2)
     res, _ = rig.call('init')
-    assert not res.success and 'drone/arm' in res.message and 'not available' in res.message
+    assert not res.success and 'drone/arm is not available' in res.message

@@ -124,7 +124,8 @@ class ControllerNode(Node):
         self.create_timer(self.ts, self._on_watchdog, callback_group=self._ctrl_group)
         th = DiagnosticThresholds.from_params(p)
         self.create_timer(th.period_s, self._on_diagnostics, callback_group=self._diag_group)
-        reject_runtime_changes(self, self.params, dynamic_prefixes=('diagnostics.',))
+        reject_runtime_changes(self, self.params, dynamic_prefixes=('diagnostics.',),
+                               static=('diagnostics.period_s',))
         self.get_logger().info(f'controller: {self.cp.kind} ({self.cp.feedback} feedback), '
                                f'N {self.cp.horizon}, Ts {self.ts * 1e3:.1f} ms')
 

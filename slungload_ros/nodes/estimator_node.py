@@ -128,7 +128,8 @@ class EstimatorNode(Node):
         self._timer = self.create_timer(self.ts, self._on_timer, callback_group=self._fast)
         th = DiagnosticThresholds.from_params(p)
         self.create_timer(th.period_s, self._on_diagnostics, callback_group=self._slow)
-        reject_runtime_changes(self, self.params, dynamic_prefixes=('diagnostics.',))
+        reject_runtime_changes(self, self.params, dynamic_prefixes=('diagnostics.',),
+                               static=('diagnostics.period_s',))
         self.get_logger().info(
             f'estimator: Ts {self.ts * 1e3:.1f} ms, controller.type {kind} '
             f'({"with" if self.kf.with_disturbance else "without"} disturbance states), '

@@ -101,7 +101,8 @@ class MissionNode(Node):
                           callback_group=g)
         th = DiagnosticThresholds.from_params(p)
         self.create_timer(th.period_s, self._on_diagnostics, callback_group=self._diag_group)
-        reject_runtime_changes(self, self.params, dynamic_prefixes=('diagnostics.',))
+        reject_runtime_changes(self, self.params, dynamic_prefixes=('diagnostics.',),
+                               static=('diagnostics.period_s',))
         self._publish()
         self.get_logger().info(f'mission: {len(self.core.plan)} waypoints, hover at z '
                                f'{self.core.hover_altitude():.2f} m')
@@ -160,7 +161,11 @@ class MissionNode(Node):
         return cb
 
     def _call_drone(self, client, name: str) -> Tuple[bool, str]:
-        """Call a drone_bridge Trigger, waiting at most mission.drone_timeout_s."""
+        """Call a drone_bridge Trigger, waiting at most mission.drone_timeout_s.
+
+        Returns (success, text), text starting with ``name`` ('drone/arm: armed',
+        'drone/arm refused: ...', 'drone/arm did not answer within 5.0 s').
+        """
         deadline = self._now() + self.drone_timeout
         if not client.wait_for_service(timeout_sec=min(1.0, self.drone_timeout)):
             return False, f'{name} is not available (is drone_bridge running?)'
@@ -173,7 +178,9 @@ class MissionNode(Node):
         res = future.result()
         if res is None:
             return False, f'{name} failed: {future.exception()}'
-        return bool(res.success), str(res.message) or ('ok' if res.success else 'refused')
+        if res.success:
+            return True, f'{name}: {res.message or "ok"}'
+        return False, f'{name} refused: {res.message or "no reason given"}'
 
     def _init(self) -> Tuple[bool, str]:
         with self._lock:
@@ -191,14 +198,14 @@ class MissionNode(Node):
                 self._arm_pending = False
         with self._lock:
             if not ok:
-                return False, self.core.refuse(f'init refused: drone/arm: {text}').reason
+                return False, self.core.refuse(f'init refused: {text}').reason
             d = self.core.request(Event.INIT, self._now())
         if not d.accepted:
             # Armed, but the mission may not follow (killed or links lost meanwhile).
-            dis_ok, dis_text = self._call_drone(self.disarm_client, 'drone/disarm')
-            return False, f'{d.reason}; drone/disarm: {"" if dis_ok else "FAILED "}{dis_text}'
+            _, dis_text = self._call_drone(self.disarm_client, 'drone/disarm')
+            return False, f'{d.reason}; {dis_text}'
         self._publish()
-        return True, f'{d.reason}; drone/arm: {text}'
+        return True, f'{d.reason}; {text}'
 
     def _kill(self) -> Tuple[bool, str]:
         with self._lock:
@@ -206,9 +213,9 @@ class MissionNode(Node):
         self._publish()
         ok, text = self._call_drone(self.kill_client, 'drone/kill')
         if ok:
-            return True, f'{d.reason}; drone/kill: {text}'
-        return False, (f'{d.reason} (controller stopped), but drone/kill failed: {text}; the '
-                       'motors may still run')
+            return True, f'{d.reason}; {text}'
+        return False, (f'{d.reason} (controller stopped), but {text}; the motors may still '
+                       'run')
 
     # ------------------------------------------------------------ inputs
     def _reject(self, what: str, detail: str) -> None:

@@ -378,10 +378,14 @@ def parameter_value_to_python(pv: ParameterValue):
     return None
 
 
-def reject_runtime_changes(node, names: Iterable[str], dynamic_prefixes: Sequence[str] = ()):
+def reject_runtime_changes(node, names: Iterable[str], dynamic_prefixes: Sequence[str] = (),
+                           static: Iterable[str] = ()):
     """Refuse ``ros2 param set`` on ``names`` (they are read once at start-up), except
-    names under ``dynamic_prefixes``; the refusal says to restart the node."""
-    fixed = {n for n in names if not any(n.startswith(p) for p in dynamic_prefixes)}
+    names under ``dynamic_prefixes`` that are not in ``static``; the refusal says to restart
+    the node."""
+    static = set(static)
+    fixed = {n for n in names
+             if n in static or not any(n.startswith(p) for p in dynamic_prefixes)}
 
     def check(params):
         for prm in params:
