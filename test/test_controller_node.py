@@ -296,3 +296,33 @@ def test_mpc_du_without_u_hat_holds_on_the_hover_law(ros, tmp_path):
         assert r.solver[-1].position[0] > 0.0  # a real QP solve time
     finally:
         r.close()
+
+
+def test_mode_table_and_lagging_phase():
+    from slungload_ros.nodes.controller_node import PENDING, mode_for
+    assert mode_for(None, None) is None and mode_for('Off', 'waypoint 2/3') is None
+    assert mode_for('Idle', 'idle') == 'idle' and mode_for('Idle', 'landed') == 'idle'
+    assert mode_for('Idle', 'landing') == 'land'
+    assert mode_for('Hover', 'taking_off') == 'hover' == mode_for('Hover', 'hovering')
+    assert mode_for('Auto', 'waypoint 2/3') == 'track' == mode_for('Manual', 'manual')
+    assert mode_for('Auto', 'holding') == 'track'
+    # The state topic ahead of the phase topic (or the other way round).
+    assert mode_for('Idle', 'waypoint 3/3') == PENDING
+    assert mode_for('Auto', 'landing') == PENDING
+    assert mode_for('Hover', 'idle') == PENDING
+
+
+def test_land_from_auto_never_commands_idle_thrust_in_the_air(rig):
+    """mission/state 'Idle' can arrive before mission/phase 'landing': the controller keeps
+    the tracking law until the pair is consistent, and never sends idle thrust meanwhile."""
+    rig.mission('Auto', 'waypoint 3/3', (0.0, 0.0, 1.0))
+    rig.feed(0.2, hover_xi(1.0))
+    rig.solver.clear()
+    rig.pub_state.publish(rig.String(data='Idle'))
+    assert rig.spin_until(lambda: rig.node.mission_state == 'Idle', 1.0)
+    rig.feed(0.2, hover_xi(1.0))
+    assert rig.solver and all(int(m.position[4]) == 3 for m in rig.solver)
+    rig.pub_phase.publish(rig.String(data='landing'))
+    rig.feed(0.2, hover_xi(1.0))
+    assert law_of(rig) == 2
+    assert all(int(m.position[4]) != 0 for m in rig.solver)

@@ -42,7 +42,7 @@ from .graph_diagnostics import (OK, WARN, DiagnosticThresholds, RateMeter, above
 from .params import declare_flat, load_defaults, reject_runtime_changes
 from .qos import EVENTS, LATCHED, STREAM
 
-__all__ = ['ControllerNode', 'SOLVER_NAMES', 'mode_for', 'main']
+__all__ = ['ControllerNode', 'SOLVER_NAMES', 'PHASES', 'PENDING', 'mode_for', 'main']
 
 SOLVER_NAMES = ('solve_time_ms', 'iterations', 'fallbacks_total', 'fallback', 'law')
 SOURCES = (('vehicle.yaml', 'controller'), ('controller.yaml', 'controller'),
@@ -54,16 +54,25 @@ _LAW_CODE = {'idle': LAW_IDLE, 'hover': LAW_HOVER, 'land': LAW_LAND, 'open_loop'
              'track': LAW_TRACK}
 
 
+#: Phases the mission publishes with each state (mission/state and mission/phase are two
+#: topics, so for a moment after a change the controller can hold a new state with an old phase).
+PHASES = {'Idle': ('idle', 'landing', 'landed'), 'Hover': ('taking_off', 'hovering'),
+          'Auto': ('holding',), 'Manual': ('manual',)}
+PENDING = 'pending'
+
+
 def mode_for(state: Optional[str], phase: Optional[str]) -> Optional[str]:
     """The flight law for a mission state and phase: None (publish nothing), 'idle', 'land',
-    'hover' or 'track'."""
+    'hover', 'track', or PENDING while the phase does not belong to the state yet."""
+    if state not in PHASES:
+        return None  # Off (at once, whatever the phase), or no state yet
+    if phase not in PHASES[state] and not (state == 'Auto' and str(phase).startswith('waypoint')):
+        return PENDING
     if state == 'Idle':
         return 'land' if phase == 'landing' else 'idle'
     if state == 'Hover':
         return 'hover'
-    if state in ('Auto', 'Manual'):
-        return 'track'
-    return None
+    return 'track'
 
 
 class ControllerNode(Node):
@@ -92,6 +101,7 @@ class ControllerNode(Node):
         self.mission_phase: Optional[str] = None
         self.reference: Optional[np.ndarray] = None
         self.mode: Optional[str] = None
+        self._selected: Optional[str] = None
         self.u_last: Optional[np.ndarray] = None
         self._last_rx_ns: Optional[int] = None
         self._last_est_ns = -1
@@ -176,6 +186,16 @@ class ControllerNode(Node):
         d = vals[17:20] if len(vals) >= 20 and np.all(np.isfinite(vals[17:20])) else np.zeros(3)
         return StateEstimate(stamp_ns(msg.header.stamp) * 1e-9, xi, u_hat, d, np.zeros(14))
 
+    def _select(self) -> Optional[str]:
+        """The law for the mission state now; while the phase lags the state, the last one."""
+        with self._lock:
+            state, phase = self.mission_state, self.mission_phase
+        mode = mode_for(state, phase)
+        if mode == PENDING:
+            return self._selected
+        self._selected = mode
+        return mode
+
     def _on_state(self, msg: JointState) -> None:
         self.received += 1
         est = self._parse(msg)
@@ -192,9 +212,9 @@ class ControllerNode(Node):
         self._last_rx_ns = self._now_ns()
         self._last_est = est
         self._meters['estimates'].tick()
+        mode = self._select()
         with self._lock:
-            state, phase, ref = self.mission_state, self.mission_phase, self.reference
-        mode = mode_for(state, phase)
+            ref = self.reference
         if mode is None:
             self.mode = None
             return
@@ -269,9 +289,9 @@ class ControllerNode(Node):
         now = self._now_ns()
         if self._last_rx_ns is not None and now - self._last_rx_ns <= self.est_timeout_ns:
             return
+        mode = self._select()
         with self._lock:
-            state, phase = self.mission_state, self.mission_phase
-        mode = mode_for(state, phase)
+            state = self.mission_state
         if mode is None:
             self.mode = None
             return

@@ -247,9 +247,8 @@ class EstimatorNode(Node):
         if not np.all(np.isfinite(u)):
             self._reject(what, 'not_finite', f'u {u.tolist()}')
             return
-        ns = stamp_ns(msg.header.stamp)
-        if not self._in_order(what, ns):
-            return
+        # A command carries the stamp of the estimate it came from (latency tracing), which
+        # need not increase; the drone applies commands in arrival order, and so does this.
         self._u = u
         self._u_ns = self._now_ns()
         self._meters['command'].tick()

@@ -120,10 +120,12 @@ class MissionNode(Node):
                 return
             last = self._published
             self._published = now
-        if now[0] != last[0]:
-            self.pub_state.publish(String(data=now[0]))
+        # Phase first: a subscriber that acts on the state then finds the phase that goes
+        # with it (the controller also waits for a consistent pair).
         if now[1] != last[1]:
             self.pub_phase.publish(String(data=now[1]))
+        if now[0] != last[0]:
+            self.pub_state.publish(String(data=now[0]))
         if ref is not None and ref != last[2]:
             m = PointStamped()
             m.header.stamp = self.get_clock().now().to_msg()
@@ -178,9 +180,12 @@ class MissionNode(Node):
         res = future.result()
         if res is None:
             return False, f'{name} failed: {future.exception()}'
+        text = str(res.message)
+        if text.startswith(name + ':'):
+            text = text[len(name) + 1:].strip()
         if res.success:
-            return True, f'{name}: {res.message or "ok"}'
-        return False, f'{name} refused: {res.message or "no reason given"}'
+            return True, f'{name}: {text or "ok"}'
+        return False, f'{name} refused: {text or "no reason given"}'
 
     def _init(self) -> Tuple[bool, str]:
         with self._lock:
