@@ -26,7 +26,7 @@ drone_bridge:
       setpoint_timeout_s: 0.5      # stop streaming a setpoint older than this [s]; 0 = never
       heartbeat_timeout_s: 3.0     # vehicle counts as connected while its heartbeat is younger
     bridge:
-      arm_timeout_s: 5.0           # drone/arm gives up after the PX4 warm-up plus this [s]
+      arm_timeout_s: 3.0           # drone/arm gives up after the PX4 warm-up plus this [s]
       idle_hold_s: 2.0             # after arming, stream idle thrust until the first command [s]
       sys_status_rate_hz: 2.0      # SYS_STATUS (battery) rate asked from the vehicle [Hz]
       stream_request_period_s: 2.0 # retry period of the telemetry stream requests [s]

@@ -40,9 +40,9 @@ def context():
 class VehicleLoop:
     """The simulated vehicle ticking at 1 kHz in a thread (all access under one lock)."""
 
-    def __init__(self, remote_port: int, profile: str = 'px4'):
+    def __init__(self, remote_port: int, profile: str = 'px4', warmup_s: float = 1.0):
         cfg = MavlinkVehicleConfig(bind='127.0.0.1:0', remote=f'127.0.0.1:{remote_port}',
-                                   profile=profile)
+                                   profile=profile, offboard_warmup_s=warmup_s)
         self.vehicle = MavlinkVehicle(cfg, THRUST_MAP)
         self.lock = threading.Lock()
         self.setpoints = []
@@ -223,13 +223,25 @@ def test_arm_px4_commands_reach_the_vehicle_and_kill(rig):
     assert abs(sp.roll - math.radians(5.0)) < 1e-5 and abs(sp.pitch + math.radians(5.0)) < 1e-5
     assert bridge.command_counters().clamped == 1
 
-    # Without new commands the bridge keeps the stream alive at ~100 Hz.
-    with vehicle.lock:
-        n0 = vehicle.vehicle.stats().setpoints_received
-    _spin(ex, 0.3)
-    with vehicle.lock:
-        n1 = vehicle.vehicle.stats().setpoints_received
-    assert 20 <= n1 - n0 <= 40, n1 - n0
+    # Without new commands the bridge keeps the stream alive at ~100 Hz (counted at the
+    # bridge: the vehicle thread of this process may be starved by a loaded machine).
+    n0, t0 = bridge.endpoint.stats().tx_setpoints, time.monotonic()
+    _spin(ex, 0.5)
+    rate = (bridge.endpoint.stats().tx_setpoints - n0) / (time.monotonic() - t0)
+    assert 70.0 <= rate <= 110.0, rate
+    # Commands at 100 Hz replace the keep-alive instead of doubling the stream.
+    n0, k0 = bridge.endpoint.stats().tx_setpoints, bridge.command_counters().accepted
+    t0 = t_next = time.monotonic()
+    for _ in range(50):
+        probe.command(4.0, 0.0, 0.0)
+        t_next += 0.01
+        _spin(ex, max(t_next - time.monotonic(), 0.0))
+    _spin(ex, 0.05)
+    rate = (bridge.endpoint.stats().tx_setpoints - n0) / (time.monotonic() - t0)
+    accepted = bridge.command_counters().accepted - k0
+    assert accepted >= 40, accepted
+    assert 70.0 <= rate <= 125.0, (rate, bridge.endpoint.immediate_sends,
+                                   bridge.endpoint.keepalive_sends)
 
     res = _call(ex, probe, 'kill')
     assert res.success, res.message
@@ -271,6 +283,31 @@ def test_arm_refusal_changes_nothing(rig):
     assert not bridge.endpoint.vehicle_status().streaming
     res = _call(ex, probe, 'disarm')
     assert res.success, res.message
+
+
+def test_arm_waits_for_a_vehicle_whose_warm_up_takes_longer(context):
+    # The vehicle's clock (a loaded simulator) makes OFFBOARD need 1.6 s of stream, not 1 s:
+    # the bridge keeps streaming and asks again instead of failing the arm.
+    bridge = DroneBridge(context=context, parameter_overrides=[
+        Parameter('mavlink.url', value='udpin:127.0.0.1:0')])
+    vehicle = VehicleLoop(bridge.endpoint.local_address[1], warmup_s=1.6)
+    running = Running(context, bridge)
+    probe = Probe(context)
+    ex = _probe_executor(context, probe)
+    try:
+        assert _spin(ex, 8.0, lambda: probe.status_values().get('link') == 'up')
+        t0 = time.monotonic()
+        res = _call(ex, probe, 'arm')
+        assert res.success, res.message
+        assert time.monotonic() - t0 >= 1.6
+        st = vehicle.state()
+        assert st.armed and st.mode == 'OFFBOARD'
+        assert _call(ex, probe, 'kill').success
+    finally:
+        ex.shutdown()
+        probe.node.destroy_node()
+        running.close()
+        vehicle.close()
 
 
 def test_arm_refused_without_link(context):

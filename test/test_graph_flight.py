@@ -7,7 +7,6 @@ ROS domain and ports moved by a free offset, so it can run next to other tests. 
 
 import json
 import os
-import socket
 import subprocess
 import sys
 import time
@@ -15,7 +14,7 @@ import time
 import pytest
 
 from slungload_ros.tools.fly_cmd import EXPECTED_STATES, SUMMARY_KEYS
-from slungload_ros.tools.graph import group_alive
+from slungload_ros.tools.graph import free_port_offset, group_alive
 
 pytestmark = pytest.mark.graph
 
@@ -25,24 +24,6 @@ PLAN = '''plan:
   waypoints_m: [0.0, 0.0, 1.0, 0.5, 0.0, 1.0]
   dwell_s: [1.0, 2.0]
 '''
-
-
-def free_port_offset(start: int) -> int:
-    """An offset N such that every default port + N is free on loopback (UDP)."""
-    for offset in range(start, start + 400, 7):
-        socks = []
-        try:
-            for port in (14540, 14580, 1510, 1511):
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(s)
-                s.bind(('127.0.0.1', port + offset))
-            return offset
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    raise RuntimeError('no free port offset')
 
 
 def fly(tmp_path, *extra, timeout=150.0):

@@ -87,7 +87,7 @@ _OWN_PARAMS = {
                         (-math.pi, math.pi), True),
     'rates.attitude_hz': (500.0, 'expected drone/attitude rate for /diagnostics [Hz]',
                           (0.1, 2000.0), False),
-    'bridge.arm_timeout_s': (5.0, 'drone/arm gives up after the warm-up plus this [s]',
+    'bridge.arm_timeout_s': (3.0, 'drone/arm gives up after the warm-up plus this [s]',
                              (0.1, 60.0), False),
     'bridge.idle_hold_s': (2.0, 'after arming, hold idle thrust until the first command, for at '
                            'most this long [s]', (0.0, 60.0), False),
@@ -161,7 +161,7 @@ class StampedEndpoint(MavlinkEndpoint):
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
         self._tx_lock = threading.Lock()
-        self._last_tx: Optional[float] = None
+        self._last_tx: Optional[float] = None  # last send_now() that sent
         self._stamp_ms: Optional[int] = None
         self.immediate_sends = 0
         self.keepalive_sends = 0
@@ -185,12 +185,13 @@ class StampedEndpoint(MavlinkEndpoint):
     def _stream_tick(self, now: float) -> None:
         period = 1.0 / self.config.setpoint_rate_hz
         with self._tx_lock:
+            # Only a command sent at once makes the keep-alive redundant; the streamer's own
+            # sends must not, or its wake-up jitter would skip every other tick.
             if self._last_tx is not None and now - self._last_tx < period:
                 return
             before = self.stats().tx_setpoints
             super()._stream_tick(now)
             if self.stats().tx_setpoints != before:
-                self._last_tx = now
                 self.keepalive_sends += 1
 
     def _time_boot_ms(self) -> int:
@@ -208,7 +209,9 @@ class CommandCounters:
         accepted: Valid messages passed to the endpoint.
         rejected: Rejected messages by reason ('names', 'length', 'non_finite').
         clamped: Accepted messages with at least one value clamped to ``bounds.*``.
-        sent_while_disarmed: Accepted while streaming is off (kept as the setpoint, not sent).
+        not_streamed: Accepted while streaming is off (kept as the setpoint, not sent).
+
+    Counters are updated before the setpoint is sent.
     """
 
     received: int = 0
@@ -216,7 +219,7 @@ class CommandCounters:
     rejected: Dict[str, int] = field(
         default_factory=lambda: {'names': 0, 'length': 0, 'non_finite': 0})
     clamped: int = 0
-    sent_while_disarmed: int = 0
+    not_streamed: int = 0
 
     @property
     def rejected_total(self) -> int:
@@ -339,7 +342,7 @@ class DroneBridge(Node):
         with self._lock:
             c = self._counters
             return CommandCounters(c.received, c.accepted, dict(c.rejected), c.clamped,
-                                   c.sent_while_disarmed)
+                                   c.not_streamed)
 
     # ---- commands ----------------------------------------------------------------------
 
@@ -370,13 +373,13 @@ class DroneBridge(Node):
                               stamp=stamp.sec + stamp.nanosec * 1e-9)
         self._endpoint.set_setpoint(sp, stamp_to_ms(stamp))
         streaming = self._endpoint.vehicle_status().streaming
-        if streaming:
-            self._endpoint.send_now()
         with self._lock:
             self._counters.accepted += 1
             self._counters.clamped += int(clamped)
-            self._counters.sent_while_disarmed += int(not streaming)
+            self._counters.not_streamed += int(not streaming)
             self._last_command_time = time.monotonic()
+        if streaming:
+            self._endpoint.send_now()
         if clamped:
             self.get_logger().warning(
                 f'command clamped to bounds: thrust {thrust:.3f} N, phi {phi:.4f}, theta '
@@ -436,9 +439,9 @@ class DroneBridge(Node):
             return self._answer(response, False, 'drone/arm failed: ' + reason)
 
         p = self._params
+        need = cfg.offboard_warmup_s + 0.05 if cfg.profile == 'px4' else 0.0
+        deadline = time.monotonic() + need + float(p['bridge.arm_timeout_s'])
         if cfg.profile == 'px4':
-            need = cfg.offboard_warmup_s + 0.05
-            deadline = time.monotonic() + need + float(p['bridge.arm_timeout_s'])
             while ep.stream_running_s() < need:
                 if self._abort.is_set():
                     return fail('aborted by drone/kill or drone/disarm')
@@ -450,10 +453,18 @@ class DroneBridge(Node):
                 self._abort.wait(0.05)
         if self._abort.is_set():
             return fail('aborted by drone/kill or drone/disarm')
-        if not in_mode:
+        while not in_mode:
             res = ep.set_mode()
-            if not res.ok:
+            if res.ok:
+                break
+            # PX4 times the warm-up on its own clock; a vehicle (or simulator) that runs
+            # behind ours denies OFFBOARD a little longer, so keep streaming and ask again.
+            retry = res.result in ('denied', 'temporarily_rejected', 'refused_locally')
+            if not retry or time.monotonic() + 0.2 > deadline or self._abort.is_set():
                 return fail(f'mode: {res.result}: {res.detail}')
+            if not self._command_fresh():
+                self._set_idle()
+            self._abort.wait(0.2)
         if self._abort.is_set():
             return fail('aborted by drone/kill or drone/disarm')
         res = ep.arm()

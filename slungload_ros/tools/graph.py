@@ -32,7 +32,7 @@ from ..core.params import default_config_dir, load_param_files
 
 __all__ = ['GraphError', 'NodeSpec', 'NodeProcess', 'Graph', 'NODE_MODULES', 'GRAPH_ORDER',
            'config_files', 'node_parameters', 'write_node_params', 'node_command',
-           'group_alive', 'graph_specs', 'port_offset_overrides']
+           'group_alive', 'graph_specs', 'port_offset_overrides', 'free_port_offset']
 
 #: Executable (= node name = parameter section) -> module with ``main()``; as in setup.py.
 NODE_MODULES = {
@@ -142,6 +142,32 @@ def port_offset_overrides(offset: int, files: Sequence[str]) -> Tuple[Dict, Dict
             'sim.natnet.command_port': int(sim.get('sim.natnet.command_port', 1510)) + offset,
             'sim.natnet.data_port': int(sim.get('sim.natnet.data_port', 1511)) + offset}
     return nodes, sims
+
+
+def free_port_offset(start: int, step: int = 7, tries: int = 60,
+                     ports: Sequence[int] = (14540, 14580, 1510, 1511)) -> int:
+    """An offset N >= start such that every port + N can be bound on 127.0.0.1 (UDP) now.
+
+    For tests and parallel runs; there is no reservation, so use the ports soon.
+
+    Raises:
+        GraphError: If no offset in the tried range is free.
+    """
+    import socket
+    for offset in range(start, start + step * tries, step):
+        socks = []
+        try:
+            for port in ports:
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(s)
+                s.bind(('127.0.0.1', port + offset))
+            return offset
+        except OSError:
+            continue
+        finally:
+            for s in socks:
+                s.close()
+    raise GraphError(f'no free port offset from {start} in {tries} tries')
 
 
 @dataclass
