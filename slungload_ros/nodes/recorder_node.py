@@ -77,6 +77,8 @@ class RecorderStats:
         received: Messages taken by the subscription callbacks.
         written: Messages written to the bag.
         subscribed: Topic -> type of every subscription made.
+        skipped: Topic -> type of topics that cannot be recorded (type unknown to the Jazzy
+            typestore or not installed).
         resubscribed: Subscriptions made again after an incompatible publisher appeared.
         dropped_queue_full: Messages dropped because the writer queue was full.
         write_errors: Messages the bag refused (unknown type, storage error).
@@ -85,6 +87,7 @@ class RecorderStats:
     received: Dict[str, int] = field(default_factory=dict)
     written: Dict[str, int] = field(default_factory=dict)
     subscribed: Dict[str, str] = field(default_factory=dict)
+    skipped: Dict[str, str] = field(default_factory=dict)
     resubscribed: int = 0
     dropped_queue_full: int = 0
     write_errors: int = 0
@@ -114,6 +117,8 @@ class Recorder(Node):
         self._patterns: Dict[str, TopicSpec] = {}
         try:
             for text in gp('topics').value or []:
+                if not str(text).strip():
+                    continue                     # rclpy has no empty string array: [''] is one
                 spec = parse_topic_spec(text)
                 if any(c in spec.name for c in '*?['):
                     self._patterns[self._resolve_pattern(spec.name)] = spec
@@ -127,7 +132,7 @@ class Recorder(Node):
         self._depth = int(gp('depth').value)
         self._queue_limit = int(gp('queue_limit').value)
         output = gp('output').value or default_bag_name()
-        self._bag = BagWriter(output, storage)
+        self._bag = BagWriter(output, storage, open_now=False)
         self.bag_path = self._bag.path
         self.finished = Future()
 
@@ -138,9 +143,14 @@ class Recorder(Node):
         self._skipped: Dict[str, str] = {}
         self._queue: 'queue.Queue' = queue.Queue()
         self._closed = False
+        self._open_result: 'queue.Queue' = queue.Queue()
         self._writer = threading.Thread(target=self._write_loop, name='recorder-writer',
                                         daemon=True)
         self._writer.start()
+        failure = self._open_result.get()
+        if failure is not None:
+            self._writer.join()
+            raise failure
 
         self._discover()
         self.create_timer(float(gp('discovery_period_s').value), self._discover)
@@ -184,7 +194,8 @@ class Recorder(Node):
         with self._lock:
             s = self._stats
             return RecorderStats(dict(s.received), dict(s.written), dict(s.subscribed),
-                                 s.resubscribed, s.dropped_queue_full, s.write_errors)
+                                 dict(self._skipped), s.resubscribed, s.dropped_queue_full,
+                                 s.write_errors)
 
     # ---- discovery (executor thread) ---------------------------------------------------
 
@@ -242,14 +253,16 @@ class Recorder(Node):
 
     def _subscribe(self, topic: str, msgtype: str, qos: QoSProfile) -> None:
         if not known_type(msgtype):
-            self._skipped[topic] = msgtype
+            with self._lock:
+                self._skipped[topic] = msgtype
             self.get_logger().error(f'{topic}: type {msgtype} is not in the Jazzy typestore '
                                     'of rosbags; not recorded')
             return
         try:
             cls = import_type(msgtype)
         except BagError as exc:
-            self._skipped[topic] = msgtype
+            with self._lock:
+                self._skipped[topic] = msgtype
             self.get_logger().error(f'{topic}: {exc}; not recorded')
             return
 
@@ -296,6 +309,12 @@ class Recorder(Node):
         # Samples of a topic whose publishers' offered QoS is not known yet wait here (at
         # most OFFER_WAIT_S): a latched sample can arrive before the graph cache shows its
         # publisher, and the offer is what metadata.yaml must say.
+        try:
+            self._bag.open()
+        except BagError as exc:
+            self._open_result.put(exc)
+            return
+        self._open_result.put(None)
         pending: Dict[str, list] = {}
         since: Dict[str, float] = {}
         while True:
@@ -306,6 +325,7 @@ class Recorder(Node):
             if item is _STOP:
                 for topic in list(pending):
                     self._flush(topic, pending.pop(topic), force=True)
+                self._finish()
                 return
             if item is not None:
                 topic, t_ns, data = item
@@ -320,13 +340,23 @@ class Recorder(Node):
                     del pending[topic]
                     del since[topic]
 
+    def _finish(self) -> None:
+        try:
+            # As ros2 bag record: every subscribed topic is listed, even with no message.
+            for topic in sorted(self.stats().subscribed):
+                if not self._bag.has_topic(topic):
+                    self._add_connection(topic)
+            self._bag.close()
+        except Exception as exc:  # noqa: BLE001 - report any storage failure, never hang
+            self.get_logger().error(f'{self.bag_path}: closing failed: {exc}')
+
     def _flush(self, topic: str, items: list, force: bool) -> bool:
         """Add the topic's connection and write its waiting samples; False to wait more."""
         if not force and not self._offer_known(topic):
             return False
         try:
             self._add_connection(topic)
-        except (BagError, OSError, ValueError, KeyError) as exc:
+        except Exception as exc:  # noqa: BLE001 - the writer thread must outlive a bad topic
             with self._lock:
                 self._stats.write_errors += len(items)
             self.get_logger().error(f'{topic}: not recorded: {exc}')
@@ -350,7 +380,7 @@ class Recorder(Node):
     def _write(self, topic: str, t_ns: int, data: bytes) -> None:
         try:
             self._bag.write(topic, t_ns, data)
-        except (BagError, OSError, ValueError, KeyError) as exc:
+        except Exception as exc:  # noqa: BLE001 - the writer thread must outlive a bad write
             with self._lock:
                 self._stats.write_errors += 1
             self.get_logger().error(f'{topic}: not written: {exc}', throttle_duration_sec=1.0)
@@ -385,14 +415,6 @@ class Recorder(Node):
             self.destroy_subscription(sub)
         self._queue.put(_STOP)
         self._writer.join()
-        try:
-            # As ros2 bag record: every subscribed topic is listed, even with no message.
-            for topic in sorted(self.stats().subscribed):
-                if not self._bag.has_topic(topic):
-                    self._add_connection(topic)
-            self._bag.close()
-        except (BagError, OSError, ValueError) as exc:
-            self.get_logger().error(f'{self.bag_path}: closing failed: {exc}')
         s = self.stats()
         lines = [f'{t}: {s.written.get(t, 0)} written / {s.received.get(t, 0)} received'
                  for t in sorted(s.subscribed)]

@@ -16,6 +16,7 @@ Topic specifications (``config/recorder.yaml``, ``slungload record --topics``) a
 from dataclasses import dataclass
 import functools
 import os
+import time
 from typing import Dict, Iterable, List, Optional, Sequence, Tuple
 
 from ..core.errors import SlungLoadError
@@ -166,19 +167,23 @@ def known_type(msgtype: str) -> bool:
 class BagWriter:
     """A rosbag2 folder being written (one storage file, metadata on :meth:`close`).
 
-    Not thread-safe: one thread writes (the recorder's writer thread).
+    Not thread-safe, and bound to one thread: the sqlite3 storage refuses to be used from
+    another thread than the one that opened it. The recorder therefore creates it with
+    ``open_now=False`` and opens, writes and closes it in its writer thread.
 
     Args:
         path: Bag folder to create; must not exist (as ``ros2 bag record -o``).
         storage: 'mcap' (Jazzy's default) or 'sqlite3'.
         version: metadata.yaml version, 8 or 9 (Jazzy writes 9).
+        open_now: Create the folder and the storage file now (else :meth:`open` later).
 
     Raises:
-        BagError: The folder exists or the storage is unknown.
+        BagError: The folder exists, cannot be created, or the storage is unknown.
     """
 
-    def __init__(self, path: str, storage: str = 'mcap', version: int = BAG_VERSION):
-        from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
+    def __init__(self, path: str, storage: str = 'mcap', version: int = BAG_VERSION,
+                 open_now: bool = True):
+        from rosbags.rosbag2 import StoragePlugin, Writer
         if storage not in STORAGES:
             raise BagError(f'storage {storage!r}: expected one of {", ".join(STORAGES)}')
         if os.path.exists(path):
@@ -187,13 +192,23 @@ class BagWriter:
         self.path = os.path.abspath(path)
         self.storage = storage
         self._writer = Writer(self.path, version=version, storage_plugin=plugin)
-        try:
-            self._writer.open()
-        except WriterError as exc:
-            raise BagError(f'{path}: {exc}') from exc
+        self._opened_ns = 0
         self._conns: Dict[str, object] = {}
         self.counts: Dict[str, int] = {}
+        self.opened = False
         self.closed = False
+        if open_now:
+            self.open()
+
+    def open(self) -> None:
+        """Create the folder and the storage file (in the thread that will write)."""
+        from rosbags.rosbag2 import WriterError
+        try:
+            self._writer.open()
+        except (WriterError, OSError) as exc:
+            raise BagError(f'{self.path}: {exc}') from exc
+        self._opened_ns = time.time_ns()
+        self.opened = True
 
     def has_topic(self, topic: str) -> bool:
         """True when ``topic`` (fully qualified) has a connection."""
@@ -233,8 +248,12 @@ class BagWriter:
 
     def close(self) -> None:
         """Finish the storage file and write metadata.yaml (idempotent)."""
-        if not self.closed:
+        if self.opened and not self.closed:
             self.closed = True
+            if not any(self.counts.values()):
+                # An empty bag starts and ends when it was opened (rosbags would write the
+                # int64 maximum as its start).
+                self._writer.min_timestamp = self._writer.max_timestamp = self._opened_ns
             self._writer.close()
 
     def __enter__(self) -> 'BagWriter':

@@ -97,7 +97,8 @@ def run_record(args) -> int:
         node = Recorder(parameter_overrides=params, namespace=args.ns or '')
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        spin_until_stopped(node, executor, stop)
+        why = spin_until_stopped(node, executor, stop)
+        node.get_logger().info(f'stopping ({why})')
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
