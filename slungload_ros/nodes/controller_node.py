@@ -47,9 +47,10 @@ __all__ = ['ControllerNode', 'SOLVER_NAMES', 'PHASES', 'PENDING', 'mode_for', 'm
 SOLVER_NAMES = ('solve_time_ms', 'iterations', 'fallbacks_total', 'fallback', 'law')
 SOURCES = (('vehicle.yaml', 'controller'), ('controller.yaml', 'controller'),
            ('mission.yaml', 'controller'))
-PREFIXES = ('vehicle.', 'attitude.', 'bounds.', 'rates.', 'thrust_map.', 'controller.',
-            'solver.', 'frames.', 'freshness.', 'flight.', 'landing.', 'hover_law.',
-            'diagnostics.')
+PREFIXES = ('vehicle.', 'attitude.', 'bounds.', 'rates.control_hz', 'thrust_map.',
+            'controller.', 'solver.', 'frames.world', 'freshness.estimate_timeout_s', 'flight.',
+            'landing.', 'hover_law.', 'diagnostics.period_s', 'diagnostics.rate_',
+            'diagnostics.rejected_', 'diagnostics.solver_', 'diagnostics.fallback_')
 _LAW_CODE = {'idle': LAW_IDLE, 'hover': LAW_HOVER, 'land': LAW_LAND, 'open_loop': LAW_LAND,
              'track': LAW_TRACK}
 

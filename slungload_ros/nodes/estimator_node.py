@@ -55,7 +55,8 @@ SOURCES = (('vehicle.yaml', 'estimator'), ('estimator.yaml', 'estimator'),
            ('controller.yaml', 'controller'), ('mission.yaml', 'estimator'))
 PREFIXES = ('vehicle.', 'attitude.', 'bounds.', 'rates.', 'thrust_map.', 'estimator.',
             'controller.type', 'controller.discretisation', 'frames.', 'estimator_node.',
-            'diagnostics.')
+            'diagnostics.period_s', 'diagnostics.rate_', 'diagnostics.rejected_',
+            'diagnostics.nis_')
 _INPUTS = ('quad_pose', 'load_pose', 'attitude', 'command')
 
 

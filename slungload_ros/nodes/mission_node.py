@@ -43,8 +43,10 @@ from .qos import EVENTS, LATCHED, STREAM
 __all__ = ['MissionNode', 'main']
 
 SOURCES = (('vehicle.yaml', 'mission'), ('mission.yaml', 'mission'))
-PREFIXES = ('vehicle.cable_length_m', 'rates.', 'frames.', 'freshness.', 'flight.',
-            'landing.', 'diagnostics.', 'mission.', 'plan.', 'geofence.')
+PREFIXES = ('vehicle.cable_length_m', 'rates.', 'frames.world', 'frames.base', 'freshness.',
+            'flight.landing_rate_mps', 'flight.ground_z_m', 'landing.touchdown_',
+            'landing.stall_error_m', 'landing.open_loop_max_s', 'diagnostics.period_s',
+            'diagnostics.rate_', 'mission.', 'plan.', 'geofence.')
 
 
 class MissionNode(Node):

@@ -218,7 +218,8 @@ def load_defaults(sources: Iterable[Tuple[str, str]], prefixes: Sequence[str],
     Args:
         sources: (file name in the config folder, node section) pairs, in load order; each
             file contributes its ``/**`` block and that section.
-        prefixes: Keep keys equal to an entry, or starting with an entry that ends in '.'.
+        prefixes: Keep keys equal to an entry, or starting with an entry that ends in '.'
+            or '_' (a group of keys such as ``diagnostics.rate_``).
         config_dir: Folder of the files (default: installed share/ or the source tree).
     """
     d = config_dir or default_config_dir()
@@ -226,7 +227,7 @@ def load_defaults(sources: Iterable[Tuple[str, str]], prefixes: Sequence[str],
     for name, section in sources:
         out.update(load_param_files([os.path.join(d, name)], node=section))
     return {k: _numbers(v) for k, v in out.items()
-            if any(k == p or (p.endswith('.') and k.startswith(p)) for p in prefixes)}
+            if any(k == p or (p[-1] in '._' and k.startswith(p)) for p in prefixes)}
 
 
 def _numbers(value):
