@@ -6,8 +6,9 @@
 # Each service call waits for the state (and phase) that should follow before the next one:
 #   init -> Idle; takeoff -> Hover, phase hovering; automatic -> Auto, then phase holding (plan
 #   done); land -> Idle, phase landed; kill -> Off.
-# Uses `ros2 service call` / `ros2 topic echo --once` when the ros2 CLI exists, else
-# `slungload call` / `slungload echo --once`.
+# Uses `ros2 service call` / `ros2 topic echo` when the ros2 CLI exists, else `slungload call` /
+# `slungload echo` (one subscriber per latched topic for the whole mission). Exits 1 as soon as
+# a call is refused or the mission lands on its own (link loss, geofence, take-off timeout).
 set -euo pipefail
 
 NS=''
@@ -21,36 +22,64 @@ while [ $# -gt 0 ]; do
   esac
 done
 
+WORK="$(mktemp -d "${TMPDIR:-/tmp}/mission_sh.XXXXXX")"
+WATCHERS=()
+cleanup() {
+  for pid in ${WATCHERS[@]+"${WATCHERS[@]}"}; do kill "$pid" 2> /dev/null || true; done
+  wait 2> /dev/null || true
+  rm -rf "$WORK"
+}
+trap cleanup EXIT
+
+# One long-running echo per latched topic; latest() reads the newest value from its output,
+# so polling costs nothing (a CLI start per poll takes seconds on a loaded machine).
 if command -v ros2 > /dev/null 2>&1; then
   call() { ros2 service call "$NS/mission/$1" std_srvs/srv/Trigger '{}'; }
-  # mission/state and mission/phase are latched (reliable, transient local).
-  latest() {
-    ros2 topic echo --once --qos-reliability reliable --qos-durability transient_local \
-      "$NS/mission/$1" std_msgs/msg/String 2> /dev/null | sed -n 's/^data: *//p' | head -n 1 \
-      | tr -d "'\""
+  watch() {
+    PYTHONUNBUFFERED=1 ros2 topic echo --qos-reliability reliable --qos-durability transient_local \
+      "$NS/mission/$1" std_msgs/msg/String > "$WORK/$1" 2> /dev/null &
+    WATCHERS+=($!)
   }
 elif command -v slungload > /dev/null 2>&1; then
-  call() { slungload call "$NS/mission/$1"; }
-  latest() {
-    slungload echo "$NS/mission/$1" --once 2> /dev/null | sed -n 's/^data: *//p' | head -n 1 \
-      | tr -d "'\""
+  call() { slungload call "$NS/mission/$1" --timeout 10; }
+  watch() {
+    PYTHONUNBUFFERED=1 slungload echo "$NS/mission/$1" --qos latched --count 0 > "$WORK/$1" 2> /dev/null &
+    WATCHERS+=($!)
   }
 else
   echo "mission.sh: neither the ros2 CLI nor slungload is on PATH" >&2
   exit 2
 fi
+latest() { sed -n 's/^data: *//p' "$WORK/$1" 2> /dev/null | tail -n 1 | tr -d "'\""; }
+watch state
+watch phase
 
-wait_for() {  # wait_for TOPIC VALUE...: until mission/TOPIC shows one of the values
-  local topic="$1"; shift
-  local deadline=$((SECONDS + TIMEOUT)) value=''
+wait_for() {  # wait_for STATE [PHASE]: until mission/state is STATE (and mission/phase PHASE)
+  local want="$1" want_phase="${2:-}"
+  local deadline=$((SECONDS + TIMEOUT)) state='' phase='' seen=0
   while [ $SECONDS -lt $deadline ]; do
-    value="$(latest "$topic" || true)"
-    for want in "$@"; do
-      [ "$value" = "$want" ] && { echo "  mission/$topic: $value"; return 0; }
-    done
+    state="$(latest state || true)"
+    if [ "$state" = "$want" ]; then
+      seen=1
+      if [ -z "$want_phase" ]; then
+        echo "  mission/state: $state"; return 0
+      fi
+      phase="$(latest phase || true)"
+      if [ "$phase" = "$want_phase" ]; then
+        echo "  mission/state: $state, mission/phase: $phase"; return 0
+      fi
+      case "$phase" in
+        landing|landed) [ "$want_phase" != landed ] && {
+          echo "mission.sh: the mission is $phase on its own (link loss, geofence or take-off timeout: see the mission log)" >&2
+          return 1; } ;;
+      esac
+    elif [ "$seen" = 1 ] && [ -n "$state" ]; then
+      echo "mission.sh: mission/state left $want on its own: now $state" >&2
+      return 1
+    fi
     sleep 0.5
   done
-  echo "mission.sh: mission/$topic is '$value' after ${TIMEOUT} s, expected $*" >&2
+  echo "mission.sh: mission/state '$state', phase '$phase' after ${TIMEOUT} s; expected $want $want_phase" >&2
   return 1
 }
 
@@ -69,10 +98,10 @@ step() {  # step EVENT: call mission/EVENT and fail on success=false
   fi
 }
 
-wait_for state Off Idle
-step init;      wait_for state Idle
-step takeoff;   wait_for state Hover; wait_for phase hovering
-step automatic; wait_for state Auto;  wait_for phase holding
-step land;      wait_for state Idle;  wait_for phase landed
-step kill;      wait_for state Off
+wait_for Off    # the graph is up and the mission has not started
+step init;      wait_for Idle
+step takeoff;   wait_for Hover hovering
+step automatic; wait_for Auto holding
+step land;      wait_for Idle landed
+step kill;      wait_for Off
 echo "mission complete"
