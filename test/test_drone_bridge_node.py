@@ -327,3 +327,21 @@ def test_arm_refused_without_link(context):
         probe.node.destroy_node()
         running.close()
     assert not [t for t in threading.enumerate() if t.name.startswith(('mavlink-', 'drone-'))]
+
+
+def test_parameters_integer_for_double_and_bad_choice(context):
+    from slungload_ros.core.errors import ParameterError
+    bridge = DroneBridge(context=context, parameter_overrides=[
+        Parameter('mavlink.url', value='udpin:127.0.0.1:0'),
+        Parameter('mavlink.attitude_rate_hz', value=250)])
+    try:
+        assert bridge.endpoint.config.attitude_rate_hz == 250.0
+        desc = bridge.describe_parameter('mavlink.url')
+        assert desc.read_only
+        assert bridge.describe_parameter('bounds.thrust_max_n').floating_point_range
+    finally:
+        bridge.destroy_node()
+    with pytest.raises(ParameterError, match='mavlink.profile'):
+        DroneBridge(context=context, parameter_overrides=[
+            Parameter('mavlink.url', value='udpin:127.0.0.1:0'),
+            Parameter('mavlink.profile', value='betaflight')])

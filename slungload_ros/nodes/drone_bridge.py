@@ -30,15 +30,16 @@ import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                SetParametersResult)
+from rcl_interfaces.msg import SetParametersResult
 from sensor_msgs.msg import Imu, JointState
 from std_srvs.srv import Trigger
 
 from ..core.errors import ParameterError
 from ..core.thrust_map import ThrustMap
-from ..links.mavlink_endpoint import (AttitudeSample, AttitudeSetpoint, CommandResult,
-                                      MavlinkConfig, MavlinkEndpoint)
+from ..links.mavlink_endpoint import (ARDUPILOT_THRUST_MODES, PROFILES, AttitudeSample,
+                                      AttitudeSetpoint, CommandResult, MavlinkConfig,
+                                      MavlinkEndpoint)
+from .params import ParamSpec, declare_flat
 from .qos import EVENTS, LATCHED, STREAM
 
 __all__ = ['DroneBridge', 'StampedEndpoint', 'CommandCounters', 'COMMAND_NAMES',
@@ -240,9 +241,7 @@ class DroneBridge(Node):
 
     def __init__(self, node_name: str = 'drone_bridge', **kwargs):
         super().__init__(node_name, **kwargs)
-        self._declared = []
-        self._declare()
-        p = {name: self.get_parameter(name).value for name in self._declared}
+        p = self._declare()
         self._check_bounds(p)
         self._params = p
         self._config = MavlinkConfig.from_params(
@@ -295,22 +294,24 @@ class DroneBridge(Node):
 
     # ---- parameters --------------------------------------------------------------------
 
-    def _declare(self) -> None:
-        for f in fields(MavlinkConfig):
-            self._declare_one('mavlink.' + f.name, f.default,
-                              _MAVLINK_DESCRIPTIONS.get(f.name, f.name), None, True)
-        for key, (default, text, rng, read_only) in _OWN_PARAMS.items():
-            self._declare_one(key, default, text, rng, read_only)
+    def _declare(self) -> dict:
+        """Declare every parameter (descriptions, ranges, read-only) and return the values.
 
-    def _declare_one(self, key, default, text, rng, read_only) -> None:
-        desc = ParameterDescriptor(description=text, read_only=read_only)
-        if rng is not None and isinstance(default, float):
-            desc.floating_point_range = [FloatingPointRange(from_value=float(rng[0]),
-                                                            to_value=float(rng[1]))]
-        elif rng is not None and isinstance(default, int) and not isinstance(default, bool):
-            desc.integer_range = [IntegerRange(from_value=int(rng[0]), to_value=int(rng[1]))]
-        self.declare_parameter(key, default, desc)
-        self._declared.append(key)
+        Through :func:`~slungload_ros.nodes.params.declare_flat`, so an integer given for a
+        double parameter is taken as a double, as in the other nodes.
+        """
+        defaults, table = {}, {}
+        choices = {'profile': PROFILES, 'ardupilot_thrust_mode': ARDUPILOT_THRUST_MODES}
+        for f in fields(MavlinkConfig):
+            key = 'mavlink.' + f.name
+            defaults[key] = f.default
+            table[key] = ParamSpec(_MAVLINK_DESCRIPTIONS.get(f.name, f.name), read_only=True,
+                                   choices=choices.get(f.name, ()))
+        for key, (default, text, rng, read_only) in _OWN_PARAMS.items():
+            defaults[key] = default
+            table[key] = ParamSpec(text, rng[0] if rng else None, rng[1] if rng else None,
+                                   read_only=read_only)
+        return declare_flat(self, defaults, table)
 
     @staticmethod
     def _check_bounds(p: dict) -> None:

@@ -30,13 +30,13 @@ import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                SetParametersResult)
+from rcl_interfaces.msg import SetParametersResult
 from scipy.spatial.transform import Rotation
 
 from ..core.errors import ParameterError
 from ..links.natnet_client import NatNetClient, NatNetConfig, NatNetConnectionError
 from ..links.natnet_protocol import (MocapFrame, yup_to_enu_position, yup_to_enu_quaternion)
+from .params import ParamSpec, declare_flat
 from .qos import EVENTS, STREAM
 
 __all__ = ['MocapBridge', 'BridgeCounters', 'SOURCES', 'FRAME_CONVERSIONS', 'main',
@@ -99,6 +99,8 @@ _OWN_PARAMS = {
                                   (0.0, 60.0)),
 }
 
+_CHOICES = {'mocap.source': SOURCES, 'relay.frame_conversion': FRAME_CONVERSIONS,
+            'relay.stamp': ('source', 'receive')}
 _RUNTIME_KEYS = tuple(k for k in _OWN_PARAMS if k.startswith('diagnostics.')
                       or k == 'rates.mocap_hz')
 
@@ -219,8 +221,7 @@ class MocapBridge(Node):
         self._client: Optional[NatNetClient] = None
         self._connected = False
         self._last_error = ''
-        self._declare()
-        flat = {name: self.get_parameter(name).value for name in self._declared}
+        flat = self._declare()
         self._params = flat
         self._source = str(flat['mocap.source'])
         if self._source not in SOURCES:
@@ -274,26 +275,29 @@ class MocapBridge(Node):
 
     # ---- parameters --------------------------------------------------------------------
 
-    def _declare(self) -> None:
-        self._declared = []
+    def _declare(self) -> dict:
+        """Declare every parameter (descriptions, ranges, read-only) and return the values.
+
+        Through :func:`~slungload_ros.nodes.params.declare_flat`, so an integer given for a
+        double parameter is taken as a double, as in the other nodes.
+        """
+        defaults, table = {}, {}
         for f in fields(NatNetConfig):
             if f.name == 'bodies':
                 continue  # derived from mocap.quad_body / mocap.load_body
             key = 'natnet.' + f.name
-            self._declare_one(key, f.default, _NATNET_DESCRIPTIONS.get(f.name, f.name),
-                              read_only=True)
+            defaults[key] = f.default
+            port = f.name.endswith('_port')
+            table[key] = ParamSpec(_NATNET_DESCRIPTIONS.get(f.name, f.name),
+                                   1 if port else None, 65535 if port else None,
+                                   read_only=True,
+                                   choices=('y', 'z') if f.name == 'up_axis' else ())
         for key, (default, text, rng) in _OWN_PARAMS.items():
-            self._declare_one(key, default, text, rng=rng, read_only=key not in _RUNTIME_KEYS)
-
-    def _declare_one(self, key, default, text, rng=None, read_only=False) -> None:
-        desc = ParameterDescriptor(description=text, read_only=read_only)
-        if rng is not None and isinstance(default, float):
-            desc.floating_point_range = [FloatingPointRange(from_value=float(rng[0]),
-                                                            to_value=float(rng[1]))]
-        elif rng is not None and isinstance(default, int) and not isinstance(default, bool):
-            desc.integer_range = [IntegerRange(from_value=int(rng[0]), to_value=int(rng[1]))]
-        self.declare_parameter(key, default, desc)
-        self._declared.append(key)
+            defaults[key] = default
+            table[key] = ParamSpec(text, rng[0] if rng else None, rng[1] if rng else None,
+                                   read_only=key not in _RUNTIME_KEYS,
+                                   choices=_CHOICES.get(key, ()))
+        return declare_flat(self, defaults, table)
 
     @staticmethod
     def _check_thresholds(p: dict) -> None:
