@@ -17,10 +17,12 @@ Definitions (msg_docs/bridges.md):
 * swing: the ground-truth cable angle from vertical, acos(cos theta_L cos phi_L).
 * max swing during transport: its maximum over the transport; residual swing: its value
   ``--residual-delay`` (5 s) after arrival.
-* latency: mocap frame on the wire to the SET_ATTITUDE_TARGET computed from it at the vehicle,
-  as matched by the simulator (msg_docs/sim.md); control period: inter-arrival of
-  ``control/attitude_thrust`` at the probe from take-off to the land call; fallbacks:
-  ``fallbacks_total`` of ``control/solver`` at the end.
+* latency: per mocap frame, its stamp (mocap time, set by the mocap bridge) to the arrival at
+  the probe of the first ``control/attitude_thrust`` carrying that stamp (mocap bridge,
+  estimator, controller, one DDS hop); the simulator's own frame-to-setpoint samples are not
+  published by the sim node. Control period: inter-arrival of ``control/attitude_thrust`` at
+  the probe from the takeoff call to the land call. Fallbacks: ``fallbacks_total`` of
+  ``control/solver`` at the end.
 """
 
 import math
@@ -157,7 +159,7 @@ class FlightRecord:
         truth: (t, quad position (3,), cable angle [rad]) per ground-truth sample.
         command_times: Receive times of control/attitude_thrust.
         fallbacks_total: Latest ``fallbacks_total`` of control/solver (None if never seen).
-        latency_s: Mocap-to-setpoint latencies reported by the simulator [s].
+        latency_s: Mocap stamp to command arrival at the probe, first command per frame [s].
         events: (t, event name) of the service calls that succeeded.
     """
 
