@@ -80,3 +80,36 @@ def test_failure_is_reported_and_nothing_is_left_running(tmp_path):
     assert summary['states_visited'] == [] or summary['states_visited'][-1] == 'Off'
     assert elapsed < 45.0
     assert groups_left(log_dir) == []
+
+
+def test_summary_definitions_on_a_synthetic_record():
+    import math
+    import numpy as np
+    from slungload_ros.tools.fly_cmd import FlightRecord, delivery_index, summarise_flight
+    wps = np.array([[0.0, 0.0, 1.0], [1.5, 1.0, 1.0], [0.0, 0.0, 1.0]])
+    assert delivery_index(wps) == 1 and delivery_index(wps, -1) == 2
+    rec = FlightRecord()
+    rec.states = [(0.0, 'Off'), (1.0, 'Idle'), (2.0, 'Hover'), (5.0, 'Auto'), (30.0, 'Idle'),
+                  (40.0, 'Off')]
+    rec.phases = [(5.0, 'waypoint 1/3'), (6.0, 'waypoint 2/3'), (20.0, 'waypoint 3/3'),
+                  (28.0, 'holding')]
+    rec.events = [(2.0, 'takeoff'), (30.0, 'land')]
+    # The quad reaches waypoint 2 at t = 12 s; swing 10 deg in transport, 1 deg at 17 s,
+    # and the dwell ends at 20 s 3 cm away from it.
+    for k in range(0, 2501):
+        t = k * 0.01
+        x = min(1.5, 1.5 * max(t - 6.0, 0.0) / 6.0)
+        pos = (x, x / 1.5, 1.0) if t < 19.99 else (1.47, 1.0, 1.0)
+        swing = math.radians(10.0 if 8.0 < t < 9.0 else (1.0 if 16.0 < t < 18.0 else 0.2))
+        rec.truth.append((t, pos, swing))
+    rec.command_times = [2.0 + 0.01 * i for i in range(2801)]
+    rec.latency_s = [0.002, 0.003, 0.004]
+    rec.fallbacks_total = 3
+    s = summarise_flight(rec, wps, 0.1, 1, 5.0, True, 41.0)
+    assert s['states_visited'] == EXPECTED_STATES
+    assert abs(s['delivery_error_m'] - 0.03) < 1e-6
+    assert abs(s['max_swing_transport_deg'] - 10.0) < 1e-6
+    assert abs(s['residual_swing_deg'] - 1.0) < 1e-6  # arrival 11.6 s (within 0.1 m) + 5 s
+    assert abs(s['control_period_ms']['p50'] - 10.0) < 1e-6
+    assert s['latency_ms'] == {'p50': 3.0, 'p99': 3.98}
+    assert s['fallbacks'] == 3 and s['duration_s'] == 41.0
