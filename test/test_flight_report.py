@@ -328,3 +328,15 @@ def test_plot_of_a_folder_without_positions_fails_with_a_message(tmp_path):
                          text=True, timeout=60)
     assert res.returncode == 2
     assert 'no sim/ground_truth and no mocap/quad/pose' in res.stderr
+
+
+def test_plotting_modules_do_not_import_rclpy():
+    code = ('import sys\n'
+            'import slungload_ros.tools.bag, slungload_ros.tools.flight_report\n'
+            'import slungload_ros.tools.plot_cmd\n'
+            'print(sorted(m for m in sys.modules if m.split(".")[0] == "rclpy"))\n')
+    res = subprocess.run([sys.executable, '-c', code], cwd=ROOT,
+                         env=dict(os.environ, PYTHONPATH=ROOT), capture_output=True, text=True,
+                         timeout=60)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == '[]'

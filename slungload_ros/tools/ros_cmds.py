@@ -57,8 +57,8 @@ def register(sub) -> None:
                        '(ros2 topic list -t, ros2 topic hz)')
     t.add_argument('--rates', type=float, default=0.0, metavar='S',
                    help='measure every rate for S seconds')
-    t.add_argument('--wait', type=float, default=3.0, metavar='S',
-                   help='discovery time at most (default 3)')
+    t.add_argument('--wait', type=float, default=1.5, metavar='S',
+                   help='discovery time before listing (default 1.5)')
     t.add_argument('--ns', default='', metavar='NAME',
                    help='only topics under this namespace')
     t.add_argument('--json', action='store_true')
@@ -220,22 +220,10 @@ def run_echo(args) -> int:
 
 
 def _discover(s: CliSession, wait: float) -> dict:
-    """Topic -> types once the graph stopped changing for 0.5 s, after at least 1 s (at most
-    ``wait``): endpoints of a participant are announced one by one."""
-    seen = {}
-    stable_since = [time.monotonic()]
-    t0 = time.monotonic()
-
-    def settled():
-        now = time.monotonic()
-        current = {n: tuple(t) for n, t in s.node.get_topic_names_and_types()}
-        if current != seen:
-            seen.clear()
-            seen.update(current)
-            stable_since[0] = now
-        return now - t0 >= min(1.0, wait) and now - stable_since[0] >= 0.5
-    s.spin(wait, settled, step=0.05)
-    return dict(seen)
+    """Topic -> types after spinning ``wait`` seconds for discovery (as ``ros2 topic list
+    --no-daemon --spin-time``: endpoints are announced one by one, there is no 'complete')."""
+    s.spin(wait, step=0.05)
+    return {n: tuple(t) for n, t in s.node.get_topic_names_and_types()}
 
 
 def run_topics(args) -> int:
