@@ -209,27 +209,16 @@ def test_publishes_stamped_state_from_fed_poses(rig):
     assert sw.position[0] == pytest.approx(th, abs=0.01)
 
 
-def test_a_mocap_frame_steps_the_filter_at_once_when_phase_allows(rig):
-    """The phase-locked clock: a mocap pair runs a step in its callback once 0.75 Ts have
-    passed since the last step; sooner, it waits for the timer."""
-    n = rig.node
+def test_estimates_carry_the_frame_stamps_at_the_control_rate(rig):
+    """The phase-locked clock: at 50 Hz mocap, half the estimates carry a frame's stamp."""
     quad, load = np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, -0.12])
-    rig.stream(0.3, quad, load)
-    ts_ns = n.ts * 1e9
-    for since, expect_step in ((0.8, True), (0.5, False)):
-        now = rig.now_ns()
-        n._last_step_ns = now - int(since * ts_ns)
-        before = n._last_step_ns
-        ns = now - 1_000_000
-        n._on_pose('quad', rig.pose(ns, quad))
-        n._on_pose('load', rig.pose(ns, load))
-        assert (n._last_step_ns != before) == expect_step
-        if expect_step:
-            assert n._last_est_ns == ns  # the estimate carries the frame's stamp
-        else:
-            assert n._pending_mocap_ns == ns
-            n._on_timer()  # the timer step then uses the waiting frame
-            assert n._last_est_ns == ns and n._pending_mocap_ns is None
+    sent = set(rig.stream(1.5, quad, load))
+    stamps = [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+              for m in rig.states[-60:]]
+    assert len(stamps) >= 40
+    on_frames = sum(1 for s in stamps if s in sent)
+    # Every frame makes its own estimate and one timer step falls between two frames.
+    assert 0.35 * len(stamps) <= on_frames <= 0.65 * len(stamps)
 
 
 def test_unpaired_poses_give_no_estimate(rig):

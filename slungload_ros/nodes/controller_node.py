@@ -21,7 +21,7 @@ from geometry_msgs.msg import PointStamped
 import numpy as np
 import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -36,7 +36,6 @@ from ..core.flight_laws import (LAW_HOVER, LAW_IDLE, LAW_LAND, LAW_TRACK, HoverC
 from ..core.metrics import percentiles
 from ..core.params import ControllerParams, VehicleParams
 from .estimator_node import COMMAND_NAMES, STATE_FIELDS, ns_to_time, stamp_ns
-from .executors import GraphExecutor
 from .graph_diagnostics import (OK, WARN, DiagnosticThresholds, RateMeter, above_level,
                                 make_array, make_status, rate_level, ratio_level, worst)
 from .params import declare_flat, load_defaults, reject_runtime_changes
@@ -396,7 +395,10 @@ class ControllerNode(Node):
 def main(args=None):
     rclpy.init(args=args)
     node = ControllerNode()
-    executor = GraphExecutor(num_threads=3)
+    # Every callback here is short (an MPC solve is well under a millisecond), so one thread
+    # serves them with the least hand-off latency; the groups keep their meaning if a
+    # multi-threaded executor is used instead.
+    executor = SingleThreadedExecutor()
     try:
         rclpy.spin(node, executor)
     except (KeyboardInterrupt, ExternalShutdownException):

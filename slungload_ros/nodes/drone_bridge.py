@@ -28,7 +28,7 @@ from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rcl_interfaces.msg import SetParametersResult
 from sensor_msgs.msg import Imu, JointState
@@ -40,6 +40,7 @@ from ..links.mavlink_endpoint import (ARDUPILOT_THRUST_MODES, PROFILES, Attitude
                                       AttitudeSetpoint, CommandResult, MavlinkConfig,
                                       MavlinkEndpoint)
 from .params import ParamSpec, declare_flat
+from .executors import GraphExecutor
 from .qos import EVENTS, LATCHED, STREAM
 
 __all__ = ['DroneBridge', 'StampedEndpoint', 'CommandCounters', 'COMMAND_NAMES',
@@ -694,7 +695,7 @@ def main(args=None) -> None:
     node = None
     try:
         node = DroneBridge()
-        executor = MultiThreadedExecutor(num_threads=4)
+        executor = GraphExecutor(num_threads=4)
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -17,6 +17,7 @@ is dropped with a throttled log and counted in /diagnostics; it never stops the 
 
 import math
 import threading
+import time
 from typing import Dict, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -25,19 +26,19 @@ from nav_msgs.msg import Odometry
 import numpy as np
 import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from builtin_interfaces.msg import Time
 from sensor_msgs.msg import Imu, JointState
 
 from ..core.errors import ParameterError, SlungLoadError
 from ..core.estimator import ATTITUDE, MOCAP, DualRateKalman
+from ..core.filter_clock import PhaseLockedClock
 from ..core.kinematics import swing_angles
 from ..core.linear import discretise, linearise
 from ..core.model import STATE_NAMES
 from ..core.params import EstimatorParams, VehicleParams, rates
 from ..links.attitude_frames import AttitudeError, quaternion_to_matrix
-from .executors import GraphExecutor
 from .graph_diagnostics import (OK, WARN, DiagnosticThresholds, RateMeter, above_level,
                                 make_array, make_status, rate_level, ratio_level, worst)
 from .params import declare_flat, load_defaults, reject_runtime_changes
@@ -126,7 +127,15 @@ class EstimatorNode(Node):
         self.pub_odom = self.create_publisher(Odometry, 'estimator/odometry', STREAM)
         self.pub_swing = self.create_publisher(JointState, 'estimator/swing', STREAM)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', EVENTS)
-        self._timer = self.create_timer(self.ts, self._on_timer, callback_group=self._fast)
+        # The filter clock is a thread of its own, not an executor timer: a mocap frame wakes
+        # it at once (a timer queued behind 500 Hz attitude callbacks added up to a period of
+        # latency), and between frames it keeps Ts from the last step (phase lock).
+        self._wake = threading.Condition()
+        self._mocap_ready = False
+        self._stop = threading.Event()
+        self._clock_thread = threading.Thread(target=self._clock_loop,
+                                              name='estimator-clock', daemon=True)
+        self._clock_thread.start()
         th = DiagnosticThresholds.from_params(p)
         self.create_timer(th.period_s, self._on_diagnostics, callback_group=self._slow)
         reject_runtime_changes(self, self.params, dynamic_prefixes=('diagnostics.',),
@@ -202,12 +211,10 @@ class EstimatorNode(Node):
                                       throttle_duration_sec=1.0)
             return
         self._meters['pairs'].tick()
-        self._pending_mocap_ns = frame_ns
-        now = self._now_ns()
-        if (self._last_step_ns is None
-                or now - self._last_step_ns >= self.lock_ratio * self.ts * 1e9):
-            self._step(now)
-            self._timer.reset()
+        with self._wake:
+            self._pending_mocap_ns = frame_ns
+            self._mocap_ready = True
+            self._wake.notify()
 
     def _on_attitude(self, msg: Imu) -> None:
         what = 'attitude'
@@ -255,13 +262,35 @@ class EstimatorNode(Node):
         self._meters['command'].tick()
 
     # ------------------------------------------------------------ filter clock
-    def _on_timer(self) -> None:
-        now = self._now_ns()
-        # The timer was reset at the last mocap-triggered step, so a fire sooner than half a
-        # period after it can only be jitter.
-        if self._last_step_ns is not None and now - self._last_step_ns < 0.5 * self.ts * 1e9:
-            return
-        self._step(now)
+    def _clock_loop(self) -> None:
+        """Run the filter clock (core.filter_clock.PhaseLockedClock) until destroy_node."""
+        clock = PhaseLockedClock(self.ts, 1.0 / self.mocap_hz, self.lock_ratio)
+        held = False
+        while not self._stop.is_set():
+            with self._wake:
+                if not self._mocap_ready or held:
+                    d = clock.deadline
+                    self._wake.wait(0.1 if d is None else max(0.0, d - time.monotonic()))
+                held = held or self._mocap_ready
+                self._mocap_ready = False
+            if self._stop.is_set():
+                return
+            if not clock.wake(time.monotonic(), held):
+                continue
+            held = False
+            try:
+                self._step(self._now_ns())
+            except Exception as exc:  # noqa: BLE001 - the clock must outlive one bad step.
+                self.get_logger().error(f'filter step failed: {exc}',
+                                        throttle_duration_sec=1.0)
+
+    def destroy_node(self):
+        self._stop.set()
+        with self._wake:
+            self._wake.notify()
+        if self._clock_thread.is_alive():
+            self._clock_thread.join(timeout=1.0)
+        return super().destroy_node()
 
     def _applied_input(self, now: int) -> np.ndarray:
         if self._u_ns is None or now - self._u_ns > self.cmd_timeout_ns:
@@ -272,8 +301,9 @@ class EstimatorNode(Node):
         self._last_step_ns = now
         if not self.kf.initialised:
             return
-        mocap = self._pending_mocap_ns
-        self._pending_mocap_ns = None
+        with self._wake:
+            mocap = self._pending_mocap_ns
+            self._pending_mocap_ns = None
         # The frame's own stamp traces latency from the camera to the command; it may be a
         # few ms older than the previous (timer) step's time, which the consumers accept.
         stamp = mocap if mocap is not None else now
@@ -401,7 +431,9 @@ class EstimatorNode(Node):
 def main(args=None):
     rclpy.init(args=args)
     node = EstimatorNode()
-    executor = GraphExecutor(num_threads=2)
+    # One thread serves the callbacks (the filter clock has its own): the multi-threaded
+    # executor's hand-off cost more latency than it saved here.
+    executor = SingleThreadedExecutor()
     try:
         rclpy.spin(node, executor)
     except (KeyboardInterrupt, ExternalShutdownException):
