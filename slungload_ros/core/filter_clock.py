@@ -59,8 +59,14 @@ class PhaseLockedClock:
             return False
         if on_frame:
             self.last_frame = now
+        # A deadline step schedules the next from its own deadline, not from the (late) wake,
+        # so wake-up jitter does not accumulate between frames; a wake later than half a
+        # period resynchronises.
+        on_time = (not on_frame and self.deadline is not None
+                   and now - self.deadline < 0.5 * self.ts)
+        base = self.deadline if on_time else now
         self.last = now
-        self.deadline = now + self.ts
+        self.deadline = base + self.ts
         if self.locked and self.last_frame is not None:
             n = max(1, int((now - self.last_frame) / self.frame + 1e-9) + 1)
             expected = self.last_frame + self.frame * n
