@@ -340,3 +340,54 @@ def test_plotting_modules_do_not_import_rclpy():
                          timeout=60)
     assert res.returncode == 0, res.stderr
     assert res.stdout.strip() == '[]'
+
+
+def _two_leg_flight():
+    """Out to a far set point, then part of the way back: the first leg delivers."""
+    from slungload_ros.tools.flight_report import FlightData, Series
+    t = np.round(np.arange(0.0, 20.0, 0.02), 6)
+    refs = [(0.0, np.array([0.0, 0.0, 1.0])), (2.0, np.array([2.0, 0.0, 1.0])),
+            (10.0, np.array([0.5, 0.0, 1.0]))]
+    quad = np.zeros((t.size, 3))
+    quad[:, 2] = 1.0
+    for t0, (t1, p) in zip((2.0, 10.0), refs[1:]):
+        prev = refs[1][1] if t1 == 10.0 else refs[0][1]
+        m = t >= t0
+        quad[m] = p + (prev - p) * np.exp(-(t[m] - t0) / 0.8)[:, None]
+    swing_x = 0.08 * np.exp(-np.abs(t - 2.0) / 3.0) * np.sin(3.1 * t)
+    load = quad + np.column_stack([swing_x + 0.004, np.zeros(t.size),
+                                   -np.sqrt(1.12 ** 2 - swing_x ** 2)])
+    rel = load - quad
+    swing = np.column_stack([np.arctan2(rel[:, 1], np.hypot(rel[:, 0], rel[:, 2])),
+                             np.arctan2(rel[:, 0], -rel[:, 2])])
+    empty2, empty4 = Series.empty(2), Series.empty(4)
+    data = FlightData(
+        t0_ns=T0, t_end=float(t[-1]), quad=Series(t, quad), load=Series(t, load),
+        swing=Series(t, swing), swing_est=empty2,
+        reference=Series(np.array([r[0] for r in refs]), np.array([r[1] for r in refs])),
+        states=[('Hover', 0.0, 1.0), ('Auto', 1.0, 19.0), ('Idle', 19.0, float(t[-1]))],
+        phases=[], attitude=empty2, command=empty4, command_stamp_ns=np.zeros(0, np.int64),
+        solver=Series.empty(5), thrust_true=Series.empty(1), mocap_lat_ms=np.zeros(0),
+        est_lat_ms=np.zeros(0), command_lat_ms=np.zeros(0),
+        command_traced=np.zeros(0, bool), counts={}, sources={})
+    return t, quad, load, data
+
+
+def test_delivery_leg_is_the_farthest_set_point_and_can_be_chosen():
+    t, quad, load, data = _two_leg_flight()
+    m = flight_metrics(data)
+    assert len(m.legs) == 2 and m.delivery_leg == 1
+    tail = (t >= 9.0) & (t <= 10.0)
+    assert m.delivery_error_m == pytest.approx(
+        np.linalg.norm(load[tail, :2].mean(axis=0) - [2.0, 0.0]), abs=1e-12)
+    res = (t >= 8.0) & (t <= 10.0)
+    rel = load - quad
+    angle = np.degrees(np.arccos(-rel[:, 2] / np.linalg.norm(rel, axis=1)))
+    assert m.residual_swing_deg == pytest.approx(angle[res].max(), abs=1e-9)
+    second = flight_metrics(data, delivery_leg=2)
+    last = (t >= 18.0) & (t <= 19.0)
+    assert second.delivery_leg == 2
+    assert second.delivery_error_m == pytest.approx(
+        np.linalg.norm(load[last, :2].mean(axis=0) - [0.5, 0.0]), abs=1e-12)
+    with pytest.raises(Exception, match='the flight has 2 legs'):
+        flight_metrics(data, delivery_leg=3)

@@ -17,10 +17,13 @@ Metric definitions (:func:`flight_metrics`):
   the next change or when Auto is left. Overshoot, rise and settling time (2 % band) of a leg
   are :func:`~slungload_ros.core.metrics.step_metrics` of the quadrotor position projected on
   the leg's direction, from the leg start.
+* The delivery leg is the one whose set point is farthest from where the first leg started
+  (the convention of ``slungload fly``), or the ``delivery_leg``-th (1-based).
 * Delivery error: horizontal distance between the load position averaged over the last
-  ``tail_s`` of the last leg and that leg's reference (the quadrotor's if the bag has no load).
+  ``tail_s`` of the delivery leg and that leg's set point (the quadrotor's if the bag has no
+  load); the quadrotor's 3-D error over the same window is given too.
 * Maximum swing during transport: the largest cable angle acos(cos theta_L cos phi_L) over all
-  legs; residual swing: the largest over the last ``residual_s`` of the last leg.
+  legs; residual swing: the largest over the last ``residual_s`` of the delivery leg.
 * Latency: for each ``control/attitude_thrust``, its receive time minus its header.stamp.
   The stamp is that of the mocap frame the estimate was corrected with, so the commands whose
   stamp equals a recorded ``mocap/quad/pose`` stamp are the traced ones (mocap time of the
@@ -139,6 +142,7 @@ class FlightMetrics:
     duration_s: float
     states_visited: List[str]
     legs: List[Leg]
+    delivery_leg: int
     delivery_error_m: float
     delivery_source: str
     quad_final_error_m: float
@@ -364,8 +368,8 @@ def _pct(samples) -> Dict[str, float]:
 
 
 def flight_metrics(data: FlightData, tail_s: float = 1.0, residual_s: float = 2.0,
-                   band: float = 0.02, min_step_m: float = 0.01,
-                   lead_s: float = 0.25) -> FlightMetrics:
+                   band: float = 0.02, min_step_m: float = 0.01, lead_s: float = 0.25,
+                   delivery_leg: Optional[int] = None) -> FlightMetrics:
     """The flight's metrics (definitions in the module docstring)."""
     legs = []
     for tc, te, p0, p1 in _legs(data, min_step_m, lead_s):
@@ -384,8 +388,17 @@ def flight_metrics(data: FlightData, tail_s: float = 1.0, residual_s: float = 2.
                         sm.rise_time_s, sm.settling_time_s, sm.overshoot_pct, swing))
     delivery = quad_err = residual = math.nan
     source = ''
+    chosen = 0
     if legs:
-        last = legs[-1]
+        if delivery_leg is None:
+            origin = np.asarray(legs[0].start)
+            chosen = 1 + int(np.argmax([np.linalg.norm(np.asarray(leg.target) - origin)
+                                        for leg in legs]))
+        elif 1 <= delivery_leg <= len(legs):
+            chosen = int(delivery_leg)
+        else:
+            raise BagError(f'delivery leg {delivery_leg}: the flight has {len(legs)} legs')
+        last = legs[chosen - 1]
         target = np.asarray(last.target)
         body = data.load if len(data.load.window(last.t_end - tail_s, last.t_end)) else data.quad
         source = 'load' if body is data.load else 'quad'
@@ -411,7 +424,7 @@ def flight_metrics(data: FlightData, tail_s: float = 1.0, residual_s: float = 2.
         if not visited or visited[-1] != state:
             visited.append(state)
     return FlightMetrics(
-        duration_s=data.t_end, states_visited=visited, legs=legs,
+        duration_s=data.t_end, states_visited=visited, legs=legs, delivery_leg=chosen,
         delivery_error_m=delivery, delivery_source=source, quad_final_error_m=quad_err,
         max_swing_transport_deg=max(swings) if swings else math.nan,
         residual_swing_deg=residual,
@@ -619,6 +632,7 @@ def write_report(metrics: FlightMetrics, outdir: str, pngs: Sequence[str],
     rows = [
         ('flight duration', _f(m.duration_s, 3), 's'),
         ('transport legs', str(len(m.legs)), ''),
+        ('delivery leg', str(m.delivery_leg) if m.legs else 'n/a', ''),
         ('delivery error', _f(m.delivery_error_m, 4), 'm'),
         ('quadrotor final error', _f(m.quad_final_error_m, 4), 'm'),
         ('max swing during transport', _f(m.max_swing_transport_deg, 3), 'deg'),

@@ -21,7 +21,11 @@ def register(sub) -> None:
     p.add_argument('--tail', type=float, default=1.0, metavar='S',
                    help='averaging window of the delivery error [s] (default 1)')
     p.add_argument('--residual', type=float, default=2.0, metavar='S',
-                   help='window of the residual swing at the end of transport [s] (default 2)')
+                   help='window of the residual swing at the end of the delivery leg [s] '
+                   '(default 2)')
+    p.add_argument('--delivery-leg', type=int, default=None, metavar='N',
+                   help='1-based transport leg that delivers the load (default: the one '
+                   'ending farthest from the start, as slungload fly)')
     p.add_argument('--config', action='append', default=None, metavar='FILE',
                    help='parameter files for the bounds (default: vehicle.yaml)')
     p.add_argument('--json', action='store_true', help='print the metrics as JSON')
@@ -42,7 +46,8 @@ def run_plot(args) -> int:
     from .common import emit_json
     from .flight_report import make_report
     metrics, paths = make_report(args.bag, args.output, vehicle_bounds(args.config),
-                                 ns=args.ns, tail_s=args.tail, residual_s=args.residual)
+                                 ns=args.ns, tail_s=args.tail, residual_s=args.residual,
+                                 delivery_leg=args.delivery_leg)
     if args.json:
         emit_json({**asdict(metrics), 'files': paths})
         return 0
