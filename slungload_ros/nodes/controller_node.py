@@ -39,6 +39,7 @@ from .estimator_node import COMMAND_NAMES, STATE_FIELDS, ns_to_time, stamp_ns
 from .graph_diagnostics import (OK, WARN, DiagnosticThresholds, RateMeter, above_level,
                                 make_array, make_status, rate_level, ratio_level, worst)
 from .params import declare_flat, load_defaults, reject_runtime_changes
+from .executors import tune_interpreter
 from .qos import EVENTS, LATCHED, STREAM
 
 __all__ = ['ControllerNode', 'SOLVER_NAMES', 'PHASES', 'PENDING', 'mode_for', 'main']
@@ -393,6 +394,7 @@ class ControllerNode(Node):
 
 
 def main(args=None):
+    tune_interpreter()
     rclpy.init(args=args)
     node = ControllerNode()
     # Every callback here is short (an MPC solve is well under a millisecond), so one thread

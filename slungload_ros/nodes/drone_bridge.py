@@ -40,7 +40,7 @@ from ..links.mavlink_endpoint import (ARDUPILOT_THRUST_MODES, PROFILES, Attitude
                                       AttitudeSetpoint, CommandResult, MavlinkConfig,
                                       MavlinkEndpoint)
 from .params import ParamSpec, declare_flat
-from .executors import GraphExecutor
+from .executors import GraphExecutor, tune_interpreter
 from .qos import EVENTS, LATCHED, STREAM
 
 __all__ = ['DroneBridge', 'StampedEndpoint', 'CommandCounters', 'COMMAND_NAMES',
@@ -691,6 +691,7 @@ def _publish_unless_shut_down(node: Node, publisher, msg) -> bool:
 
 def main(args=None) -> None:
     """Entry point of ``ros2 run slungload_ros drone_bridge``."""
+    tune_interpreter()
     rclpy.init(args=args)
     node = None
     try:

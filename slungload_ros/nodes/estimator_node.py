@@ -42,6 +42,7 @@ from ..links.attitude_frames import AttitudeError, quaternion_to_matrix
 from .graph_diagnostics import (OK, WARN, DiagnosticThresholds, RateMeter, above_level,
                                 make_array, make_status, rate_level, ratio_level, worst)
 from .params import declare_flat, load_defaults, reject_runtime_changes
+from .executors import tune_interpreter
 from .qos import EVENTS, STREAM
 
 __all__ = ['EstimatorNode', 'STATE_FIELDS', 'COMMAND_NAMES', 'main']
@@ -132,6 +133,8 @@ class EstimatorNode(Node):
         # latency), and between frames it keeps Ts from the last step (phase lock).
         self._wake = threading.Condition()
         self._mocap_ready = False
+        self._step_lock = threading.Lock()
+        self._pclock = PhaseLockedClock(self.ts, 1.0 / self.mocap_hz, self.lock_ratio)
         self._stop = threading.Event()
         self._clock_thread = threading.Thread(target=self._clock_loop,
                                               name='estimator-clock', daemon=True)
@@ -213,8 +216,14 @@ class EstimatorNode(Node):
         self._meters['pairs'].tick()
         with self._wake:
             self._pending_mocap_ns = frame_ns
-            self._mocap_ready = True
+            step = self._pclock.wake(time.monotonic(), True)
+            self._mocap_ready = not step
+            # The deadline moved: let the clock thread wait for the new one.
             self._wake.notify()
+        if step:
+            # Stepping here, in the callback that brought the frame, saves the hand-off to
+            # the clock thread (which waits for the GIL up to the switch interval).
+            self._step(self._now_ns())
 
     def _on_attitude(self, msg: Imu) -> None:
         what = 'attitude'
@@ -263,21 +272,19 @@ class EstimatorNode(Node):
 
     # ------------------------------------------------------------ filter clock
     def _clock_loop(self) -> None:
-        """Run the filter clock (core.filter_clock.PhaseLockedClock) until destroy_node."""
-        clock = PhaseLockedClock(self.ts, 1.0 / self.mocap_hz, self.lock_ratio)
-        held = False
+        """Deadline steps of the filter clock (frames step in their own callback)."""
+        clock = self._pclock
         while not self._stop.is_set():
             with self._wake:
-                if not self._mocap_ready or held:
-                    d = clock.deadline
-                    self._wake.wait(0.1 if d is None else max(0.0, d - time.monotonic()))
-                held = held or self._mocap_ready
-                self._mocap_ready = False
-            if self._stop.is_set():
-                return
-            if not clock.wake(time.monotonic(), held):
+                d = clock.deadline
+                self._wake.wait(0.1 if d is None else max(0.0, d - time.monotonic()))
+                if self._stop.is_set():
+                    return
+                step = clock.wake(time.monotonic(), self._mocap_ready)
+                if step:
+                    self._mocap_ready = False
+            if not step:
                 continue
-            held = False
             try:
                 self._step(self._now_ns())
             except Exception as exc:  # noqa: BLE001 - the clock must outlive one bad step.
@@ -298,6 +305,10 @@ class EstimatorNode(Node):
         return self._u
 
     def _step(self, now: int) -> None:
+        with self._step_lock:
+            self._step_locked(now)
+
+    def _step_locked(self, now: int) -> None:
         self._last_step_ns = now
         if not self.kf.initialised:
             return
@@ -429,6 +440,7 @@ class EstimatorNode(Node):
 
 
 def main(args=None):
+    tune_interpreter()
     rclpy.init(args=args)
     node = EstimatorNode()
     # One thread serves the callbacks (the filter clock has its own): the multi-threaded

@@ -12,13 +12,27 @@ callback, so a queued callback is never yielded twice. Callback groups keep thei
 a slow callback in one group still runs in parallel with the others.
 """
 
+import sys
 import threading
 import time
 
 from rclpy.executors import (ConditionReachedException, ExternalShutdownException,
                              MultiThreadedExecutor, ShutdownException, TimeoutException)
 
-__all__ = ['GraphExecutor']
+__all__ = ['GraphExecutor', 'tune_interpreter']
+
+#: GIL switch interval of the graph's processes [s] (CPython's default is 5 ms).
+SWITCH_INTERVAL_S = 0.0005
+
+
+def tune_interpreter() -> None:
+    """Shorten the GIL switch interval of a node process.
+
+    A node with a thread besides the executor (the filter clock, the MAVLink and NatNet
+    socket threads, the simulator's 1 kHz loop) otherwise waits up to 5 ms for the GIL each
+    time that thread wakes, which alone would exceed the graph's 5 ms latency budget.
+    """
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
 
 
 class GraphExecutor(MultiThreadedExecutor):

@@ -34,7 +34,7 @@ from ..core.mission import FLYING, Event, Mission, MissionConfig, VehicleSnapsho
 from ..core.model import STATE_NAMES
 from ..core.params import rates
 from .estimator_node import ns_to_time, stamp_ns
-from .executors import GraphExecutor
+from .executors import GraphExecutor, tune_interpreter
 from .graph_diagnostics import (ERROR, OK, WARN, DiagnosticThresholds, RateMeter, make_array,
                                 make_status, rate_level, worst)
 from .params import declare_flat, load_defaults, reject_runtime_changes
@@ -335,6 +335,7 @@ class MissionNode(Node):
 
 
 def main(args=None):
+    tune_interpreter()
     rclpy.init(args=args)
     node = MissionNode()
     executor = GraphExecutor(num_threads=4)

@@ -37,6 +37,7 @@ from ..core.errors import ParameterError
 from ..links.natnet_client import NatNetClient, NatNetConfig, NatNetConnectionError
 from ..links.natnet_protocol import (MocapFrame, yup_to_enu_position, yup_to_enu_quaternion)
 from .params import ParamSpec, declare_flat
+from .executors import tune_interpreter
 from .qos import EVENTS, STREAM
 
 __all__ = ['MocapBridge', 'BridgeCounters', 'SOURCES', 'FRAME_CONVERSIONS', 'main',
@@ -584,6 +585,7 @@ def _with_bodies(config: NatNetConfig, bodies) -> NatNetConfig:
 
 def main(args=None) -> None:
     """Entry point of ``ros2 run slungload_ros mocap_bridge``."""
+    tune_interpreter()
     rclpy.init(args=args)
     node = None
     try:

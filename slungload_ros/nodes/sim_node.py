@@ -32,10 +32,12 @@ from rclpy.parameter import Parameter
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from ..core.errors import ParameterError, SlungLoadError
 from ..sim.scenario import SIM_PARAMETERS, VEHICLE_PARAMETERS, ParamSpec, SimScenario
 from ..sim.world import GroundTruth, SimWorld, quaternion_from_rpy
+from .executors import tune_interpreter
 from .qos import EVENTS, STREAM
 
 __all__ = ['SimNode', 'main', 'STATUS_NAMES', 'WORLD_FRAME']
@@ -105,6 +107,10 @@ class SimNode(Node):
             self._pub_status = self.create_publisher(JointState, 'sim/ground_truth/status',
                                                      STREAM)
             self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', EVENTS)
+            # Reliable: the flight harness computes its latency percentiles from every sample.
+            self._pub_latency = self.create_publisher(Float64MultiArray, 'sim/latency', EVENTS)
+            self._latency_sent = -1
+            self.create_timer(0.5, self._publish_latency)
             self.add_on_set_parameters_callback(self._on_set_parameters)
             self._world.on_ground_truth = self._publish_ground_truth
             self.create_timer(1.0, self._publish_diagnostics)
@@ -218,6 +224,20 @@ class SimNode(Node):
                            float(gt.failsafe), float(gt.held)]
         self._pub_status.publish(status)
 
+    def _publish_latency(self) -> None:
+        """New mocap-frame-to-setpoint latencies as rows [frame_number, latency_s]."""
+        rows = [(smp.frame_number, smp.latency_s) for smp in self._world.latency_samples()
+                if smp.frame_number > self._latency_sent]
+        if not rows:
+            return
+        self._latency_sent = max(r[0] for r in rows)
+        msg = Float64MultiArray()
+        msg.layout.dim = [
+            MultiArrayDimension(label='sample', size=len(rows), stride=2 * len(rows)),
+            MultiArrayDimension(label='frame_number,latency_s', size=2, stride=2)]
+        msg.data = [float(v) for r in rows for v in r]
+        self._pub_latency.publish(msg)
+
     def _publish_diagnostics(self) -> None:
         w = self._world
         rep = w.realtime_report()
@@ -277,6 +297,7 @@ def _world_to_body(v, roll: float, pitch: float, yaw: float):
 
 def main(args=None) -> None:
     """Entry point of ``ros2 run slungload_ros sim``."""
+    tune_interpreter()
     rclpy.init(args=args)
     node = None
     failed = False

@@ -93,6 +93,11 @@ def register(subparsers) -> None:
                    help='wait this long for the graph to come up [s]')
     p.add_argument('--timeout', type=float, default=300.0, metavar='S',
                    help='give up (land, kill) when the flight takes longer [s]')
+    p.add_argument('--bag', default=None, metavar='DIR',
+                   help='record the flight into this rosbag2 folder (must not exist; '
+                   'default: <log-dir>/bag)')
+    p.add_argument('--no-record', action='store_true',
+                   help='do not record the flight (every flight is recorded by default)')
     p.add_argument('--json', action='store_true',
                    help='print one JSON object on stdout and no progress lines')
     p.set_defaults(func=run)
@@ -160,6 +165,9 @@ class FlightRecord:
         command_times: Receive times of control/attitude_thrust.
         fallbacks_total: Latest ``fallbacks_total`` of control/solver (None if never seen).
         latency_s: Mocap stamp to command arrival at the probe, first command per frame [s].
+        sim_latency_s: From the simulator (``sim/latency``): a mocap frame leaving the
+            simulator to the first setpoint computed from it reaching it [s]. The summary's
+            latency uses these when there are any (the probe's misses both UDP hops).
         events: (t, event name) of the service calls that succeeded.
     """
 
@@ -170,6 +178,7 @@ class FlightRecord:
     fallbacks_total: Optional[int] = None
     latency_s: List[float] = field(default_factory=list)
     events: List[Tuple[float, str]] = field(default_factory=list)
+    sim_latency_s: List[float] = field(default_factory=list)
 
 
 def _percentiles_ms(values_s: Sequence[float]) -> Dict[str, Optional[float]]:
@@ -248,7 +257,7 @@ def summarise_flight(rec: FlightRecord, waypoints: np.ndarray, tolerance_m: floa
         'delivery_error_m': delivery_error,
         'max_swing_transport_deg': max_swing,
         'residual_swing_deg': residual,
-        'latency_ms': _percentiles_ms(rec.latency_s),
+        'latency_ms': _percentiles_ms(rec.sim_latency_s or rec.latency_s),
         'control_period_ms': _percentiles_ms(periods),
         'fallbacks': rec.fallbacks_total,
         'duration_s': round(float(duration_s), 2),
@@ -286,9 +295,9 @@ class _Probe:
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
         from sensor_msgs.msg import JointState
-        from std_msgs.msg import String
+        from std_msgs.msg import Float64MultiArray, String
         from std_srvs.srv import Trigger
-        from ..nodes.qos import LATCHED, STREAM
+        from ..nodes.qos import EVENTS, LATCHED, STREAM
 
         self._rclpy = rclpy
         self._Trigger = Trigger
@@ -317,6 +326,7 @@ class _Probe:
         n.create_subscription(Odometry, 'sim/ground_truth', self._on_truth_quad, STREAM)
         n.create_subscription(JointState, 'sim/ground_truth/swing', self._on_truth_swing,
                               STREAM)
+        n.create_subscription(Float64MultiArray, 'sim/latency', self._on_sim_latency, EVENTS)
         self.clients = {e: n.create_client(Trigger, f'mission/{e}')
                         for e in self.MISSION_EVENTS}
         self.executor = SingleThreadedExecutor(context=self.ctx)
@@ -368,6 +378,11 @@ class _Probe:
             if self._mocap_stamps.get(ns) is False:
                 self._mocap_stamps[ns] = True
                 self.rec.latency_s.append((now_ns - ns) * 1e-9)
+
+    def _on_sim_latency(self, msg) -> None:
+        # Rows [frame_number, latency_s] (msg_docs/sim.md).
+        with self.lock:
+            self.rec.sim_latency_s.extend(float(v) for v in msg.data[1::2])
 
     def _on_solver(self, msg) -> None:
         if 'fallbacks_total' in msg.name:
@@ -427,7 +442,7 @@ class _Probe:
             r = self.rec
             return FlightRecord(list(r.states), list(r.phases), list(r.truth),
                                 list(r.command_times), r.fallbacks_total, list(r.latency_s),
-                                list(r.events))
+                                list(r.events), list(r.sim_latency_s))
 
     def close(self) -> None:
         self.executor.shutdown(timeout_sec=2.0)
@@ -519,6 +534,8 @@ def _fly(graph: Graph, probe: _Probe, progress: Progress, plan: dict, args) -> N
     _wait(graph, probe, lambda: probe.phase == 'landed', max(t_end - time.monotonic(), 30.0),
           'mission/phase landed', ('Idle',))
     _step(graph, probe, progress, 'kill', 'Off', 15.0)
+    # The simulator publishes its latency samples every 0.5 s: take the last batch.
+    time.sleep(0.7)
 
 
 def _plan_info(params: dict, args) -> dict:
@@ -548,13 +565,29 @@ def run(args) -> int:
     domain = args.domain_id if args.domain_id is not None else int(
         os.environ.get('ROS_DOMAIN_ID', '0') or 0)
     log_dir = args.log_dir or tempfile.mkdtemp(prefix='slungload_fly_')
+    bag = None
+    if not args.no_record:
+        bag = os.path.abspath(args.bag or os.path.join(log_dir, 'bag'))
+        if os.path.exists(bag):
+            print(f'slungload fly: --bag {bag} already exists; choose a new folder',
+                  file=sys.stderr)
+            return 2
     specs = graph_specs(log_dir, args.ns, node_ov, sim_ov, files=files)
+    if bag is not None:
+        # The recorder starts first so that it holds every message of the flight.
+        rec = graph_specs(log_dir, args.ns, {'output': bag}, None, nodes=('recorder',),
+                          files=files)
+        specs = rec + specs
     graph = Graph(specs, log_dir, env={'ROS_DOMAIN_ID': str(domain)}, launcher=args.launcher)
     failure = None
     probe = None
     try:
         progress.phase(f'starting {len(specs)} processes (logs in {log_dir})')
         graph.start()
+        if bag is not None:
+            rec_log = os.path.join(log_dir, 'recorder.log')
+            graph.wait_for(lambda: _log_has(rec_log, 'recording to'), args.ready_timeout,
+                           'the recorder')
         probe = _Probe(domain, args.ns)
         progress.phase('waiting for the graph')
         graph.wait_for(lambda: not probe.missing(), args.ready_timeout,
@@ -583,6 +616,11 @@ def run(args) -> int:
                 failure = failure or str(exc)
     summary = summarise_flight(record, plan['waypoints'], plan['tolerance'], plan['delivery'],
                                args.residual_delay, failure is None, time.monotonic() - t0)
+    if bag is not None:
+        summary['bag'] = bag if os.path.isfile(os.path.join(bag, 'metadata.yaml')) else None
+        if summary['bag'] is None:
+            failure = failure or f'the recorder did not close {bag}'
+            summary['success'] = False
     if failure is None and summary['states_visited'] != EXPECTED_STATES:
         failure = f'states visited {summary["states_visited"]}, expected {EXPECTED_STATES}'
         summary['success'] = False
@@ -594,6 +632,14 @@ def run(args) -> int:
         print(f'slungload fly: mission failed: {failure}', file=sys.stderr)
         return 1
     return 0
+
+
+def _log_has(path: str, text: str) -> bool:
+    try:
+        with open(path, errors='replace') as fh:
+            return text in fh.read()
+    except OSError:
+        return False
 
 
 def _print_summary(s: dict, log_dir: str) -> None:
@@ -613,4 +659,6 @@ def _print_summary(s: dict, log_dir: str) -> None:
         f"duration:                {fmt(s['duration_s'], ' s')}",
         f'logs:                    {log_dir}',
     ]
+    if s.get('bag'):
+        lines.append(f"bag:                     {s['bag']}  (slungload plot {s['bag']} -o DIR)")
     print('\n'.join(lines))
