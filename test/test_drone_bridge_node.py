@@ -13,7 +13,7 @@ import time
 import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus
-from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import Imu, JointState
 from std_srvs.srv import Trigger
@@ -120,11 +120,12 @@ def _call(ex, probe, name, timeout=8.0):
 
 
 class Running:
-    """The bridge spinning in a multi-threaded executor in a background thread."""
+    """The bridge spinning in a background thread on the executor its main() uses."""
 
     def __init__(self, context, bridge):
+        from slungload_ros.nodes.executors import GraphExecutor
         self.bridge = bridge
-        self.executor = MultiThreadedExecutor(num_threads=4, context=context)
+        self.executor = GraphExecutor(num_threads=4, context=context)
         self.executor.add_node(bridge)
         self.thread = threading.Thread(target=self.executor.spin, name='bridge-spin')
         self.thread.start()
