@@ -71,14 +71,18 @@ else
   echo "FAIL config found at '$found', expected $INST/share/slungload_ros/config" >&2; fail=1
 fi
 if [ -x "$INST/lib/slungload_ros/estimator" ]; then
-  log=$(cd / && env -u PYTHONPATH timeout 8 bash -c "source '$WS/install/setup.bash' && \
+  # Started with no parameter file, the node takes its defaults from the installed config,
+  # found through ament_index_python; it logs where at start-up.
+  log=$(cd / && env -u PYTHONPATH timeout 10 bash -c "source '$WS/install/setup.bash' && \
     export AMENT_PREFIX_PATH=\"\$AMENT_PREFIX_PATH:$VENV\" ROS_DOMAIN_ID=97 && \
-    '$INST/lib/slungload_ros/estimator' --print-config-dir" 2>&1 || true)
-  if grep -q "$INST/share/slungload_ros/config" <<<"$log"; then
+    '$INST/lib/slungload_ros/estimator'" 2>&1 || true)
+  if grep -q "defaults from $INST/share/slungload_ros/config" <<<"$log"; then
     echo "ok   lib/slungload_ros/estimator finds its default config via ament_index_python"
   else
     echo "FAIL estimator node did not report $INST/share/slungload_ros/config:" >&2
     echo "$log" | tail -5 >&2; fail=1
   fi
+else
+  echo "FAIL lib/slungload_ros/estimator missing" >&2; fail=1
 fi
 exit $fail

@@ -44,7 +44,7 @@ def fly(tmp_path, *extra, timeout=150.0):
 def groups_left(log_dir):
     pids = (log_dir / 'graph.pids').read_text().split('\n')
     groups = [int(line.split()[2]) for line in pids if line.strip()]
-    assert len(groups) == 6
+    assert len(groups) == 7  # the six nodes and the recorder
     return [g for g in groups if group_alive(g)]
 
 
@@ -65,8 +65,75 @@ def test_short_mission_through_the_graph(tmp_path):
     assert elapsed < 90.0
     assert groups_left(log_dir) == []
     # Each node logged into its own file.
-    for name in ('sim', 'mocap_bridge', 'drone_bridge', 'estimator', 'controller', 'mission'):
+    for name in ('sim', 'mocap_bridge', 'drone_bridge', 'estimator', 'controller', 'mission',
+                 'recorder'):
         assert (log_dir / f'{name}.log').stat().st_size > 0
+    check_bag(summary, log_dir, tmp_path)
+
+
+EXPECTED_TYPES = {
+    '/mocap/quad/pose': 'geometry_msgs/msg/PoseStamped',
+    '/mocap/load/pose': 'geometry_msgs/msg/PoseStamped',
+    '/drone/attitude': 'sensor_msgs/msg/Imu',
+    '/drone/status': 'diagnostic_msgs/msg/DiagnosticStatus',
+    '/control/attitude_thrust': 'sensor_msgs/msg/JointState',
+    '/control/solver': 'sensor_msgs/msg/JointState',
+    '/estimator/state': 'sensor_msgs/msg/JointState',
+    '/estimator/odometry': 'nav_msgs/msg/Odometry',
+    '/estimator/swing': 'sensor_msgs/msg/JointState',
+    '/mission/state': 'std_msgs/msg/String',
+    '/mission/phase': 'std_msgs/msg/String',
+    '/mission/reference': 'geometry_msgs/msg/PointStamped',
+    '/sim/ground_truth': 'nav_msgs/msg/Odometry',
+    '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
+}
+
+
+def check_bag(summary, log_dir, tmp_path):
+    """The flight's bag: every topic with its type, full rates, contents that round-trip."""
+    from rosbags.highlevel import AnyReader
+    from pathlib import Path
+    bag = summary['bag']
+    assert bag == str(log_dir / 'bag')
+    with AnyReader([Path(bag)]) as reader:
+        types = {c.topic: c.msgtype for c in reader.connections}
+        for topic, msgtype in EXPECTED_TYPES.items():
+            assert types.get(topic) == msgtype, (topic, types.get(topic))
+        counts = {}
+        states = []
+        commands = []
+        for conn, t_ns, raw in reader.messages():
+            counts[conn.topic] = counts.get(conn.topic, 0) + 1
+            if conn.topic == '/mission/state':
+                states.append(reader.deserialize(raw, conn.msgtype).data)
+            elif conn.topic == '/control/attitude_thrust':
+                msg = reader.deserialize(raw, conn.msgtype)
+                commands.append((list(msg.name), list(msg.position)))
+    # The latched state topic holds every transition, in order.
+    assert [s for i, s in enumerate(states) if i == 0 or s != states[i - 1]] == EXPECTED_STATES
+    # Full rates: mocap at 50 Hz, telemetry at 500 Hz, state and command at 100 Hz, over the
+    # same stretch of time (the recorder ran from before take-off to after the kill).
+    dur = summary['duration_s']
+    assert counts['/drone/attitude'] > 5 * counts['/estimator/state'] * 0.8
+    assert counts['/estimator/state'] > 1.6 * counts['/mocap/quad/pose']
+    assert counts['/mocap/quad/pose'] > 30.0 * (dur - 15.0)
+    # The harness's probe counted every command it received; the bag holds at least as many.
+    recorder_log = (log_dir / 'recorder.log').read_text()
+    assert 'bag closed' in recorder_log
+    assert commands and commands[0][0] == ['thrust_n', 'phi_ref_rad', 'theta_ref_rad',
+                                           'yaw_ref_rad']
+    assert all(len(p) == 4 for _, p in commands)
+    # `slungload plot` turns the bag into the report and the thesis-style figures.
+    out = tmp_path / 'plots'
+    env = dict(os.environ, PYTHONPATH=ROOT + os.pathsep + os.environ.get('PYTHONPATH', ''))
+    proc = subprocess.run([sys.executable, '-m', 'slungload_ros.tools.cli', 'plot', bag, '-o',
+                           str(out)], capture_output=True, text=True, timeout=120, env=env,
+                          cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    for name in ('position.png', 'swing.png', 'attitude.png', 'thrust.png', 'solver.png'):
+        assert (out / name).stat().st_size > 10000, name
+    report = (out / 'report.md').read_text()
+    assert 'delivery error' in report and 'max swing during transport' in report
 
 
 def test_failure_is_reported_and_nothing_is_left_running(tmp_path):

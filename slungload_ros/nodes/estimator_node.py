@@ -37,7 +37,7 @@ from ..core.filter_clock import PhaseLockedClock
 from ..core.kinematics import swing_angles
 from ..core.linear import discretise, linearise
 from ..core.model import STATE_NAMES
-from ..core.params import EstimatorParams, VehicleParams, rates
+from ..core.params import EstimatorParams, VehicleParams, default_config_dir, rates
 from ..links.attitude_frames import AttitudeError, quaternion_to_matrix
 from .graph_diagnostics import (OK, WARN, DiagnosticThresholds, RateMeter, above_level,
                                 make_array, make_status, rate_level, ratio_level, worst)
@@ -146,7 +146,7 @@ class EstimatorNode(Node):
         self.get_logger().info(
             f'estimator: Ts {self.ts * 1e3:.1f} ms, controller.type {kind} '
             f'({"with" if self.kf.with_disturbance else "without"} disturbance states), '
-            f'gain {self.kf.params.gain}')
+            f'gain {self.kf.params.gain}; defaults from {default_config_dir()}')
 
     # ------------------------------------------------------------ input checks
     def _now_ns(self) -> int:

@@ -48,7 +48,7 @@ __all__ = ['register', 'run', 'SUMMARY_KEYS', 'FlightRecord', 'summarise_flight'
 
 SUMMARY_KEYS = ('success', 'states_visited', 'delivery_error_m', 'max_swing_transport_deg',
                 'residual_swing_deg', 'latency_ms', 'control_period_ms', 'fallbacks',
-                'duration_s')
+                'duration_s', 'bag')
 #: The state sequence of a complete flight (graph contract).
 EXPECTED_STATES = ['Off', 'Idle', 'Hover', 'Auto', 'Idle', 'Off']
 
@@ -616,6 +616,7 @@ def run(args) -> int:
                 failure = failure or str(exc)
     summary = summarise_flight(record, plan['waypoints'], plan['tolerance'], plan['delivery'],
                                args.residual_delay, failure is None, time.monotonic() - t0)
+    summary['bag'] = None
     if bag is not None:
         summary['bag'] = bag if os.path.isfile(os.path.join(bag, 'metadata.yaml')) else None
         if summary['bag'] is None:

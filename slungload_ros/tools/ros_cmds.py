@@ -57,7 +57,7 @@ def register(sub) -> None:
                        '(ros2 topic list -t, ros2 topic hz)')
     t.add_argument('--rates', type=float, default=0.0, metavar='S',
                    help='measure every rate for S seconds')
-    t.add_argument('--wait', type=float, default=1.5, metavar='S',
+    t.add_argument('--wait', type=float, default=3.0, metavar='S',
                    help='discovery time before listing (default 1.5)')
     t.add_argument('--ns', default='', metavar='NAME',
                    help='only topics under this namespace')
