@@ -58,7 +58,7 @@ def register(sub) -> None:
     t.add_argument('--rates', type=float, default=0.0, metavar='S',
                    help='measure every rate for S seconds')
     t.add_argument('--wait', type=float, default=3.0, metavar='S',
-                   help='discovery time before listing (default 1.5)')
+                   help='discovery time before listing (default 3)')
     t.add_argument('--ns', default='', metavar='NAME',
                    help='only topics under this namespace')
     t.add_argument('--json', action='store_true')
