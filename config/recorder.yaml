@@ -13,6 +13,9 @@ recorder:
     depth: 1000                  # history depth of volatile subscriptions
     discovery_period_s: 0.2      # graph poll period [s]
     queue_limit: 200000          # messages waiting for the writer thread before drops
+    diagnostics:
+      period_s: 1.0              # /diagnostics period [s]
+      queue_warn_ratio: 0.5      # WARN above this fraction of queue_limit; ERROR on drops
     topics:
       - mocap/quad/pose:geometry_msgs/msg/PoseStamped:stream
       - mocap/load/pose:geometry_msgs/msg/PoseStamped:stream

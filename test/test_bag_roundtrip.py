@@ -311,7 +311,8 @@ def test_metadata_is_what_jazzy_rosbag2_writes(recorded):
         assert tm['type_description_hash'] == store.hash_rihs01(msgtype)
         assert topics[full]['message_count'] == counts[topic]
         offered = tm['offered_qos_profiles']
-        assert len(offered) == 1, (topic, offered)
+        # /diagnostics also has the recorder's own status publisher (kept out of the bag).
+        assert len(offered) == (2 if full == '/diagnostics' else 1), (topic, offered)
         want_rel = 'best_effort' if qos == 'stream' else 'reliable'
         want_dur = 'transient_local' if qos == 'latched' else 'volatile'
         assert (offered[0]['reliability'], offered[0]['durability']) == (want_rel, want_dur)

@@ -39,11 +39,14 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 
 from ..core.errors import ParameterError, SlungLoadError
 from ..tools.bag import STORAGES, BagError, BagWriter, TopicSpec, known_type, parse_topic_spec
 from ..tools.rosutil import adapt_qos, import_type, named_qos, qos_spec
+from .graph_diagnostics import ERROR, OK, WARN, make_array, make_status
+from .qos import EVENTS
 
 __all__ = ['Recorder', 'RecorderStats', 'StopSignals', 'default_topics', 'default_bag_name',
            'spin_until_stopped', 'main']
@@ -152,8 +155,12 @@ class Recorder(Node):
             self._writer.join()
             raise failure
 
+        self._own_status = f'{self.get_fully_qualified_name()}: bag'.encode()
         self._discover()
         self.create_timer(float(gp('discovery_period_s').value), self._discover)
+        self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', EVENTS)
+        self._diag_prev = (time.monotonic(), 0)
+        self.create_timer(float(gp('diagnostics.period_s').value), self._on_diagnostics)
         duration = float(gp('duration_s').value)
         if duration > 0.0:
             self._stop_timer = self.create_timer(duration, self._on_duration)
@@ -161,6 +168,34 @@ class Recorder(Node):
             f'recording to {self.bag_path} ({storage}): '
             f'{"all topics" if self._all else ", ".join([*self._specs, *self._patterns])}'
             f'{f" for {duration:g} s" if duration > 0 else ""}')
+
+    # ---- diagnostics -------------------------------------------------------------------
+
+    def _on_diagnostics(self) -> None:
+        st = self.stats()
+        now = time.monotonic()
+        received = sum(st.received.values())
+        t_prev, n_prev = self._diag_prev
+        self._diag_prev = (now, received)
+        rate = (received - n_prev) / max(now - t_prev, 1e-6)
+        depth = self._queue.qsize()
+        warn = float(self.get_parameter('diagnostics.queue_warn_ratio').value)
+        if st.dropped_queue_full or st.write_errors:
+            level, text = ERROR, (f'{st.dropped_queue_full} dropped (queue full), '
+                                  f'{st.write_errors} write errors')
+        elif depth > warn * self._queue_limit:
+            level, text = WARN, f'writer behind: {depth} messages queued'
+        else:
+            level, text = OK, f'recording {len(st.subscribed)} topics at {rate:.0f} msg/s'
+        values = {'bag': self.bag_path, 'messages_per_s': rate, 'queued': depth,
+                  'received': received, 'written': sum(st.written.values()),
+                  'dropped_queue_full': st.dropped_queue_full,
+                  'write_errors': st.write_errors, 'topics_subscribed': len(st.subscribed),
+                  'topics_skipped': len(st.skipped)}
+        name = self.get_fully_qualified_name()
+        self._pub_diag.publish(make_array(self.get_clock().now().to_msg(),
+                                          [make_status(f'{name}: bag', name, level, text,
+                                                       values)]))
 
     # ---- parameters --------------------------------------------------------------------
 
@@ -186,6 +221,9 @@ class Recorder(Node):
         d('discovery_period_s', 0.2, 'graph poll period for new publishers [s]', (0.01, 10.0))
         d('queue_limit', 200000, 'messages waiting for the writer before new ones are '
           'dropped (counted)', (100, 10000000))
+        d('diagnostics.period_s', 1.0, '/diagnostics publication period [s]', (0.05, 60.0))
+        d('diagnostics.queue_warn_ratio', 0.5, 'WARN when the writer queue is fuller than '
+          'this fraction of queue_limit (ERROR on any drop or write error)', (0.0, 1.0))
 
     # ---- public helpers ----------------------------------------------------------------
 
@@ -266,7 +304,14 @@ class Recorder(Node):
             self.get_logger().error(f'{topic}: {exc}; not recorded')
             return
 
+        own = self._own_status if topic == '/diagnostics' else None
+
         def callback(data, info, topic=topic):
+            # The recorder's own status goes to /diagnostics for the operator, not into the
+            # bag it writes (a bag holds what the graph published, as rosbag2's would). The
+            # status name is in the serialised bytes, so no message is decoded here.
+            if own is not None and own in data:
+                return
             self._enqueue(topic, data, info)
         sub = self.create_subscription(cls, topic, callback, qos, raw=True)
         with self._lock:
