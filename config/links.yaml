@@ -33,6 +33,7 @@ drone_bridge:
     status:
       attitude_timeout_s: 0.5      # drone/status WARN when ATTITUDE is older than this [s]
       battery_warn_pct: 20         # drone/status WARN below this remaining charge [%]
+      period_s: 0.1                # republish drone/status (with attitude_age_s) this often [s]
 
 mocap_bridge:
   ros__parameters:

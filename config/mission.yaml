@@ -81,6 +81,10 @@ mission:
       takeoff_timeout_s: 30.0    # land if the take-off has not completed by then [s]
       drone_timeout_s: 5.0       # wait this long for drone/arm and drone/kill [s]
       update_hz: 50.0            # state machine update and freshness checks [Hz]
+      # Telemetry freshness from drone/status (attitude_age_s, 10 Hz) or from the 500 Hz
+      # drone/attitude stream itself. 'status' spares the mission the 500 Hz stream, which on
+      # a 2-core ground station costs the control chain latency.
+      telemetry_source: status   # status | stream
     plan:
       # Carry the load from (0, 0, 1) to (1.5, 1.0, 1), hold, come back to (0, 0, 1), hold.
       waypoints_m: [0.0, 0.0, 1.0, 1.5, 1.0, 1.0, 0.0, 0.0, 1.0]   # x, y, z triples [m]

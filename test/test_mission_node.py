@@ -14,6 +14,7 @@ OVERRIDES = '''/**/mission:
     mission:
       drone_timeout_s: 0.5
       free_hold_s: 0.3
+      telemetry_source: stream
     plan:
       dwell_s: [0.3]
 '''

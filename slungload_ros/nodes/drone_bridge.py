@@ -101,6 +101,9 @@ _OWN_PARAMS = {
                                   (0.0, 60.0), False),
     'status.battery_warn_pct': (20, 'drone/status WARN below this remaining charge [%]',
                                 (0, 100), False),
+    'status.period_s': (0.1, 'drone/status is republished at least this often, with '
+                        'attitude_age_s, so the mission can watch telemetry without the '
+                        '500 Hz stream [s]', (0.02, 10.0), True),
     'diagnostics.period_s': (1.0, '/diagnostics period [s]', (0.05, 60.0), True),
     'diagnostics.rate_warn_ratio': (0.8, 'WARN when the ATTITUDE rate < ratio * '
                                     'rates.attitude_hz', (0.0, 1.0), False),
@@ -601,7 +604,8 @@ class DroneBridge(Node):
         level, message, values = self._status()
         key = (level, values['link'], values['armed'], values['mode'], values['streaming'])
         now = time.monotonic()
-        if not force and key == self._status_key and now - self._status_sent_at < 1.0:
+        if (not force and key == self._status_key
+                and now - self._status_sent_at < float(self._params['status.period_s'])):
             return
         self._status_key = key
         self._status_sent_at = now

@@ -91,8 +91,10 @@ class MissionNode(Node):
                                  lambda m: self._on_pose('quad', m), STREAM, callback_group=g)
         self.create_subscription(PoseStamped, 'mocap/load/pose',
                                  lambda m: self._on_pose('load', m), STREAM, callback_group=g)
-        self.create_subscription(Imu, 'drone/attitude', self._on_attitude, STREAM,
-                                 callback_group=g)
+        self.telemetry_source = str(p['mission.telemetry_source'])
+        if self.telemetry_source == 'stream':
+            self.create_subscription(Imu, 'drone/attitude', self._on_attitude, STREAM,
+                                     callback_group=g)
         self.create_subscription(JointState, 'estimator/state', self._on_estimate, STREAM,
                                  callback_group=g)
         self.create_subscription(DiagnosticStatus, 'drone/status', self._on_drone_status,
@@ -270,8 +272,21 @@ class MissionNode(Node):
         vals = {kv.key: kv.value for kv in msg.values}
         armed = {'true': True, 'false': False}.get(vals.get('armed', '').lower())
         link = {'up': True, 'down': False}.get(vals.get('link', '').lower())
+        now = self._now()
+        age = None
+        if self.telemetry_source == 'status' and link:
+            try:
+                age = float(vals.get('attitude_age_s', 'inf'))
+            except ValueError:
+                self._reject('status', f"attitude_age_s {vals.get('attitude_age_s')!r}")
+            if age is not None and not (math.isfinite(age) and age >= 0.0):
+                age = None
         with self._lock:
-            notices = self.core.on_drone_status(self._now(), armed, link)
+            if age is not None:
+                self.core.on_attitude(now - age)
+            notices = self.core.on_drone_status(now, armed, link)
+        if age is not None:
+            self._meters['attitude'].tick()
         self._log_notices(notices)
         self._publish()
 
@@ -318,6 +333,9 @@ class MissionNode(Node):
              **counters})
         expected = {'quad': self.mocap_hz, 'load': self.mocap_hz,
                     'attitude': self.attitude_hz, 'estimate': self.control_hz}
+        if self.telemetry_source == 'status':
+            # Telemetry comes through drone/status (its own period), not at the stream rate.
+            expected['attitude'] = 1.0 / float(self.params.get('status.period_s', 0.1))
         lv = worst(rate_level(rate[k], expected[k], th) for k in expected)
         if not links_ok:
             lv = ERROR if flying else worst([lv, WARN])

@@ -189,6 +189,9 @@ PARAMETERS: Dict[str, ParamSpec] = {
     'mission.drone_timeout_s': _P('Wait this long for drone/arm, drone/disarm, drone/kill '
                                   '[s]', 0.01, 120.0),
     'mission.update_hz': _P('State machine update and freshness check rate [Hz]', 1.0, 1000.0),
+    'mission.telemetry_source': _P('Telemetry freshness from drone/status attitude_age_s '
+                                   '(status) or from the drone/attitude stream (stream)',
+                                   choices=('status', 'stream'), read_only=True),
     'plan.waypoints_m': _P('Flight plan waypoints as flattened x, y, z triples, world frame '
                            '[m]', kind='double_array'),
     'plan.dwell_s': _P('Settled time at each waypoint (1 value for all, or 1 per waypoint) '
