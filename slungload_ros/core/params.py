@@ -19,6 +19,7 @@ from .thrust_map import ThrustMap
 __all__ = [
     'AttitudeModel', 'VehicleParams', 'EstimatorParams', 'ControllerParams', 'SolverParams',
     'load_param_files', 'flatten', 'default_config_dir', 'default_config_files',
+    'coerce_value',
 ]
 
 CONFIG_FILES = ('vehicle.yaml', 'estimator.yaml', 'controller.yaml', 'evaluate.yaml')
@@ -96,6 +97,26 @@ def load_param_files(paths: Iterable[str], node: Optional[str] = None) -> Dict[s
                 raise ParameterError(f'{path}: section {name!r} has no ros__parameters')
             out.update(flatten(body['ros__parameters'] or {}))
     return out
+
+
+def coerce_value(key: str, value, kind: type):
+    """``value`` as ``kind`` (bool accepts 'true'/'false'/'1'/'0'/'yes'/'no').
+
+    Raises:
+        ParameterError: naming ``key`` when the value does not convert.
+    """
+    try:
+        if kind is bool:
+            if isinstance(value, str):
+                if value.lower() in ('true', '1', 'yes'):
+                    return True
+                if value.lower() in ('false', '0', 'no'):
+                    return False
+                raise ValueError(value)
+            return bool(value)
+        return kind(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f'{key}: expected {kind.__name__}, got {value!r}') from None
 
 
 def _get(p: dict, key: str, default=None):

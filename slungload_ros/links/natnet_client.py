@@ -27,6 +27,7 @@ from dataclasses import dataclass, fields, replace
 from typing import Callable, Dict, Mapping, Optional, Tuple, Union
 
 from slungload_ros.core.errors import ParameterError, SlungLoadError
+from slungload_ros.core.params import coerce_value
 from slungload_ros.links.natnet_protocol import (
     DEFAULT_COMMAND_PORT, DEFAULT_DATA_PORT, DEFAULT_MULTICAST_GROUP, MODELDEF_MARKER_SETS,
     MODELDEF_RIGID_BODIES, ConnectRequest, MarkerSetSample, MessageId, MocapFrame,
@@ -145,23 +146,8 @@ class NatNetConfig:
                     value = [value]
                 kwargs[name] = tuple(v if isinstance(v, int) else str(v) for v in value)
             else:
-                kwargs[name] = _coerce(key, value, type(getattr(cls, name)))
+                kwargs[name] = coerce_value(key, value, type(getattr(cls, name)))
         return cls(**kwargs)
-
-
-def _coerce(key, value, kind):
-    try:
-        if kind is bool:
-            if isinstance(value, str):
-                if value.lower() in ('true', '1', 'yes'):
-                    return True
-                if value.lower() in ('false', '0', 'no'):
-                    return False
-                raise ValueError(value)
-            return bool(value)
-        return kind(value)
-    except (TypeError, ValueError):
-        raise ParameterError(f'{key}: expected {kind.__name__}, got {value!r}') from None
 
 
 @dataclass

@@ -21,6 +21,7 @@ from typing import Callable, Dict, Mapping, Optional, Sequence, Tuple
 import numpy as np
 
 from slungload_ros.core.errors import ParameterError
+from slungload_ros.core.params import coerce_value
 from slungload_ros.links.natnet_protocol import (
     DEFAULT_COMMAND_PORT, DEFAULT_DATA_PORT, DEFAULT_MULTICAST_GROUP, MODELDEF_MARKER_SETS,
     MODELDEF_RIGID_BODIES, MarkerSetDescription, MarkerSetSample, MessageId, MocapFrame,
@@ -161,7 +162,7 @@ class NatNetServerConfig:
             elif name == 'body_ids':
                 ids = [int(v) for v in value]
             elif name in simple:
-                kwargs[name] = _coerce(key, value, type(getattr(cls, name)))
+                kwargs[name] = coerce_value(key, value, type(getattr(cls, name)))
             elif strict:
                 raise ParameterError(f'{key}: unknown NatNet server parameter')
         if (names is None) != (ids is None) or (names is not None and len(names) != len(ids)):
@@ -173,21 +174,6 @@ class NatNetServerConfig:
                 ServerRigidBody(n, i, defaults[n].markers if n in defaults else ())
                 for n, i in zip(names, ids))
         return cls(**kwargs)
-
-
-def _coerce(key, value, kind):
-    try:
-        if kind is bool:
-            if isinstance(value, str):
-                if value.lower() in ('true', '1', 'yes'):
-                    return True
-                if value.lower() in ('false', '0', 'no'):
-                    return False
-                raise ValueError(value)
-            return bool(value)
-        return kind(value)
-    except (TypeError, ValueError):
-        raise ParameterError(f'{key}: expected {kind.__name__}, got {value!r}') from None
 
 
 @dataclass
