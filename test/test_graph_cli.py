@@ -81,3 +81,16 @@ def test_topics_lists_types_and_rates(graph):
     for line in ('/mocap/quad/pose', '/drone/attitude', '/estimator/state', '/mission/state'):
         assert line in p.stdout
     assert 'sensor_msgs/msg/Imu' in p.stdout
+
+
+def test_call_and_echo_json(graph):
+    import json
+    p = slungload('call', 'mission/land', '--json')
+    assert p.returncode == 1
+    out = json.loads(p.stdout)
+    assert out['success'] is False and 'refused' in out['message']
+    assert out['service'].endswith('mission/land')
+    p = slungload('echo', 'estimator/swing', '--once', '--json')
+    assert p.returncode == 0, p.stderr
+    msg = json.loads(p.stdout)
+    assert msg['name'] == ['theta_l', 'phi_l'] and len(msg['position']) == 2

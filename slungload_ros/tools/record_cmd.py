@@ -31,10 +31,13 @@ def register(sub) -> None:
     p.add_argument('--ns', default='', metavar='NAME', help='namespace of the graph')
     p.add_argument('--config', default=None, metavar='FILE',
                    help='recorder parameter file (default: config/recorder.yaml)')
+    p.add_argument('--json', action='store_true',
+                   help='print the bag summary as JSON when recording stops')
     p.set_defaults(func=run_record)
 
     i = sub.add_parser('bag-info', help='summary of a rosbag2 folder (ros2 bag info)')
     i.add_argument('bag', metavar='BAG')
+    i.add_argument('--json', action='store_true', help='machine-readable output')
     i.set_defaults(func=run_bag_info)
 
 
@@ -80,7 +83,7 @@ def run_record(args) -> int:
     from rclpy.signals import SignalHandlerOptions
 
     from ..nodes.recorder_node import Recorder, StopSignals, spin_until_stopped
-    from .bag import bag_info, format_bag_info
+    from .bag import bag_info
 
     values = recorder_overrides(args)
     params = []
@@ -108,7 +111,7 @@ def run_record(args) -> int:
             executor.shutdown()
         stop.restore()
         rclpy.try_shutdown()
-    print(format_bag_info(bag_info(node.bag_path)))
+    _print_info(bag_info(node.bag_path), args.json)
     stats = node.stats()
     if not sum(stats.written.values()):
         print(f'slungload record: warning: no messages recorded in {node.bag_path}',
@@ -116,7 +119,17 @@ def run_record(args) -> int:
     return 0
 
 
+def _print_info(info, as_json: bool) -> None:
+    import dataclasses
+    from .bag import format_bag_info
+    from .common import emit_json
+    if as_json:
+        emit_json(dataclasses.asdict(info))
+    else:
+        print(format_bag_info(info))
+
+
 def run_bag_info(args) -> int:
-    from .bag import bag_info, format_bag_info
-    print(format_bag_info(bag_info(args.bag)))
+    from .bag import bag_info
+    _print_info(bag_info(args.bag), args.json)
     return 0

@@ -31,6 +31,8 @@ def register(sub) -> None:
     c.add_argument('--timeout', type=float, default=5.0, metavar='S',
                    help='wait this long for the service and for its answer (default 5)')
     c.add_argument('--ns', default='', metavar='NAME', help='namespace of the graph')
+    c.add_argument('--json', action='store_true',
+                   help='print {"service", "success", "message"} instead (same exit codes)')
     c.set_defaults(func=run_call)
 
     e = sub.add_parser('echo', help='print messages of a topic (ros2 topic echo / hz)')
@@ -51,6 +53,8 @@ def register(sub) -> None:
     e.add_argument('--truncate-length', type=int, default=128, metavar='N',
                    help='truncate arrays and strings longer than N (ros2 default 128)')
     e.add_argument('--ns', default='', metavar='NAME', help='namespace of the graph')
+    e.add_argument('--json', action='store_true',
+                   help='one JSON object per message (per second with --rate)')
     e.set_defaults(func=run_echo)
 
     t = sub.add_parser('topics', help='topics with types, optionally measured rates '
@@ -136,14 +140,20 @@ def run_call(args) -> int:
                 _err('call', f'service {name} not available after {args.timeout:g} s')
             return 2
         request = Trigger.Request()
-        print(f'requester: making request: {request!r}\n', flush=True)
+        if not args.json:
+            print(f'requester: making request: {request!r}\n', flush=True)
         future = client.call_async(request)
         left = max(0.0, args.timeout - (time.monotonic() - t0))
         if not s.spin(max(left, 1.0), future.done):
             _err('call', f'service {name} did not answer within {args.timeout:g} s')
             return 2
         response = future.result()
-        print(f'response:\n{response!r}\n', flush=True)
+        if args.json:
+            from .common import emit_json
+            emit_json({'service': name, 'success': bool(response.success),
+                       'message': str(response.message)})
+        else:
+            print(f'response:\n{response!r}\n', flush=True)
         if not response.success:
             _err('call', f'{name} refused: {response.message}')
             return 1
@@ -164,8 +174,9 @@ def _wait_publishers(s: CliSession, topic: str, timeout: Optional[float]) -> lis
 
 
 def run_echo(args) -> int:
-    from .rosutil import (RateMeter, adapt_qos, format_rate, import_type, message_to_yaml,
-                          named_qos)
+    import json
+    from .rosutil import (RateMeter, adapt_qos, format_rate, import_type, message_to_dict,
+                          message_to_yaml, named_qos)
     limit = 1 if args.once else max(0, args.count)
     with CliSession('echo', args.ns) as s:
         topic = s.node.resolve_topic_name(args.topic)
@@ -190,7 +201,10 @@ def run_echo(args) -> int:
                 return
             if limit and state['n'] > limit:
                 return
-            sys.stdout.write(message_to_yaml(msg, args.truncate_length or None) + '---\n')
+            if args.json:
+                sys.stdout.write(json.dumps(message_to_dict(msg, None), default=str) + '\n')
+            else:
+                sys.stdout.write(message_to_yaml(msg, args.truncate_length or None) + '---\n')
             sys.stdout.flush()
         s.node.create_subscription(cls, topic, on_msg, qos, raw=args.rate)
         t0 = time.monotonic()
@@ -203,7 +217,10 @@ def run_echo(args) -> int:
                     left = None if args.duration is None else args.duration - (
                         time.monotonic() - t0)
                     s.spin(1.0 if left is None else max(0.0, min(1.0, left)))
-                    print(format_rate(meter.stats()), flush=True)
+                    if args.json:
+                        print(json.dumps(meter.stats()), flush=True)
+                    else:
+                        print(format_rate(meter.stats()), flush=True)
             else:
                 done = (lambda: state['n'] >= limit) if limit else None
                 s.spin(None if args.duration is None else
