@@ -56,10 +56,9 @@ def condense(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, P: np.n
     return Phi, Gamma, H, F
 
 
-def shift(v: np.ndarray, m: int = 3, fill: Optional[np.ndarray] = None) -> np.ndarray:
-    """Shift a per-step stacked vector one step ahead, repeating the last block (or ``fill``)."""
-    last = v[-m:] if fill is None else fill
-    return np.concatenate([v[m:], last])
+def shift(v: np.ndarray, m: int = 3) -> np.ndarray:
+    """Shift a per-step stacked vector one step ahead, repeating the last block."""
+    return np.concatenate([v[m:], v[-m:]])
 
 
 class CondensedQP:
@@ -101,15 +100,14 @@ class CondensedQP:
         # first solve can crash ProxSuite 0.8.
         self.qp.solve()
         self.x = np.zeros(n)
-        self.z = np.zeros(self.n_in)
         self.H, self.C = H, C
-        #: Set to a list to keep every (g, l, u, x_guess, z_guess) solved (for benchmarks).
+        #: Set to a list to keep every (g, l, u, x_guess) solved (for benchmarks).
         self.record = None
 
-    def solve(self, g, l, u, x_guess=None, z_guess=None):
+    def solve(self, g, l, u, x_guess=None):
         """Update g, l, u and solve; returns (x, ok, status, ms, iterations)."""
         if self.record is not None:
-            self.record.append((g, l, u, x_guess, z_guess))
+            self.record.append((g, l, u, x_guess))
         t0 = time.perf_counter()
         self.qp.update(g=g, l=l, u=u)
         if self.warm and x_guess is not None:
@@ -123,11 +121,9 @@ class CondensedQP:
         ok = status == _SOLVED and bool(np.all(np.isfinite(r.x)))
         if ok:
             self.x = np.array(r.x)
-            self.z = np.array(r.z)
         else:
             # Never warm-start from a failed solve.
             self.x = np.zeros(self.n)
-            self.z = np.zeros(self.n_in)
             self.qp.results.x[:] = 0.0
             self.qp.results.z[:] = 0.0
         return np.array(r.x), ok, str(status).split('.')[-1], ms, int(r.info.iter)
@@ -188,7 +184,7 @@ class MPCIController(_MPCBase):
         """Command for the current estimate and set point."""
         x0 = self.integral.augmented(est.xi, ref, self.params.feedback, self.K)
         U, ok, status, ms, iters = self.qp.solve(self.F @ x0, self.lo, self.hi,
-                                                 shift(self.qp.x), shift(self.qp.z))
+                                                 shift(self.qp.x))
         u_eq = self.vehicle.u_eq
 
         def fallback():
@@ -267,7 +263,6 @@ class MPCDuController(_MPCBase):
         self.u_app = self.vehicle.u_eq.copy() if u_applied is None else \
             np.asarray(u_applied, dtype=float).copy()
         self.qp.x = np.zeros(self.qp.n)
-        self.qp.z = np.zeros(self.qp.n_in)
 
     def compute(self, est: StateEstimate, ref: Reference) -> Command:
         """Command for the current estimate and set point."""
@@ -281,7 +276,7 @@ class MPCDuController(_MPCBase):
         g = self.F @ x0
         lo = np.tile(veh.u_min - self.u_app, N)
         hi = np.tile(veh.u_max - self.u_app, N)
-        x, z = self.qp.x, self.qp.z
+        x = self.qp.x
         # Shift: the previous plan relative to the input it would have applied first.
         v = x[:n]
         xg = shift(v) - np.tile(v[:3], N)
@@ -290,24 +285,16 @@ class MPCDuController(_MPCBase):
             ls = [lo, np.full(n, -_INF), np.zeros(3)]
             us = [np.full(n, _INF), hi, np.full(3, _INF)]
             xg = np.concatenate([xg, x[n:]])
-            zg = [shift(z[:n]), shift(z[n:2 * n]), z[2 * n:2 * n + 3]]
-            used = 2 * n + 3
         elif self.soft:
             ls, us = [lo], [hi]
-            zg = [shift(z[:n])]
-            used = n
         else:
             off = np.tile(est.u_hat - self.u_app, N - 1)
             ls = [lo[3:] - off]
             us = [hi[3:] - off]
-            zg = [shift(z[:n - 3])]
-            used = n - 3
         if self.slew:
             ls.append(self.slew_lo)
             us.append(self.slew_hi)
-            zg.append(shift(z[used:]))
-        Z, ok, status, ms, iters = self.qp.solve(g, np.concatenate(ls), np.concatenate(us),
-                                                 xg, np.concatenate(zg))
+        Z, ok, status, ms, iters = self.qp.solve(g, np.concatenate(ls), np.concatenate(us), xg)
         prev = self.u_app.copy()
 
         def fallback():

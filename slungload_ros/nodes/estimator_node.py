@@ -99,8 +99,6 @@ class EstimatorNode(Node):
         self._poses: Dict[str, list] = {'quad': [], 'load': []}
         self._last_in: Dict[str, int] = {k: -1 for k in _INPUTS}
         self._pending_mocap_ns: Optional[int] = None
-        self._last_step_ns: Optional[int] = None
-        self._last_est_ns = -1
         self._u = self.vehicle.u_eq.copy()
         self._u_ns: Optional[int] = None
         self._orientation = None  # latest Imu quaternion (x, y, z, w)
@@ -309,7 +307,6 @@ class EstimatorNode(Node):
             self._step_locked(now)
 
     def _step_locked(self, now: int) -> None:
-        self._last_step_ns = now
         if not self.kf.initialised:
             return
         with self._wake:
@@ -318,7 +315,6 @@ class EstimatorNode(Node):
         # The frame's own stamp traces latency from the camera to the command; it may be a
         # few ms older than the previous (timer) step's time, which the consumers accept.
         stamp = mocap if mocap is not None else now
-        self._last_est_ns = stamp
         with self._lock:
             est = self.kf.step(stamp * 1e-9, self._applied_input(now))
             var = est.covariance_diag.copy()

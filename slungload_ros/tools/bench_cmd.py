@@ -38,7 +38,7 @@ def register(sub) -> None:
 
 
 def record_qps(p, kind, horizon, seconds, progress=None):
-    """Closed-loop run at horizon N; returns (H, C, [(g, l, u, xg, zg), ...])."""
+    """Closed-loop run at horizon N; returns (H, C, [(g, l, u, x_guess), ...])."""
     q = dict(p)
     q['controller.horizon'] = horizon
     q['evaluate.step.duration_s'] = seconds
@@ -62,8 +62,8 @@ def record_qps(p, kind, horizon, seconds, progress=None):
 def _proxsuite(H, C, seq, solver):
     qp = CondensedQP(H, C, np.full(C.shape[0], -_BIG), np.full(C.shape[0], _BIG), solver)
     times, xs = [], []
-    for g, l, u, xg, zg in seq:
-        x, ok, _, ms, _ = qp.solve(g, l, u, xg, zg)
+    for g, l, u, xg in seq:
+        x, ok, _, ms, _ = qp.solve(g, l, u, xg)
         times.append(ms)
         xs.append(x)
     return times, xs
@@ -79,7 +79,7 @@ def _osqp(H, C, seq, solver):
             eps_abs=solver.eps_abs, eps_rel=0.0, warm_starting=True, verbose=False,
             polishing=False, max_iter=4000)
     times, xs = [], []
-    for g, l, u, _, _ in seq:
+    for g, l, u, _ in seq:
         t0 = time.perf_counter()
         m.update(q=g, l=l, u=u)
         r = m.solve()
@@ -92,7 +92,7 @@ def _daqp(H, C, seq, solver):
     import daqp
     times, xs = [], []
     prev = None
-    for g, l, u, _, _ in seq:
+    for g, l, u, _ in seq:
         lo = np.where(l <= -_BIG, -1e30, l)
         hi = np.where(u >= _BIG, 1e30, u)
         t0 = time.perf_counter()
