@@ -4,6 +4,12 @@
   receive time (the middleware's ``received_timestamp``; the node clock under sim time) and
   are never decoded. A writer thread, not the executor, writes them with rosbags
   (:class:`~slungload_ros.tools.bag.BagWriter`), so a slow disk never delays a callback.
+* Samples are taken in batches: after a wake the executor's callback takes every sample
+  queued on every subscription, and the next wait starts ``batch_period_s`` later. One wake
+  per sample costs rclpy's executor about 0.2 ms, which at the graph's 1,500 msg/s was a
+  third of a core on a machine whose other processes have a few-millisecond latency budget.
+  The samples wait in the middleware's history (``depth``) meanwhile, and the receive times
+  are the middleware's, so batching changes neither the bag's contents nor its times.
 * Topics are ``name[:pkg/msg/Type[:qos]]`` (relative names resolve in the node's namespace).
   With a type and a QoS the subscription is made at once, so the first sample of a stream
   and the latched state are recorded even when the recorder starts before the graph; without
@@ -18,7 +24,8 @@
 
 Parameters (config/recorder.yaml): ``output`` (bag folder, '' = rosbag2_<date>-<time> in the
 working directory), ``storage`` (mcap | sqlite3), ``topics``, ``all_topics``, ``duration_s``,
-``depth``, ``discovery_period_s``, ``queue_limit``. See msg_docs/tools.md.
+``depth``, ``discovery_period_s``, ``batch_period_s``, ``queue_limit``. See
+msg_docs/tools.md.
 """
 
 from dataclasses import dataclass, field
@@ -34,6 +41,7 @@ from typing import Dict, List, Optional
 
 import rclpy
 import rclpy.exceptions
+from rclpy.exceptions import InvalidHandle
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -133,6 +141,8 @@ class Recorder(Node):
         if not self._specs and not self._patterns and not self._all:
             raise ParameterError('topics: empty and all_topics is false: nothing to record')
         self._depth = int(gp('depth').value)
+        self.batch_period_s = float(gp('batch_period_s').value)
+        self._batched = False
         self._queue_limit = int(gp('queue_limit').value)
         output = gp('output').value or default_bag_name()
         self._bag = BagWriter(output, storage, open_now=False)
@@ -142,6 +152,7 @@ class Recorder(Node):
         self._lock = threading.Lock()
         self._stats = RecorderStats()
         self._subs: Dict[str, tuple] = {}
+        self._takers: Dict[str, tuple] = {}
         self._offered: Dict[str, tuple] = {}
         self._skipped: Dict[str, str] = {}
         self._queue: 'queue.Queue' = queue.Queue()
@@ -219,6 +230,8 @@ class Recorder(Node):
         d('depth', 1000, 'history depth of volatile subscriptions (absorbs bursts)',
           (1, 100000))
         d('discovery_period_s', 0.2, 'graph poll period for new publishers [s]', (0.01, 10.0))
+        d('batch_period_s', 0.01, 'least time between two waits for samples; each wake takes '
+          'every queued sample (0 = one wake per sample) [s]', (0.0, 0.5))
         d('queue_limit', 200000, 'messages waiting for the writer before new ones are '
           'dropped (counted)', (100, 10000000))
         d('diagnostics.period_s', 1.0, '/diagnostics publication period [s]', (0.05, 60.0))
@@ -306,16 +319,22 @@ class Recorder(Node):
 
         own = self._own_status if topic == '/diagnostics' else None
 
-        def callback(data, info, topic=topic):
+        def take(data, info, topic=topic):
             # The recorder's own status goes to /diagnostics for the operator, not into the
             # bag it writes (a bag holds what the graph published, as rosbag2's would). The
             # status name is in the serialised bytes, so no message is decoded here.
             if own is not None and own in data:
                 return
             self._enqueue(topic, data, info)
+
+        def callback(data, info):
+            take(data, info)
+            if self.batch_period_s > 0.0:
+                self._take_queued()
         sub = self.create_subscription(cls, topic, callback, qos, raw=True)
         with self._lock:
             self._subs[topic] = (sub, qos, msgtype)
+            self._takers[topic] = (sub, take)
             self._stats.subscribed[topic] = msgtype
             self._stats.received.setdefault(topic, 0)
         self.get_logger().info(f'subscribed {topic} [{msgtype}] '
@@ -327,12 +346,35 @@ class Recorder(Node):
         self.destroy_subscription(sub)
         with self._lock:
             del self._subs[topic]
+            del self._takers[topic]
             self._stats.resubscribed += 1
         self.get_logger().warning(f'{topic}: a publisher offers QoS incompatible with '
                                   f'{_qos_text(old)}; subscribing again with {_qos_text(qos)}')
         self._subscribe(topic, msgtype, qos)
 
     # ---- hot path (executor thread): no decoding, no disk ------------------------------
+
+    def _take_queued(self) -> None:
+        """Take every sample waiting on every subscription (the batch of one wake)."""
+        with self._lock:
+            takers = list(self._takers.values())
+        for sub, take in takers:
+            # Bounded by the history depth, so a flood on one topic cannot hold the thread.
+            for _ in range(max(self._depth, 1)):
+                try:
+                    with sub.handle:
+                        got = sub.handle.take_message(sub.msg_type, sub.raw)
+                except InvalidHandle:
+                    break   # destroyed (resubscription, shutdown)
+                if got is None:
+                    break
+                take(*got)
+        self._batched = True
+
+    def batch_done(self) -> bool:
+        """True once after each wake that took a batch (then the spin loop waits)."""
+        done, self._batched = self._batched, False
+        return done
 
     def _enqueue(self, topic: str, data: bytes, info) -> None:
         clock = self.get_clock()
@@ -541,6 +583,10 @@ def spin_until_stopped(node: Recorder, executor, stop: StopSignals,
         if not node.context.ok():
             return 'shutdown'
         executor.spin_once(timeout_sec=poll_s)
+        if node.batch_done():
+            # The other subscriptions the last wait found ready were emptied by this batch;
+            # they come back from the executor without a sample and cost no callback.
+            time.sleep(node.batch_period_s)
 
 
 def main(args: Optional[List[str]] = None) -> None:
