@@ -5,6 +5,7 @@ import math
 import os
 import socket
 import threading
+import sys
 import time
 
 import pytest
@@ -614,3 +615,28 @@ def test_vehicle_receive_hook_applies_faults_on_the_way_in():
         assert (res.ok, res.result) == (False, 'timeout')
         assert runner.read(lambda v: v.state.armed)
         assert runner.read(lambda v: ft_in.stats().dropped_loss) >= 2
+
+
+@pytest.mark.skipif(not sys.platform.startswith('linux'), reason='SO_TIMESTAMPNS is Linux')
+def test_vehicle_stamps_datagrams_with_their_arrival_not_the_poll():
+    # Latency tracing must not count the time a setpoint waits for the 1 kHz loop's poll.
+    vehicle = MavlinkVehicle(MavlinkVehicleConfig(bind='127.0.0.1:0', remote='127.0.0.1:9'),
+                             TM)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    seen = []
+    try:
+        vehicle.receive_hook = lambda data, addr: seen.append((data, vehicle.arrival_wall))
+        sent = time.time()
+        sock.sendto(b'\xfd first', vehicle.address)
+        sock.sendto(b'\xfd second', vehicle.address)
+        time.sleep(0.05)
+        polled = time.time()
+        assert vehicle.poll(1.0) == 2
+    finally:
+        sock.close()
+        vehicle.close()
+    assert [d for d, _ in seen] == [b'\xfd first', b'\xfd second']
+    for _, arrival in seen:
+        assert sent - 0.001 <= arrival <= sent + 0.02 < polled
+    assert seen[0][1] <= seen[1][1]
+    assert vehicle.arrival_wall is None  # only set while a datagram is handed on

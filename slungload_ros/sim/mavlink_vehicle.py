@@ -17,6 +17,9 @@ from dataclasses import dataclass, replace
 import logging
 import math
 import socket
+import struct
+import sys
+import time
 from typing import Any, Callable, Deque, Dict, Optional, Tuple
 
 from pymavlink.dialects.v20 import common as mavlink2
@@ -228,6 +231,14 @@ class VehicleStats(RxCounters):
     tx_errors: int = 0
 
 
+#: Linux's SO_TIMESTAMPNS (= SCM_TIMESTAMPNS; asm-generic/socket.h), which Python's socket
+#: module does not name; None elsewhere (the poll time is used then).
+_SO_TIMESTAMPNS = getattr(socket, 'SO_TIMESTAMPNS', 35 if sys.platform.startswith('linux')
+                          else None)
+#: Ancillary buffer for one struct timespec.
+_TIMESTAMP_SPACE = socket.CMSG_SPACE(16) if hasattr(socket, 'CMSG_SPACE') else 0
+
+
 class MavlinkVehicle:
     """The vehicle side of the MAVLink link for the simulator (no threads).
 
@@ -245,6 +256,9 @@ class MavlinkVehicle:
             in the air; the kill still works).
         arming_blocked_reason: Set by the world to make arming fail with that reason ('' = ok).
         battery_voltage_v, battery_remaining_pct: Reported in SYS_STATUS (nan / -1 = unknown).
+        arrival_wall: While :meth:`poll` hands a datagram on, the wall-clock time it reached
+            the socket [s] (the kernel's receive timestamp, ``SO_TIMESTAMPNS``, where the
+            platform has it; else the time the poll read it); None otherwise.
 
     Raises:
         ParameterError: If the socket cannot be bound or the signing key is unusable.
@@ -272,6 +286,16 @@ class MavlinkVehicle:
             self._sock.close()
             raise ParameterError(f'sim.mavlink.bind: cannot bind {config.bind!r}: {exc}') from None
         self._sock.setblocking(False)
+        # The kernel stamps each datagram on arrival: latency tracing then measures when a
+        # setpoint reached the vehicle, not when the 1 kHz loop next polled (0-1 ms later).
+        self._stamped = False
+        if _SO_TIMESTAMPNS is not None:
+            try:
+                self._sock.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
+                self._stamped = True
+            except OSError:
+                pass
+        self.arrival_wall: Optional[float] = None
         self._closed = False
         self._stats = VehicleStats()
         self.landed = True
@@ -359,18 +383,33 @@ class MavlinkVehicle:
         n = 0
         while n < 100000:
             try:
-                data, addr = self._sock.recvfrom(65535)
+                data, addr, arrival = self._receive()
             except (BlockingIOError, InterruptedError):
                 break
             except OSError as exc:
                 _log.debug('vehicle recvfrom: %s', exc)
                 break
             n += 1
-            if self.receive_hook is not None:
-                self.receive_hook(data, addr)
-            else:
-                self.handle_datagram(data, addr, now_s)
+            self.arrival_wall = arrival
+            try:
+                if self.receive_hook is not None:
+                    self.receive_hook(data, addr)
+                else:
+                    self.handle_datagram(data, addr, now_s)
+            finally:
+                self.arrival_wall = None
         return n
+
+    def _receive(self) -> Tuple[bytes, Tuple[str, int], float]:
+        if not self._stamped:
+            data, addr = self._sock.recvfrom(65535)
+            return data, addr, time.time()
+        data, anc, _flags, addr = self._sock.recvmsg(65535, _TIMESTAMP_SPACE)
+        for level, kind, raw in anc:
+            if level == socket.SOL_SOCKET and kind == _SO_TIMESTAMPNS and len(raw) >= 16:
+                sec, nsec = struct.unpack('qq', raw[:16])
+                return data, addr, sec + nsec * 1e-9
+        return data, addr, time.time()
 
     def handle_datagram(self, data: bytes, addr: Tuple[str, int],
                         now_s: Optional[float] = None) -> None:

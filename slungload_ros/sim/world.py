@@ -22,7 +22,8 @@ deadline) are counted; see :meth:`SimWorld.realtime_report`.
 
 Latency tracing (see :meth:`SimWorld.latency_samples` and ``msg_docs/sim.md``): every NatNet
 frame's wall-clock send time (``time.time()``, first copy on the wire) and number, and every
-received SET_ATTITUDE_TARGET's receive time and ``time_boot_ms`` are recorded.
+received SET_ATTITUDE_TARGET's arrival time (the kernel's receive timestamp) and
+``time_boot_ms`` are recorded.
 """
 
 from bisect import bisect_left
@@ -672,8 +673,12 @@ class SimWorld:
             self._sp_count = n
             sp = self.vehicle.state.setpoint
             if sp is not None:
+                # Arrival at the vehicle's socket; a datagram the fault injection delayed
+                # arrives now, when the delay hands it over.
+                arrival = self.vehicle.arrival_wall
                 with self._lock:
-                    self._setpoints.append((time.time(), int(sp.time_boot_ms)))
+                    self._setpoints.append((time.time() if arrival is None else arrival,
+                                            int(sp.time_boot_ms)))
                     self._setpoints_traced += 1
 
     def _natnet_send(self, packet: bytes, address, channel: str) -> None:
