@@ -11,11 +11,14 @@ Publishes mission/state, mission/phase and mission/reference (latched) on every 
 subscribes mission/goal (Manual set points, refused outside the geofence), the mocap poses,
 drone/attitude and estimator/state (freshness for the link-loss landing, take-off completion
 and waypoint arrival) and drone/status (a disarm reported by the vehicle means Off).
+The streams (mocap, attitude, estimate) are polled at mission.update_hz (nodes/polled.py)
+with their middleware receive times: the supervisor then wakes 50 times a second, not at
+every frame, when the estimator and controller need the CPU.
 """
 
 import math
 import threading
-from typing import Tuple
+from typing import Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped, PoseStamped
@@ -38,7 +41,8 @@ from .executors import GraphExecutor, tune_interpreter
 from .graph_diagnostics import (ERROR, OK, WARN, DiagnosticThresholds, RateMeter, make_array,
                                 make_status, rate_level, worst)
 from .params import declare_flat, load_defaults, reject_runtime_changes
-from .qos import EVENTS, LATCHED, STREAM
+from .polled import POLLED, PolledGroup, receive_time_s, take_queued
+from .qos import EVENTS, LATCHED
 
 __all__ = ['MissionNode', 'main']
 
@@ -87,16 +91,16 @@ class MissionNode(Node):
         self.pub_ref = self.create_publisher(PointStamped, 'mission/reference', LATCHED)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', EVENTS)
         g = self._input_group
-        self.create_subscription(PoseStamped, 'mocap/quad/pose',
-                                 lambda m: self._on_pose('quad', m), STREAM, callback_group=g)
-        self.create_subscription(PoseStamped, 'mocap/load/pose',
-                                 lambda m: self._on_pose('load', m), STREAM, callback_group=g)
+        polled = PolledGroup()
+        streams = [(PoseStamped, 'mocap/quad/pose', lambda m, t=None: self._on_pose('quad', m, t)),
+                   (PoseStamped, 'mocap/load/pose', lambda m, t=None: self._on_pose('load', m, t))]
         self.telemetry_source = str(p['mission.telemetry_source'])
         if self.telemetry_source == 'stream':
-            self.create_subscription(Imu, 'drone/attitude', self._on_attitude, STREAM,
-                                     callback_group=g)
-        self.create_subscription(JointState, 'estimator/state', self._on_estimate, STREAM,
-                                 callback_group=g)
+            streams.append((Imu, 'drone/attitude', self._on_attitude))
+        streams.append((JointState, 'estimator/state', self._on_estimate))
+        self._streams = [(self.create_subscription(cls, topic, cb, POLLED,
+                                                   callback_group=polled), cb)
+                         for cls, topic, cb in streams]
         self.create_subscription(DiagnosticStatus, 'drone/status', self._on_drone_status,
                                  LATCHED, callback_group=g)
         self.create_subscription(PointStamped, 'mission/goal', self._on_goal, EVENTS,
@@ -232,17 +236,25 @@ class MissionNode(Node):
             self.rejected[what] = self.rejected.get(what, 0) + 1
         self.get_logger().warning(f'{what} rejected: {detail}', throttle_duration_sec=1.0)
 
-    def _on_pose(self, body: str, msg: PoseStamped) -> None:
+    def _take_streams(self) -> None:
+        """Hand the polled stream samples to their handlers with their receive times."""
+        sim_time = self.get_clock().ros_time_is_active
+        for sub, handle in self._streams:
+            for msg, info in take_queued(sub):
+                now = self._now()
+                handle(msg, now if sim_time else min(receive_time_s(info, now), now))
+
+    def _on_pose(self, body: str, msg: PoseStamped, t: Optional[float] = None) -> None:
         p = msg.pose.position
         pos = (p.x, p.y, p.z)
         if msg.header.frame_id != self.world or not all(math.isfinite(v) for v in pos):
             self._reject(f'{body}_pose', f'frame {msg.header.frame_id!r}, position {pos}')
             return
         with self._lock:
-            self.core.on_mocap(self._now(), body, pos)
+            self.core.on_mocap(self._now() if t is None else t, body, pos)
         self._meters[body].tick()
 
-    def _on_attitude(self, msg: Imu) -> None:
+    def _on_attitude(self, msg: Imu, t: Optional[float] = None) -> None:
         q = msg.orientation
         quat = (q.x, q.y, q.z, q.w)
         if (msg.header.frame_id != self.base or not all(math.isfinite(v) for v in quat)
@@ -250,10 +262,10 @@ class MissionNode(Node):
             self._reject('attitude', f'frame {msg.header.frame_id!r}, orientation {quat}')
             return
         with self._lock:
-            self.core.on_attitude(self._now())
+            self.core.on_attitude(self._now() if t is None else t)
         self._meters['attitude'].tick()
 
-    def _on_estimate(self, msg: JointState) -> None:
+    def _on_estimate(self, msg: JointState, t: Optional[float] = None) -> None:
         names = list(msg.name)
         try:
             xi = np.array([msg.position[names.index(n)] for n in STATE_NAMES], dtype=float)
@@ -265,7 +277,7 @@ class MissionNode(Node):
             return
         snap = VehicleSnapshot.from_xi(stamp_ns(msg.header.stamp) * 1e-9, xi)
         with self._lock:
-            self.core.on_estimate(self._now(), snap)
+            self.core.on_estimate(self._now() if t is None else t, snap)
         self._meters['estimate'].tick()
 
     def _on_drone_status(self, msg: DiagnosticStatus) -> None:
@@ -301,6 +313,7 @@ class MissionNode(Node):
         self._publish()
 
     def _on_update(self) -> None:
+        self._take_streams()
         with self._lock:
             notices = self.core.update(self._now())
         self._log_notices(notices)

@@ -17,11 +17,14 @@ Definitions (msg_docs/bridges.md):
 * swing: the ground-truth cable angle from vertical, acos(cos theta_L cos phi_L).
 * max swing during transport: its maximum over the transport; residual swing: its value
   ``--residual-delay`` (5 s) after arrival.
-* latency: per mocap frame, its stamp (mocap time, set by the mocap bridge) to the arrival at
-  the probe of the first ``control/attitude_thrust`` carrying that stamp (mocap bridge,
-  estimator, controller, one DDS hop); the simulator's own frame-to-setpoint samples are not
-  published by the sim node. Control period: inter-arrival of ``control/attitude_thrust`` at
-  the probe from the takeoff call to the land call. Fallbacks: ``fallbacks_total`` of
+* latency: the simulator's own samples (``sim/latency``, msg_docs/sim.md): a NatNet frame
+  leaving the simulator to the first SET_ATTITUDE_TARGET computed from it reaching the
+  vehicle's socket (mocap bridge, estimator, controller, drone bridge, two UDP and three DDS
+  hops). Without them (a simulator that does not publish them), the probe's own: a frame's
+  stamp to the arrival of the first ``control/attitude_thrust`` carrying it.
+* control period: inter-arrival of ``control/attitude_thrust`` at the probe from the takeoff
+  call to the land call, by the middleware's receive timestamps (when each sample reached the
+  probe's process, not when its Python callback ran). Fallbacks: ``fallbacks_total`` of
   ``control/solver`` at the end.
 """
 
@@ -181,6 +184,10 @@ class FlightRecord:
     sim_latency_s: List[float] = field(default_factory=list)
 
 
+def _stamp_ns(msg) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
 def _percentiles_ms(values_s: Sequence[float]) -> Dict[str, Optional[float]]:
     if len(values_s) == 0:
         return {'p50': None, 'p99': None}
@@ -286,6 +293,8 @@ class _Probe:
     """Subscriptions and service clients of the harness, spun in a background thread."""
 
     MISSION_EVENTS = ('init', 'takeoff', 'automatic', 'land', 'kill')
+    #: How often the probe takes the samples queued on its stream subscriptions [s].
+    POLL_PERIOD_S = 0.05
 
     def __init__(self, domain_id: int, namespace: str):
         import rclpy
@@ -297,7 +306,8 @@ class _Probe:
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64MultiArray, String
         from std_srvs.srv import Trigger
-        from ..nodes.qos import EVENTS, LATCHED, STREAM
+        from ..nodes.polled import POLLED, PolledGroup
+        from ..nodes.qos import EVENTS, LATCHED
 
         self._rclpy = rclpy
         self._Trigger = Trigger
@@ -317,15 +327,22 @@ class _Probe:
         n.create_subscription(String, 'mission/phase', self._on_phase, LATCHED)
         n.create_subscription(DiagnosticStatus, 'drone/status', self._on_status, LATCHED)
         self._mocap_stamps: Dict[int, bool] = {}
-        self._quad_truth: Optional[Tuple[float, float, float]] = None
-        n.create_subscription(PoseStamped, 'mocap/quad/pose', self._on_mocap, STREAM)
-        n.create_subscription(JointState, 'estimator/state',
-                              lambda m: self._seen('estimate'), STREAM)
-        n.create_subscription(JointState, 'control/attitude_thrust', self._on_command, STREAM)
-        n.create_subscription(JointState, 'control/solver', self._on_solver, STREAM)
-        n.create_subscription(Odometry, 'sim/ground_truth', self._on_truth_quad, STREAM)
-        n.create_subscription(JointState, 'sim/ground_truth/swing', self._on_truth_swing,
-                              STREAM)
+        self._quad_truth: Dict[int, Tuple[float, float, float]] = {}
+        # The streams are polled (nodes/polled.py) with their middleware receive times: the
+        # probe then wakes 20 times a second, not at every sample the graph's chain needs
+        # the CPU for, and its own scheduling does not enter the figures. In this order:
+        # frames before the commands that carry their stamps, quad truth before swing.
+        polled = PolledGroup()
+        streams = [(PoseStamped, 'mocap/quad/pose', self._on_mocap),
+                   (JointState, 'estimator/state', lambda m, t: self._seen('estimate')),
+                   (JointState, 'control/attitude_thrust', self._on_command),
+                   (JointState, 'control/solver', self._on_solver),
+                   (Odometry, 'sim/ground_truth', self._on_truth_quad),
+                   (JointState, 'sim/ground_truth/swing', self._on_truth_swing)]
+        self._streams = [(n.create_subscription(cls, topic, cb, POLLED,
+                                                callback_group=polled), cb)
+                         for cls, topic, cb in streams]
+        n.create_timer(self.POLL_PERIOD_S, self._poll)
         n.create_subscription(Float64MultiArray, 'sim/latency', self._on_sim_latency, EVENTS)
         self.clients = {e: n.create_client(Trigger, f'mission/{e}')
                         for e in self.MISSION_EVENTS}
@@ -341,6 +358,13 @@ class _Probe:
             pass
 
     # ---- callbacks (probe thread) ------------------------------------------------------
+
+    def _poll(self) -> None:
+        from ..nodes.polled import take_queued
+        for sub, handle in self._streams:
+            for msg, info in take_queued(sub):
+                ns = int(info.get('received_timestamp') or 0)
+                handle(msg, ns if ns > 0 else time.time_ns())
 
     def _seen(self, what: str) -> None:
         self.seen[what] = True
@@ -359,7 +383,7 @@ class _Probe:
         values = {kv.key: kv.value for kv in msg.values}
         self.link_up = values.get('link') == 'up'
 
-    def _on_mocap(self, msg) -> None:
+    def _on_mocap(self, msg, _t_ns: int) -> None:
         self.seen['mocap'] = True
         ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         with self.lock:
@@ -369,8 +393,7 @@ class _Probe:
                 for key in list(self._mocap_stamps)[:1000]:
                     del self._mocap_stamps[key]
 
-    def _on_command(self, msg) -> None:
-        now_ns = time.time_ns()
+    def _on_command(self, msg, now_ns: int) -> None:
         ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         with self.lock:
             self.rec.command_times.append(now_ns * 1e-9)
@@ -384,27 +407,31 @@ class _Probe:
         with self.lock:
             self.rec.sim_latency_s.extend(float(v) for v in msg.data[1::2])
 
-    def _on_solver(self, msg) -> None:
+    def _on_solver(self, msg, _t_ns: int) -> None:
         if 'fallbacks_total' in msg.name:
             i = list(msg.name).index('fallbacks_total')
             if i < len(msg.position) and math.isfinite(msg.position[i]):
                 with self.lock:
                     self.rec.fallbacks_total = int(msg.position[i])
 
-    def _on_truth_quad(self, msg) -> None:
+    def _on_truth_quad(self, msg, _t_ns: int) -> None:
         p = msg.pose.pose.position
-        self._quad_truth = (p.x, p.y, p.z)
+        self._quad_truth[_stamp_ns(msg)] = (p.x, p.y, p.z)
+        if len(self._quad_truth) > 200:
+            for key in list(self._quad_truth)[:100]:
+                del self._quad_truth[key]
 
-    def _on_truth_swing(self, msg) -> None:
-        # sim/ground_truth and .../swing come from the same world sample, quad first.
+    def _on_truth_swing(self, msg, t_ns: int) -> None:
+        # sim/ground_truth and .../swing of one world sample carry the same stamp.
         names = list(msg.name)
-        if self._quad_truth is None or 'theta_l' not in names or 'phi_l' not in names:
+        quad = self._quad_truth.pop(_stamp_ns(msg), None)
+        if quad is None or 'theta_l' not in names or 'phi_l' not in names:
             return
         theta = msg.position[names.index('theta_l')]
         phi = msg.position[names.index('phi_l')]
         self.seen['truth'] = True
         with self.lock:
-            self.rec.truth.append((time.time(), self._quad_truth, cable_angle(theta, phi)))
+            self.rec.truth.append((t_ns * 1e-9, quad, cable_angle(theta, phi)))
 
     # ---- used by the flight sequence (main thread) -------------------------------------
 
