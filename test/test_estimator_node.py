@@ -312,3 +312,19 @@ def test_diagnostic_thresholds_change_at_run_time_the_rest_does_not(rig):
         assert not res.successful and 'restart' in res.reason
     res = rig.node.set_parameters([Parameter('diagnostics.nis_warn', value=-1.0)])[0]
     assert not res.successful  # outside the declared range
+
+
+def test_polled_inputs_are_taken_before_the_first_mocap_frame(rig):
+    """Attitude and commands are polled: with no frame (no step) the clock thread takes them."""
+    n = rig.node
+    before = n.received['attitude'], n.received['command']
+    rig.pub_att.publish(rig.imu(rig.now_ns(), 0, 0, frame='imu'))
+    cmd = rig.JointState()
+    cmd.name = ['thrust_n', 'phi_ref_rad', 'theta_ref_rad', 'yaw_ref_rad']
+    cmd.position = [4.0, 0.0, 0.0, 0.0]
+    rig.pub_cmd.publish(cmd)
+    assert rig.spin_until(lambda: (n.received['attitude'], n.received['command'])
+                          == (before[0] + 1, before[1] + 1), 1.0)
+    assert n.rejected['attitude'].get('frame_id', 0) >= 1
+    assert n._u[0] == 4.0 and n._u_ns <= rig.now_ns()
+    assert not n.kf.initialised  # no frame yet: no step took them

@@ -11,6 +11,11 @@ mocap frame triggers a step when at least ``phase_lock_ratio * Ts`` has passed s
 last one, otherwise a timer steps Ts after the last step. The estimate's header.stamp is the
 stamp of the mocap frame used in the step, else the step time.
 
+Only the mocap poses wake the executor. Attitude (500 Hz) and commands are polled
+(nodes/polled.py): each step first takes every sample queued since the last one, which is
+what the dual-rate filter corrects with, and the clock thread takes them at least every
+0.1 s while no step runs. That saves ~600 executor wakes a second on the critical path.
+
 Bad input (NaN, wrong frame_id, out-of-order stamps, zero quaternions, malformed commands)
 is dropped with a throttled log and counted in /diagnostics; it never stops the node.
 """
@@ -43,6 +48,7 @@ from .graph_diagnostics import (OK, WARN, DiagnosticThresholds, RateMeter, above
                                 make_array, make_status, rate_level, ratio_level, worst)
 from .params import declare_flat, load_defaults, reject_runtime_changes
 from .executors import tune_interpreter
+from .polled import POLLED, PolledGroup, receive_time_s, take_queued
 from .qos import EVENTS, STREAM
 
 __all__ = ['EstimatorNode', 'STATE_FIELDS', 'COMMAND_NAMES', 'main']
@@ -118,10 +124,12 @@ class EstimatorNode(Node):
         self.create_subscription(PoseStamped, 'mocap/load/pose',
                                  lambda m: self._on_pose('load', m), STREAM,
                                  callback_group=self._fast)
-        self.create_subscription(Imu, 'drone/attitude', self._on_attitude, STREAM,
-                                 callback_group=self._fast)
-        self.create_subscription(JointState, 'control/attitude_thrust', self._on_command,
-                                 STREAM, callback_group=self._fast)
+        polled = PolledGroup()
+        self._att_sub = self.create_subscription(Imu, 'drone/attitude', self._on_attitude,
+                                                 POLLED, callback_group=polled)
+        self._cmd_sub = self.create_subscription(JointState, 'control/attitude_thrust',
+                                                 self._on_command, POLLED,
+                                                 callback_group=polled)
         self.pub_state = self.create_publisher(JointState, 'estimator/state', STREAM)
         self.pub_odom = self.create_publisher(Odometry, 'estimator/odometry', STREAM)
         self.pub_swing = self.create_publisher(JointState, 'estimator/swing', STREAM)
@@ -249,7 +257,17 @@ class EstimatorNode(Node):
         if ok:
             self._meters['attitude'].tick()
 
-    def _on_command(self, msg: JointState) -> None:
+    def _take_inputs(self) -> None:
+        """Hand the attitude and command samples queued since the last call to their handlers."""
+        for msg, _info in take_queued(self._att_sub):
+            self._on_attitude(msg)
+        sim_time = self.get_clock().ros_time_is_active
+        for msg, info in take_queued(self._cmd_sub):
+            now = self._now_ns()
+            arrival = now if sim_time else min(int(receive_time_s(info, now * 1e-9) * 1e9), now)
+            self._on_command(msg, arrival)
+
+    def _on_command(self, msg: JointState, arrival_ns: Optional[int] = None) -> None:
         what = 'command'
         self.received[what] += 1
         try:
@@ -265,7 +283,7 @@ class EstimatorNode(Node):
         # A command carries the stamp of the estimate it came from (latency tracing), which
         # need not increase; the drone applies commands in arrival order, and so does this.
         self._u = u
-        self._u_ns = self._now_ns()
+        self._u_ns = self._now_ns() if arrival_ns is None else arrival_ns
         self._meters['command'].tick()
 
     # ------------------------------------------------------------ filter clock
@@ -282,6 +300,9 @@ class EstimatorNode(Node):
                 if step:
                     self._mocap_ready = False
             if not step:
+                # No step due: keep the polled queues short all the same.
+                with self._step_lock:
+                    self._take_inputs()
                 continue
             try:
                 self._step(self._now_ns())
@@ -307,6 +328,7 @@ class EstimatorNode(Node):
             self._step_locked(now)
 
     def _step_locked(self, now: int) -> None:
+        self._take_inputs()
         if not self.kf.initialised:
             return
         with self._wake:
