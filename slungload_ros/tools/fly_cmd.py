@@ -321,6 +321,7 @@ class _Probe:
         self.state: Optional[str] = None
         self.phase: Optional[str] = None
         self.link_up = False
+        self.telemetry_up = False
         self.seen = {'mocap': False, 'estimate': False, 'truth': False}
         n = self.node
         n.create_subscription(String, 'mission/state', self._on_state, LATCHED)
@@ -382,6 +383,13 @@ class _Probe:
     def _on_status(self, msg) -> None:
         values = {kv.key: kv.value for kv in msg.values}
         self.link_up = values.get('link') == 'up'
+        # The link comes up with the first heartbeat; attitude telemetry is requested then
+        # and flows a little later. mission/init refuses without it, so wait for it too.
+        try:
+            age = float(values.get('attitude_age_s', 'inf'))
+        except ValueError:
+            age = math.inf
+        self.telemetry_up = self.link_up and math.isfinite(age) and 0.0 <= age < 0.2
 
     def _on_mocap(self, msg, _t_ns: int) -> None:
         self.seen['mocap'] = True
@@ -443,6 +451,8 @@ class _Probe:
             out.append('mission/state')
         if not self.link_up:
             out.append('drone/status link up')
+        elif not self.telemetry_up:
+            out.append('drone/status attitude telemetry')
         out += [{'mocap': 'mocap/quad/pose', 'estimate': 'estimator/state',
                  'truth': 'sim ground truth'}[k] for k, v in self.seen.items() if not v]
         return out
