@@ -40,7 +40,7 @@ from ..links.mavlink_endpoint import (ARDUPILOT_THRUST_MODES, PROFILES, Attitude
                                       AttitudeSetpoint, CommandResult, MavlinkConfig,
                                       MavlinkEndpoint)
 from .params import ParamSpec, declare_flat
-from .executors import GraphExecutor, tune_interpreter
+from .executors import GraphExecutor, InlineCallbackGroup, tune_interpreter
 from .qos import EVENTS, LATCHED, STREAM
 
 __all__ = ['DroneBridge', 'StampedEndpoint', 'CommandCounters', 'COMMAND_NAMES',
@@ -274,7 +274,9 @@ class DroneBridge(Node):
 
         self._endpoint = StampedEndpoint(self._config, self._thrust_map,
                                          on_attitude=self._on_attitude)
-        self._cmd_group = MutuallyExclusiveCallbackGroup()
+        # The setpoint path runs in the executor's thread (no pool hand-off): it only
+        # validates, stores and sends a datagram, and never blocks.
+        self._cmd_group = InlineCallbackGroup()
         self._timer_group = MutuallyExclusiveCallbackGroup()
         self._srv_group = ReentrantCallbackGroup()
         self.create_subscription(JointState, 'control/attitude_thrust', self._on_command,

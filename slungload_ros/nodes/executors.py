@@ -9,17 +9,20 @@ SingleThreadedExecutor. The upstream fix (ros2/rclpy#1547) is not in the Jazzy w
 
 :class:`GraphExecutor` waits, after each submit, until the worker has actually started the
 callback, so a queued callback is never yielded twice. Callback groups keep their meaning:
-a slow callback in one group still runs in parallel with the others.
+a slow callback in one group still runs in parallel with the others. Callbacks of an
+:class:`InlineCallbackGroup` (short, never blocking) run in the spinning thread itself,
+without the two thread hand-offs of the pool.
 """
 
 import sys
 import threading
 import time
 
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import (ConditionReachedException, ExternalShutdownException,
                              MultiThreadedExecutor, ShutdownException, TimeoutException)
 
-__all__ = ['GraphExecutor', 'tune_interpreter']
+__all__ = ['GraphExecutor', 'InlineCallbackGroup', 'tune_interpreter']
 
 #: GIL switch interval of the graph's processes [s] (CPython's default is 5 ms).
 SWITCH_INTERVAL_S = 0.0005
@@ -33,6 +36,16 @@ def tune_interpreter() -> None:
     time that thread wakes, which alone would exceed the graph's 5 ms latency budget.
     """
     sys.setswitchinterval(SWITCH_INTERVAL_S)
+
+
+class InlineCallbackGroup(MutuallyExclusiveCallbackGroup):
+    """A mutually exclusive group whose callbacks :class:`GraphExecutor` runs in its own thread.
+
+    For the latency-critical callbacks of a node that also has blocking ones (the drone
+    bridge's setpoint subscription beside its arm/kill services): handing a callback to the
+    pool costs two thread switches, each of which can wait for the GIL. An inline callback
+    must be short and must never block, since nothing else is dispatched while it runs.
+    """
 
 
 class GraphExecutor(MultiThreadedExecutor):
@@ -52,6 +65,12 @@ class GraphExecutor(MultiThreadedExecutor):
                                                                     wait_condition)
         except (ExternalShutdownException, ShutdownException, TimeoutException,
                 ConditionReachedException):
+            return
+        if isinstance(getattr(_entity, 'callback_group', None), InlineCallbackGroup):
+            handler()
+            exception = handler.exception()
+            if exception is not None:
+                raise exception
             return
         started = threading.Event()
         finished = threading.Event()
