@@ -270,15 +270,24 @@ def test_latency_samples_match_setpoints_to_their_source_frames():
 
         client = NatNetClient(NatNetConfig(command_port=world.natnet_command_address[1]),
                               on_frame=on_frame)
+        streamed = []
         try:
             client.start()
-            time.sleep(1.0)
+            for _ in range(5):  # what the sim node streams, every 0.2 s here
+                time.sleep(0.2)
+                streamed += world.new_latency_samples()
         finally:
             client.close()
             sock.close()
         time.sleep(0.05)
+        streamed += world.new_latency_samples()
         samples = world.latency_samples()
         setpoints = world.setpoint_trace()
+    # The incremental matching gives exactly the samples of the whole-trace one.
+    assert [(s.frame_number, s.latency_s) for s in streamed] == \
+        [(s.frame_number, s.latency_s) for s in samples]
+    with world_only() as idle:
+        assert idle.new_latency_samples() == []
     assert len(sent) > 50 and len(setpoints) >= 2 * len(sent) - 2
     numbers = [s.frame_number for s in samples]
     assert len(set(numbers)) == len(numbers)

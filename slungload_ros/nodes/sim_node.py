@@ -226,7 +226,7 @@ class SimNode(Node):
 
     def _publish_latency(self) -> None:
         """New mocap-frame-to-setpoint latencies as rows [frame_number, latency_s]."""
-        rows = [(smp.frame_number, smp.latency_s) for smp in self._world.latency_samples()
+        rows = [(smp.frame_number, smp.latency_s) for smp in self._world.new_latency_samples()
                 if smp.frame_number > self._latency_sent]
         if not rows:
             return

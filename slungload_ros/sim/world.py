@@ -60,6 +60,8 @@ _NAT_FRAMEOFDATA = 7
 _PX4_LAND = (4 << 16) | (next(k for k, v in PX4_AUTO_SUB_MODES.items() if v == 'LAND') << 24)
 _COPTER_LAND = next(k for k, v in COPTER_MODES.items() if v == 'LAND')
 _MASK32 = 0xFFFFFFFF
+#: How far back :meth:`SimWorld.new_latency_samples` looks for a setpoint's frame [s].
+LATENCY_HORIZON_S = 10.0
 
 
 def load_sim_params(paths: Optional[Sequence[str]] = None,
@@ -358,6 +360,8 @@ class SimWorld:
         self._frame_index: Dict[int, _FrameRecord] = {}
         self._setpoints: Deque[Tuple[float, int]] = deque(maxlen=sc.trace_max_samples)
         self._setpoints_traced = 0
+        self._lat_cursor = 0
+        self._lat_used: set = set()
         self._sp_count = 0
         self._frames_published = 0
         self._failsafe = _Failsafe()
@@ -766,9 +770,44 @@ class SimWorld:
             frames = [(r.send_wall, r.number, r.publish_wall) for r in self._frames
                       if r.send_wall is not None]
             setpoints = list(self._setpoints)
+        return self._match(frames, setpoints, tolerance_ms, set())
+
+    def new_latency_samples(self, tolerance_ms: float = 5.0) -> List[LatencySample]:
+        """:meth:`latency_samples` of the setpoints received since the previous call.
+
+        What the sim node streams on ``sim/latency``. The cost is that of the new setpoints
+        against the frames of the last :data:`LATENCY_HORIZON_S`, not of the whole trace
+        (which, redone every 0.5 s, took the GIL for milliseconds late in a flight). The
+        first-setpoint-per-frame rule holds across calls.
+
+        Returns:
+            One :class:`LatencySample` per newly matched frame, in setpoint order.
+        """
+        with self._lock:
+            n_new = min(self._setpoints_traced - self._lat_cursor, len(self._setpoints))
+            self._lat_cursor = self._setpoints_traced
+            if n_new <= 0:
+                return []
+            setpoints = [self._setpoints[i] for i in range(len(self._setpoints) - n_new,
+                                                           len(self._setpoints))]
+            horizon = setpoints[0][0] - LATENCY_HORIZON_S
+            frames = []
+            for r in reversed(self._frames):
+                if r.send_wall is None:
+                    continue
+                if r.send_wall < horizon:
+                    break
+                frames.append((r.send_wall, r.number, r.publish_wall))
+        used = self._lat_used
+        out = self._match(frames, setpoints, tolerance_ms, used)
+        if frames:
+            oldest = min(f[1] for f in frames)
+            self._lat_used = {n for n in used if n >= oldest}
+        return out
+
+    def _match(self, frames, setpoints, tolerance_ms: float, used: set) -> List[LatencySample]:
         frames.sort()
         keys = [(f[0] - self._lat_offset_s) * 1000.0 for f in frames]
-        used = set()
         out: List[LatencySample] = []
         for recv, tbm in setpoints:
             # The absolute stamp [ms] congruent to time_boot_ms mod 2**32 just below the
