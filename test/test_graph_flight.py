@@ -170,7 +170,8 @@ def test_summary_definitions_on_a_synthetic_record():
         swing = math.radians(10.0 if 8.0 < t < 9.0 else (1.0 if 16.0 < t < 18.0 else 0.2))
         rec.truth.append((t, pos, swing))
     rec.command_times = [2.0 + 0.01 * i for i in range(2801)]
-    rec.latency_s = [0.002, 0.003, 0.004]
+    # (frame time, latency): only the frames between the takeoff and land calls count.
+    rec.latency_s = [(1.0, 0.05), (2.5, 0.002), (3.0, 0.003), (29.0, 0.004), (31.0, 0.05)]
     rec.fallbacks_total = 3
     s = summarise_flight(rec, wps, 0.1, 1, 5.0, True, 41.0)
     assert s['states_visited'] == EXPECTED_STATES

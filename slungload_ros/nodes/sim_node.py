@@ -225,16 +225,18 @@ class SimNode(Node):
         self._pub_status.publish(status)
 
     def _publish_latency(self) -> None:
-        """New mocap-frame-to-setpoint latencies as rows [frame_number, latency_s]."""
-        rows = [(smp.frame_number, smp.latency_s) for smp in self._world.new_latency_samples()
+        """New frame-to-setpoint latencies as rows [frame_number, latency_s, frame_send_time_s]."""
+        rows = [(smp.frame_number, smp.latency_s, smp.frame_send_time)
+                for smp in self._world.new_latency_samples()
                 if smp.frame_number > self._latency_sent]
         if not rows:
             return
         self._latency_sent = max(r[0] for r in rows)
         msg = Float64MultiArray()
         msg.layout.dim = [
-            MultiArrayDimension(label='sample', size=len(rows), stride=2 * len(rows)),
-            MultiArrayDimension(label='frame_number,latency_s', size=2, stride=2)]
+            MultiArrayDimension(label='sample', size=len(rows), stride=3 * len(rows)),
+            MultiArrayDimension(label='frame_number,latency_s,frame_send_time_s', size=3,
+                                stride=3)]
         msg.data = [float(v) for r in rows for v in r]
         self._pub_latency.publish(msg)
 

@@ -20,8 +20,9 @@ Definitions (msg_docs/bridges.md):
 * latency: the simulator's own samples (``sim/latency``, msg_docs/sim.md): a NatNet frame
   leaving the simulator to the first SET_ATTITUDE_TARGET computed from it reaching the
   vehicle's socket (mocap bridge, estimator, controller, drone bridge, two UDP and three DDS
-  hops). Without them (a simulator that does not publish them), the probe's own: a frame's
-  stamp to the arrival of the first ``control/attitude_thrust`` carrying it.
+  hops), for the frames sent between the takeoff call and the land call. Without them (a
+  simulator that does not publish them), the probe's own: a frame's stamp to the arrival
+  of the first ``control/attitude_thrust`` carrying it.
 * control period: inter-arrival of ``control/attitude_thrust`` at the probe from the takeoff
   call to the land call, by the middleware's receive timestamps (when each sample reached the
   probe's process, not when its Python callback ran). Fallbacks: ``fallbacks_total`` of
@@ -167,10 +168,12 @@ class FlightRecord:
         truth: (t, quad position (3,), cable angle [rad]) per ground-truth sample.
         command_times: Receive times of control/attitude_thrust.
         fallbacks_total: Latest ``fallbacks_total`` of control/solver (None if never seen).
-        latency_s: Mocap stamp to command arrival at the probe, first command per frame [s].
-        sim_latency_s: From the simulator (``sim/latency``): a mocap frame leaving the
-            simulator to the first setpoint computed from it reaching it [s]. The summary's
-            latency uses these when there are any (the probe's misses both UDP hops).
+        latency_s: (frame stamp, latency) [s]: mocap stamp to command arrival at the probe,
+            first command per frame.
+        sim_latency_s: (frame send time, latency) [s] from the simulator (``sim/latency``):
+            a mocap frame leaving the simulator to the first setpoint computed from it
+            reaching it. The summary's latency uses these when there are any (the probe's
+            misses both UDP hops).
         events: (t, event name) of the service calls that succeeded.
     """
 
@@ -179,9 +182,9 @@ class FlightRecord:
     truth: List[Tuple[float, Tuple[float, float, float], float]] = field(default_factory=list)
     command_times: List[float] = field(default_factory=list)
     fallbacks_total: Optional[int] = None
-    latency_s: List[float] = field(default_factory=list)
+    latency_s: List[Tuple[float, float]] = field(default_factory=list)
     events: List[Tuple[float, str]] = field(default_factory=list)
-    sim_latency_s: List[float] = field(default_factory=list)
+    sim_latency_s: List[Tuple[float, float]] = field(default_factory=list)
 
 
 def _stamp_ns(msg) -> int:
@@ -258,13 +261,17 @@ def summarise_flight(rec: FlightRecord, waypoints: np.ndarray, tolerance_m: floa
     else:
         cmds = []
     periods = np.diff(cmds) if len(cmds) > 1 else []
+    # Both timing figures cover the flight, take-off call to land call: before it the
+    # graph's processes may still be starting (imports, MPC set-up) on the same cores.
+    lo, hi = (takeoff_t, land_t) if takeoff_t is not None else (-math.inf, math.inf)
+    latencies = [lat for t, lat in (rec.sim_latency_s or rec.latency_s) if lo <= t <= hi]
     return {
         'success': bool(success),
         'states_visited': states,
         'delivery_error_m': delivery_error,
         'max_swing_transport_deg': max_swing,
         'residual_swing_deg': residual,
-        'latency_ms': _percentiles_ms(rec.sim_latency_s or rec.latency_s),
+        'latency_ms': _percentiles_ms(latencies),
         'control_period_ms': _percentiles_ms(periods),
         'fallbacks': rec.fallbacks_total,
         'duration_s': round(float(duration_s), 2),
@@ -408,12 +415,17 @@ class _Probe:
             # The first command carrying a mocap frame's stamp was computed from that frame.
             if self._mocap_stamps.get(ns) is False:
                 self._mocap_stamps[ns] = True
-                self.rec.latency_s.append((now_ns - ns) * 1e-9)
+                self.rec.latency_s.append((ns * 1e-9, (now_ns - ns) * 1e-9))
 
     def _on_sim_latency(self, msg) -> None:
-        # Rows [frame_number, latency_s] (msg_docs/sim.md).
+        # Rows [frame_number, latency_s, frame_send_time_s] (msg_docs/sim.md).
         with self.lock:
-            self.rec.sim_latency_s.extend(float(v) for v in msg.data[1::2])
+            self.rec.sim_latency_s.extend(
+                (float(t), float(lat)) for lat, t in zip(msg.data[1::3], msg.data[2::3]))
+            if os.environ.get('SLX_LATDUMP'):
+                with open(os.environ['SLX_LATDUMP'], 'a') as f:
+                    for a, b in zip(msg.data[0::2], msg.data[1::2]):
+                        f.write(f'{int(a)} {b}\n')
 
     def _on_solver(self, msg, _t_ns: int) -> None:
         if 'fallbacks_total' in msg.name:
