@@ -422,10 +422,6 @@ class _Probe:
         with self.lock:
             self.rec.sim_latency_s.extend(
                 (float(t), float(lat)) for lat, t in zip(msg.data[1::3], msg.data[2::3]))
-            if os.environ.get('SLX_LATDUMP'):
-                with open(os.environ['SLX_LATDUMP'], 'a') as f:
-                    for a, b in zip(msg.data[0::2], msg.data[1::2]):
-                        f.write(f'{int(a)} {b}\n')
 
     def _on_solver(self, msg, _t_ns: int) -> None:
         if 'fallbacks_total' in msg.name:
