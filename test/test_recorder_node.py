@@ -105,6 +105,33 @@ def test_namespace_relative_names_and_absolute_diagnostics(context, tmp_path):
     assert rec.stats().written == {'/uav1/mocap/quad/pose': 20, '/diagnostics': 1}
 
 
+def test_latched_changes_between_two_batches_are_all_recorded(context, tmp_path):
+    # Samples wait in the subscription's history until the next batch: a latched topic
+    # (publisher depth 1) that changes twice meanwhile must still give both changes.
+    from std_msgs.msg import String
+    from slungload_ros.nodes.qos import LATCHED
+    bag = tmp_path / 'latched_bag'
+    rec = _recorder(context, bag, ['mission/state:std_msgs/msg/String:latched'])
+    pubnode = rclpy.create_node('latched_pub', context=context)
+    pub = pubnode.create_publisher(String, 'mission/state', LATCHED)
+    ex = SingleThreadedExecutor(context=context)
+    ex.add_node(rec)
+    ex.add_node(pubnode)
+    states = ['Off', 'Idle', 'Hover', 'Auto', 'Idle', 'Off']
+    try:
+        assert _spin(ex, 10.0, lambda: pub.get_subscription_count())
+        _spin(ex, 0.3)
+        for state in states:       # no spin in between: one batch takes them all
+            pub.publish(String(data=state))
+        time.sleep(0.1)
+        assert _spin(ex, 5.0, lambda: rec.stats().received.get('/mission/state') == 6)
+    finally:
+        ex.shutdown()
+        rec.destroy_node()
+        pubnode.destroy_node()
+    assert [m.data for _, m in read_bag(str(bag))['/mission/state']] == states
+
+
 def test_bare_names_and_globs_wait_for_a_publisher_and_take_its_qos(context, tmp_path):
     bag = tmp_path / 'discovered'
     rec = _recorder(context, bag, ['late/topic', 'extra/*'])

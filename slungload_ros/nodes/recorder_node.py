@@ -227,7 +227,7 @@ class Recorder(Node):
         d('all_topics', False, 'also record every other topic that appears (ros2 bag -a)')
         d('duration_s', 0.0, 'stop after this long; 0 = until SIGINT/SIGTERM [s]',
           (0.0, 1e7))
-        d('depth', 1000, 'history depth of volatile subscriptions (absorbs bursts)',
+        d('depth', 1000, 'history depth of every subscription (absorbs bursts and batches)',
           (1, 100000))
         d('discovery_period_s', 0.2, 'graph poll period for new publishers [s]', (0.01, 10.0))
         d('batch_period_s', 0.01, 'least time between two waits for samples; each wake takes '
@@ -520,8 +520,9 @@ class Recorder(Node):
 
 
 def _deeper(profile: QoSProfile, depth: int) -> QoSProfile:
-    if profile.durability == DurabilityPolicy.TRANSIENT_LOCAL:
-        return profile
+    # Latched topics too: samples wait in this history until the next batch (batch_period_s)
+    # and two state changes within one would otherwise leave only the second. The publisher
+    # keeps its own depth, so a late joiner still gets just the last value.
     return QoSProfile(history=profile.history, depth=max(int(profile.depth), depth),
                       reliability=profile.reliability, durability=profile.durability)
 
