@@ -29,3 +29,26 @@ def params(config_files):
 def vehicle(params):
     from slungload_ros.core.params import VehicleParams
     return VehicleParams.from_params(params)
+
+
+@pytest.fixture(scope='module')
+def ros(request):
+    """An rclpy context of the requesting module only, isolated from other processes' graphs.
+
+    The module's ``ENV`` dict (``ROS_DOMAIN_ID``, ``ROS_AUTOMATIC_DISCOVERY_RANGE``) is set
+    while the context lives, so each module talks in a domain of its own.
+    """
+    env = getattr(request.module, 'ENV')
+    saved = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)
+    import rclpy
+    from rclpy.context import Context
+    ctx = Context()
+    rclpy.init(context=ctx)
+    yield ctx
+    rclpy.shutdown(context=ctx)
+    for k, v in saved.items():
+        if v is None:
+            os.environ.pop(k, None)
+        else:
+            os.environ[k] = v

@@ -11,24 +11,6 @@ ENV = {'ROS_DOMAIN_ID': '171', 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'OFF'}
 CONFIG = os.path.join(os.path.dirname(__file__), '..', 'config')
 
 
-@pytest.fixture(scope='module')
-def ros():
-    """An rclpy context of this module only, isolated from other processes' graphs."""
-    saved = {k: os.environ.get(k) for k in ENV}
-    os.environ.update(ENV)
-    import rclpy
-    from rclpy.context import Context
-    ctx = Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    rclpy.shutdown(context=ctx)
-    for k, v in saved.items():
-        if v is None:
-            os.environ.pop(k, None)
-        else:
-            os.environ[k] = v
-
-
 def params_args(*extra):
     args = ['--ros-args']
     for f in ('vehicle.yaml', 'estimator.yaml', 'mission.yaml'):

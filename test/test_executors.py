@@ -1,31 +1,10 @@
 """GraphExecutor in-process (tier 2): inline callbacks run in the spinning thread, and keep
 running while a blocking callback of another group holds a pool thread."""
 
-import os
 import threading
 import time
 
-import pytest
-
 ENV = {'ROS_DOMAIN_ID': '175', 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'OFF'}
-
-
-@pytest.fixture(scope='module')
-def ros():
-    """An rclpy context of this module only, isolated from other processes' graphs."""
-    saved = {k: os.environ.get(k) for k in ENV}
-    os.environ.update(ENV)
-    import rclpy
-    from rclpy.context import Context
-    ctx = Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    rclpy.shutdown(context=ctx)
-    for k, v in saved.items():
-        if v is None:
-            os.environ.pop(k, None)
-        else:
-            os.environ[k] = v
 
 
 def test_inline_group_runs_in_the_spinning_thread_beside_a_blocked_pool_callback(ros):

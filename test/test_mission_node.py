@@ -21,23 +21,11 @@ OVERRIDES = '''/**/mission:
 
 
 @pytest.fixture(scope='module')
-def ros(tmp_path_factory):
-    """An rclpy context of this module only, isolated from other processes' graphs."""
-    saved = {k: os.environ.get(k) for k in ENV}
-    os.environ.update(ENV)
-    import rclpy
-    from rclpy.context import Context
-    ctx = Context()
-    rclpy.init(context=ctx)
+def ros(ros, tmp_path_factory):
+    """The module's rclpy context (conftest.py) and the mission overrides file."""
     over = tmp_path_factory.mktemp('mission') / 'over.yaml'
     over.write_text(OVERRIDES)
-    yield ctx, str(over)
-    rclpy.shutdown(context=ctx)
-    for k, v in saved.items():
-        if v is None:
-            os.environ.pop(k, None)
-        else:
-            os.environ[k] = v
+    return ros, str(over)
 
 
 class Rig:

@@ -1,29 +1,10 @@
 """Polled subscriptions in-process (tier 2): never run by the executor, read in order, no loss."""
 
-import os
 import time
 
 import pytest
 
 ENV = {'ROS_DOMAIN_ID': '174', 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'OFF'}
-
-
-@pytest.fixture(scope='module')
-def ros():
-    """An rclpy context of this module only, isolated from other processes' graphs."""
-    saved = {k: os.environ.get(k) for k in ENV}
-    os.environ.update(ENV)
-    import rclpy
-    from rclpy.context import Context
-    ctx = Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    rclpy.shutdown(context=ctx)
-    for k, v in saved.items():
-        if v is None:
-            os.environ.pop(k, None)
-        else:
-            os.environ[k] = v
 
 
 @pytest.fixture
