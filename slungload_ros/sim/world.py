@@ -21,9 +21,9 @@ goes into fixed-size histograms (10 us bins), overruns (a step that ends after t
 deadline) are counted; see :meth:`SimWorld.realtime_report`.
 
 Latency tracing (see :meth:`SimWorld.latency_samples` and ``msg_docs/sim.md``): every NatNet
-frame's wall-clock send time (``time.time()``, first copy on the wire) and number, and every
-received SET_ATTITUDE_TARGET's arrival time (the kernel's receive timestamp) and
-``time_boot_ms`` are recorded.
+frame's wall-clock send time (``time.time()`` just before the first copy goes to the socket)
+and number, and every received SET_ATTITUDE_TARGET's arrival time (the kernel's receive
+timestamp) and ``time_boot_ms`` are recorded.
 """
 
 from bisect import bisect_left
@@ -694,12 +694,15 @@ class SimWorld:
 
     def _natnet_wire(self, packet: bytes, target) -> None:
         address, channel = target
+        # Read before the send: a client in this process can answer, and its setpoint be
+        # stamped by the kernel, before sendto returns (a negative latency otherwise).
+        t_send = time.time()
         if (self.natnet.raw_send(packet, address, channel) and len(packet) >= 8
                 and packet[0] == _NAT_FRAMEOFDATA and packet[1] == 0):
             number = int.from_bytes(packet[4:8], 'little', signed=True)
             rec = self._frame_index.get(number)
             if rec is not None and rec.send_wall is None:
-                rec.send_wall = time.time()
+                rec.send_wall = t_send
 
     # ---- live changes ------------------------------------------------------------------
 
