@@ -95,6 +95,28 @@ def test_mpc_du_requires_estimated_u_hat(vehicle, cp):
         mpc.compute(_est(np.zeros(14)), Reference())
 
 
+def test_time_budget_counts_solver_cpu_time_not_a_preemption(vehicle, cp):
+    # A solve that is descheduled (here: sleeps) for longer than the budget is late, not
+    # slow: the solution is used, and the reported solve time is still the wall time.
+    import time
+    p = dataclasses.replace(cp, kind='mpc_i', solver=SolverParams(time_budget_ms=8.0))
+    mpc = build_controller(vehicle, p)
+    inner = mpc.qp.qp
+    real_solve = inner.solve
+
+    class Preempted:
+        def __getattr__(self, name):
+            return getattr(inner, name)
+
+        def solve(self):
+            real_solve()
+            time.sleep(0.05)
+    mpc.qp.qp = Preempted()
+    cmd = mpc.compute(_est(np.zeros(14)), Reference(np.array([0.5, 0.0, 0.0])))
+    assert not cmd.fallback and mpc.stats.fallbacks == 0
+    assert cmd.solve_time_ms >= 50.0 and mpc.qp.last_cpu_ms < 8.0
+
+
 def test_fallback_on_time_budget_is_counted(vehicle, cp):
     p = dataclasses.replace(cp, kind='mpc_i', solver=SolverParams(time_budget_ms=1e-6))
     mpc = build_controller(vehicle, p)

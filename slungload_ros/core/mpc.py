@@ -100,6 +100,7 @@ class CondensedQP:
         # first solve can crash ProxSuite 0.8.
         self.qp.solve()
         self.x = np.zeros(n)
+        self.last_cpu_ms = 0.0
         self.H, self.C = H, C
         #: Set to a list to keep every (g, l, u, x_guess) solved (for benchmarks).
         self.record = None
@@ -109,6 +110,7 @@ class CondensedQP:
         if self.record is not None:
             self.record.append((g, l, u, x_guess))
         t0 = time.perf_counter()
+        c0 = time.thread_time()
         self.qp.update(g=g, l=l, u=u)
         if self.warm and x_guess is not None:
             # The duals stay those of the previous solve: measured, shifting them as well
@@ -116,6 +118,8 @@ class CondensedQP:
             self.qp.results.x[:] = x_guess
         self.qp.solve()
         ms = (time.perf_counter() - t0) * 1e3
+        #: CPU time of the last solve [ms] (the time budget's measure; ``ms`` is wall time).
+        self.last_cpu_ms = (time.thread_time() - c0) * 1e3
         r = self.qp.results
         status = r.info.status
         ok = status == _SOLVED and bool(np.all(np.isfinite(r.x)))
@@ -143,7 +147,10 @@ class _MPCBase:
         self.stats.solve_times_ms.append(ms)
         self.stats.iterations.append(iters)
         fallback = False
-        if not ok or ms > self.params.solver.time_budget_ms:
+        # The budget bounds the solver's work, so it is checked on CPU time: a process the OS
+        # or a hypervisor preempts during the solve is late whatever law runs, and falling
+        # back would throw a valid solution away (ms, the wall time, is what is reported).
+        if not ok or self.qp.last_cpu_ms > self.params.solver.time_budget_ms:
             reason = reason or (status if not ok else 'time_budget')
             self.stats.count_fallback(reason)
             u_abs = fallback_u()
