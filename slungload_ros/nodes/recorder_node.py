@@ -41,7 +41,6 @@ from typing import Dict, List, Optional
 
 import rclpy
 import rclpy.exceptions
-from rclpy.exceptions import InvalidHandle
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -54,6 +53,7 @@ from ..core.errors import ParameterError, SlungLoadError
 from ..tools.bag import STORAGES, BagError, BagWriter, TopicSpec, known_type, parse_topic_spec
 from ..tools.rosutil import adapt_qos, import_type, named_qos, qos_spec
 from .graph_diagnostics import ERROR, OK, WARN, make_array, make_status
+from .polled import take_queued
 from .qos import EVENTS
 
 __all__ = ['Recorder', 'RecorderStats', 'StopSignals', 'default_topics', 'default_bag_name',
@@ -359,16 +359,10 @@ class Recorder(Node):
         with self._lock:
             takers = list(self._takers.values())
         for sub, take in takers:
-            # Bounded by the history depth, so a flood on one topic cannot hold the thread.
-            for _ in range(max(self._depth, 1)):
-                try:
-                    with sub.handle:
-                        got = sub.handle.take_message(sub.msg_type, sub.raw)
-                except InvalidHandle:
-                    break   # destroyed (resubscription, shutdown)
-                if got is None:
-                    break
-                take(*got)
+            # Bounded by the history depth, so a flood on one topic cannot hold the thread;
+            # a subscription destroyed meanwhile (resubscription, shutdown) gives nothing.
+            for data, info in take_queued(sub, limit=max(self._depth, 1)):
+                take(data, info)
         self._batched = True
 
     def batch_done(self) -> bool:
@@ -384,11 +378,16 @@ class Recorder(Node):
         if t_ns <= 0:
             t_ns = clock.now().nanoseconds
         with self._lock:
-            self._stats.received[topic] = self._stats.received.get(topic, 0) + 1
+            n = self._stats.received.get(topic, 0) + 1
+            self._stats.received[topic] = n
             if self._queue.qsize() >= self._queue_limit:
                 self._stats.dropped_queue_full += 1
                 return
         self._queue.put((topic, t_ns, data))
+        if n == 1:
+            # When each topic starts being recorded (slungload fly waits for the latched
+            # mission topics: DDS discovery can take seconds on a loaded machine).
+            self.get_logger().info(f'first sample on {topic}')
 
     # ---- writer thread -----------------------------------------------------------------
 

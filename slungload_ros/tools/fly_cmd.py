@@ -313,7 +313,7 @@ class _Probe:
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64MultiArray, String
         from std_srvs.srv import Trigger
-        from ..nodes.polled import POLLED, PolledGroup
+        from ..nodes.polled import POLLED, PolledGroup, take_queued
         from ..nodes.qos import EVENTS, LATCHED
 
         self._rclpy = rclpy
@@ -341,6 +341,7 @@ class _Probe:
         # the CPU for, and its own scheduling does not enter the figures. In this order:
         # frames before the commands that carry their stamps, quad truth before swing.
         polled = PolledGroup()
+        self._take_queued = take_queued
         streams = [(PoseStamped, 'mocap/quad/pose', self._on_mocap),
                    (JointState, 'estimator/state', lambda m, t: self._seen('estimate')),
                    (JointState, 'control/attitude_thrust', self._on_command),
@@ -368,9 +369,8 @@ class _Probe:
     # ---- callbacks (probe thread) ------------------------------------------------------
 
     def _poll(self) -> None:
-        from ..nodes.polled import take_queued
         for sub, handle in self._streams:
-            for msg, info in take_queued(sub):
+            for msg, info in self._take_queued(sub):
                 ns = int(info.get('received_timestamp') or 0)
                 handle(msg, ns if ns > 0 else time.time_ns())
 
@@ -637,6 +637,14 @@ def run(args) -> int:
         progress.phase('waiting for the graph')
         graph.wait_for(lambda: not probe.missing(), args.ready_timeout,
                        'the graph (still missing: see below)')
+        if bag is not None:
+            # The bag must hold the whole state sequence from Off: wait until discovery has
+            # matched the recorder with the mission (a latched sample then arrives at once).
+            prefix = '/' + args.ns.strip('/') if args.ns.strip('/') else ''
+            first = [f'first sample on {prefix}/mission/{t}' for t in ('state', 'phase')]
+            graph.wait_for(lambda: all(_log_has(rec_log, f) for f in first),
+                           args.ready_timeout, 'the recorder to receive mission/state and '
+                           'mission/phase')
         _fly(graph, probe, progress, plan, args)
     except GraphError as exc:
         missing = probe.missing() if probe is not None else []
