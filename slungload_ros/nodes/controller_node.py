@@ -19,9 +19,8 @@ from typing import Optional
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
 import numpy as np
-import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -39,7 +38,7 @@ from .estimator_node import COMMAND_NAMES, STATE_FIELDS, ns_to_time, stamp_ns
 from .graph_diagnostics import (OK, WARN, DiagnosticThresholds, RateMeter, above_level,
                                 make_array, make_status, rate_level, ratio_level, worst)
 from .params import declare_flat, load_defaults, reject_runtime_changes
-from .executors import tune_interpreter
+from .executors import run_node
 from .qos import EVENTS, LATCHED, STREAM
 
 __all__ = ['ControllerNode', 'SOLVER_NAMES', 'PHASES', 'PENDING', 'mode_for', 'main']
@@ -393,21 +392,12 @@ class ControllerNode(Node):
         self.pub_diag.publish(make_array(ns_to_time(now), [s_loop, s_solver]))
 
 
-def main(args=None):
-    tune_interpreter()
-    rclpy.init(args=args)
-    node = ControllerNode()
+def main(args=None) -> None:
+    """Entry point of ``ros2 run slungload_ros controller``."""
     # Every callback here is short (an MPC solve is well under a millisecond), so one thread
     # serves them with the least hand-off latency; the groups keep their meaning if a
     # multi-threaded executor is used instead.
-    executor = SingleThreadedExecutor()
-    try:
-        rclpy.spin(node, executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    run_node('controller', ControllerNode, SingleThreadedExecutor, args)
 
 
 if __name__ == '__main__':

@@ -26,9 +26,7 @@ from typing import Dict, Optional, Tuple
 
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rcl_interfaces.msg import SetParametersResult
 from sensor_msgs.msg import Imu, JointState
@@ -40,7 +38,7 @@ from ..links.mavlink_endpoint import (ARDUPILOT_THRUST_MODES, PROFILES, Attitude
                                       AttitudeSetpoint, CommandResult, MavlinkConfig,
                                       MavlinkEndpoint)
 from .params import ParamSpec, declare_flat
-from .executors import GraphExecutor, InlineCallbackGroup, tune_interpreter
+from .executors import GraphExecutor, InlineCallbackGroup, run_node
 from .qos import EVENTS, LATCHED, STREAM
 
 __all__ = ['DroneBridge', 'StampedEndpoint', 'CommandCounters', 'COMMAND_NAMES',
@@ -697,20 +695,7 @@ def _publish_unless_shut_down(node: Node, publisher, msg) -> bool:
 
 def main(args=None) -> None:
     """Entry point of ``ros2 run slungload_ros drone_bridge``."""
-    tune_interpreter()
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = DroneBridge()
-        executor = GraphExecutor(num_threads=4)
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node('drone_bridge', DroneBridge, lambda: GraphExecutor(num_threads=4), args)
 
 
 if __name__ == '__main__':

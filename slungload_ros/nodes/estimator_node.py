@@ -29,9 +29,8 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 import numpy as np
-import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from builtin_interfaces.msg import Time
 from sensor_msgs.msg import Imu, JointState
@@ -47,7 +46,7 @@ from ..links.attitude_frames import AttitudeError, quaternion_to_matrix
 from .graph_diagnostics import (OK, WARN, DiagnosticThresholds, RateMeter, above_level,
                                 make_array, make_status, rate_level, ratio_level, worst)
 from .params import declare_flat, load_defaults, reject_runtime_changes
-from .executors import tune_interpreter
+from .executors import run_node
 from .polled import POLLED, PolledGroup, receive_time_s, take_queued
 from .qos import EVENTS, STREAM
 
@@ -457,20 +456,11 @@ class EstimatorNode(Node):
         self.pub_diag.publish(make_array(ns_to_time(now), [s_in, s_f]))
 
 
-def main(args=None):
-    tune_interpreter()
-    rclpy.init(args=args)
-    node = EstimatorNode()
+def main(args=None) -> None:
+    """Entry point of ``ros2 run slungload_ros estimator``."""
     # One thread serves the callbacks (the filter clock has its own): the multi-threaded
     # executor's hand-off cost more latency than it saved here.
-    executor = SingleThreadedExecutor()
-    try:
-        rclpy.spin(node, executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    run_node('estimator', EstimatorNode, SingleThreadedExecutor, args)
 
 
 if __name__ == '__main__':

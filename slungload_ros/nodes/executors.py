@@ -17,12 +17,16 @@ without the two thread hand-offs of the pool.
 import sys
 import threading
 import time
+from typing import Callable, List, Optional
 
+import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import (ConditionReachedException, ExternalShutdownException,
+from rclpy.executors import (ConditionReachedException, Executor, ExternalShutdownException,
                              MultiThreadedExecutor, ShutdownException, TimeoutException)
 
-__all__ = ['GraphExecutor', 'InlineCallbackGroup', 'tune_interpreter']
+from ..core.errors import SlungLoadError
+
+__all__ = ['GraphExecutor', 'InlineCallbackGroup', 'run_node', 'tune_interpreter']
 
 #: GIL switch interval of the graph's processes [s] (CPython's default is 5 ms).
 SWITCH_INTERVAL_S = 0.0005
@@ -93,3 +97,38 @@ class GraphExecutor(MultiThreadedExecutor):
             if future.done():
                 self._futures.remove(future)
                 future.result()  # re-raise what the callback raised
+
+
+def run_node(name: str, make_node: Callable[[], 'rclpy.node.Node'],
+             make_executor: Callable[[], Executor], args: Optional[List[str]] = None) -> None:
+    """The Jazzy-safe main of a node process (``ros2 run slungload_ros <name>``).
+
+    ``rclpy.init``, then spin in ``try``; Ctrl-C and an external shutdown end it quietly; a
+    :class:`SlungLoadError` while building or running the node (a bad parameter, a port in
+    use) is one line on stderr and exit status 1; ``finally`` the node is destroyed and
+    ``rclpy.try_shutdown`` called.
+
+    Args:
+        name: Node name for the error line.
+        make_node: Builds the node (after ``rclpy.init``).
+        make_executor: Builds the executor that spins it.
+        args: Command-line arguments for ``rclpy.init`` (None: ``sys.argv``).
+    """
+    tune_interpreter()
+    rclpy.init(args=args)
+    node = None
+    failed = False
+    try:
+        node = make_node()
+        rclpy.spin(node, make_executor())
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except SlungLoadError as exc:
+        print(f'{name}: {exc}', file=sys.stderr)
+        failed = True
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    if failed:
+        sys.exit(1)

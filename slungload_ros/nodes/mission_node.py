@@ -23,9 +23,7 @@ from typing import Optional, Tuple
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped, PoseStamped
 import numpy as np
-import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import String
@@ -37,7 +35,7 @@ from ..core.mission import FLYING, Event, Mission, MissionConfig, VehicleSnapsho
 from ..core.model import STATE_NAMES
 from ..core.params import rates
 from .estimator_node import ns_to_time, stamp_ns
-from .executors import GraphExecutor, tune_interpreter
+from .executors import GraphExecutor, run_node
 from .graph_diagnostics import (ERROR, OK, WARN, DiagnosticThresholds, RateMeter, make_array,
                                 make_status, rate_level, worst)
 from .params import declare_flat, load_defaults, reject_runtime_changes
@@ -365,18 +363,9 @@ class MissionNode(Node):
         self.pub_diag.publish(make_array(ns_to_time(int(now * 1e9)), [s_state, s_links]))
 
 
-def main(args=None):
-    tune_interpreter()
-    rclpy.init(args=args)
-    node = MissionNode()
-    executor = GraphExecutor(num_threads=4)
-    try:
-        rclpy.spin(node, executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+def main(args=None) -> None:
+    """Entry point of ``ros2 run slungload_ros mission``."""
+    run_node('mission', MissionNode, lambda: GraphExecutor(num_threads=4), args)
 
 
 if __name__ == '__main__':

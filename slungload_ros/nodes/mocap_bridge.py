@@ -26,9 +26,8 @@ from typing import Dict, Optional, Tuple
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
-import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rcl_interfaces.msg import SetParametersResult
 from scipy.spatial.transform import Rotation
@@ -37,7 +36,7 @@ from ..core.errors import ParameterError
 from ..links.natnet_client import NatNetClient, NatNetConfig, NatNetConnectionError
 from ..links.natnet_protocol import (MocapFrame, yup_to_enu_position, yup_to_enu_quaternion)
 from .params import ParamSpec, declare_flat
-from .executors import tune_interpreter
+from .executors import run_node
 from .qos import EVENTS, STREAM
 
 __all__ = ['MocapBridge', 'BridgeCounters', 'SOURCES', 'FRAME_CONVERSIONS', 'main',
@@ -585,20 +584,7 @@ def _with_bodies(config: NatNetConfig, bodies) -> NatNetConfig:
 
 def main(args=None) -> None:
     """Entry point of ``ros2 run slungload_ros mocap_bridge``."""
-    tune_interpreter()
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = MocapBridge()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node('mocap_bridge', MocapBridge, SingleThreadedExecutor, args)
 
 
 if __name__ == '__main__':

@@ -18,15 +18,13 @@ read at start and a change is refused with the reason.
 """
 
 import math
-import sys
 from typing import Any, Dict, List
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
-import rclpy
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
                               ParameterUninitializedException)
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
@@ -34,10 +32,10 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from ..core.errors import ParameterError, SlungLoadError
+from ..core.errors import ParameterError
 from ..sim.scenario import SIM_PARAMETERS, VEHICLE_PARAMETERS, ParamSpec, SimScenario
 from ..sim.world import GroundTruth, SimWorld, quaternion_from_rpy
-from .executors import tune_interpreter
+from .executors import run_node
 from .qos import EVENTS, STREAM
 
 __all__ = ['SimNode', 'main', 'STATUS_NAMES', 'WORLD_FRAME']
@@ -299,24 +297,7 @@ def _world_to_body(v, roll: float, pitch: float, yaw: float):
 
 def main(args=None) -> None:
     """Entry point of ``ros2 run slungload_ros sim``."""
-    tune_interpreter()
-    rclpy.init(args=args)
-    node = None
-    failed = False
-    try:
-        node = SimNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except SlungLoadError as exc:
-        print(f'sim: {exc}', file=sys.stderr)
-        failed = True
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    if failed:
-        sys.exit(1)
+    run_node('sim', SimNode, SingleThreadedExecutor, args)
 
 
 if __name__ == '__main__':
