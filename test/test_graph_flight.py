@@ -13,6 +13,8 @@ import time
 
 import pytest
 
+from slungload_ros.core.params import default_config_dir, load_param_files
+from slungload_ros.nodes.scheduling import SchedulingRequest
 from slungload_ros.tools.fly_cmd import EXPECTED_STATES, SUMMARY_KEYS
 from slungload_ros.tools.graph import free_port_offset, group_alive
 
@@ -64,11 +66,33 @@ def test_short_mission_through_the_graph(tmp_path):
     assert summary['fallbacks'] is not None
     assert elapsed < 90.0
     assert groups_left(log_dir) == []
+    check_scheduling(summary, log_dir)
     # Each node logged into its own file.
     for name in ('sim', 'mocap_bridge', 'drone_bridge', 'estimator', 'controller', 'mission',
                  'recorder'):
         assert (log_dir / f'{name}.log').stat().st_size > 0
     check_bag(summary, log_dir, tmp_path)
+
+
+def check_scheduling(summary, log_dir):
+    """Each process runs with its config/scheduling.yaml policy, or its log says why not."""
+    path = os.path.join(default_config_dir(), 'scheduling.yaml')
+    permitted = subprocess.run(
+        [sys.executable, '-c', 'import os; os.sched_setscheduler(0, os.SCHED_FIFO, '
+         'os.sched_param(50))'], capture_output=True).returncode == 0
+    assert set(summary['scheduling']) == {'sim', 'mocap_bridge', 'drone_bridge', 'estimator',
+                                          'controller', 'mission', 'recorder'}
+    for name, got in summary['scheduling'].items():
+        want = SchedulingRequest.from_params(load_param_files([path], node=name))
+        log = (log_dir / f'{name}.log').read_text()
+        if want.policy == 'fifo' and not permitted:
+            assert got.startswith('other'), (name, got)
+            assert f'SCHED_FIFO {want.priority} refused' in log, name
+        elif want.policy == 'fifo':
+            assert got == f'fifo {want.priority}', (name, got)
+            assert f'SCHED_FIFO priority {want.priority} on' in log, name
+        else:
+            assert got == f'other nice {want.nice}', (name, got)
 
 
 EXPECTED_TYPES = {

@@ -52,6 +52,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from ..core.errors import ParameterError, SlungLoadError
 from ..tools.bag import STORAGES, BagError, BagWriter, TopicSpec, known_type, parse_topic_spec
 from ..tools.rosutil import adapt_qos, import_type, named_qos, qos_spec
+from .executors import configure_scheduling
 from .graph_diagnostics import ERROR, OK, WARN, make_array, make_status
 from .polled import take_queued
 from .qos import EVENTS
@@ -593,11 +594,15 @@ def main(args: Optional[List[str]] = None) -> None:
     """``ros2 run slungload_ros recorder [--ros-args -p output:=DIR ...]``."""
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = StopSignals()
+    node = None
     try:
         node = Recorder()
+        configure_scheduling(node, 'recorder')
     except SlungLoadError as exc:
         # A bad parameter or an existing folder: one line, not a traceback.
         sys.stderr.write(f'recorder: error: {exc}\n')
+        if node is not None:
+            node.destroy_node()
         rclpy.try_shutdown()
         sys.exit(2)
     executor = SingleThreadedExecutor()

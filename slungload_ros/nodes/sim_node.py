@@ -96,6 +96,7 @@ class SimNode(Node):
         self._declare()
         flat = self._flat_values()
         self._live = {s.name for s in SIM_PARAMETERS if s.live}
+        self._own_static = {s.name for s in SIM_PARAMETERS + VEHICLE_PARAMETERS} - self._live
         self._world = SimWorld(flat)
         try:
             self._pub_quad = self.create_publisher(Odometry, 'sim/ground_truth', STREAM)
@@ -157,10 +158,13 @@ class SimNode(Node):
     def _on_set_parameters(self, params: List[Parameter]) -> SetParametersResult:
         changes: Dict[str, Any] = {}
         for p in params:
-            if p.name not in self._live:
+            if p.name in self._own_static:
                 return SetParametersResult(
                     successful=False,
                     reason=f'{p.name}: read at start only; restart the sim node to change it')
+            if p.name not in self._live:
+                # Declared by the process set-up (scheduling.*), read-only by its descriptor.
+                continue
             try:
                 changes[p.name] = SimScenario.check_live(p.name, _plain(p.value))
             except ParameterError as exc:

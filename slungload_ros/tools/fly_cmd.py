@@ -27,6 +27,10 @@ Definitions (msg_docs/bridges.md):
   call to the land call, by the middleware's receive timestamps (when each sample reached the
   probe's process, not when its Python callback ran). Fallbacks: ``fallbacks_total`` of
   ``control/solver`` at the end.
+* scheduling: per process, the policy its threads run with once the graph is ready
+  (``'fifo 50'``, ``'other nice 10'``; config/scheduling.yaml). A chain process at ``other``
+  means the machine refused real time (see its log), and the latency figures depend on the
+  machine's load.
 """
 
 import math
@@ -43,6 +47,7 @@ import yaml
 
 from ..core.errors import ParameterError, SlungLoadError
 from .common import emit_json, parse_set
+from ..nodes.scheduling import process_scheduling
 from .graph import (Graph, GraphError, config_files, graph_specs, node_parameters,
                     port_offset_overrides)
 from .progress import Progress
@@ -52,7 +57,7 @@ __all__ = ['register', 'run', 'SUMMARY_KEYS', 'FlightRecord', 'summarise_flight'
 
 SUMMARY_KEYS = ('success', 'states_visited', 'delivery_error_m', 'max_swing_transport_deg',
                 'residual_swing_deg', 'latency_ms', 'control_period_ms', 'fallbacks',
-                'duration_s', 'bag')
+                'duration_s', 'bag', 'scheduling')
 #: The state sequence of a complete flight (graph contract).
 EXPECTED_STATES = ['Off', 'Idle', 'Hover', 'Auto', 'Idle', 'Off']
 
@@ -626,6 +631,7 @@ def run(args) -> int:
     graph = Graph(specs, log_dir, env={'ROS_DOMAIN_ID': str(domain)}, launcher=args.launcher)
     failure = None
     probe = None
+    scheduling: Dict[str, str] = {}
     try:
         progress.phase(f'starting {len(specs)} processes (logs in {log_dir})')
         graph.start()
@@ -645,6 +651,8 @@ def run(args) -> int:
             graph.wait_for(lambda: all(_log_has(rec_log, f) for f in first),
                            args.ready_timeout, 'the recorder to receive mission/state and '
                            'mission/phase')
+        # Each node sets its own policy once built (config/scheduling.yaml); by now all are.
+        scheduling = {p.name: process_scheduling(p.popen.pid) for p in graph.procs}
         _fly(graph, probe, progress, plan, args)
     except GraphError as exc:
         missing = probe.missing() if probe is not None else []
@@ -670,6 +678,7 @@ def run(args) -> int:
     summary = summarise_flight(record, plan['waypoints'], plan['tolerance'], plan['delivery'],
                                args.residual_delay, failure is None, time.monotonic() - t0)
     summary['bag'] = None
+    summary['scheduling'] = scheduling
     if bag is not None:
         summary['bag'] = bag if os.path.isfile(os.path.join(bag, 'metadata.yaml')) else None
         if summary['bag'] is None:
@@ -713,6 +722,8 @@ def _print_summary(s: dict, log_dir: str) -> None:
         f"duration:                {fmt(s['duration_s'], ' s')}",
         f'logs:                    {log_dir}',
     ]
+    for name, how in (s.get('scheduling') or {}).items():
+        lines.append(f'scheduling {name + ":":13s} {how}')
     if s.get('bag'):
         lines.append(f"bag:                     {s['bag']}  (slungload plot {s['bag']} -o DIR)")
     print('\n'.join(lines))

@@ -44,11 +44,6 @@ NODE_MODULES = {
     'mission': 'slungload_ros.nodes.mission_node',
     'recorder': 'slungload_ros.nodes.recorder_node',
 }
-#: Scheduling niceness per node. On a 2-core ground station the recorder (every message of
-#: the flight, 500 Hz telemetry included) and the mission supervisor (freshness checks)
-#: would otherwise compete with the mocap -> estimator -> controller -> drone chain, whose
-#: latency budget is a few milliseconds; they buffer and tolerate being scheduled later.
-NICENESS = {'recorder': 10, 'mission': 5}
 #: Start order: the world first, so that the bridges find their peers.
 GRAPH_ORDER = ('sim', 'mocap_bridge', 'drone_bridge', 'estimator', 'controller', 'mission')
 _PACKAGE = 'slungload_ros'
@@ -319,12 +314,11 @@ class Graph:
                 with open(log_path, 'w') as log:
                     log.write('$ ' + ' '.join(cmd) + '\n')
                     log.flush()
-                    nice = NICENESS.get(spec.name, 0)
+                    # Priorities are the nodes' own scheduling.* parameters
+                    # (config/scheduling.yaml), so that `ros2 run` gets them too.
                     popen = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
                                              stdin=subprocess.DEVNULL, env=env,
-                                             start_new_session=True,
-                                             preexec_fn=(lambda n=nice: os.nice(n))
-                                             if nice else None)
+                                             start_new_session=True)
                 self.procs.append(NodeProcess(spec, popen, log_path, time.monotonic()))
                 if stagger_s > 0.0:
                     time.sleep(stagger_s)

@@ -1,0 +1,34 @@
+# Linux scheduling of each node process (slungload_ros/nodes/scheduling.py; docs/design.md,
+# "Node graph timing"). Every node reads its section at start-up; all keys are read-only.
+#   policy: other (time sharing) | fifo | rr (real time: preempts every `other` thread)
+#   priority: 1..99 for fifo / rr, 0 for other
+#   nice: -20..19, for other (a positive value yields the cores to the others)
+# The mocap -> estimator -> controller -> drone chain runs SCHED_FIFO so that a mocap frame is
+# processed as soon as it arrives, whatever else the ground station runs. That needs
+# CAP_SYS_NICE: root, `sudo setcap cap_sys_nice+ep` on the interpreter, or an rtprio limit
+# (`@realtime - rtprio 60` in /etc/security/limits.conf). Without it each node logs a warning
+# and runs at normal priority; its latency then depends on the load of the machine.
+mocap_bridge:
+  ros__parameters:
+    scheduling: {policy: fifo, priority: 50, nice: 0}
+estimator:
+  ros__parameters:
+    scheduling: {policy: fifo, priority: 50, nice: 0}
+controller:
+  ros__parameters:
+    scheduling: {policy: fifo, priority: 50, nice: 0}
+drone_bridge:
+  ros__parameters:
+    scheduling: {policy: fifo, priority: 50, nice: 0}
+# The simulated vehicle and mocap system stand in for hardware with its own clock: real time
+# below the chain keeps their 1 kHz loop and frame timing regular.
+sim:
+  ros__parameters:
+    scheduling: {policy: fifo, priority: 40, nice: 0}
+# Supervision and logging buffer their input and tolerate being scheduled later.
+mission:
+  ros__parameters:
+    scheduling: {policy: other, priority: 0, nice: 5}
+recorder:
+  ros__parameters:
+    scheduling: {policy: other, priority: 0, nice: 10}
