@@ -1,6 +1,7 @@
 """Our NatNet client against our NatNet server over real loopback UDP (ephemeral ports)."""
 
 import socket
+import sys
 import threading
 import time
 from contextlib import contextmanager
@@ -128,6 +129,29 @@ def test_rate_360_hz():
     assert len(times) > 200
     assert _rate(times) == pytest.approx(360.0, rel=0.10)
     assert stats.dropped_malformed == 0 and stats.gaps == 0
+
+
+@pytest.mark.skipif(not sys.platform.startswith('linux'), reason='SO_TIMESTAMPNS is Linux')
+def test_receive_time_is_the_arrival_not_when_a_delayed_thread_reads_it():
+    # The receive thread is held up 150 ms by the callback of the first frame; the frames
+    # that arrive meanwhile queue in the socket and are read in a burst. Their stamps must
+    # still be their arrival, 10 ms apart, not the moment of the burst.
+    got = []
+
+    def slow(frame):
+        got.append((frame.received_time, time.time()))
+        if len(got) == 1:
+            time.sleep(0.15)
+
+    with running(Poses(quad=QUAD, load=LOAD), server_kw=dict(rate_hz=100.0),
+                 recorder=slow) as (_, _, client):
+        assert _wait(lambda: len(got) > 30, 3.0)
+    queued = [(rx, read) for rx, read in got[1:] if read - rx > 0.05]
+    assert len(queued) >= 8
+    arrivals = np.array([rx for rx, _ in queued])
+    steps = np.diff(arrivals)
+    assert np.all(steps > 0.003) and np.median(steps) == pytest.approx(0.01, abs=0.003)
+    assert all(rx <= read for rx, read in got)
 
 
 def test_multicast_on_loopback():

@@ -28,6 +28,7 @@ from typing import Callable, Dict, Mapping, Optional, Tuple, Union
 
 from slungload_ros.core.errors import ParameterError, SlungLoadError
 from slungload_ros.core.params import coerce_value
+from slungload_ros.links.rx_timestamps import enable_rx_timestamps, recv_stamped
 from slungload_ros.links.natnet_protocol import (
     DEFAULT_COMMAND_PORT, DEFAULT_DATA_PORT, DEFAULT_MULTICAST_GROUP, MODELDEF_MARKER_SETS,
     MODELDEF_RIGID_BODIES, ConnectRequest, MarkerSetSample, MessageId, MocapFrame,
@@ -314,6 +315,7 @@ class NatNetClient:
         self._command.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, int(c.receive_buffer_bytes))
         self._command.bind((c.local_address, 0))
         self._command.setblocking(False)
+        self._stamped = {self._command: enable_rx_timestamps(self._command)}
         if c.use_multicast:
             self._data = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             self._data.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
@@ -324,6 +326,7 @@ class NatNetClient:
                                   socket.inet_aton(c.multicast_group)
                                   + socket.inet_aton(c.local_address))
             self._data.setblocking(False)
+            self._stamped[self._data] = enable_rx_timestamps(self._data)
 
     def _send(self, packet: bytes):
         try:
@@ -466,13 +469,15 @@ class NatNetClient:
     def _drain(self, sock: socket.socket):
         for _ in range(_RECV_BATCH):
             try:
-                data, address = sock.recvfrom(65536)
+                # The kernel's arrival time: a frame's stamp must not include how long this
+                # thread waited for a core or the GIL.
+                data, address, arrival = recv_stamped(sock, 65536, self._stamped[sock])
             except (BlockingIOError, InterruptedError):
                 return
             except OSError as exc:
                 _log.debug('NatNet receive error: %s', exc)
                 return
-            self._process(data, address[0], time.time())
+            self._process(data, address[0], arrival)
 
     def _housekeeping(self):
         if not self._ready:

@@ -849,8 +849,9 @@ class MocapFrame:
         precision_timestamp_frac: Precision timestamp fraction (4.1+).
         params: Frame flags (0x01 recording, 0x02 tracked models changed).
         clock_frequency_hz: Server clock frequency from NAT_SERVERINFO (0 = unknown).
-        received_time: Receiver wall clock (``time.time()``) when the datagram arrived, in s;
-            None for frames not received from a socket.
+        received_time: Receiver wall clock (the ``time.time()`` clock) when the datagram
+            arrived, in s: the kernel's receive timestamp on Linux (``SO_TIMESTAMPNS``), else
+            the time it was read; None for frames not received from a socket.
     """
 
     frame_number: int

@@ -5,9 +5,10 @@ Two sources (``mocap.source``), same output (msg_docs/bridges.md):
 * ``natnet``: the project's NatNet client (:mod:`slungload_ros.links.natnet_client`) talks to
   Motive or the simulator. Frames arrive in the client's receive thread; that thread builds the
   PoseStamped messages and calls ``Publisher.publish`` (thread-safe in rclpy, it goes straight to
-  rcl) and touches nothing else of rclpy. The stamp is the frame's receive time (wall clock, the
-  ROS clock of a node without sim time) minus Motive's reported latency (transmit minus
-  mid-exposure), i.e. the mocap time of the frame.
+  rcl) and touches nothing else of rclpy. The stamp is the frame's receive time (the kernel's
+  arrival timestamp where the platform has one, so it does not include how late the thread
+  read the datagram; wall clock, the ROS clock of a node without sim time) minus Motive's
+  reported latency (transmit minus mid-exposure), i.e. the mocap time of the frame.
 * ``relay``: subscribes to PoseStamped topics of another mocap driver (vrpn_mocap, mocap4r2,
   natnet_ros2, ...) with configurable names, converts the frame if asked (Y-up or NED to ENU) and
   republishes under the contract names, frame 'map'.

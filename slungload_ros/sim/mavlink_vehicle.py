@@ -17,9 +17,6 @@ from dataclasses import dataclass, replace
 import logging
 import math
 import socket
-import struct
-import sys
-import time
 from typing import Any, Callable, Deque, Dict, Optional, Tuple
 
 from pymavlink.dialects.v20 import common as mavlink2
@@ -28,6 +25,7 @@ from ..core.errors import ParameterError
 from ..core.thrust_map import ThrustMap
 from ..links.attitude_frames import (AttitudeError, enu_rpy_to_ned_rpy, flu_rates_to_frd,
                                      ned_quaternion_to_enu_rpy)
+from ..links.rx_timestamps import enable_rx_timestamps, recv_stamped
 from ..links.mavlink_endpoint import (ARDUPILOT_THRUST_MODES, COPTER_MODE_GUIDED_NOGPS,
                                       COPTER_MODES, FORCE_DISARM_MAGIC,
                                       PROFILES, PX4_MAIN_MODE_OFFBOARD, PX4_MAIN_MODES,
@@ -231,14 +229,6 @@ class VehicleStats(RxCounters):
     tx_errors: int = 0
 
 
-#: Linux's SO_TIMESTAMPNS (= SCM_TIMESTAMPNS; asm-generic/socket.h), which Python's socket
-#: module does not name; None elsewhere (the poll time is used then).
-_SO_TIMESTAMPNS = getattr(socket, 'SO_TIMESTAMPNS', 35 if sys.platform.startswith('linux')
-                          else None)
-#: Ancillary buffer for one struct timespec.
-_TIMESTAMP_SPACE = socket.CMSG_SPACE(16) if hasattr(socket, 'CMSG_SPACE') else 0
-
-
 class MavlinkVehicle:
     """The vehicle side of the MAVLink link for the simulator (no threads).
 
@@ -288,13 +278,7 @@ class MavlinkVehicle:
         self._sock.setblocking(False)
         # The kernel stamps each datagram on arrival: latency tracing then measures when a
         # setpoint reached the vehicle, not when the 1 kHz loop next polled (0-1 ms later).
-        self._stamped = False
-        if _SO_TIMESTAMPNS is not None:
-            try:
-                self._sock.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
-                self._stamped = True
-            except OSError:
-                pass
+        self._stamped = enable_rx_timestamps(self._sock)
         self.arrival_wall: Optional[float] = None
         self._closed = False
         self._stats = VehicleStats()
@@ -401,15 +385,7 @@ class MavlinkVehicle:
         return n
 
     def _receive(self) -> Tuple[bytes, Tuple[str, int], float]:
-        if not self._stamped:
-            data, addr = self._sock.recvfrom(65535)
-            return data, addr, time.time()
-        data, anc, _flags, addr = self._sock.recvmsg(65535, _TIMESTAMP_SPACE)
-        for level, kind, raw in anc:
-            if level == socket.SOL_SOCKET and kind == _SO_TIMESTAMPNS and len(raw) >= 16:
-                sec, nsec = struct.unpack('qq', raw[:16])
-                return data, addr, sec + nsec * 1e-9
-        return data, addr, time.time()
+        return recv_stamped(self._sock, 65535, self._stamped)
 
     def handle_datagram(self, data: bytes, addr: Tuple[str, int],
                         now_s: Optional[float] = None) -> None:
