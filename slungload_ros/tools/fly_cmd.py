@@ -86,6 +86,9 @@ def register(subparsers) -> None:
     p.add_argument('--port-offset', type=int, default=0, metavar='N',
                    help='move every MAVLink and NatNet port of this vehicle by N (a second '
                    'vehicle on the same host)')
+    p.add_argument('--no-realtime', action='store_true',
+                   help='run every process time-shared (scheduling.policy other, keeping '
+                   'the niceness) instead of the SCHED_FIFO of config/scheduling.yaml')
     p.add_argument('--domain-id', type=int, default=None, metavar='ID',
                    help='ROS_DOMAIN_ID of the graph and the probe (default: $ROS_DOMAIN_ID '
                    'or 0)')
@@ -611,6 +614,10 @@ def run(args) -> int:
         node_ov.update(load_plan_file(args.plan))
     node_ov.update(parse_set(args.set))
     sim_ov.update(parse_set(args.sim_set))
+    rec_ov = {}
+    if args.no_realtime:
+        for ov in (node_ov, sim_ov, rec_ov):
+            ov.update({'scheduling.policy': 'other', 'scheduling.priority': 0})
     plan = _plan_info(node_parameters('mission', files, node_ov), args)
     domain = args.domain_id if args.domain_id is not None else int(
         os.environ.get('ROS_DOMAIN_ID', '0') or 0)
@@ -625,8 +632,8 @@ def run(args) -> int:
     specs = graph_specs(log_dir, args.ns, node_ov, sim_ov, files=files)
     if bag is not None:
         # The recorder starts first so that it holds every message of the flight.
-        rec = graph_specs(log_dir, args.ns, {'output': bag}, None, nodes=('recorder',),
-                          files=files)
+        rec = graph_specs(log_dir, args.ns, {'output': bag, **rec_ov}, None,
+                          nodes=('recorder',), files=files)
         specs = rec + specs
     graph = Graph(specs, log_dir, env={'ROS_DOMAIN_ID': str(domain)}, launcher=args.launcher)
     failure = None
