@@ -163,7 +163,7 @@ def check_bag(summary, log_dir, tmp_path):
 def test_failure_is_reported_and_nothing_is_left_running(tmp_path):
     # A simulator that cannot start (rate out of range) must fail the flight quickly.
     proc, elapsed, log_dir = fly(tmp_path, '--sim-set', 'sim.rate_hz=-5.0',
-                                 '--ready-timeout', '30', timeout=60.0)
+                                 '--ready-timeout', '30', '--no-realtime', timeout=60.0)
     assert proc.returncode == 1
     assert 'mission failed' in proc.stderr and 'sim exited' in proc.stderr, proc.stderr
     summary = json.loads(proc.stdout)
@@ -171,6 +171,16 @@ def test_failure_is_reported_and_nothing_is_left_running(tmp_path):
     assert summary['states_visited'] == [] or summary['states_visited'][-1] == 'Off'
     assert elapsed < 45.0
     assert groups_left(log_dir) == []
+    # --no-realtime reached every process, the simulator and the recorder included, and
+    # kept the niceness of config/scheduling.yaml.
+    import yaml
+    for name in ('sim', 'mocap_bridge', 'drone_bridge', 'estimator', 'controller', 'mission',
+                 'recorder'):
+        doc = yaml.safe_load((log_dir / 'params' / f'{name}.yaml').read_text())
+        flat = doc['/**']['ros__parameters']
+        assert (flat['scheduling.policy'], flat['scheduling.priority']) == ('other', 0), name
+    mission = yaml.safe_load((log_dir / 'params' / 'mission.yaml').read_text())
+    assert mission['/**']['ros__parameters']['scheduling.nice'] == 5
 
 
 def test_summary_definitions_on_a_synthetic_record():
