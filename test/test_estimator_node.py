@@ -191,6 +191,29 @@ def test_publishes_stamped_state_from_fed_poses(rig):
     assert sw.position[0] == pytest.approx(th, abs=0.01)
 
 
+def test_a_frame_whose_partner_is_queued_steps_in_one_callback(rig):
+    # The bridge publishes a frame's two poses back to back: the first callback takes the
+    # queued partner itself, so the pair (and the step with the frame's stamp) needs one
+    # executor wake, not two.
+    quad, load = np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, -0.12])
+    rig.stream(1.0, quad, load)
+    rig.spin_until(lambda: False, 0.05)
+    calls = []
+    handler = rig.node._on_pose
+    rig.node._on_pose = lambda body, msg: (calls.append(body), handler(body, msg))
+    for body in ('quad', 'load'):
+        # Load first this time: the order of the two topics is not a contract.
+        ns = rig.now_ns() - 4_000_000
+        rig.pub_load.publish(rig.pose(ns, load))
+        rig.pub_quad.publish(rig.pose(ns, quad))
+        time.sleep(0.05)  # both samples are queued at the estimator before it wakes
+        calls.clear()
+        assert rig.spin_until(lambda: any(stamp_of(m) == ns for m in rig.states), 1.0)
+        assert len(calls) == 1, calls
+        rig.spin_until(lambda: False, 0.05)
+        assert len(calls) == 1, calls
+
+
 def test_estimates_carry_the_frame_stamps_at_the_control_rate(rig):
     """The phase-locked clock: at 50 Hz mocap, half the estimates carry a frame's stamp."""
     quad, load = np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, -0.12])

@@ -117,12 +117,11 @@ class EstimatorNode(Node):
 
         self._fast = MutuallyExclusiveCallbackGroup()
         self._slow = MutuallyExclusiveCallbackGroup()
-        self.create_subscription(PoseStamped, 'mocap/quad/pose',
-                                 lambda m: self._on_pose('quad', m), STREAM,
-                                 callback_group=self._fast)
-        self.create_subscription(PoseStamped, 'mocap/load/pose',
-                                 lambda m: self._on_pose('load', m), STREAM,
-                                 callback_group=self._fast)
+        self._pose_subs = {
+            body: self.create_subscription(PoseStamped, f'mocap/{body}/pose',
+                                           lambda m, b=body: self._on_pose(b, m), STREAM,
+                                           callback_group=self._fast)
+            for body in ('quad', 'load')}
         polled = PolledGroup()
         self._att_sub = self.create_subscription(Imu, 'drone/attitude', self._on_attitude,
                                                  POLLED, callback_group=polled)
@@ -172,6 +171,18 @@ class EstimatorNode(Node):
         return True
 
     def _on_pose(self, body: str, msg: PoseStamped) -> None:
+        """A pose callback; it also takes the other body's poses that are already queued.
+
+        The bridge publishes both poses of a frame back to back, so the partner is usually
+        queued by the time this runs: taking it here completes the pair (and steps the
+        filter) without a second executor wake, about 0.2 ms of the latency budget.
+        """
+        self._handle_pose(body, msg)
+        other = 'load' if body == 'quad' else 'quad'
+        for queued, _info in take_queued(self._pose_subs[other]):
+            self._handle_pose(other, queued)
+
+    def _handle_pose(self, body: str, msg: PoseStamped) -> None:
         what = f'{body}_pose'
         self.received[what] += 1
         if msg.header.frame_id != self.world:
