@@ -23,10 +23,11 @@ Definitions (msg_docs/bridges.md):
   hops), for the frames sent between the takeoff call and the land call. Without them (a
   simulator that does not publish them), the probe's own: a frame's stamp to the arrival
   of the first ``control/attitude_thrust`` carrying it.
-* control period: inter-arrival of ``control/attitude_thrust`` at the probe from the takeoff
-  call to the land call, by the middleware's receive timestamps (when each sample reached the
-  probe's process, not when its Python callback ran). Fallbacks: ``fallbacks_total`` of
-  ``control/solver`` at the end.
+* control period: the interval between consecutive ``control/attitude_thrust`` messages as the
+  controller published them (the middleware's source timestamps, taken in the controller's
+  process), from the takeoff call to the land call. The probe runs time-shared, so its own
+  receive times would add its scheduling to the figure; the delivery is in the latency.
+* fallbacks: ``fallbacks_total`` of ``control/solver`` at the end.
 * scheduling: per process, the policy its threads run with once the graph is ready
   (``'fifo 50'``, ``'other nice 10'``; config/scheduling.yaml). A chain process at ``other``
   means the machine refused real time (see its log), and the latency figures depend on the
@@ -174,7 +175,8 @@ class FlightRecord:
         states: (t, state) on every change of mission/state.
         phases: (t, phase) on every change of mission/phase.
         truth: (t, quad position (3,), cable angle [rad]) per ground-truth sample.
-        command_times: Receive times of control/attitude_thrust.
+        command_times: Publish times of control/attitude_thrust (the middleware's source
+            timestamp, written by the controller's process; the receive time without one).
         fallbacks_total: Latest ``fallbacks_total`` of control/solver (None if never seen).
         latency_s: (frame stamp, latency) [s]: mocap stamp to command arrival at the probe,
             first command per frame.
@@ -351,14 +353,16 @@ class _Probe:
         polled = PolledGroup()
         self._take_queued = take_queued
         streams = [(PoseStamped, 'mocap/quad/pose', self._on_mocap),
-                   (JointState, 'estimator/state', lambda m, t: self._seen('estimate')),
+                   (JointState, 'estimator/state', lambda m, t, s: self._seen('estimate')),
                    (JointState, 'control/attitude_thrust', self._on_command),
                    (JointState, 'control/solver', self._on_solver),
                    (Odometry, 'sim/ground_truth', self._on_truth_quad),
                    (JointState, 'sim/ground_truth/swing', self._on_truth_swing)]
-        self._streams = [(n.create_subscription(cls, topic, cb, POLLED,
-                                                callback_group=polled), cb)
-                         for cls, topic, cb in streams]
+        self._streams = []
+        for cls, topic, cb in streams:
+            dispatch = self._dispatcher(cb)
+            self._streams.append((n.create_subscription(cls, topic, dispatch, POLLED,
+                                                        callback_group=polled), dispatch))
         n.create_timer(self.POLL_PERIOD_S, self._poll)
         n.create_subscription(Float64MultiArray, 'sim/latency', self._on_sim_latency, EVENTS)
         self.clients = {e: n.create_client(Trigger, f'mission/{e}')
@@ -377,10 +381,21 @@ class _Probe:
     # ---- callbacks (probe thread) ------------------------------------------------------
 
     def _poll(self) -> None:
-        for sub, handle in self._streams:
+        for sub, dispatch in self._streams:
             for msg, info in self._take_queued(sub):
-                ns = int(info.get('received_timestamp') or 0)
-                handle(msg, ns if ns > 0 else time.time_ns())
+                dispatch(msg, info)
+
+    @staticmethod
+    def _dispatcher(handle):
+        """``handle(msg, receive_ns, source_ns)`` as a (msg, message info) callback."""
+        def dispatch(msg, info):
+            info = info if isinstance(info, dict) else {}
+            ns = int(info.get('received_timestamp') or 0)
+            src = int(info.get('source_timestamp') or 0)
+            now = time.time_ns()
+            ns = ns if ns > 0 else now
+            handle(msg, ns, src if src > 0 else ns)
+        return dispatch
 
     def _seen(self, what: str) -> None:
         self.seen[what] = True
@@ -406,7 +421,7 @@ class _Probe:
             age = math.inf
         self.telemetry_up = self.link_up and math.isfinite(age) and 0.0 <= age < 0.2
 
-    def _on_mocap(self, msg, _t_ns: int) -> None:
+    def _on_mocap(self, msg, _t_ns: int, _src_ns: int) -> None:
         self.seen['mocap'] = True
         ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         with self.lock:
@@ -416,10 +431,12 @@ class _Probe:
                 for key in list(self._mocap_stamps)[:1000]:
                     del self._mocap_stamps[key]
 
-    def _on_command(self, msg, now_ns: int) -> None:
+    def _on_command(self, msg, now_ns: int, src_ns: int) -> None:
         ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         with self.lock:
-            self.rec.command_times.append(now_ns * 1e-9)
+            # The period is the controller's: when it published, not when this non-real-time
+            # probe happened to receive (the latency figure covers the delivery).
+            self.rec.command_times.append(src_ns * 1e-9)
             # The first command carrying a mocap frame's stamp was computed from that frame.
             if self._mocap_stamps.get(ns) is False:
                 self._mocap_stamps[ns] = True
@@ -431,21 +448,21 @@ class _Probe:
             self.rec.sim_latency_s.extend(
                 (float(t), float(lat)) for lat, t in zip(msg.data[1::3], msg.data[2::3]))
 
-    def _on_solver(self, msg, _t_ns: int) -> None:
+    def _on_solver(self, msg, _t_ns: int, _src_ns: int) -> None:
         if 'fallbacks_total' in msg.name:
             i = list(msg.name).index('fallbacks_total')
             if i < len(msg.position) and math.isfinite(msg.position[i]):
                 with self.lock:
                     self.rec.fallbacks_total = int(msg.position[i])
 
-    def _on_truth_quad(self, msg, _t_ns: int) -> None:
+    def _on_truth_quad(self, msg, _t_ns: int, _src_ns: int) -> None:
         p = msg.pose.pose.position
         self._quad_truth[_stamp_ns(msg)] = (p.x, p.y, p.z)
         if len(self._quad_truth) > 200:
             for key in list(self._quad_truth)[:100]:
                 del self._quad_truth[key]
 
-    def _on_truth_swing(self, msg, t_ns: int) -> None:
+    def _on_truth_swing(self, msg, t_ns: int, _src_ns: int) -> None:
         # sim/ground_truth and .../swing of one world sample carry the same stamp.
         names = list(msg.name)
         quad = self._quad_truth.pop(_stamp_ns(msg), None)
