@@ -25,10 +25,13 @@ drone_bridge:
 sim:
   ros__parameters:
     scheduling: {policy: fifo, priority: 40, nice: 0}
-# Supervision and logging buffer their input and tolerate being scheduled later.
+# The mission supervises the links: starved behind the real-time processes (two vehicles on
+# one 2-core station) its freshness checks saw a healthy estimator as lost and landed. Real
+# time below the others, so it runs on time but never delays the chain (about 5 % of a core).
 mission:
   ros__parameters:
-    scheduling: {policy: other, priority: 0, nice: 5}
+    scheduling: {policy: fifo, priority: 30, nice: 0}
+# Logging buffers its input (deep histories, receive timestamps) and may run late.
 recorder:
   ros__parameters:
     scheduling: {policy: other, priority: 0, nice: 10}

@@ -179,8 +179,8 @@ def test_failure_is_reported_and_nothing_is_left_running(tmp_path):
         doc = yaml.safe_load((log_dir / 'params' / f'{name}.yaml').read_text())
         flat = doc['/**']['ros__parameters']
         assert (flat['scheduling.policy'], flat['scheduling.priority']) == ('other', 0), name
-    mission = yaml.safe_load((log_dir / 'params' / 'mission.yaml').read_text())
-    assert mission['/**']['ros__parameters']['scheduling.nice'] == 5
+    recorder = yaml.safe_load((log_dir / 'params' / 'recorder.yaml').read_text())
+    assert recorder['/**']['ros__parameters']['scheduling.nice'] == 10
 
 
 def test_summary_definitions_on_a_synthetic_record():

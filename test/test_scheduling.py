@@ -142,7 +142,7 @@ def test_refused_negative_niceness_is_reported():
     assert set(got['threads'].values()) == {'other nice 0'}
 
 
-def test_the_shipped_plan_ranks_the_control_chain_above_the_sim_above_the_rest():
+def test_the_shipped_plan_ranks_the_chain_above_the_sim_above_the_mission_above_the_rest():
     path = os.path.join(default_config_dir(), 'scheduling.yaml')
     req = {n: SchedulingRequest.from_params(load_param_files([path], node=n))
            for n in ('mocap_bridge', 'estimator', 'controller', 'drone_bridge', 'sim',
@@ -150,6 +150,6 @@ def test_the_shipped_plan_ranks_the_control_chain_above_the_sim_above_the_rest()
     chain = [req[n] for n in ('mocap_bridge', 'estimator', 'controller', 'drone_bridge')]
     assert all(r.policy == 'fifo' for r in chain)
     assert req['sim'].policy == 'fifo'
-    assert min(r.priority for r in chain) > req['sim'].priority > 0
-    for n in ('mission', 'recorder'):
-        assert req[n].policy == 'other' and req[n].nice > 0
+    assert min(r.priority for r in chain) > req['sim'].priority > req['mission'].priority > 0
+    assert req['mission'].policy == 'fifo'
+    assert req['recorder'].policy == 'other' and req['recorder'].nice > 0
