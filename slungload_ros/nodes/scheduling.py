@@ -109,7 +109,7 @@ class SchedulingResult:
         """One line for the node's log."""
         now = (f'SCHED_{self.policy.upper()} priority {self.priority}'
                if self.policy in _REALTIME else f'SCHED_OTHER nice {self.nice}')
-        line = f'scheduling: {now} on {self.threads} threads'
+        line = f'scheduling: {now}' + (f' on {self.threads} threads' if self.threads else '')
         if self.error:
             line += f' ({self.error})'
         return line
