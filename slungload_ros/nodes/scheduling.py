@@ -208,11 +208,16 @@ def apply_scheduling(request: SchedulingRequest) -> SchedulingResult:
         except OSError as exc:
             errors.append(_why(exc, f'SCHED_{request.policy.upper()} {request.priority}'))
             # Threads set before the refusal go back, so that the process has one policy.
+            stuck = 0
             for tid in done_rt:
                 try:
                     os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+                except ProcessLookupError:
+                    continue
                 except OSError:
-                    pass
+                    stuck += 1
+            if stuck:
+                errors.append(f'{stuck} threads could not return to SCHED_OTHER')
         done |= done_rt
     return SchedulingResult(request, policy, priority, nice, len(done),
                             '; '.join(errors) or None)
