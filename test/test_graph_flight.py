@@ -215,3 +215,45 @@ def test_summary_definitions_on_a_synthetic_record():
     assert abs(s['control_period_ms']['p50'] - 10.0) < 1e-6
     assert s['latency_ms'] == {'p50': 3.0, 'p99': 3.98}
     assert s['fallbacks'] == 3 and s['duration_s'] == 41.0
+
+
+class _FakeGraph:
+    def check(self):
+        pass
+
+
+class _FakeProbe:
+    """Answers mission/<event> from a script; the state follows a successful call."""
+
+    def __init__(self, answers, then_state):
+        self.answers, self.then_state = list(answers), then_state
+        self.state, self.phase, self.calls = 'Off', None, 0
+
+    def call(self, event, timeout_s):
+        self.calls += 1
+        ok, msg = self.answers.pop(0)
+        if ok:
+            self.state = self.then_state
+        return ok, msg
+
+
+def test_init_is_retried_only_while_a_link_was_never_received():
+    from slungload_ros.tools.fly_cmd import _FlightFailed, _step
+    from slungload_ros.tools.progress import Progress
+    quiet = Progress('fly', enabled=False)
+    never = (False, 'init refused: attitude telemetry: never received (timeout 0.50 s)')
+    # Discovery still running: refused twice, then accepted.
+    probe = _FakeProbe([never, never, (True, 'Idle')], 'Idle')
+    _step(_FakeGraph(), probe, quiet, 'init', 'Idle', 5.0, retry_s=10.0)
+    assert probe.calls == 3 and probe.state == 'Idle'
+    # A link that was up and went quiet is a real fault: no retry.
+    lost = (False, 'init refused: attitude telemetry: none for 0.62 s (timeout 0.50 s)')
+    probe = _FakeProbe([lost, (True, 'Idle')], 'Idle')
+    with pytest.raises(_FlightFailed, match='none for 0.62 s'):
+        _step(_FakeGraph(), probe, quiet, 'init', 'Idle', 5.0, retry_s=10.0)
+    assert probe.calls == 1
+    # Never received for longer than the retry time: fails with the mission's reason.
+    probe = _FakeProbe([never] * 10, 'Idle')
+    with pytest.raises(_FlightFailed, match='never received'):
+        _step(_FakeGraph(), probe, quiet, 'init', 'Idle', 5.0, retry_s=0.6)
+    assert 2 <= probe.calls <= 3

@@ -564,10 +564,24 @@ def _wait(graph: Graph, probe: _Probe, pred, timeout_s: float, what: str,
         time.sleep(0.05)
 
 
-def _step(graph, probe, progress, event, want_state, timeout_s, want_phase=None) -> None:
+def _step(graph, probe, progress, event, want_state, timeout_s, want_phase=None,
+          retry_s: float = 0.0) -> None:
+    """Call mission/<event> and wait for the state (and phase) it leads to.
+
+    ``retry_s`` > 0: a refusal because the mission has not yet received some link at all
+    ('never received': it is still discovering the graph, which takes seconds on a loaded
+    machine) is retried for that long. Any other refusal fails the flight at once.
+    """
     progress.phase(f'mission/{event}')
     before = probe.state
-    ok, message = probe.call(event, timeout_s=15.0)
+    deadline = time.monotonic() + retry_s
+    while True:
+        ok, message = probe.call(event, timeout_s=15.0)
+        if ok or 'never received' not in message or time.monotonic() >= deadline:
+            break
+        progress.phase(f'mission/{event} refused ({message}); retrying')
+        graph.check()
+        time.sleep(0.5)
     if not ok:
         raise _FlightFailed(f'mission/{event} refused: {message}')
     _wait(graph, probe, lambda: probe.state == want_state, timeout_s,
@@ -580,7 +594,7 @@ def _step(graph, probe, progress, event, want_state, timeout_s, want_phase=None)
 def _fly(graph: Graph, probe: _Probe, progress: Progress, plan: dict, args) -> None:
     waypoints, tol, delivery = plan['waypoints'], plan['tolerance'], plan['delivery']
     t_end = time.monotonic() + args.timeout
-    _step(graph, probe, progress, 'init', 'Idle', 15.0)
+    _step(graph, probe, progress, 'init', 'Idle', 15.0, retry_s=args.ready_timeout)
     _step(graph, probe, progress, 'takeoff', 'Hover', plan['takeoff_timeout'] + 15.0,
           'hovering')
     _step(graph, probe, progress, 'automatic', 'Auto', 15.0)
