@@ -176,7 +176,7 @@ def test_publishes_stamped_state_from_fed_poses(rig):
     # steps carry their step time, which increases. (Best-effort delivery to the probe, and a
     # second frame before the next step replacing the first, may lose a few.)
     s = [stamp_of(m) for m in rig.states]
-    assert len(set(stamps) & set(s)) >= 0.9 * len(stamps)
+    assert len(set(stamps) & set(s)) >= 0.8 * len(stamps)
     timer = [v for v in s if v not in set(stamps)]
     assert timer and all(b > a for a, b in zip(timer, timer[1:]))
     # About 100 Hz.

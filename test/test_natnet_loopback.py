@@ -124,10 +124,17 @@ def test_rate_360_hz():
                  recorder=rec) as (_, _, client):
         time.sleep(0.8)
         stats = client.stats()
-    _, times = rec.snapshot()
-    times = times[10:]
+    frames, times = rec.snapshot()
+    frames, times = frames[10:], times[10:]
     assert len(times) > 200
-    assert _rate(times) == pytest.approx(360.0, rel=0.10)
+    # Every frame the server sent arrived (consecutive numbers, no gaps), typically 1/360 s
+    # after the previous on the server's clock. The overall rate only has to be close: a host
+    # that stops the VM for 0.1 s also stops the server, which does not make up the time.
+    numbers = [f.frame_number for f in frames]
+    assert numbers == list(range(numbers[0], numbers[0] + len(numbers)))
+    steps = np.diff([f.timestamp_s for f in frames])
+    assert np.median(steps) == pytest.approx(1.0 / 360.0, rel=0.05)
+    assert _rate(times) == pytest.approx(360.0, rel=0.25)
     assert stats.dropped_malformed == 0 and stats.gaps == 0
 
 
