@@ -24,6 +24,10 @@
       mocap_timeout_s: 0.5       # no pose of either body for this long [s]
       attitude_timeout_s: 0.5    # no drone/attitude for this long [s]
       estimate_timeout_s: 0.3    # no estimator/state for this long [s]
+      # The mission's own update did not run for this long while flying -> land: the whole
+      # station stalled (its setpoints stopped too). A shorter stall is not taken for link
+      # loss; the link timeouts then count from its end.
+      station_stall_s: 0.5       # [s]
     flight:
       takeoff_rate_mps: 0.3      # climb rate of the hover law's altitude set point [m/s]
       landing_rate_mps: 0.2      # descent rate of the landing law [m/s]

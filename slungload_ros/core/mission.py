@@ -121,6 +121,10 @@ class MissionConfig:
         mocap_timeout_s: Link loss after this long without a pose of either body [s].
         attitude_timeout_s: Link loss after this long without attitude telemetry [s].
         estimate_timeout_s: Link loss after this long without a state estimate [s].
+        station_stall_s: Land if the mission itself was not run for this long while flying:
+            the ground station stalled, so its setpoints stopped too [s]. A shorter stall
+            (longer than half the shortest link timeout) is not taken for link loss: the link
+            timeouts then count from the end of the stall.
         breach_margin_m: The vehicle may leave the geofence by this much before it lands [m].
         cable_length_m: l [m] (vehicle.cable_length_m).
     """
@@ -134,6 +138,7 @@ class MissionConfig:
     mocap_timeout_s: float = 0.5
     attitude_timeout_s: float = 0.5
     estimate_timeout_s: float = 0.3
+    station_stall_s: float = 0.5
     breach_margin_m: float = 0.3
     cable_length_m: float = 1.12
 
@@ -155,6 +160,7 @@ class MissionConfig:
                                            cls.attitude_timeout_s),
                    estimate_timeout_s=_num(p, 'freshness.estimate_timeout_s',
                                            cls.estimate_timeout_s),
+                   station_stall_s=_num(p, 'freshness.station_stall_s', cls.station_stall_s),
                    breach_margin_m=_num(p, 'geofence.breach_margin_m', cls.breach_margin_m,
                                         strict=False),
                    cable_length_m=_num(p, 'vehicle.cable_length_m', cls.cable_length_m))
@@ -210,6 +216,7 @@ class MissionCounters:
     accepted_goals: int = 0
     refused_goals: int = 0
     automatic_landings: int = 0
+    station_stalls: int = 0
     last_refusal: str = ''
     last_landing_reason: str = ''
 
@@ -251,6 +258,8 @@ class Mission:
         self._land_t0 = 0.0
         self._land_z0 = 0.0
         self._stale_since: Optional[float] = None
+        self._last_update: Optional[float] = None
+        self._resumed_at = -math.inf
 
     # ----------------------------------------------------------------- inputs
     def on_mocap(self, now: float, body: str, position: Sequence[float]) -> None:
@@ -287,9 +296,13 @@ class Mission:
 
     # ----------------------------------------------------------------- queries
     def age(self, now: float, what: str) -> float:
-        """Seconds since ``what`` ('quad', 'load', 'attitude', 'estimate') was last seen."""
+        """Seconds since ``what`` ('quad', 'load', 'attitude', 'estimate') was last seen.
+
+        After a stall of the mission itself (:meth:`update`), counted from the end of the
+        stall: nothing could have been received while the station did not run.
+        """
         t = self._seen.get(what)
-        return math.inf if t is None else now - t
+        return math.inf if t is None else now - max(t, self._resumed_at)
 
     def _timeout(self, what: str) -> float:
         return {'quad': self.cfg.mocap_timeout_s, 'load': self.cfg.mocap_timeout_s,
@@ -447,7 +460,32 @@ class Mission:
 
     # ----------------------------------------------------------------- periodic
     def update(self, now: float) -> List[Notice]:
-        """Advance phases and apply the automatic landings; returns what happened."""
+        """Advance phases and apply the automatic landings; returns what happened.
+
+        Called periodically (mission.update_hz). A gap since the previous call means the
+        mission itself did not run (the ground station stalled, not a link): longer than
+        ``station_stall_s`` while flying it lands and says so; longer than half the shortest
+        link timeout the link ages restart at ``now`` (see :meth:`age`).
+        """
+        notices: List[Notice] = []
+        gap = 0.0 if self._last_update is None else now - self._last_update
+        self._last_update = now
+        cfg = self.cfg
+        shortest = min(cfg.mocap_timeout_s, cfg.attitude_timeout_s, cfg.estimate_timeout_s)
+        if gap > 0.5 * shortest:
+            self.counters.station_stalls += 1
+            if self.state in FLYING and gap >= cfg.station_stall_s:
+                return [self._auto_land(now, f'ground station stalled: the mission did not '
+                                             f'run for {gap:.2f} s (limit '
+                                             f'{cfg.station_stall_s:.2f} s)')]
+            self._resumed_at = now
+            if self.state in FLYING:
+                notices.append(Notice('warn', f'the mission did not run for {gap:.2f} s '
+                                              '(ground station stall): link timeouts count '
+                                              'from now'))
+        return notices + self._update_states(now)
+
+    def _update_states(self, now: float) -> List[Notice]:
         if self.state in FLYING:
             ok, why = self.links_ok(now)
             if not ok:

@@ -124,6 +124,9 @@ PARAMETERS: Dict[str, ParamSpec] = {
                                        1e-3, 60.0),
     'freshness.estimate_timeout_s': _P('Estimate older than this is stale: mission lands, '
                                        'controller descends open-loop [s]', 1e-3, 60.0),
+    'freshness.station_stall_s': _P('Mission lands when its own update did not run for this '
+                                    'long while flying (station stall); shorter stalls restart '
+                                    'the link timeouts [s]', 1e-3, 60.0),
     'flight.takeoff_rate_mps': _P('Climb rate of the hover law\'s altitude set point [m/s]',
                                   1e-3, 5.0),
     'flight.landing_rate_mps': _P('Descent rate of the landing law [m/s]', 1e-3, 5.0),
