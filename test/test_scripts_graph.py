@@ -1,0 +1,69 @@
+"""Tier 3: the shell path a user types, start_graph.sh, mission.sh, stop_graph.sh, end to end.
+
+The graph runs in its own ROS domain and on ports moved by a free offset; mission.sh uses the
+pip-only `slungload call` / `slungload echo` (no ros2 CLI here). Selected with ``-m graph``.
+"""
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+from slungload_ros.tools.graph import free_port_offset, group_alive
+
+pytestmark = pytest.mark.graph
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+DOMAIN_ID = 76
+
+
+def _env():
+    bin_dir = os.path.dirname(sys.executable)
+    return dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID), PYTHON=sys.executable,
+                PATH=bin_dir + os.pathsep + os.environ.get('PATH', ''),
+                PYTHONPATH=ROOT + os.pathsep + os.environ.get('PYTHONPATH', ''))
+
+
+def _script(name, *args, timeout):
+    return subprocess.run(['bash', os.path.join(ROOT, 'scripts', name)] + list(args),
+                          capture_output=True, text=True, timeout=timeout, env=_env(), cwd=ROOT)
+
+
+def test_start_graph_then_mission_sh_flies_and_stop_graph_leaves_nothing(tmp_path):
+    log_dir = tmp_path / 'graph'
+    offset = free_port_offset(300 + os.getpid() % 50)
+    started = _script('start_graph.sh', '--log-dir', str(log_dir), '--port-offset',
+                      str(offset), '--set', 'plan.waypoints_m=[0.0, 0.0, 1.0, 0.4, 0.0, 1.0]',
+                      '--set', 'plan.dwell_s=[1.0, 2.0]', timeout=60)
+    assert started.returncode == 0, started.stderr
+    pids = [line.split() for line in (log_dir / 'graph.pids').read_text().splitlines()]
+    assert [p[0] for p in pids] == ['sim', 'mocap_bridge', 'drone_bridge', 'estimator',
+                                    'controller', 'mission']
+    try:
+        flown = _script('mission.sh', '--timeout', '90', timeout=240)
+    finally:
+        stopped = _script('stop_graph.sh', '--log-dir', str(log_dir), timeout=60)
+    assert flown.returncode == 0, flown.stdout[-2000:] + flown.stderr[-2000:]
+    out = flown.stdout
+    # Each call, then the state it led to, in the order of the issue.
+    order = ['mission/state: Off', 'mission/init', 'mission/state: Idle', 'mission/takeoff',
+             'mission/state: Hover, mission/phase: hovering', 'mission/automatic',
+             'mission/state: Auto, mission/phase: holding', 'mission/land',
+             'mission/state: Idle, mission/phase: landed', 'mission/kill',
+             'mission/state: Off', 'mission complete']
+    pos = 0
+    for line in order:
+        pos = out.index(line, pos) + len(line)
+    assert stopped.returncode == 0, stopped.stderr
+    assert [int(p[2]) for p in pids if group_alive(int(p[2]))] == []
+    # The nodes applied their scheduling plan, or said why not.
+    for name in ('mocap_bridge', 'estimator', 'controller', 'drone_bridge', 'mission', 'sim'):
+        assert 'scheduling: SCHED_' in (log_dir / f'{name}.log').read_text(), name
+
+
+def test_mission_sh_refuses_on_a_graph_that_is_not_there(tmp_path):
+    # No graph in this domain: mission.sh must give up with a reason, not hang or pass.
+    flown = _script('mission.sh', '--timeout', '3', timeout=60)
+    assert flown.returncode != 0
+    assert 'mission.sh:' in flown.stderr
