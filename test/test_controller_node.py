@@ -229,6 +229,31 @@ def test_stale_estimate_in_flight_descends_open_loop(rig):
     assert law_of(rig) == 1 and rig.node.mode == 'hover'
 
 
+def test_a_station_stall_is_not_taken_for_a_stale_estimate(rig):
+    # The whole station pauses 0.35 s (longer than the 0.3 s estimate timeout): on resume
+    # the watchdog must not start the open-loop descent before the estimator had a chance.
+    rig.mission('Hover', 'hovering', (0.0, 0.0, 1.0))
+    rig.feed(0.3, hover_xi(1.0))
+    real = rig.node._now_ns
+    jump = [0]
+    rig.node._now_ns = lambda: real() + jump[0]
+    try:
+        jump[0] = int(0.35e9)
+        # The watchdog is the first to run after the resume, before any estimate arrives.
+        rig.node._on_watchdog()
+        assert rig.node.mode == 'hover'
+        n = len(rig.solver)
+        rig.feed(0.2, hover_xi(1.0))
+        laws = [int(m.position[4]) for m in rig.solver[n:]]
+        assert laws and 2 not in laws, laws
+        assert rig.node.mode == 'hover'
+        # Without estimates after the stall, the descent starts one timeout after it.
+        timeout = rig.node.params['freshness.estimate_timeout_s']
+        assert rig.spin_until(lambda: rig.node.mode == 'open_loop', timeout + 1.0)
+    finally:
+        rig.node._now_ns = real
+
+
 def test_idle_without_estimates_keeps_idle_thrust_streaming(rig):
     rig.mission('Idle', 'idle')
     rig.feed(0.1, hover_xi(0.0))

@@ -104,6 +104,8 @@ class ControllerNode(Node):
         self._selected: Optional[str] = None
         self.u_last: Optional[np.ndarray] = None
         self._last_rx_ns: Optional[int] = None
+        self._last_tick_ns: Optional[int] = None
+        self._resumed_ns = 0
         self._last_est_ns = -1
         self._last_est: Optional[StateEstimate] = None
         self._index = None
@@ -287,7 +289,17 @@ class ControllerNode(Node):
 
     def _on_watchdog(self) -> None:
         now = self._now_ns()
-        if self._last_rx_ns is not None and now - self._last_rx_ns <= self.est_timeout_ns:
+        last_tick, self._last_tick_ns = self._last_tick_ns, now
+        if last_tick is not None and now - last_tick > self.est_timeout_ns // 2:
+            # This timer did not run (the station stalled, not the estimator): the estimate
+            # timeout counts from now, as in the mission (core/mission.py, station stalls).
+            self._resumed_ns = now
+            self.get_logger().warning(f'the controller did not run for '
+                                      f'{(now - last_tick) * 1e-9:.2f} s (station stall): '
+                                      'estimate timeout counts from now',
+                                      throttle_duration_sec=1.0)
+        if (self._last_rx_ns is not None
+                and now - max(self._last_rx_ns, self._resumed_ns) <= self.est_timeout_ns):
             return
         mode = self._select()
         with self._lock:
