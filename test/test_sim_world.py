@@ -53,6 +53,8 @@ def world_and_endpoint(profile='px4', **overrides):
         endpoint.start()
         world.start()
         assert wait_for(lambda: endpoint.vehicle_status().connected, 5.0)
+        # The first heartbeat goes out at the first step, ground truth a few steps later.
+        assert wait_for(lambda: world.ground_truth() is not None, 5.0)
         yield world, endpoint
     finally:
         if world is not None:

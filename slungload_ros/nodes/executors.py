@@ -22,6 +22,7 @@ from typing import Callable, List, Optional
 
 import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.exceptions import InvalidHandle
 from rclpy.executors import (ConditionReachedException, Executor, ExternalShutdownException,
                              MultiThreadedExecutor, ShutdownException, TimeoutException)
 
@@ -144,7 +145,13 @@ class GraphExecutor(MultiThreadedExecutor):
         for future in self._futures[:]:
             if future.done():
                 self._futures.remove(future)
-                future.result()  # re-raise what the callback raised
+                try:
+                    future.result()  # re-raise what the callback raised
+                except InvalidHandle:
+                    # A callback that raced the shutdown met a destroyed guard condition or
+                    # entity; only outside a shutdown is that an error.
+                    if not self._is_shutdown:
+                        raise
 
 
 def run_node(name: str, make_node: Callable[[], 'rclpy.node.Node'],
