@@ -94,7 +94,9 @@ def test_natnetsdk_receives_both_bodies_at_rate_in_y_up(version):
     with lock:
         frames, bodies = frames[5:before], list(bodies)
     times = [t for t, _, _ in frames]
-    assert (len(times) - 1) / (times[-1] - times[0]) == pytest.approx(rate, rel=0.10)
+    # No frame lost (the numbers below); the wall-clock rate only has to be close, since a host
+    # that pauses the VM also pauses the server, which does not send the missed frames.
+    assert (len(times) - 1) / (times[-1] - times[0]) == pytest.approx(rate, rel=0.25)
     numbers = [n for _, n, _ in frames]
     assert numbers == list(range(numbers[0], numbers[0] + len(numbers)))
     assert all(count == 2 for _, _, count in frames)

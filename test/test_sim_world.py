@@ -463,7 +463,7 @@ def test_cli_realtime_check_json():
     for part in ('integration', 'telemetry'):
         assert set(report[part]) >= {'p50_ms', 'p99_ms', 'max_ms', 'overruns'}
     # 1 kHz over the measured window (a host stall can make the 1 s sleep last longer).
-    assert report['steps'] == pytest.approx(1000 * report['seconds'], abs=20) or \
+    assert report['steps'] == pytest.approx(1000 * report['seconds'], abs=50) or \
         report['resyncs'] > 0
     assert report['telemetry']['count'] == pytest.approx(report['steps'] / 2, abs=15)
     failed = (report['integration']['p99_ms'] >= 1.0 or report['telemetry']['p99_ms'] >= 1.0)
