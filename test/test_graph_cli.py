@@ -76,7 +76,8 @@ def test_echo_once_prints_one_message_like_ros2_topic_echo(graph):
 
 
 def test_topics_lists_types_and_rates(graph):
-    p = slungload('topics', '--wait', '3', '--rates', '2')
+    # Discovery announces endpoints one by one; a stalled VM needs more than a few seconds.
+    p = slungload('topics', '--wait', '8', '--rates', '2')
     assert p.returncode == 0, p.stderr
     for line in ('/mocap/quad/pose', '/drone/attitude', '/estimator/state', '/mission/state'):
         assert line in p.stdout
