@@ -380,18 +380,19 @@ def test_config_validation(params):
         make(params).on_mocap(0.0, 'payload', [0, 0, 0])
 
 
-def _pause(rig, seconds):
-    """The whole station stops: no input arrives and the mission does not run."""
-    rig.t += seconds
-
-
-def test_a_short_station_stall_is_not_taken_for_link_loss(params):
+def _stalled_in_auto(params, seconds):
+    """A mission in Auto whose station then stops for ``seconds``: no input, no update."""
     m = make(params)
     rig = Rig(m)
     rig.to(S.AUTO)
     rig.run(0.5)
+    rig.t += seconds
+    return m, rig
+
+
+def test_a_short_station_stall_is_not_taken_for_link_loss(params):
     # 0.35 s: longer than the 0.3 s estimate timeout, shorter than the 0.5 s stall limit.
-    _pause(rig, 0.35)
+    m, rig = _stalled_in_auto(params, 0.35)
     notices = m.update(rig.t)
     assert m.state == S.AUTO
     assert [n.level for n in notices] == ['warn']
@@ -402,11 +403,7 @@ def test_a_short_station_stall_is_not_taken_for_link_loss(params):
 
 
 def test_after_a_stall_the_link_timeouts_count_from_its_end(params):
-    m = make(params)
-    rig = Rig(m)
-    rig.to(S.AUTO)
-    rig.run(0.5)
-    _pause(rig, 0.35)
+    m, rig = _stalled_in_auto(params, 0.35)
     rig.live.discard('estimate')        # the estimator does not come back
     timeout = m.cfg.estimate_timeout_s
     assert [n.level for n in rig.run(timeout - 0.05)] == ['warn'] and m.state == S.AUTO
@@ -420,7 +417,7 @@ def test_a_long_station_stall_in_flight_lands_and_says_so(params):
     rig = Rig(m)
     rig.to(S.HOVER, Phase.HOVERING)
     rig.run(0.2)
-    _pause(rig, 0.6)
+    rig.t += 0.6                        # the station stops
     notices = m.update(rig.t)
     assert m.state == S.IDLE and m.phase == Phase.LANDING
     assert len(notices) == 1 and 'ground station stalled' in notices[0].message
@@ -433,6 +430,6 @@ def test_a_station_stall_on_the_ground_changes_nothing(params):
     rig = Rig(m)
     rig.to(S.IDLE)
     rig.run(0.2)
-    _pause(rig, 2.0)
+    rig.t += 2.0                        # the station stops
     assert m.update(rig.t) == [] and (m.state, m.phase) == (S.IDLE, Phase.IDLE)
     assert m.counters.station_stalls == 1

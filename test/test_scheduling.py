@@ -34,11 +34,11 @@ _CHILD = textwrap.dedent('''
         t.start()
     result = apply_scheduling(SchedulingRequest(*json.loads(sys.argv[1])))
     late_tid = []
+    started = threading.Event()
     late = threading.Thread(target=lambda: (late_tid.append(threading.get_native_id()),
-                                            stop.wait()))
+                                            started.set(), stop.wait()))
     late.start()
-    while not late_tid:
-        pass
+    started.wait()
     threads = {{str(t): describe_thread(t) for t in thread_ids()}}
     stop.set()
     for t in early + [late]:

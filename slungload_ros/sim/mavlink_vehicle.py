@@ -367,7 +367,7 @@ class MavlinkVehicle:
         n = 0
         while n < 100000:
             try:
-                data, addr, arrival = self._receive()
+                data, addr, arrival = recv_stamped(self._sock, 65535, self._stamped)
             except (BlockingIOError, InterruptedError):
                 break
             except OSError as exc:
@@ -383,9 +383,6 @@ class MavlinkVehicle:
             finally:
                 self.arrival_wall = None
         return n
-
-    def _receive(self) -> Tuple[bytes, Tuple[str, int], float]:
-        return recv_stamped(self._sock, 65535, self._stamped)
 
     def handle_datagram(self, data: bytes, addr: Tuple[str, int],
                         now_s: Optional[float] = None) -> None:
