@@ -240,6 +240,25 @@ def test_link_loss_lands_and_says_why(params, lost, text, state):
     np.testing.assert_allclose(m.reference, [0.0, 0.0, m.landing.ground_z_m])
 
 
+def test_land_during_an_automatic_landing_is_refused_with_its_reason(params):
+    m = make(params)
+    rig = Rig(m)
+    rig.to(S.AUTO, Phase.HOVERING)
+    rig.live.discard('estimate')
+    rig.run(m.cfg.estimate_timeout_s + 0.1)
+    assert (m.state, m.phase) == (S.IDLE, Phase.LANDING)
+    rig.live.add('estimate')
+    d = rig.request(Event.LAND)
+    assert not d.accepted
+    assert d.reason.startswith('land refused: already landing (link loss: ')
+    assert 'state estimate' in d.reason
+    # A landing that was asked for has no reason to add.
+    m2 = make(params)
+    rig2 = Rig(m2)
+    rig2.to(S.IDLE, Phase.LANDING)
+    assert rig2.request(Event.LAND).reason == 'land refused: already landing'
+
+
 def test_link_loss_on_the_ground_does_not_land(params):
     m = make(params)
     rig = Rig(m)

@@ -256,6 +256,7 @@ class Mission:
         self._free_since: Optional[float] = None
         self._detector = TouchdownDetector(landing)
         self._land_t0 = 0.0
+        self._landing_automatic = False
         self._land_z0 = 0.0
         self._stale_since: Optional[float] = None
         self._last_update: Optional[float] = None
@@ -361,8 +362,11 @@ class Mission:
     def _not_allowed(self, event: Event) -> str:
         s = self.state
         if event == Event.LAND and s == MissionState.IDLE:
-            return ('land refused: already landing' if self.phase == Phase.LANDING
-                    else 'land refused: already on the ground (Idle)')
+            if self.phase != Phase.LANDING:
+                return 'land refused: already on the ground (Idle)'
+            # Say why: a script that asked to land may not know the mission landed on its own.
+            why = self.counters.last_landing_reason if self._landing_automatic else ''
+            return 'land refused: already landing' + (f' ({why})' if why else '')
         if event == Event.LAND and s == MissionState.OFF:
             return 'land refused: motors are off (Off)'
         allowed = [k[0].value for k in TRANSITIONS if k[1] == event]
@@ -437,10 +441,11 @@ class Mission:
         self.state = MissionState.OFF
         self.phase = Phase.OFF
 
-    def _begin_landing(self, now: float) -> None:
+    def _begin_landing(self, now: float, automatic: bool = False) -> None:
         snap = self.snapshot
         self.state = MissionState.IDLE
         self.phase = Phase.LANDING
+        self._landing_automatic = automatic
         self._detector.reset()
         self._land_t0 = now
         self._stale_since = None
@@ -453,7 +458,7 @@ class Mission:
 
     def _auto_land(self, now: float, reason: str) -> Notice:
         old = self.state
-        self._begin_landing(now)
+        self._begin_landing(now, automatic=True)
         self.counters.automatic_landings += 1
         self.counters.last_landing_reason = reason
         return Notice('warn', f'landing ({old.value} -> Idle): {reason}')
