@@ -102,7 +102,12 @@ def test_both_bodies_at_rate_with_positions_within_noise(version):
     frames, times = rec.snapshot()
     frames, times = frames[5:], times[5:]
     assert len(frames) >= 60
-    assert _rate(times) == pytest.approx(50.0, rel=0.10)
+    # No frame lost, 1/50 s apart on the server's clock; the wall-clock rate only has to be
+    # close (a paused VM pauses the server too, and it does not send the missed frames).
+    numbers = [f.frame_number for f in frames]
+    assert numbers == list(range(numbers[0], numbers[0] + len(numbers)))
+    assert np.median(np.diff([f.timestamp_s for f in frames])) == pytest.approx(0.02, rel=0.05)
+    assert _rate(times) == pytest.approx(50.0, rel=0.25)
     assert stats.gaps == 0 and stats.dropped == 0 and stats.invalid_tracking == 0
     for name, (pos, quat, _) in (('quad', QUAD), ('load', LOAD)):
         samples = [f.body(name) for f in frames]
