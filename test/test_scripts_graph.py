@@ -16,6 +16,8 @@ pytestmark = pytest.mark.graph
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DOMAIN_ID = 76
+# What the mission logs when it lands because it did not run (slungload_ros.core.mission).
+STATION_STALL = 'ground station stalled'
 
 
 def _env():
@@ -30,8 +32,7 @@ def _script(name, *args, timeout):
                           capture_output=True, text=True, timeout=timeout, env=_env(), cwd=ROOT)
 
 
-def test_start_graph_then_mission_sh_flies_and_stop_graph_leaves_nothing(tmp_path):
-    log_dir = tmp_path / 'graph'
+def _fly_once(log_dir):
     offset = free_port_offset(300 + os.getpid() % 50)
     started = _script('start_graph.sh', '--log-dir', str(log_dir), '--port-offset',
                       str(offset), '--set', 'plan.waypoints_m=[0.0, 0.0, 1.0, 0.4, 0.0, 1.0]',
@@ -44,7 +45,23 @@ def test_start_graph_then_mission_sh_flies_and_stop_graph_leaves_nothing(tmp_pat
         flown = _script('mission.sh', '--timeout', '90', timeout=240)
     finally:
         stopped = _script('stop_graph.sh', '--log-dir', str(log_dir), timeout=60)
-    assert flown.returncode == 0, flown.stdout[-2000:] + flown.stderr[-2000:]
+    assert stopped.returncode == 0, stopped.stderr
+    assert [int(p[2]) for p in pids if group_alive(int(p[2]))] == []
+    return flown
+
+
+def test_start_graph_then_mission_sh_flies_and_stop_graph_leaves_nothing(tmp_path):
+    log_dir = tmp_path / 'graph'
+    flown = _fly_once(log_dir)
+    mission_log = (log_dir / 'mission.log').read_text()
+    if flown.returncode != 0 and STATION_STALL in mission_log:
+        # The host did not run the mission for station_stall_s, so it landed, as it must
+        # (test_mission_core covers that rule). That says nothing of the scripts: fly again.
+        log_dir = tmp_path / 'graph_again'
+        flown = _fly_once(log_dir)
+        mission_log = (log_dir / 'mission.log').read_text()
+    assert flown.returncode == 0, (flown.stdout[-2000:] + flown.stderr[-2000:]
+                                   + '\nmission.log:\n' + mission_log[-3000:])
     out = flown.stdout
     # Each call, then the state it led to, in the order of the issue.
     order = ['mission/state: Off', 'mission/init', 'mission/state: Idle', 'mission/takeoff',
@@ -55,8 +72,6 @@ def test_start_graph_then_mission_sh_flies_and_stop_graph_leaves_nothing(tmp_pat
     pos = 0
     for line in order:
         pos = out.index(line, pos) + len(line)
-    assert stopped.returncode == 0, stopped.stderr
-    assert [int(p[2]) for p in pids if group_alive(int(p[2]))] == []
     # The nodes applied their scheduling plan, or said why not.
     for name in ('mocap_bridge', 'estimator', 'controller', 'drone_bridge', 'mission', 'sim'):
         assert 'scheduling: SCHED_' in (log_dir / f'{name}.log').read_text(), name
