@@ -19,6 +19,7 @@ from .mpc import CondensedQP, MPCDuController, MPCIController, condense
 from .params import (AttitudeModel, ControllerParams, EstimatorParams, SolverParams,
                      VehicleParams, default_config_dir, default_config_files, flatten,
                      load_param_files)
+from .station_clock import StationClock
 from .thrust_map import ThrustMap, fit_thrust_table
 
 __all__ = [
@@ -37,5 +38,6 @@ __all__ = [
     'CondensedQP', 'MPCDuController', 'MPCIController', 'condense',
     'AttitudeModel', 'ControllerParams', 'EstimatorParams', 'SolverParams', 'VehicleParams',
     'default_config_dir', 'default_config_files', 'flatten', 'load_param_files',
+    'StationClock',
     'ThrustMap', 'fit_thrust_table',
 ]

@@ -33,6 +33,7 @@ import numpy as np
 from .errors import ParameterError
 from .flight_laws import LandingParams, TouchdownDetector
 from .flight_plan import FlightPlan, Geofence, PlanProgress, swing_magnitude
+from .station_clock import StationClock
 
 __all__ = ['MissionState', 'Event', 'Phase', 'TRANSITIONS', 'MissionConfig', 'VehicleSnapshot',
            'Decision', 'Notice', 'Mission', 'FLYING']
@@ -259,8 +260,9 @@ class Mission:
         self._landing_automatic = False
         self._land_z0 = 0.0
         self._stale_since: Optional[float] = None
-        self._last_update: Optional[float] = None
-        self._resumed_at = -math.inf
+        # A gap of half the shortest link timeout would already eat into it: a stall.
+        self._clock = StationClock(0.5 * min(config.mocap_timeout_s, config.attitude_timeout_s,
+                                             config.estimate_timeout_s))
 
     # ----------------------------------------------------------------- inputs
     def on_mocap(self, now: float, body: str, position: Sequence[float]) -> None:
@@ -302,8 +304,7 @@ class Mission:
         After a stall of the mission itself (:meth:`update`), counted from the end of the
         stall: nothing could have been received while the station did not run.
         """
-        t = self._seen.get(what)
-        return math.inf if t is None else now - max(t, self._resumed_at)
+        return self._clock.age(now, self._seen.get(what))
 
     def _timeout(self, what: str) -> float:
         return {'quad': self.cfg.mocap_timeout_s, 'load': self.cfg.mocap_timeout_s,
@@ -473,17 +474,14 @@ class Mission:
         link timeout the link ages restart at ``now`` (see :meth:`age`).
         """
         notices: List[Notice] = []
-        gap = 0.0 if self._last_update is None else now - self._last_update
-        self._last_update = now
         cfg = self.cfg
-        shortest = min(cfg.mocap_timeout_s, cfg.attitude_timeout_s, cfg.estimate_timeout_s)
-        if gap > 0.5 * shortest:
+        gap = self._clock.update(now)
+        if gap > self._clock.resume_gap_s:
             self.counters.station_stalls += 1
             if self.state in FLYING and gap >= cfg.station_stall_s:
                 return [self._auto_land(now, f'ground station stalled: the mission did not '
                                              f'run for {gap:.2f} s (limit '
                                              f'{cfg.station_stall_s:.2f} s)')]
-            self._resumed_at = now
             if self.state in FLYING:
                 notices.append(Notice('warn', f'the mission did not run for {gap:.2f} s '
                                               '(ground station stall): link timeouts count '

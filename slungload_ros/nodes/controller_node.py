@@ -34,6 +34,7 @@ from ..core.flight_laws import (LAW_HOVER, LAW_IDLE, LAW_LAND, LAW_TRACK, HoverC
                                 bumpless_start)
 from ..core.metrics import percentiles
 from ..core.params import ControllerParams, VehicleParams
+from ..core.station_clock import StationClock
 from .estimator_node import COMMAND_NAMES, STATE_FIELDS, ns_to_time, stamp_ns
 from .graph_diagnostics import (OK, WARN, DiagnosticThresholds, RateMeter, above_level,
                                 make_array, make_status, rate_level, ratio_level, worst)
@@ -104,8 +105,8 @@ class ControllerNode(Node):
         self._selected: Optional[str] = None
         self.u_last: Optional[np.ndarray] = None
         self._last_rx_ns: Optional[int] = None
-        self._last_tick_ns: Optional[int] = None
-        self._resumed_ns = 0
+        # The watchdog's own gaps are station stalls, not a silent estimator.
+        self._station = StationClock(0.5 * self.est_timeout_ns * 1e-9)
         self._last_est_ns = -1
         self._last_est: Optional[StateEstimate] = None
         self._index = None
@@ -289,17 +290,14 @@ class ControllerNode(Node):
 
     def _on_watchdog(self) -> None:
         now = self._now_ns()
-        last_tick, self._last_tick_ns = self._last_tick_ns, now
-        if last_tick is not None and now - last_tick > self.est_timeout_ns // 2:
-            # This timer did not run (the station stalled, not the estimator): the estimate
-            # timeout counts from now, as in the mission (core/mission.py, station stalls).
-            self._resumed_ns = now
-            self.get_logger().warning(f'the controller did not run for '
-                                      f'{(now - last_tick) * 1e-9:.2f} s (station stall): '
-                                      'estimate timeout counts from now',
+        t = now * 1e-9
+        gap = self._station.update(t)
+        if gap > self._station.resume_gap_s:
+            self.get_logger().warning(f'the controller did not run for {gap:.2f} s (station '
+                                      'stall): estimate timeout counts from now',
                                       throttle_duration_sec=1.0)
-        if (self._last_rx_ns is not None
-                and now - max(self._last_rx_ns, self._resumed_ns) <= self.est_timeout_ns):
+        last_rx = None if self._last_rx_ns is None else self._last_rx_ns * 1e-9
+        if self._station.age(t, last_rx) <= self.est_timeout_ns * 1e-9:
             return
         mode = self._select()
         with self._lock:
@@ -307,7 +305,6 @@ class ControllerNode(Node):
         if mode is None:
             self.mode = None
             return
-        t = now * 1e-9
         if mode == 'idle':
             if self.mode != 'idle':
                 self.get_logger().info(f'flight law {self.mode} -> idle (no estimate)')
