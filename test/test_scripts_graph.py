@@ -18,6 +18,13 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DOMAIN_ID = 76
 # What the mission logs when it lands because it did not run (slungload_ros.core.mission).
 STATION_STALL = 'ground station stalled'
+# This test is about the scripts, not the link timeouts (test_mission_core, test_mission_node
+# and test_controller_node cover those). The CI VM stops single processes for up to ~0.35 s
+# (one vCPU not run by its host: the mission, on the other, saw the estimator silent for
+# 0.32 s and landed as it must at the 0.3 s default), so the graph here gets 1 s timeouts.
+LENIENT_LINKS = ['--set', 'freshness.mocap_timeout_s=1.0', '--set',
+                 'freshness.attitude_timeout_s=1.0', '--set', 'freshness.estimate_timeout_s=1.0',
+                 '--set', 'freshness.station_stall_s=1.0']
 
 
 def _env():
@@ -36,7 +43,7 @@ def _fly_once(log_dir):
     offset = free_port_offset(300 + os.getpid() % 50)
     started = _script('start_graph.sh', '--log-dir', str(log_dir), '--port-offset',
                       str(offset), '--set', 'plan.waypoints_m=[0.0, 0.0, 1.0, 0.4, 0.0, 1.0]',
-                      '--set', 'plan.dwell_s=[1.0, 2.0]', timeout=60)
+                      '--set', 'plan.dwell_s=[1.0, 2.0]', *LENIENT_LINKS, timeout=60)
     assert started.returncode == 0, started.stderr
     pids = [line.split() for line in (log_dir / 'graph.pids').read_text().splitlines()]
     assert [p[0] for p in pids] == ['sim', 'mocap_bridge', 'drone_bridge', 'estimator',
@@ -55,8 +62,8 @@ def test_start_graph_then_mission_sh_flies_and_stop_graph_leaves_nothing(tmp_pat
     flown = _fly_once(log_dir)
     mission_log = (log_dir / 'mission.log').read_text()
     if flown.returncode != 0 and STATION_STALL in mission_log:
-        # The host did not run the mission for station_stall_s, so it landed, as it must
-        # (test_mission_core covers that rule). That says nothing of the scripts: fly again.
+        # The host did not run the mission for even 1 s, so it landed, as it must. That
+        # says nothing of the scripts: fly again.
         log_dir = tmp_path / 'graph_again'
         flown = _fly_once(log_dir)
         mission_log = (log_dir / 'mission.log').read_text()
@@ -72,6 +79,9 @@ def test_start_graph_then_mission_sh_flies_and_stop_graph_leaves_nothing(tmp_pat
     pos = 0
     for line in order:
         pos = out.index(line, pos) + len(line)
+    for name in ('mission', 'controller'):
+        params = (log_dir / 'params' / f'{name}.yaml').read_text()
+        assert "'freshness.estimate_timeout_s': 1.0" in params, name
     # The nodes applied their scheduling plan, or said why not.
     for name in ('mocap_bridge', 'estimator', 'controller', 'drone_bridge', 'mission', 'sim'):
         assert 'scheduling: SCHED_' in (log_dir / f'{name}.log').read_text(), name
