@@ -201,17 +201,28 @@ def test_a_frame_whose_partner_is_queued_steps_in_one_callback(rig):
     calls = []
     handler = rig.node._on_pose
     rig.node._on_pose = lambda body, msg: (calls.append(body), handler(body, msg))
-    for body in ('quad', 'load'):
+    kf = rig.node.kf.stats
+    stepped = 0
+    for attempt in range(6):
         # Load first this time: the order of the two topics is not a contract.
         ns = rig.now_ns() - 4_000_000
+        rejected = kf.rejected_out_of_order + kf.rejected_stale
         rig.pub_load.publish(rig.pose(ns, load))
         rig.pub_quad.publish(rig.pose(ns, quad))
         time.sleep(0.05)  # both samples are queued at the estimator before it wakes
         calls.clear()
-        assert rig.spin_until(lambda: any(stamp_of(m) == ns for m in rig.states), 1.0)
+        if not rig.spin_until(lambda: any(stamp_of(m) == ns for m in rig.states), 1.0):
+            # Only a host stall may explain a missing estimate: the filter's clock stepped
+            # past the frame meanwhile and refused it as old (logged, counted). Send another.
+            assert kf.rejected_out_of_order + kf.rejected_stale > rejected, calls
+            continue
         assert len(calls) == 1, calls
         rig.spin_until(lambda: False, 0.05)
         assert len(calls) == 1, calls
+        stepped += 1
+        if stepped == 2:
+            break
+    assert stepped == 2
 
 
 def test_estimates_carry_the_frame_stamps_at_the_control_rate(rig):

@@ -224,8 +224,9 @@ def test_natnet_loss_20_percent_drops_a_fifth_of_the_frames():
             client.start()
             time.sleep(1.5)
             faults = world.stats().faults['natnet']
-            time.sleep(0.05)  # let the last delivered frames arrive
+            time.sleep(0.05)  # let the frames delivered so far arrive
             client_stats = client.stats()
+            later = world.stats().faults['natnet']
         finally:
             client.close()
     # Every frame published while the client was connected was offered to the fault model;
@@ -238,8 +239,9 @@ def test_natnet_loss_20_percent_drops_a_fifth_of_the_frames():
         replay.send(b'x')
     assert replay.stats().dropped_loss == faults.dropped_loss
     assert faults.delivered == faults.offered - faults.dropped_loss
-    # Loopback loses nothing else: the client received exactly the frames let through.
-    assert faults.delivered <= client_stats.frames <= faults.delivered + 12
+    # Loopback loses nothing else: the client received every frame let through before its
+    # count was read, and none that had not been let through by then.
+    assert faults.delivered <= client_stats.frames <= later.delivered
     assert client_stats.gaps >= faults.dropped_loss - 2
     assert client_stats.dropped_malformed == 0 and client_stats.dropped_stale == 0
 
