@@ -8,7 +8,8 @@
 #   done); land -> Idle, phase landed; kill -> Off.
 # Uses `ros2 service call` / `ros2 topic echo` when the ros2 CLI exists, else `slungload call` /
 # `slungload echo` (one subscriber per latched topic for the whole mission). Exits 1 as soon as
-# a call is refused or the mission lands on its own (link loss, geofence, take-off timeout).
+# a call is refused or the mission lands on its own (link loss, geofence, take-off timeout,
+# station stall), and then prints the mission's reason (its last_landing_reason on /diagnostics).
 set -euo pipefail
 
 NS=''
@@ -17,7 +18,7 @@ while [ $# -gt 0 ]; do
   case "$1" in
     --ns) NS="/${2#/}"; shift 2 ;;
     --timeout) TIMEOUT="${2:?--timeout needs seconds}"; shift 2 ;;
-    -h|--help) sed -n '2,10p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,12p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "mission.sh: unknown argument $1" >&2; exit 2 ;;
   esac
 done
@@ -51,29 +52,50 @@ else
   exit 2
 fi
 latest() { sed -n 's/^data: *//p' "$WORK/$1" 2> /dev/null | tail -n 1 | tr -d "'\""; }
+# The mission's last_landing_reason, from its /diagnostics status "<ns>/mission: state" (published
+# every diagnostics.period_s, 1 s): why it landed on its own.
+landing_reason() {
+  local out
+  if command -v ros2 > /dev/null 2>&1; then
+    out="$(timeout 4 ros2 topic echo --full-length /diagnostics diagnostic_msgs/msg/DiagnosticArray 2> /dev/null || true)"
+  else
+    out="$(slungload echo /diagnostics --duration 3 --truncate-length 0 2> /dev/null || true)"
+  fi
+  printf '%s\n' "$out" | awk -v want="$NS/mission: state" '
+    /^ *(- )?name:/ { v = $0; sub(/^ *(- )?name: */, "", v); gsub(/^['"'"'"]|['"'"'"]$/, "", v); cur = v }
+    cur == want && /key: *last_landing_reason/ { grab = 1; next }
+    grab && /value:/ { v = $0; sub(/^ *value: */, "", v); gsub(/^['"'"'"]|['"'"'"]$/, "", v); reason = v; grab = 0 }
+    END { if (reason != "") print reason }'
+}
 watch state
 watch phase
 
 wait_for() {  # wait_for STATE [PHASE]: until mission/state is STATE (and mission/phase PHASE)
-  local want="$1" want_phase="${2:-}"
+  local want="$1" want_phase="${2:-}" why=""
   local deadline=$((SECONDS + TIMEOUT)) state='' phase='' seen=0
   while [ $SECONDS -lt $deadline ]; do
     state="$(latest state || true)"
+    phase="$(latest phase || true)"
     if [ "$state" = "$want" ]; then
       seen=1
       if [ -z "$want_phase" ]; then
         echo "  mission/state: $state"; return 0
       fi
-      phase="$(latest phase || true)"
       if [ "$phase" = "$want_phase" ]; then
         echo "  mission/state: $state, mission/phase: $phase"; return 0
       fi
+    fi
+    # Landing while waiting for anything but the landing (or Off): the mission gave up on its
+    # own, possibly before this loop ever saw the state the call led to.
+    if [ "$want" != Off ] && [ "$want_phase" != landed ]; then
       case "$phase" in
-        landing|landed) [ "$want_phase" != landed ] && {
-          echo "mission.sh: the mission is $phase on its own (link loss, geofence or take-off timeout: see the mission log)" >&2
-          return 1; } ;;
+        landing|landed)
+          why="$(landing_reason)"
+          echo "mission.sh: the mission is $phase on its own: ${why:-no reason on /diagnostics; see the mission log}" >&2
+          return 1 ;;
       esac
-    elif [ "$seen" = 1 ] && [ -n "$state" ]; then
+    fi
+    if [ "$seen" = 1 ] && [ -n "$state" ] && [ "$state" != "$want" ]; then
       echo "mission.sh: mission/state left $want on its own: now $state" >&2
       return 1
     fi
@@ -83,17 +105,29 @@ wait_for() {  # wait_for STATE [PHASE]: until mission/state is STATE (and missio
   return 1
 }
 
+explain_landing() {  # a refusal while the mission lands on its own: say why it lands
+  local phase why
+  phase="$(latest phase || true)"
+  case "$phase" in
+    landing|landed)
+      why="$(landing_reason)"
+      echo "mission.sh: the mission is $phase on its own: ${why:-no reason on /diagnostics; see the mission log}" >&2 ;;
+  esac
+}
+
 step() {  # step EVENT: call mission/EVENT and fail on success=false
   echo "mission/$1"
   local out
   if ! out="$(call "$1" 2>&1)"; then
     echo "$out" >&2
     echo "mission.sh: mission/$1 call failed" >&2
+    explain_landing
     exit 1
   fi
   if echo "$out" | grep -Eiq 'success[=:]? *(false|False)'; then
     echo "$out" >&2
     echo "mission.sh: mission/$1 refused" >&2
+    explain_landing
     exit 1
   fi
 }

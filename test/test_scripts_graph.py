@@ -5,6 +5,7 @@ pip-only `slungload call` / `slungload echo` (no ros2 CLI here). Selected with `
 """
 
 import os
+import re
 import subprocess
 import sys
 
@@ -92,3 +93,25 @@ def test_mission_sh_refuses_on_a_graph_that_is_not_there(tmp_path):
     flown = _script('mission.sh', '--timeout', '3', timeout=60)
     assert flown.returncode != 0
     assert 'mission.sh:' in flown.stderr
+
+
+def test_mission_sh_stops_with_the_reason_when_the_mission_lands_on_its_own(tmp_path):
+    # A take-off that cannot complete in 0.5 s: the mission lands on its own during
+    # mission.sh's wait for 'hovering', and mission.sh must say why, from /diagnostics.
+    log_dir = tmp_path / 'graph'
+    offset = free_port_offset(400 + os.getpid() % 50)
+    started = _script('start_graph.sh', '--log-dir', str(log_dir), '--port-offset',
+                      str(offset), '--set', 'mission.takeoff_timeout_s=0.5', *LENIENT_LINKS,
+                      timeout=60)
+    assert started.returncode == 0, started.stderr
+    pids = [line.split() for line in (log_dir / 'graph.pids').read_text().splitlines()]
+    try:
+        flown = _script('mission.sh', '--timeout', '60', timeout=180)
+    finally:
+        stopped = _script('stop_graph.sh', '--log-dir', str(log_dir), timeout=60)
+    assert stopped.returncode == 0, stopped.stderr
+    assert [int(p[2]) for p in pids if group_alive(int(p[2]))] == []
+    assert flown.returncode == 1, flown.stdout + flown.stderr
+    assert 'mission/takeoff' in flown.stdout and 'mission/automatic' not in flown.stdout
+    assert re.search(r'mission.sh: the mission is land(ing|ed) on its own: take-off not '
+                     r'complete after', flown.stderr), flown.stderr
