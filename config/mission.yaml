@@ -10,8 +10,13 @@
 # `-p controller.type:=lqi` on each, or a file with a `/**: ros__parameters: controller:` block.
 #
 # World z: the thesis's runs hover at z = 1 m (evaluate.yaml). The load hangs
-# vehicle.cable_length_m (1.12 m) below the quadrotor, so in an arena with the floor at the
-# mocap origin raise mission.hover_height_m and the plan above cable length + clearance.
+# vehicle.cable_length_m (1.12 m) below the quadrotor, so the floor must be well below the
+# mocap origin: these defaults describe the arena of the simulator (config/sim.yaml), floor at
+# z = -0.5 m, the quadrotor standing at -0.45 m, hovering 1.45 m above that at z = 1 m.
+# In your arena set flight.ground_z_m to the z your mocap reports for the quadrotor standing
+# on the floor (init is refused when it is off by more than landing.ground_check_m: a wrong
+# value ends the landing in the air or in the floor). With the origin on the floor, raise
+# mission.hover_height_m and the plan above cable length + clearance.
 /**:
   ros__parameters:
     frames:
@@ -31,9 +36,10 @@
     flight:
       takeoff_rate_mps: 0.3      # climb rate of the hover law's altitude set point [m/s]
       landing_rate_mps: 0.2      # descent rate of the landing law [m/s]
-      ground_z_m: 0.0            # world z of the quadrotor standing on the ground [m]
+      ground_z_m: -0.45          # world z of the quadrotor standing on the ground [m]
     landing:
-      touchdown_height_m: 0.05   # touchdown once z - ground_z <= this [m]
+      touchdown_height_m: 0.02   # touchdown once z - ground_z <= this (the rest is a drop) [m]
+      ground_check_m: 0.05       # init refused if the quad on the floor is further off [m]
       touchdown_speed_mps: 0.1   # ... or once stalled: |vz| below this
       touchdown_hold_s: 0.5      #     for this long
       stall_error_m: 0.2         #     while this far above the descending set point [m]
@@ -77,7 +83,7 @@ controller:
 mission:
   ros__parameters:
     mission:
-      hover_height_m: 1.0        # take-off altitude above flight.ground_z_m [m]
+      hover_height_m: 1.45       # take-off altitude above flight.ground_z_m (z = 1 m) [m]
       altitude_tolerance_m: 0.1  # take-off complete within this of the hover altitude [m]
       free_swing_rad: 0.1        # "load hangs free": cable angle from vertical below this [rad]
       free_hold_s: 1.0           # ... with altitude and taut cable, for this long [s]

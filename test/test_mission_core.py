@@ -35,7 +35,8 @@ class Rig:
         self.m = mission
         self.t = 100.0
         self.l = l
-        self.pos = np.array([0.0, 0.0, 0.0])
+        # On the floor, where flight.ground_z_m says the quadrotor stands.
+        self.pos = np.array([0.0, 0.0, mission.landing.ground_z_m])
         self.vel = np.zeros(3)
         self.swing = (0.0, 0.0)
         self.live = {'quad', 'load', 'attitude', 'estimate'}
@@ -175,7 +176,7 @@ def test_init_refused_when_the_drone_reports_its_link_down(params):
 def test_takeoff_sets_the_hover_reference_over_the_takeoff_point(params):
     m = make(params)
     rig = Rig(m)
-    rig.pos = np.array([0.4, -0.3, 0.02])
+    rig.pos = np.array([0.4, -0.3, m.landing.ground_z_m + 0.02])
     rig.to(S.HOVER, Phase.TAKING_OFF)
     np.testing.assert_allclose(m.reference, [0.4, -0.3, m.hover_altitude()])
     np.testing.assert_allclose(m.takeoff_point, [0.4, -0.3])
@@ -259,6 +260,25 @@ def test_land_during_an_automatic_landing_is_refused_with_its_reason(params):
     assert rig2.request(Event.LAND).reason == 'land refused: already landing'
 
 
+@pytest.mark.parametrize('dz,where', [(0.3, 'touchdown would be expected 0.30 m below the floor'),
+                                      (-0.2, 'the landing would end 0.20 m above the floor')])
+def test_init_refused_when_the_quadrotor_stands_off_ground_z(params, dz, where):
+    m = make(params)
+    rig = Rig(m)
+    rig.pos = np.array([0.0, 0.0, m.landing.ground_z_m + dz])
+    d = rig.request(Event.INIT)
+    assert not d.accepted and m.state == S.OFF
+    assert where in d.reason
+    assert 'limit landing.ground_check_m 0.05 m' in d.reason
+    # Within the limit, or with the check off (0), init goes ahead.
+    rig.pos = np.array([0.0, 0.0, m.landing.ground_z_m + 0.04])
+    assert rig.request(Event.INIT).accepted
+    m2 = make(params, **{'landing.ground_check_m': 0.0})
+    rig2 = Rig(m2)
+    rig2.pos = np.array([0.0, 0.0, m2.landing.ground_z_m + dz])
+    assert rig2.request(Event.INIT).accepted
+
+
 def test_link_loss_on_the_ground_does_not_land(params):
     m = make(params)
     rig = Rig(m)
@@ -274,7 +294,7 @@ def test_landing_ends_at_touchdown(params):
     rate = m.landing.rate_mps
     rig.vel = np.array([0.0, 0.0, -rate])
     notices = []
-    while rig.pos[2] > 0.0 and m.phase == Phase.LANDING:
+    while rig.pos[2] > m.landing.ground_z_m and m.phase == Phase.LANDING:
         rig.pos = rig.pos + rig.vel * 0.02
         notices += rig.run(0.02)
     assert m.phase == Phase.LANDED and m.state == S.IDLE

@@ -85,7 +85,9 @@ class Rig:
             self.clients[ev] = pr.create_client(Trigger, f'mission/{ev}', callback_group=group)
         self.Trigger, self.PoseStamped, self.Imu = Trigger, PoseStamped, Imu
         self.JointState, self.PointStamped, self.String = JointState, PointStamped, String
-        self.pos = np.zeros(3)
+        # On the floor, where flight.ground_z_m says the quadrotor stands.
+        self.ground_z = self.node.core.landing.ground_z_m
+        self.pos = np.array([0.0, 0.0, self.ground_z])
         self.cable = 1.12
         self.live = {'mocap', 'attitude', 'estimate'}
 
@@ -196,7 +198,7 @@ def rig(ros):
 def test_parameters_from_yaml_and_override_file(rig):
     p = rig.node.params
     assert p['plan.waypoints_m'] == [0.0, 0.0, 1.0, 1.5, 1.0, 1.0, 0.0, 0.0, 1.0]
-    assert p['mission.hover_height_m'] == 1.0
+    assert p['mission.hover_height_m'] == 1.45 and p['flight.ground_z_m'] == -0.45
     assert p['mission.drone_timeout_s'] == 0.5 and p['plan.dwell_s'] == [0.3]
     assert p['geofence.min_m'] == [-2.5, -2.5, 0.5]
     assert rig.node.describe_parameter('plan.waypoints_m').type == 8  # DOUBLE_ARRAY
@@ -242,6 +244,24 @@ def test_init_refused_by_the_drone_changes_nothing(rig):
     assert rig.state() == ('Off', 'off') and rig.calls == ['arm']
 
 
+def test_init_refused_when_the_quadrotor_is_not_where_ground_z_says(rig):
+    # Mocap puts the standing quadrotor 0.45 m above flight.ground_z_m (the floor at the
+    # mocap origin, a config for a floor below it): touchdown would be looked for 0.45 m
+    # below the floor.
+    rig.pos = np.array([0.0, 0.0, rig.ground_z + 0.45])
+    rig.run(0.3)
+    res, _ = rig.call('init')
+    assert not res.success
+    assert res.message.startswith(f'init refused: the quadrotor stands at z '
+                                  f'{rig.ground_z + 0.45:.3f} m but flight.ground_z_m is')
+    assert 'touchdown would be expected 0.45 m below the floor' in res.message
+    assert rig.state() == ('Off', 'off') and rig.calls == []
+    # Standing where the config says: accepted.
+    rig.pos = np.array([0.0, 0.0, rig.ground_z + 0.03])
+    rig.run(0.3)
+    assert rig.call('init')[0].success
+
+
 def test_hanging_drone_bridge_times_out_without_blocking_the_mission(rig):
     rig.delay['arm'] = 1.5
     rig.run(0.3)
@@ -278,7 +298,7 @@ def test_flight_with_manual_goals_and_geofence(rig):
     assert rig.node.core.counters.refused_goals == 2
     # Land, descend, landed, kill: Off.
     assert rig.call('land')[0].success
-    while rig.pos[2] > 0.0 and rig.state()[1] == 'landing':
+    while rig.pos[2] > rig.ground_z and rig.state()[1] == 'landing':
         rig.pos = rig.pos - [0.0, 0.0, 0.05]
         rig.run(0.05)
     assert rig.run(1.0, lambda: rig.state() == ('Idle', 'landed'))
@@ -324,7 +344,8 @@ def test_kill_goes_off_even_when_drone_kill_fails(rig):
     res, _ = rig.call('kill')
     assert not res.success and 'drone/kill refused: link down' in res.message
     assert rig.state() == ('Off', 'off')
-    # And with no drone bridge at all.
+    # And with no drone bridge at all (the vehicle is back on the floor).
+    rig.pos = np.array([0.0, 0.0, rig.ground_z])
     rig.probe.destroy_service(rig.drone_services['arm'])
     rig.run(0.2)
     res, _ = rig.call('init')

@@ -65,3 +65,24 @@ def test_missing_file_and_bad_yaml(tmp_path):
     f.write_text('node:\n  params: 1\n')
     with pytest.raises(ParameterError, match='ros__parameters'):
         load_param_files([str(f)])
+
+
+def test_mission_arena_matches_the_simulator():
+    # The landing counts height from flight.ground_z_m: it must be where the simulated
+    # quadrotor stands, or every simulated landing ends in the air (it once ended 0.45 m up
+    # and the vehicle fell the rest at 3 m/s). And the take-off goes to the plan's height.
+    import os
+    from slungload_ros.core.flight_laws import LandingParams
+    from slungload_ros.core.flight_plan import FlightPlan
+    from slungload_ros.core.mission import MissionConfig
+    from slungload_ros.sim.plant import PlantConfig
+    config = os.path.join(os.path.dirname(__file__), '..', 'config')
+    mission = load_param_files([os.path.join(config, 'mission.yaml')], node='mission')
+    sim = load_param_files([os.path.join(config, 'sim.yaml')], node='sim')
+    rest = PlantConfig(ground_z_m=sim['sim.ground_z_m'],
+                       quad_rest_height_m=sim['sim.quad_rest_height_m']).quad_rest_z
+    landing = LandingParams.from_params(mission)
+    assert landing.ground_z_m == pytest.approx(rest)
+    hover_z = landing.ground_z_m + MissionConfig.from_params(mission).hover_height_m
+    assert hover_z == pytest.approx(FlightPlan.from_params(mission).waypoints[0].position[2])
+    assert hover_z == pytest.approx(1.0)  # the thesis's hover height

@@ -111,7 +111,7 @@ class LandingParams:
 
     rate_mps: float = 0.2
     ground_z_m: float = 0.0
-    touchdown_height_m: float = 0.05
+    touchdown_height_m: float = 0.02
     touchdown_speed_mps: float = 0.1
     touchdown_hold_s: float = 0.5
     stall_error_m: float = 0.2

@@ -128,6 +128,9 @@ class MissionConfig:
             timeouts then count from the end of the stall.
         breach_margin_m: The vehicle may leave the geofence by this much before it lands [m].
         cable_length_m: l [m] (vehicle.cable_length_m).
+        ground_check_m: Init is refused when the quadrotor, standing on the ground (Off),
+            is further than this from ``flight.ground_z_m`` in z: touchdown detection and the
+            open-loop descent both count height from that value [m]. 0 turns the check off.
     """
 
     hover_height_m: float = 1.0
@@ -142,6 +145,7 @@ class MissionConfig:
     station_stall_s: float = 0.5
     breach_margin_m: float = 0.3
     cable_length_m: float = 1.12
+    ground_check_m: float = 0.05
 
     @classmethod
     def from_params(cls, p: dict) -> 'MissionConfig':
@@ -164,7 +168,9 @@ class MissionConfig:
                    station_stall_s=_num(p, 'freshness.station_stall_s', cls.station_stall_s),
                    breach_margin_m=_num(p, 'geofence.breach_margin_m', cls.breach_margin_m,
                                         strict=False),
-                   cable_length_m=_num(p, 'vehicle.cable_length_m', cls.cable_length_m))
+                   cable_length_m=_num(p, 'vehicle.cable_length_m', cls.cable_length_m),
+                   ground_check_m=_num(p, 'landing.ground_check_m', cls.ground_check_m,
+                                       strict=False))
 
 
 @dataclass
@@ -345,6 +351,9 @@ class Mission:
                 return self._no(f'init refused: {why}')
             if self._drone_link is False:
                 return self._no('init refused: drone/status reports the link down')
+            why = self._ground_mismatch()
+            if why:
+                return self._no(f'init refused: {why}')
         elif event == Event.TAKEOFF:
             if self.phase == Phase.LANDING:
                 return self._no("takeoff refused: still landing; wait for phase 'landed'")
@@ -359,6 +368,23 @@ class Mission:
             if not ok:
                 return self._no(f'{event.value} refused: {why}')
         return Decision(True, f'{self.state.value} -> {target.value}', self.state, self.phase)
+
+    def _ground_mismatch(self) -> str:
+        """Why the quadrotor's mocap z on the ground contradicts flight.ground_z_m, or ''."""
+        limit = self.cfg.ground_check_m
+        quad = self._pose.get('quad')
+        if limit <= 0.0 or quad is None:
+            return ''
+        ground = self.landing.ground_z_m
+        off = float(quad[2]) - ground
+        if abs(off) <= limit:
+            return ''
+        effect = (f'the landing would end {-off:.2f} m above the floor' if off < 0.0 else
+                  f'touchdown would be expected {off:.2f} m below the floor')
+        return (f'the quadrotor stands at z {quad[2]:.3f} m but flight.ground_z_m is '
+                f'{ground:.3f} m ({abs(off):.2f} m apart, limit landing.ground_check_m '
+                f'{limit:.2f} m): {effect}. Set flight.ground_z_m to the z of the quadrotor '
+                'standing on the floor')
 
     def _not_allowed(self, event: Event) -> str:
         s = self.state

@@ -47,7 +47,8 @@ __all__ = ['MissionNode', 'main']
 SOURCES = (('vehicle.yaml', 'mission'), ('mission.yaml', 'mission'))
 PREFIXES = ('vehicle.cable_length_m', 'rates.', 'frames.world', 'frames.base', 'freshness.',
             'flight.landing_rate_mps', 'flight.ground_z_m', 'landing.touchdown_',
-            'landing.stall_error_m', 'landing.open_loop_max_s', 'diagnostics.period_s',
+            'landing.stall_error_m', 'landing.open_loop_max_s', 'landing.ground_check_m',
+            'diagnostics.period_s',
             'diagnostics.rate_', 'mission.', 'plan.', 'geofence.')
 
 

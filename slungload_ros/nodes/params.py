@@ -134,6 +134,9 @@ PARAMETERS: Dict[str, ParamSpec] = {
                             -100.0, 100.0),
     'landing.touchdown_height_m': _P('Touchdown once z - ground_z is at most this [m]',
                                      0.0, 10.0),
+    'landing.ground_check_m': _P('Init refused when the quadrotor on the ground is further '
+                                 'than this from flight.ground_z_m in z; 0: no check [m]',
+                                 0.0, 10.0),
     'landing.touchdown_speed_mps': _P('Stalled descent: |vz| below this [m/s]', 1e-4, 5.0),
     'landing.touchdown_hold_s': _P('Stalled descent must last this long [s]', 0.0, 60.0),
     'landing.stall_error_m': _P('Stalled: this far above the descending set point [m]',
