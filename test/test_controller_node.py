@@ -203,10 +203,11 @@ def test_landing_then_landed(rig):
     rig.feed(0.3, hover_xi(1.0))
     assert law_of(rig) == 2
     assert abs(rig.cmds[-1][1].position[0] - rig.vehicle.f_eq) < 1.5
-    rig.feed(0.2, hover_xi(0.0))  # at ground height: touchdown, minimum thrust
+    ground = rig.node.landing_params.ground_z_m
+    rig.feed(0.2, hover_xi(ground))  # at ground height: touchdown, minimum thrust
     assert rig.cmds[-1][1].position[0] == rig.vehicle.f_min
     rig.mission('Idle', 'landed')
-    rig.feed(0.2, hover_xi(0.0))
+    rig.feed(0.2, hover_xi(ground))
     assert law_of(rig) == 0
 
 
@@ -214,11 +215,12 @@ def test_stale_estimate_in_flight_descends_open_loop(rig):
     rig.mission('Hover', 'hovering', (0.0, 0.0, 1.0))
     rig.feed(0.3, hover_xi(1.0))
     rig.cmds.clear()
-    t0 = time.monotonic()
+    last_rx_ns = rig.node._last_rx_ns
     timeout = rig.node.params['freshness.estimate_timeout_s']
     assert rig.spin_until(lambda: len(rig.cmds) > 20, timeout + 1.0)
-    first = rig.cmds[0][0] - t0
-    assert first >= timeout - 0.05
+    # On the controller's clock: not before the timeout since the last estimate it received
+    # (the harness's own clock would add its spin after the last publication).
+    assert stamp_of(rig.cmds[0][1]) - last_rx_ns >= timeout * 1e9
     ratio = rig.node.params['landing.open_loop_thrust_ratio']
     for _, m in rig.cmds:
         assert m.position[0] == pytest.approx(ratio * rig.vehicle.f_eq)
