@@ -64,6 +64,8 @@ def test_short_mission_through_the_graph(tmp_path):
     assert 5.0 < summary['control_period_ms']['p50'] < 20.0
     assert summary['latency_ms']['p50'] is not None and summary['latency_ms']['p50'] > 0.0
     assert summary['fallbacks'] is not None
+    # A landing that ends on the floor: the last centimetres drop at well under 1 m/s.
+    assert 0.1 < summary['touchdown_speed_mps'] < 1.0
     assert elapsed < 90.0
     assert groups_left(log_dir) == []
     check_scheduling(summary, log_dir)
@@ -203,6 +205,11 @@ def test_summary_definitions_on_a_synthetic_record():
         pos = (x, x / 1.5, 1.0) if t < 19.99 else (1.47, 1.0, 1.0)
         swing = math.radians(10.0 if 8.0 < t < 9.0 else (1.0 if 16.0 < t < 18.0 else 0.2))
         rec.truth.append((t, pos, swing))
+    # After the land call (30 s): down at 0.2 m/s to 2 cm, then a drop at 0.6 m/s to 0.
+    z = 1.0
+    for k in range(3001, 3600):
+        z = max(0.0, z - (0.002 if z > 0.02 + 1e-9 else 0.006))
+        rec.truth.append((k * 0.01, (0.0, 0.0, z), 0.0))
     rec.command_times = [2.0 + 0.01 * i for i in range(2801)]
     # (frame time, latency): only the frames between the takeoff and land calls count.
     rec.latency_s = [(1.0, 0.05), (2.5, 0.002), (3.0, 0.003), (29.0, 0.004), (31.0, 0.05)]
@@ -215,6 +222,10 @@ def test_summary_definitions_on_a_synthetic_record():
     assert abs(s['control_period_ms']['p50'] - 10.0) < 1e-6
     assert s['latency_ms'] == {'p50': 3.0, 'p99': 3.98}
     assert s['fallbacks'] == 3 and s['duration_s'] == 41.0
+    assert s['touchdown_speed_mps'] == pytest.approx(0.6, abs=1e-6)
+    # No land call, no touchdown figure.
+    rec.events = [(2.0, 'takeoff')]
+    assert summarise_flight(rec, wps, 0.1, 1, 5.0, True, 41.0)['touchdown_speed_mps'] is None
 
 
 class _FakeGraph:

@@ -28,6 +28,10 @@ Definitions (msg_docs/bridges.md):
   process), from the takeoff call to the land call. The probe runs time-shared, so its own
   receive times would add its scheduling to the figure; the delivery is in the latency.
 * fallbacks: ``fallbacks_total`` of ``control/solver`` at the end.
+* touchdown speed: the quadrotor's fastest descent (ground truth, over 20 ms) from the land
+  call to the end of the record: the descent rate until touchdown, then the drop of the last
+  ``landing.touchdown_height_m`` once the motors idle. Over ``--max-touchdown-speed`` the
+  flight fails (a hard landing: e.g. a ``flight.ground_z_m`` that is not the floor).
 * scheduling: per process, the policy its threads run with once the graph is ready
   (``'fifo 50'``, ``'other nice 10'``; config/scheduling.yaml). A chain process at ``other``
   means the machine refused real time (see its log), and the latency figures depend on the
@@ -58,7 +62,7 @@ __all__ = ['register', 'run', 'SUMMARY_KEYS', 'FlightRecord', 'summarise_flight'
 
 SUMMARY_KEYS = ('success', 'states_visited', 'delivery_error_m', 'max_swing_transport_deg',
                 'residual_swing_deg', 'latency_ms', 'control_period_ms', 'fallbacks',
-                'duration_s', 'bag', 'scheduling')
+                'touchdown_speed_mps', 'duration_s', 'bag', 'scheduling')
 #: The state sequence of a complete flight (graph contract).
 EXPECTED_STATES = ['Off', 'Idle', 'Hover', 'Auto', 'Idle', 'Off']
 
@@ -102,6 +106,9 @@ def register(subparsers) -> None:
                    help='0-based delivery waypoint (default: farthest from the first)')
     p.add_argument('--residual-delay', type=float, default=5.0, metavar='S',
                    help='residual swing is sampled this long after arrival [s]')
+    p.add_argument('--max-touchdown-speed', type=float, default=1.0, metavar='M/S',
+                   help='fail the flight when the quadrotor descends faster than this after '
+                   'the land call (ground truth) [m/s]')
     p.add_argument('--ready-timeout', type=float, default=60.0, metavar='S',
                    help='wait this long for the graph to come up [s]')
     p.add_argument('--timeout', type=float, default=300.0, metavar='S',
@@ -284,8 +291,28 @@ def summarise_flight(rec: FlightRecord, waypoints: np.ndarray, tolerance_m: floa
         'latency_ms': _percentiles_ms(latencies),
         'control_period_ms': _percentiles_ms(periods),
         'fallbacks': rec.fallbacks_total,
+        'touchdown_speed_mps': touchdown_speed(rec, land_t),
         'duration_s': round(float(duration_s), 2),
     }
+
+
+def touchdown_speed(rec: FlightRecord, land_t: float, window_s: float = 0.02) -> Optional[float]:
+    """Fastest descent of the quadrotor after ``land_t`` (ground truth), in m/s, or None.
+
+    Differences over at least ``window_s`` (two 100 Hz samples), so one late sample does not
+    make a spike.
+    """
+    samples = [(t, pos[2]) for t, pos, _ in rec.truth if t >= land_t]
+    best = None
+    j = 0
+    for i, (t, z) in enumerate(samples):
+        while j < i and t - samples[j + 1][0] >= window_s:
+            j += 1
+        t0, z0 = samples[j]
+        if t - t0 >= window_s:
+            v = (z0 - z) / (t - t0)
+            best = v if best is None else max(best, v)
+    return None if best is None else round(max(0.0, best), 3)
 
 
 def arrival_time(rec: FlightRecord, waypoints: np.ndarray, tolerance_m: float,
@@ -725,6 +752,12 @@ def run(args) -> int:
     if failure is None and summary['states_visited'] != EXPECTED_STATES:
         failure = f'states visited {summary["states_visited"]}, expected {EXPECTED_STATES}'
         summary['success'] = False
+    speed = summary['touchdown_speed_mps']
+    if failure is None and speed is not None and speed > args.max_touchdown_speed:
+        failure = (f'hard landing: the quadrotor descended at {speed:.2f} m/s after the land '
+                   f'call (limit --max-touchdown-speed {args.max_touchdown_speed:g} m/s); is '
+                   'flight.ground_z_m the floor?')
+        summary['success'] = False
     if args.json:
         emit_json(summary)
     else:
@@ -757,6 +790,7 @@ def _print_summary(s: dict, log_dir: str) -> None:
         f"control period p50/p99:  {fmt(s['control_period_ms']['p50'])} / "
         f"{fmt(s['control_period_ms']['p99'], ' ms')}",
         f"solver fallbacks:        {fmt(s['fallbacks'])}",
+        f"touchdown speed:         {fmt(s['touchdown_speed_mps'], ' m/s')}",
         f"duration:                {fmt(s['duration_s'], ' s')}",
         f'logs:                    {log_dir}',
     ]
