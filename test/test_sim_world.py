@@ -464,8 +464,10 @@ def test_cli_realtime_check_json():
     assert set(report) >= {'integration', 'telemetry', 'steps', 'seconds'}
     for part in ('integration', 'telemetry'):
         assert set(report[part]) >= {'p50_ms', 'p99_ms', 'max_ms', 'overruns'}
-    # 1 kHz over the measured window (a host stall can make the 1 s sleep last longer).
-    assert report['steps'] == pytest.approx(1000 * report['seconds'], abs=50) or \
+    # 1 kHz over the measured window. The loop may be up to sim.realtime.max_catchup_s (0.1 s)
+    # behind its schedule at either end of the window and catches up in a burst (further
+    # behind, it re-anchors and counts a resync), so the count is 1000 * seconds +- 100 steps.
+    assert report['steps'] == pytest.approx(1000 * report['seconds'], abs=105) or \
         report['resyncs'] > 0
     assert report['telemetry']['count'] == pytest.approx(report['steps'] / 2, abs=15)
     failed = (report['integration']['p99_ms'] >= 1.0 or report['telemetry']['p99_ms'] >= 1.0)
