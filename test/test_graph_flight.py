@@ -205,11 +205,10 @@ def test_summary_definitions_on_a_synthetic_record():
         pos = (x, x / 1.5, 1.0) if t < 19.99 else (1.47, 1.0, 1.0)
         swing = math.radians(10.0 if 8.0 < t < 9.0 else (1.0 if 16.0 < t < 18.0 else 0.2))
         rec.truth.append((t, pos, swing))
-    # After the land call (30 s): down at 0.2 m/s to 2 cm, then a drop at 0.6 m/s to 0.
-    z = 1.0
-    for k in range(3001, 3600):
-        z = max(0.0, z - (0.002 if z > 0.02 + 1e-9 else 0.006))
-        rec.truth.append((k * 0.01, (0.0, 0.0, z), 0.0))
+    # Descent at 0.2 m/s after the land call (30 s), then a drop reaching 0.6 m/s; a faster
+    # one before the call does not count.
+    rec.vertical_speed = ([(29.0, -1.5)] + [(30.0 + 0.01 * k, -0.2) for k in range(400)]
+                          + [(34.0, -0.45), (34.01, -0.6), (34.02, 0.0)])
     rec.command_times = [2.0 + 0.01 * i for i in range(2801)]
     # (frame time, latency): only the frames between the takeoff and land calls count.
     rec.latency_s = [(1.0, 0.05), (2.5, 0.002), (3.0, 0.003), (29.0, 0.004), (31.0, 0.05)]

@@ -28,7 +28,7 @@ Definitions (msg_docs/bridges.md):
   process), from the takeoff call to the land call. The probe runs time-shared, so its own
   receive times would add its scheduling to the figure; the delivery is in the latency.
 * fallbacks: ``fallbacks_total`` of ``control/solver`` at the end.
-* touchdown speed: the quadrotor's fastest descent (ground truth, over 20 ms) from the land
+* touchdown speed: the quadrotor's fastest descent (ground-truth velocity) from the land
   call to the end of the record: the descent rate until touchdown, then the drop of the last
   ``landing.touchdown_height_m`` once the motors idle. Over ``--max-touchdown-speed`` the
   flight fails (a hard landing: e.g. a ``flight.ground_z_m`` that is not the floor).
@@ -44,7 +44,7 @@ import sys
 import tempfile
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
@@ -181,7 +181,10 @@ class FlightRecord:
     Attributes:
         states: (t, state) on every change of mission/state.
         phases: (t, phase) on every change of mission/phase.
-        truth: (t, quad position (3,), cable angle [rad]) per ground-truth sample.
+        truth: (simulator stamp t [s], quad position (3,), cable angle [rad]) per ground-truth
+            sample.
+        vertical_speed: (simulator stamp t [s], quad world vz [m/s]) per ground-truth sample,
+            from its velocity (a difference of positions would carry the stamps' jitter).
         command_times: Publish times of control/attitude_thrust (the middleware's source
             timestamp, written by the controller's process; the receive time without one).
         fallbacks_total: Latest ``fallbacks_total`` of control/solver (None if never seen).
@@ -197,6 +200,7 @@ class FlightRecord:
     states: List[Tuple[float, str]] = field(default_factory=list)
     phases: List[Tuple[float, str]] = field(default_factory=list)
     truth: List[Tuple[float, Tuple[float, float, float], float]] = field(default_factory=list)
+    vertical_speed: List[Tuple[float, float]] = field(default_factory=list)
     command_times: List[float] = field(default_factory=list)
     fallbacks_total: Optional[int] = None
     latency_s: List[Tuple[float, float]] = field(default_factory=list)
@@ -296,23 +300,13 @@ def summarise_flight(rec: FlightRecord, waypoints: np.ndarray, tolerance_m: floa
     }
 
 
-def touchdown_speed(rec: FlightRecord, land_t: float, window_s: float = 0.02) -> Optional[float]:
-    """Fastest descent of the quadrotor after ``land_t`` (ground truth), in m/s, or None.
+def touchdown_speed(rec: FlightRecord, land_t: float) -> Optional[float]:
+    """Fastest descent of the quadrotor after ``land_t`` (ground-truth velocity), in m/s.
 
-    Differences over at least ``window_s`` (two 100 Hz samples), so one late sample does not
-    make a spike.
+    None without samples after ``land_t``.
     """
-    samples = [(t, pos[2]) for t, pos, _ in rec.truth if t >= land_t]
-    best = None
-    j = 0
-    for i, (t, z) in enumerate(samples):
-        while j < i and t - samples[j + 1][0] >= window_s:
-            j += 1
-        t0, z0 = samples[j]
-        if t - t0 >= window_s:
-            v = (z0 - z) / (t - t0)
-            best = v if best is None else max(best, v)
-    return None if best is None else round(max(0.0, best), 3)
+    down = [-vz for t, vz in rec.vertical_speed if t >= land_t]
+    return round(max(0.0, max(down)), 3) if down else None
 
 
 def arrival_time(rec: FlightRecord, waypoints: np.ndarray, tolerance_m: float,
@@ -484,12 +478,19 @@ class _Probe:
 
     def _on_truth_quad(self, msg, _t_ns: int, _src_ns: int) -> None:
         p = msg.pose.pose.position
+        q = msg.pose.pose.orientation
+        v = msg.twist.twist.linear
+        # The twist is in the body frame (nav_msgs/Odometry): world vz = row 3 of R(q) . v.
+        vz = (2.0 * (q.x * q.z - q.w * q.y) * v.x + 2.0 * (q.y * q.z + q.w * q.x) * v.y
+              + (1.0 - 2.0 * (q.x * q.x + q.y * q.y)) * v.z)
+        with self.lock:
+            self.rec.vertical_speed.append((_stamp_ns(msg) * 1e-9, vz))
         self._quad_truth[_stamp_ns(msg)] = (p.x, p.y, p.z)
         if len(self._quad_truth) > 200:
             for key in list(self._quad_truth)[:100]:
                 del self._quad_truth[key]
 
-    def _on_truth_swing(self, msg, t_ns: int, _src_ns: int) -> None:
+    def _on_truth_swing(self, msg, _t_ns: int, _src_ns: int) -> None:
         # sim/ground_truth and .../swing of one world sample carry the same stamp.
         names = list(msg.name)
         quad = self._quad_truth.pop(_stamp_ns(msg), None)
@@ -498,8 +499,11 @@ class _Probe:
         theta = msg.position[names.index('theta_l')]
         phi = msg.position[names.index('phi_l')]
         self.seen['truth'] = True
+        # The simulator's stamp (its clock when it sampled the world), not the probe's receive
+        # time: this time-shared probe takes samples late and in bursts, which would make
+        # speeds from position differences jitter (a 0.5 m/s touchdown read as 0.8).
         with self.lock:
-            self.rec.truth.append((t_ns * 1e-9, quad, cable_angle(theta, phi)))
+            self.rec.truth.append((_stamp_ns(msg) * 1e-9, quad, cable_angle(theta, phi)))
 
     # ---- used by the flight sequence (main thread) -------------------------------------
 
@@ -537,9 +541,9 @@ class _Probe:
         """A copy of the record so far."""
         with self.lock:
             r = self.rec
-            return FlightRecord(list(r.states), list(r.phases), list(r.truth),
-                                list(r.command_times), r.fallbacks_total, list(r.latency_s),
-                                list(r.events), list(r.sim_latency_s))
+            return FlightRecord(**{f.name: (list(v) if isinstance(v, list) else v)
+                                   for f in fields(FlightRecord)
+                                   for v in (getattr(r, f.name),)})
 
     def close(self) -> None:
         self.executor.shutdown(timeout_sec=2.0)
