@@ -1,6 +1,7 @@
 """Mission node in-process (tier 2): services, drone calls, goals, link-loss landing."""
 
 import os
+import re
 import threading
 import time
 
@@ -328,8 +329,15 @@ def test_link_loss_lands_when_mocap_stops(rig):
     assert rig.run(2.0, lambda: rig.state() == ('Idle', 'landing'))
     took = time.monotonic() - t0
     timeout = rig.node.params['freshness.mocap_timeout_s']
-    assert timeout - 0.05 <= took <= timeout + 0.5
-    assert 'motion capture' in rig.node.core.counters.last_landing_reason
+    # Not before the timeout on the mission's own clock (the age it gives in the reason);
+    # the harness's t0 may come after its last pose, which only shortens 'took'.
+    reason = rig.node.core.counters.last_landing_reason
+    assert 'motion capture' in reason
+    age = float(re.search(r'none for ([0-9.]+) s', reason).group(1))
+    # At most an update period late, or a pause under the station-stall limit (0.15 s: a
+    # longer one restarts the ages).
+    assert timeout <= age <= timeout + 0.2, reason
+    assert took <= timeout + 0.5
     assert rig.run(1.5, lambda: rig.diag_values('state')[1].get('last_landing_reason'))
     st, vals = rig.diag_values('state')
     assert 'link loss' in vals['last_landing_reason'] and st.level == b'\x01'
