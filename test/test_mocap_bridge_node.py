@@ -107,12 +107,20 @@ def test_publishes_both_poses_at_rate_with_mocap_stamps(context):
     try:
         assert _spin(ex, 5.0, lambda: len(probe.poses['quad']) > 5), 'no pose arrived'
         n0 = {b: len(v) for b, v in probe.poses.items()}
+        sent0 = server.stats().frames_sent
         t0 = time.monotonic()
         _spin(ex, 2.0)
         dt = time.monotonic() - t0
+        sent = server.stats().frames_sent - sent0
+        got = {b: len(v) - n0[b] for b, v in probe.poses.items()}
+        _spin(ex, 0.1)  # the frames still on their way
         for body in ('quad', 'load'):
-            rate = (len(probe.poses[body]) - n0[body]) / dt
-            assert 0.8 * RATE_HZ < rate < 1.2 * RATE_HZ, (body, rate)
+            # Every frame sent in the window became one pose, no more (a few were in flight
+            # at its start); the wall-clock rate only has to be close, since a paused VM
+            # pauses the server too and it does not send the frames it missed.
+            assert got[body] <= sent + 3, (body, got[body], sent)
+            assert len(probe.poses[body]) - n0[body] >= sent, (body, sent)
+            assert 0.75 * RATE_HZ < sent / dt < 1.1 * RATE_HZ, (body, sent / dt)
             msg, recv = probe.poses[body][-1]
             assert msg.header.frame_id == 'map'
             stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
