@@ -145,19 +145,20 @@ def test_rate_360_hz():
 
 @pytest.mark.skipif(not sys.platform.startswith('linux'), reason='SO_TIMESTAMPNS is Linux')
 def test_receive_time_is_the_arrival_not_when_a_delayed_thread_reads_it():
-    # The receive thread is held up 150 ms by the callback of the first frame; the frames
+    # The receive thread is held up 300 ms by the callback of the first frame; the frames
     # that arrive meanwhile queue in the socket and are read in a burst. Their stamps must
-    # still be their arrival, 10 ms apart, not the moment of the burst.
+    # still be their arrival, 10 ms apart, not the moment of the burst. (300 ms leaves 8 or
+    # more queued frames even if the host pauses the server for 100 ms meanwhile.)
     got = []
 
     def slow(frame):
         got.append((frame.received_time, time.time()))
         if len(got) == 1:
-            time.sleep(0.15)
+            time.sleep(0.3)
 
     with running(Poses(quad=QUAD, load=LOAD), server_kw=dict(rate_hz=100.0),
                  recorder=slow) as (_, _, client):
-        assert _wait(lambda: len(got) > 30, 3.0)
+        assert _wait(lambda: len(got) > 45, 3.0)
     queued = [(rx, read) for rx, read in got[1:] if read - rx > 0.05]
     assert len(queued) >= 8
     arrivals = np.array([rx for rx, _ in queued])
