@@ -108,7 +108,11 @@ def test_both_bodies_at_rate_with_positions_within_noise(version):
     assert numbers == list(range(numbers[0], numbers[0] + len(numbers)))
     assert np.median(np.diff([f.timestamp_s for f in frames])) == pytest.approx(0.02, rel=0.05)
     assert _rate(times) == pytest.approx(50.0, rel=0.25)
-    assert stats.gaps == 0 and stats.dropped == 0 and stats.invalid_tracking == 0
+    # Nothing dropped, except frames the server streamed while the client's handshake was
+    # still running (a slow host can put one there; the client cannot parse them yet). After
+    # the first delivered frame, none is missing.
+    assert stats.gaps == 0 and stats.invalid_tracking == 0
+    assert stats.dropped == stats.dropped_not_ready <= 2
     for name, (pos, quat, _) in (('quad', QUAD), ('load', LOAD)):
         samples = [f.body(name) for f in frames]
         assert all(s is not None and s.tracking_valid for s in samples)
