@@ -40,22 +40,31 @@ def _script(name, *args, timeout):
                           capture_output=True, text=True, timeout=timeout, env=_env(), cwd=ROOT)
 
 
-def _fly_once(log_dir):
-    offset = free_port_offset(300 + os.getpid() % 50)
+def _mission_on_a_graph(log_dir, port_base, *sets, timeout=90):
+    """start_graph.sh with ``sets``, then mission.sh, then stop_graph.sh; mission.sh's result.
+
+    Asserts the graph started as six processes and that stopping it left none.
+    """
+    offset = free_port_offset(port_base + os.getpid() % 50)
     started = _script('start_graph.sh', '--log-dir', str(log_dir), '--port-offset',
-                      str(offset), '--set', 'plan.waypoints_m=[0.0, 0.0, 1.0, 0.4, 0.0, 1.0]',
-                      '--set', 'plan.dwell_s=[1.0, 2.0]', *LENIENT_LINKS, timeout=60)
+                      str(offset), *sets, *LENIENT_LINKS, timeout=60)
     assert started.returncode == 0, started.stderr
     pids = [line.split() for line in (log_dir / 'graph.pids').read_text().splitlines()]
     assert [p[0] for p in pids] == ['sim', 'mocap_bridge', 'drone_bridge', 'estimator',
                                     'controller', 'mission']
     try:
-        flown = _script('mission.sh', '--timeout', '90', timeout=240)
+        flown = _script('mission.sh', '--timeout', str(timeout), timeout=timeout + 150)
     finally:
         stopped = _script('stop_graph.sh', '--log-dir', str(log_dir), timeout=60)
     assert stopped.returncode == 0, stopped.stderr
     assert [int(p[2]) for p in pids if group_alive(int(p[2]))] == []
     return flown
+
+
+def _fly_once(log_dir):
+    return _mission_on_a_graph(log_dir, 300, '--set',
+                               'plan.waypoints_m=[0.0, 0.0, 1.0, 0.4, 0.0, 1.0]',
+                               '--set', 'plan.dwell_s=[1.0, 2.0]')
 
 
 def test_start_graph_then_mission_sh_flies_and_stop_graph_leaves_nothing(tmp_path):
@@ -98,19 +107,8 @@ def test_mission_sh_refuses_on_a_graph_that_is_not_there(tmp_path):
 def test_mission_sh_stops_with_the_reason_when_the_mission_lands_on_its_own(tmp_path):
     # A take-off that cannot complete in 0.5 s: the mission lands on its own during
     # mission.sh's wait for 'hovering', and mission.sh must say why, from /diagnostics.
-    log_dir = tmp_path / 'graph'
-    offset = free_port_offset(400 + os.getpid() % 50)
-    started = _script('start_graph.sh', '--log-dir', str(log_dir), '--port-offset',
-                      str(offset), '--set', 'mission.takeoff_timeout_s=0.5', *LENIENT_LINKS,
-                      timeout=60)
-    assert started.returncode == 0, started.stderr
-    pids = [line.split() for line in (log_dir / 'graph.pids').read_text().splitlines()]
-    try:
-        flown = _script('mission.sh', '--timeout', '60', timeout=180)
-    finally:
-        stopped = _script('stop_graph.sh', '--log-dir', str(log_dir), timeout=60)
-    assert stopped.returncode == 0, stopped.stderr
-    assert [int(p[2]) for p in pids if group_alive(int(p[2]))] == []
+    flown = _mission_on_a_graph(tmp_path / 'graph', 400, '--set', 'mission.takeoff_timeout_s=0.5',
+                                timeout=60)
     assert flown.returncode == 1, flown.stdout + flown.stderr
     assert 'mission/takeoff' in flown.stdout and 'mission/automatic' not in flown.stdout
     assert re.search(r'mission.sh: the mission is land(ing|ed) on its own: take-off not '
