@@ -48,6 +48,14 @@ def test_bad_parameter_is_a_clear_error():
     assert 'vehicle.mass_quad_kg' in p.stderr and 'Traceback' not in p.stderr
 
 
+@pytest.mark.parametrize('value', ['0', '-1', 'nan'])
+def test_fly_refuses_a_touchdown_limit_that_is_not_positive(value):
+    # Refused before anything starts: no graph, no log directory.
+    p = run('fly', '--sim', '--max-touchdown-speed', value, check=False)
+    assert p.returncode == 2
+    assert '--max-touchdown-speed must be > 0 m/s' in p.stderr and 'Traceback' not in p.stderr
+
+
 def test_missing_config_file_is_a_clear_error(tmp_path):
     p = run('model', '--config', str(tmp_path / 'nope.yaml'), check=False)
     assert p.returncode == 2 and 'no such file' in p.stderr

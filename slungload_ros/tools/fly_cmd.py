@@ -665,6 +665,10 @@ def _plan_info(params: dict, args) -> dict:
 def run(args) -> int:
     """Fly; returns 0 when the mission completed, 1 when it failed (reason on stderr)."""
     t0 = time.monotonic()
+    if not (math.isfinite(args.max_touchdown_speed) and args.max_touchdown_speed > 0.0):
+        print(f'slungload fly: --max-touchdown-speed must be > 0 m/s, got '
+              f'{args.max_touchdown_speed:g}', file=sys.stderr)
+        return 2
     progress = Progress('fly', enabled=not args.json)
     files = config_files()
     node_ov, sim_ov = port_offset_overrides(args.port_offset, files)
