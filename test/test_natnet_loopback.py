@@ -166,8 +166,13 @@ def test_receive_time_is_the_arrival_not_when_a_delayed_thread_reads_it():
     queued = [(rx, read) for rx, read in got[1:] if read - rx > 0.05]
     assert len(queued) >= 8
     arrivals = np.array([rx for rx, _ in queued])
+    reads = np.array([read for _, read in queued])
     steps = np.diff(arrivals)
-    assert np.all(steps > 0.003) and np.median(steps) == pytest.approx(0.01, abs=0.003)
+    # Read in a burst, stamped at their arrivals 10 ms apart. (A server that fell behind
+    # during a host pause may send two frames back to back once: not every step is 10 ms.)
+    assert np.median(steps) == pytest.approx(0.01, abs=0.003)
+    assert np.mean(steps > 0.003) >= 0.9
+    assert arrivals[-1] - arrivals[0] > 2.0 * (reads[-1] - reads[0])
     assert all(rx <= read for rx, read in got)
 
 
