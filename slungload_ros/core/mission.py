@@ -503,7 +503,7 @@ class Mission:
         cfg = self.cfg
         gap = self._clock.update(now)
         if gap > self._clock.resume_gap_s:
-            self.counters.station_stalls += 1
+            self.counters.station_stalls = self._clock.stalls
             if self.state in FLYING and gap >= cfg.station_stall_s:
                 return [self._auto_land(now, f'ground station stalled: the mission did not '
                                              f'run for {gap:.2f} s (limit '

@@ -95,7 +95,8 @@ class ControllerNode(Node):
         self.landing = LandingController(self.vehicle, gains, self.landing_params, self.ts)
         self.idle = IdleLaw(self.vehicle)
         self.world = str(p['frames.world'])
-        self.est_timeout_ns = int(float(p['freshness.estimate_timeout_s']) * 1e9)
+        self.est_timeout_s = float(p['freshness.estimate_timeout_s'])
+        self.est_timeout_ns = int(self.est_timeout_s * 1e9)
 
         self._lock = threading.Lock()
         self.mission_state: Optional[str] = None
@@ -106,7 +107,7 @@ class ControllerNode(Node):
         self.u_last: Optional[np.ndarray] = None
         self._last_rx_ns: Optional[int] = None
         # The watchdog's own gaps are station stalls, not a silent estimator.
-        self._station = StationClock(0.5 * self.est_timeout_ns * 1e-9)
+        self._station = StationClock(0.5 * self.est_timeout_s)
         self._last_est_ns = -1
         self._last_est: Optional[StateEstimate] = None
         self._index = None
@@ -297,7 +298,7 @@ class ControllerNode(Node):
                                       'stall): estimate timeout counts from now',
                                       throttle_duration_sec=1.0)
         last_rx = None if self._last_rx_ns is None else self._last_rx_ns * 1e-9
-        if self._station.age(t, last_rx) <= self.est_timeout_ns * 1e-9:
+        if self._station.age(t, last_rx) <= self.est_timeout_s:
             return
         mode = self._select()
         with self._lock:

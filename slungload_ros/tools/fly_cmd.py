@@ -51,6 +51,7 @@ import numpy as np
 import yaml
 
 from ..core.errors import ParameterError, SlungLoadError
+from ..links.attitude_frames import quaternion_to_matrix
 from .common import emit_json, parse_set
 from ..nodes.scheduling import process_scheduling
 from .graph import (Graph, GraphError, config_files, graph_specs, node_parameters,
@@ -481,8 +482,7 @@ class _Probe:
         q = msg.pose.pose.orientation
         v = msg.twist.twist.linear
         # The twist is in the body frame (nav_msgs/Odometry): world vz = row 3 of R(q) . v.
-        vz = (2.0 * (q.x * q.z - q.w * q.y) * v.x + 2.0 * (q.y * q.z + q.w * q.x) * v.y
-              + (1.0 - 2.0 * (q.x * q.x + q.y * q.y)) * v.z)
+        vz = float(quaternion_to_matrix((q.w, q.x, q.y, q.z))[2] @ (v.x, v.y, v.z))
         with self.lock:
             self.rec.vertical_speed.append((_stamp_ns(msg) * 1e-9, vz))
         self._quad_truth[_stamp_ns(msg)] = (p.x, p.y, p.z)
