@@ -214,6 +214,8 @@ def test_landing_then_landed(rig):
 def test_stale_estimate_in_flight_descends_open_loop(rig):
     rig.mission('Hover', 'hovering', (0.0, 0.0, 1.0))
     rig.feed(0.3, hover_xi(1.0))
+    # Let the command of the last estimate arrive, so that what follows is the watchdog's.
+    rig.spin_until(lambda: False, 0.05)
     rig.cmds.clear()
     last_rx_ns = rig.node._last_rx_ns
     timeout = rig.node.params['freshness.estimate_timeout_s']
