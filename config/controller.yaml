@@ -15,6 +15,13 @@ controller:
       du_constraint: soft        # soft (exact-penalty slack) | first_step (thesis relaxation)
       slack_weight: 1.0e4        # rho of the exact penalty on the slack
       du_max: [0.0, 0.0, 0.0]    # optional slew bound per step; 0 = none
+      # Trajectory generation (thesis Sec. 5-3; not in the thesis's flights): in Auto and Manual
+      # the set point moves to each new mission/reference target along a minimum-jerk path
+      # this fast at most, instead of stepping. On the default plan's 1.8 m leg it halves the
+      # swing of a step (9.5 -> 4 deg) for ~1.5 s more to arrival. Both 0: the thesis's steps.
+      shaping:
+        max_speed_mps: 1.0       # peak set-point speed [m/s]
+        max_accel_mps2: 1.2      # peak set-point acceleration [m/s^2] (atan(a/g) = 7 deg)
     solver:
       eps_abs: 1.0e-6
       max_iter: 200

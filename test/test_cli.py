@@ -42,6 +42,19 @@ def test_evaluate_json_fields_and_speed(tmp_path):
         assert (tmp_path / name).stat().st_size > 10000
 
 
+def test_evaluate_shaping_lowers_the_swing_of_the_step():
+    still = ('--set', 'evaluate.step.theta_l0_rad=0', '--set', 'evaluate.step.phi_l0_rad=0',
+             '--set', 'evaluate.step.duration_s=12', '--json')
+    step = json.loads(run('evaluate', *still).stdout)
+    shaped = json.loads(run('evaluate', '--shaping', *still).stdout)
+    assert step['max_swing_deg'] > 8.0
+    assert shaped['max_swing_deg'] < 0.6 * step['max_swing_deg']
+    assert shaped['rise_time_s'] > step['rise_time_s']
+    off = run('evaluate', '--shaping', '--set', 'controller.shaping.max_speed_mps=0', '--set',
+              'controller.shaping.max_accel_mps2=0', '--json', check=False)
+    assert off.returncode == 2 and 'shaping off' in off.stderr and 'Traceback' not in off.stderr
+
+
 def test_bad_parameter_is_a_clear_error():
     p = run('evaluate', '--set', 'vehicle.mass_quad_kg=-1', '--json', check=False)
     assert p.returncode == 2

@@ -173,7 +173,10 @@ def test_idle_streams_idle_thrust_with_the_estimate_stamp(rig):
     assert {stamp_of(m) for _, m in rig.cmds} <= set(stamps)
     assert law_of(rig) == 0
     assert list(rig.solver[-1].name) == ['solve_time_ms', 'iterations', 'fallbacks_total',
-                                         'fallback', 'law']
+                                         'fallback', 'law', 'set_point_x', 'set_point_y',
+                                         'set_point_z']
+    # No tracking law, no set point.
+    assert all(math.isnan(v) for v in rig.solver[-1].position[5:])
 
 
 def test_hover_runs_the_hover_law_toward_the_reference(rig):
@@ -195,6 +198,34 @@ def test_auto_runs_the_configured_controller(rig):
     # 0.5 m short in x: LQI pitches forward (positive theta accelerates +x), within bounds.
     theta = [m.position[2] for _, m in rig.cmds]
     assert theta[-1] > 0 and max(abs(t) for t in theta) <= rig.vehicle.angle_max + 1e-12
+
+
+def test_auto_moves_the_set_point_along_the_shaped_path(rig):
+    # Hover at the origin, then a target 0.5 m away: the set point starts where the vehicle
+    # is and follows the minimum-jerk path from config/controller.yaml (controller.shaping).
+    rig.mission('Hover', 'hovering', (0.0, 0.0, 1.0))
+    rig.feed(0.1, hover_xi(1.0))
+    rig.mission('Auto', 'waypoint 1/3', (0.5, 0.0, 1.0))
+    rig.solver.clear()
+    stamps = rig.feed(0.6, hover_xi(1.0))
+    track = [m for m in rig.solver if m.position[4] == 3]
+    sp = np.array([[m.position[5], m.position[6], m.position[7]] for m in track])
+    t = np.array([stamp_of(m) * 1e-9 for m in track])
+    assert len(sp) >= 0.5 * len(stamps)
+    shaping = rig.node.shaper.params
+    T = shaping.duration(0.5)
+    assert T == pytest.approx(max(15 / 8 * 0.5 / rig.node.params['controller.shaping.'
+                                                                 'max_speed_mps'],
+                                  math.sqrt(10 / math.sqrt(3) * 0.5 / rig.node.params[
+                                      'controller.shaping.max_accel_mps2'])))
+    x = sp[:, 0]
+    assert x[0] < 0.01 and np.all(np.diff(x) >= -1e-12) and x[-1] < 0.5
+    # Never faster than the peak speed on the estimates' clock; y and z stay on the line.
+    assert np.all(np.diff(x) <= shaping.max_speed_mps * np.diff(t) + 1e-9)
+    assert np.allclose(sp[:, 1], 0.0) and np.allclose(sp[:, 2], 1.0)
+    # On the path 0.5 * (10 s^3 - 15 s^4 + 6 s^5), s = (t - t0) / T, from the first estimate.
+    s = (t - t[0]) / T
+    assert np.allclose(x, 0.5 * (10 * s**3 - 15 * s**4 + 6 * s**5), atol=1e-6)
 
 
 def test_landing_then_landed(rig):

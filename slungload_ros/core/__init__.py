@@ -19,6 +19,7 @@ from .mpc import CondensedQP, MPCDuController, MPCIController, condense
 from .params import (AttitudeModel, ControllerParams, EstimatorParams, SolverParams,
                      VehicleParams, default_config_dir, default_config_files, flatten,
                      load_param_files)
+from .reference_shaping import MinJerkSegment, ReferenceShaper, ShapingParams
 from .station_clock import StationClock
 from .thrust_map import ThrustMap, fit_thrust_table
 
@@ -38,6 +39,7 @@ __all__ = [
     'CondensedQP', 'MPCDuController', 'MPCIController', 'condense',
     'AttitudeModel', 'ControllerParams', 'EstimatorParams', 'SolverParams', 'VehicleParams',
     'default_config_dir', 'default_config_files', 'flatten', 'load_param_files',
+    'MinJerkSegment', 'ReferenceShaper', 'ShapingParams',
     'StationClock',
     'ThrustMap', 'fit_thrust_table',
 ]

@@ -34,6 +34,7 @@ from ..core.flight_laws import (LAW_HOVER, LAW_IDLE, LAW_LAND, LAW_TRACK, HoverC
                                 bumpless_start)
 from ..core.metrics import percentiles
 from ..core.params import ControllerParams, VehicleParams
+from ..core.reference_shaping import ReferenceShaper, ShapingParams
 from ..core.station_clock import StationClock
 from .estimator_node import COMMAND_NAMES, STATE_FIELDS, ns_to_time, stamp_ns
 from .graph_diagnostics import (OK, WARN, DiagnosticThresholds, RateMeter, above_level,
@@ -44,7 +45,8 @@ from .qos import EVENTS, LATCHED, STREAM
 
 __all__ = ['ControllerNode', 'SOLVER_NAMES', 'PHASES', 'PENDING', 'mode_for', 'main']
 
-SOLVER_NAMES = ('solve_time_ms', 'iterations', 'fallbacks_total', 'fallback', 'law')
+SOLVER_NAMES = ('solve_time_ms', 'iterations', 'fallbacks_total', 'fallback', 'law',
+                'set_point_x', 'set_point_y', 'set_point_z')
 SOURCES = (('vehicle.yaml', 'controller'), ('controller.yaml', 'controller'),
            ('mission.yaml', 'controller'))
 PREFIXES = ('vehicle.', 'attitude.', 'bounds.', 'rates.control_hz', 'thrust_map.',
@@ -94,6 +96,9 @@ class ControllerNode(Node):
         self.hover = HoverController(self.vehicle, gains, self.ts)
         self.landing = LandingController(self.vehicle, gains, self.landing_params, self.ts)
         self.idle = IdleLaw(self.vehicle)
+        self.shaper = ReferenceShaper(ShapingParams.from_params(p))
+        #: The position set point the tracking law follows (nan outside Auto and Manual).
+        self.set_point = np.full(3, np.nan)
         self.world = str(p['frames.world'])
         self.est_timeout_s = float(p['freshness.estimate_timeout_s'])
         self.est_timeout_ns = int(self.est_timeout_s * 1e9)
@@ -231,7 +236,11 @@ class ControllerNode(Node):
         elif mode == 'land':
             self.landing.reset(est, self.u_last)
         elif mode == 'track':
-            bumpless_start(self.tracker, est, Reference(ref, self.vehicle.yaw), self.u_last)
+            # The shaped set point starts where the vehicle is, so the law starts on zero
+            # position error and the move to the target follows the minimum-jerk path.
+            self.shaper.reset(est.xi[0:3])
+            sp = self.shaper.update(est.stamp, ref)
+            bumpless_start(self.tracker, est, Reference(sp, self.vehicle.yaw), self.u_last)
         self.get_logger().info(f'flight law {self.mode} -> {mode}')
         self.mode = mode
 
@@ -242,6 +251,8 @@ class ControllerNode(Node):
         if mode != self.mode and not (mode == 'track' and self.mode == 'track_fallback'):
             self._enter(mode, est, ref)
         yaw = self.vehicle.yaw
+        if mode != 'track':
+            self.set_point = np.full(3, np.nan)
         if mode == 'idle':
             return self.idle.compute(est.stamp, yaw), LAW_IDLE
         if mode == 'land':
@@ -251,7 +262,8 @@ class ControllerNode(Node):
         return self._track(est, ref)
 
     def _track(self, est: StateEstimate, ref: np.ndarray):
-        r = Reference(ref, self.vehicle.yaw)
+        self.set_point = self.shaper.update(est.stamp, ref)
+        r = Reference(self.set_point, self.vehicle.yaw)
         if self.mode == 'track_fallback':
             # Stays on the hover law until the mission leaves Auto/Manual: flipping back and
             # forth between laws would be worse than holding.
@@ -325,6 +337,7 @@ class ControllerNode(Node):
             height = (math.inf if last is None
                       else float(last.xi[2]) - self.landing_params.ground_z_m)
             cmd, law = self.landing.open_loop(t, height, self.vehicle.yaw), LAW_LAND
+        self.set_point = np.full(3, np.nan)
         self._publish(cmd, law, ns_to_time(now))
 
     def _publish(self, cmd: Command, law: int, stamp) -> None:
@@ -339,8 +352,10 @@ class ControllerNode(Node):
         s = JointState()
         s.header.stamp = stamp
         s.name = list(SOLVER_NAMES)
+        sp = self.set_point
         s.position = [float(cmd.solve_time_ms), float(cmd.iterations),
-                      float(self.fallbacks_total), 1.0 if cmd.fallback else 0.0, float(law)]
+                      float(self.fallbacks_total), 1.0 if cmd.fallback else 0.0, float(law),
+                      float(sp[0]), float(sp[1]), float(sp[2])]
         self.pub_solver.publish(s)
         self._meters['commands'].tick()
 

@@ -109,6 +109,11 @@ PARAMETERS: Dict[str, ParamSpec] = {
     'controller.slack_weight': _P('Exact-penalty weight rho of the soft MPC-du slack',
                                   1e-9, 1e12),
     'controller.du_max': _P('Slew bound on |du| per step (3 values, 0 = none)'),
+    'controller.shaping.max_speed_mps': _P('Peak speed of the minimum-jerk set-point path to '
+                                           'each new target (0 = no limit) [m/s]', 0.0, 100.0),
+    'controller.shaping.max_accel_mps2': _P('Peak acceleration of the minimum-jerk set-point '
+                                            'path (0 = no limit; both 0: steps) [m/s^2]',
+                                            0.0, 100.0),
     'solver.eps_abs': _P('ProxSuite absolute tolerance', 1e-15, 1.0),
     'solver.max_iter': _P('ProxSuite iteration limit', 1, 100000, kind='integer'),
     'solver.time_budget_ms': _P('A slower solve falls back to the saturated LQ law [ms]',

@@ -20,6 +20,7 @@ from ..core.kinematics import swing_angles
 from ..core.metrics import cable_angle, percentiles, step_metrics, windup_overshoot
 from ..core.model import Disturbance, SlungLoadModel, hover_state
 from ..core.params import ControllerParams, EstimatorParams, VehicleParams, rates
+from ..core.reference_shaping import ReferenceShaper, ShapingParams
 
 __all__ = ['Scenario', 'Trace', 'run_closed_loop', 'step_scenario', 'disturbance_scenario',
            'summarise']
@@ -105,7 +106,8 @@ def disturbance_scenario(p: dict, vehicle: VehicleParams) -> Scenario:
 
 def run_closed_loop(p: dict, scenario: Scenario, kind: str = None, feedback: str = None,
                     mass_mismatch: float = None,
-                    progress: Optional[Callable[[float], None]] = None) -> Trace:
+                    progress: Optional[Callable[[float], None]] = None,
+                    shaping: Optional[ShapingParams] = None) -> Trace:
     """Run one scenario and return its trace.
 
     Args:
@@ -115,6 +117,9 @@ def run_closed_loop(p: dict, scenario: Scenario, kind: str = None, feedback: str
         feedback: Feedback override ('error', 'position').
         mass_mismatch: Plant quadrotor mass is (1 + this) times the model's.
         progress: Called with the fraction done, about 20 times per run.
+        shaping: Move the set point to each new scenario reference along the controller
+            node's minimum-jerk path (:mod:`slungload_ros.core.reference_shaping`); None
+            (default) steps it, as the thesis's Sec. 3-8 scenarios do.
     """
     vehicle = VehicleParams.from_params(p)
     ctrl_p = ControllerParams.from_params(p, kind=kind, feedback=feedback)
@@ -144,6 +149,11 @@ def run_closed_loop(p: dict, scenario: Scenario, kind: str = None, feedback: str
 
     x = scenario.x0.copy()
     u = vehicle.u_eq.copy()
+    shaper = None
+    if shaping is not None and shaping.enabled:
+        shaper = ReferenceShaper(shaping)
+        # As the controller node does: the set point starts where the vehicle is.
+        shaper.reset(scenario.x0[0:3])
     ctrl.reset(u) if ctrl.kind == 'mpc_du' else ctrl.reset()
     n_ctrl = int(round(scenario.duration_s * control_hz))
     rec = {k: [] for k in ('t', 'x', 'load', 'att', 'u', 'uh', 'xh', 'ref', 'd')}
@@ -152,7 +162,8 @@ def run_closed_loop(p: dict, scenario: Scenario, kind: str = None, feedback: str
     for k in range(n_ctrl):
         t = k * ts
         est = kf.step(t, u)
-        ref = Reference(np.asarray(scenario.reference(t), dtype=float), vehicle.yaw)
+        target = np.asarray(scenario.reference(t), dtype=float)
+        ref = Reference(target if shaper is None else shaper.update(t, target), vehicle.yaw)
         cmd = ctrl.compute(est, ref)
         u = cmd.u
         d_now = scenario.input_offset(t) if scenario.input_offset else np.zeros(3)

@@ -4,6 +4,7 @@ import sys
 
 from ..core.errors import ParameterError
 from ..core.params import VehicleParams
+from ..core.reference_shaping import ShapingParams
 from ..sim.offline import disturbance_scenario, run_closed_loop, step_scenario, summarise
 from .common import add_config_args, emit_json, load_config
 from .progress import Progress
@@ -28,6 +29,9 @@ def register(sub) -> None:
     p.add_argument('--scenario', choices=('step', 'disturbance'), default='step')
     p.add_argument('--mass-mismatch', type=float, default=None, metavar='F',
                    help='plant quadrotor mass = (1 + F) x model mass (default from YAML: 0.1)')
+    p.add_argument('--shaping', action='store_true',
+                   help='move the set point along the controller node\'s minimum-jerk path '
+                   '(controller.shaping.*) instead of the thesis\'s step')
     p.add_argument('--plot', default=None, metavar='DIR', help='write PNG figures here')
     p.add_argument('--json', action='store_true')
     add_config_args(p)
@@ -41,8 +45,13 @@ def register(sub) -> None:
     t.set_defaults(func=run_table)
 
 
-def evaluate(p, controller, feedback, scenario_name, mass_mismatch=None, progress=None):
-    """Run one scenario; returns (summary dict, trace, scenario)."""
+def evaluate(p, controller, feedback, scenario_name, mass_mismatch=None, progress=None,
+             shaping=False):
+    """Run one scenario; returns (summary dict, trace, scenario).
+
+    ``shaping`` True shapes the set point with ``controller.shaping.*`` (an error if both
+    limits are 0); False steps it, as the thesis does.
+    """
     vehicle = VehicleParams.from_params(p)
     if scenario_name == 'step':
         scenario = step_scenario(p, vehicle)
@@ -50,7 +59,13 @@ def evaluate(p, controller, feedback, scenario_name, mass_mismatch=None, progres
         scenario = disturbance_scenario(p, vehicle)
     else:
         raise ParameterError(f'--scenario: unknown {scenario_name!r}')
-    trace = run_closed_loop(p, scenario, controller, feedback, mass_mismatch, progress)
+    shape = None
+    if shaping:
+        shape = ShapingParams.from_params(p)
+        if not shape.enabled:
+            raise ParameterError('--shaping: controller.shaping.max_speed_mps and '
+                                 'max_accel_mps2 are both 0 (shaping off)')
+    trace = run_closed_loop(p, scenario, controller, feedback, mass_mismatch, progress, shape)
     return summarise(trace, scenario), trace, scenario
 
 
@@ -59,7 +74,8 @@ def run_evaluate(args) -> int:
     kind = args.controller or p.get('controller.type', 'mpc_du')
     fb = args.feedback or p.get('controller.feedback', 'error')
     bar = Progress(f'evaluate {kind}/{fb} {args.scenario}', enabled=not args.json)
-    summary, trace, _ = evaluate(p, kind, fb, args.scenario, args.mass_mismatch, bar)
+    summary, trace, _ = evaluate(p, kind, fb, args.scenario, args.mass_mismatch, bar,
+                                 args.shaping)
     if args.plot:
         from .plots import plot_trace
         paths = plot_trace(trace, args.plot, f'{kind} ({fb} feedback), {args.scenario}')

@@ -52,7 +52,10 @@ __all__ = ['Series', 'FlightData', 'Leg', 'FlightMetrics', 'load_flight', 'fligh
 STATE_COLOURS = {'Off': '#bbbbbb', 'Idle': '#9ecae1', 'Hover': '#fdd49e', 'Auto': '#a1d99b',
                  'Manual': '#fcbba1'}
 COMMAND_NAMES = ('thrust_n', 'phi_ref_rad', 'theta_ref_rad', 'yaw_ref_rad')
-SOLVER_NAMES = ('solve_time_ms', 'iterations', 'fallbacks_total', 'fallback', 'law')
+#: control/solver columns (controller_node.SOLVER_NAMES; bags from before the set-point
+#: columns read them as nan).
+SOLVER_NAMES = ('solve_time_ms', 'iterations', 'fallbacks_total', 'fallback', 'law',
+                'set_point_x', 'set_point_y', 'set_point_z')
 
 
 @dataclass
@@ -516,6 +519,10 @@ def plot_flight(data: FlightData, outdir: str, bounds: Dict[str, float],
             ax.plot(data.load.t, data.load.v[:, i], lw=0.9, alpha=0.8, label=f'{lab}_L')
         _step(ax, data.reference, i, data.t_end, color='k', ls='--', lw=0.9,
               label=f'{lab}_ref')
+        sp = data.solver.v[:, 5 + i] if len(data.solver) else np.zeros(0)
+        if np.any(np.isfinite(sp)):
+            # The shaped set point the tracking law followed (nan outside Auto and Manual).
+            ax.plot(data.solver.t, sp, color='0.4', ls=':', lw=1.0, label=f'{lab}_sp')
         _finish(ax, f'{lab} [m]')
         _legends(ax, states=(i == 0))
     axes[0].set_title(f'{title}: quadrotor and load position ({data.sources.get("quad")})')
@@ -590,7 +597,10 @@ def plot_flight(data: FlightData, outdir: str, bounds: Dict[str, float],
         ax.plot(data.load.v[:, 0], data.load.v[:, 1], lw=0.8, alpha=0.8, label='load')
     if len(data.reference):
         ax.plot(data.reference.v[:, 0], data.reference.v[:, 1], 'k+--', lw=0.6, ms=9,
-                label='set points')
+                label='targets')
+    if len(data.solver) and np.any(np.isfinite(data.solver.v[:, 5])):
+        ax.plot(data.solver.v[:, 5], data.solver.v[:, 6], color='0.4', ls=':', lw=1.0,
+                label='shaped set point')
     ax.set_xlabel('x (east) [m]')
     ax.set_ylabel('y (north) [m]')
     ax.set_aspect('equal', adjustable='datalim')
