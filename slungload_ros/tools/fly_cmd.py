@@ -345,7 +345,7 @@ class _Probe:
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64MultiArray, String
         from std_srvs.srv import Trigger
-        from ..nodes.polled import POLLED, PolledGroup, take_queued
+        from ..nodes.polled import POLLED_DEEP, PolledGroup, take_queued
         from ..nodes.qos import EVENTS, LATCHED
 
         self._rclpy = rclpy
@@ -383,7 +383,7 @@ class _Probe:
         self._streams = []
         for cls, topic, cb in streams:
             dispatch = self._dispatcher(cb)
-            self._streams.append((n.create_subscription(cls, topic, dispatch, POLLED,
+            self._streams.append((n.create_subscription(cls, topic, dispatch, POLLED_DEEP,
                                                         callback_group=polled), dispatch))
         n.create_timer(self.POLL_PERIOD_S, self._poll)
         n.create_subscription(Float64MultiArray, 'sim/latency', self._on_sim_latency, EVENTS)
@@ -422,15 +422,28 @@ class _Probe:
     def _seen(self, what: str) -> None:
         self.seen[what] = True
 
-    def _on_state(self, msg) -> None:
+    @staticmethod
+    def _published_s(info) -> float:
+        """When the mission published a message [s]: its middleware source timestamp.
+
+        The probe runs time-shared: behind two real-time graphs it was seen to receive a
+        phase change two seconds late, and the delivery sample, taken at the receive time,
+        then lay 1.4 m into the return leg. Latched messages keep their source timestamp for
+        a late-joining reader as well. (The callbacks take ``info`` without a default: rclpy
+        passes it only to callbacks that cannot be called with the message alone.)
+        """
+        src = int(info.get('source_timestamp') or 0) if isinstance(info, dict) else 0
+        return src * 1e-9 if src > 0 else time.time()
+
+    def _on_state(self, msg, info) -> None:
         with self.lock:
             self.state = msg.data
-            self.rec.states.append((time.time(), msg.data))
+            self.rec.states.append((self._published_s(info), msg.data))
 
-    def _on_phase(self, msg) -> None:
+    def _on_phase(self, msg, info) -> None:
         with self.lock:
             self.phase = msg.data
-            self.rec.phases.append((time.time(), msg.data))
+            self.rec.phases.append((self._published_s(info), msg.data))
 
     def _on_status(self, msg) -> None:
         values = {kv.key: kv.value for kv in msg.values}

@@ -1,0 +1,60 @@
+"""Tier 2: the `slungload fly` probe times mission events by their publication, not its receipt.
+
+The probe runs time-shared; behind two real-time graphs it received a phase change two seconds
+late, and the delivery error it then reported (1.4 m) came from the return leg. A latched
+phase read a second after it was published must carry the publication time.
+"""
+
+import os
+import time
+
+import pytest
+
+ENV = {'ROS_DOMAIN_ID': '176', 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
+
+
+@pytest.fixture
+def env():
+    saved = {k: os.environ.get(k) for k in ENV}
+    os.environ.update(ENV)
+    yield
+    for k, v in saved.items():
+        if v is None:
+            os.environ.pop(k, None)
+        else:
+            os.environ[k] = v
+
+
+def test_a_late_read_phase_keeps_its_publication_time(env):
+    import rclpy
+    from std_msgs.msg import String
+    from slungload_ros.nodes.qos import LATCHED
+    from slungload_ros.tools.fly_cmd import _Probe
+
+    ctx = rclpy.Context()
+    rclpy.init(args=[], context=ctx, domain_id=int(ENV['ROS_DOMAIN_ID']))
+    node = rclpy.create_node('mission', context=ctx, namespace='/probe_test')
+    pub_state = node.create_publisher(String, 'mission/state', LATCHED)
+    pub_phase = node.create_publisher(String, 'mission/phase', LATCHED)
+    probe = None
+    try:
+        t_pub = time.time()
+        pub_state.publish(String(data='Auto'))
+        pub_phase.publish(String(data='waypoint 2/3'))
+        time.sleep(1.0)
+        probe = _Probe(int(ENV['ROS_DOMAIN_ID']), '/probe_test')
+        end = time.monotonic() + 10.0
+        while time.monotonic() < end and not (probe.rec.phases and probe.rec.states):
+            time.sleep(0.02)
+        t_read = time.time()
+        assert probe.rec.phases and probe.rec.states, 'the latched messages never arrived'
+        (t_phase, phase), = probe.rec.phases
+        (t_state, state), = probe.rec.states
+        assert (phase, state) == ('waypoint 2/3', 'Auto')
+        assert t_read - t_pub > 1.0
+        assert abs(t_phase - t_pub) < 0.1 and abs(t_state - t_pub) < 0.1
+    finally:
+        if probe is not None:
+            probe.close()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
