@@ -58,3 +58,56 @@ def test_a_late_read_phase_keeps_its_publication_time(env):
             probe.close()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
+
+
+def test_ground_truth_bursts_are_paired_whole(env):
+    """Quad truth and swing truth of one sample meet in the probe even when a whole burst of
+    one stream is read before the other (a probe that was starved)."""
+    import rclpy
+    from builtin_interfaces.msg import Time
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import JointState
+    from slungload_ros.nodes.qos import STREAM
+    from slungload_ros.tools.fly_cmd import _Probe
+
+    ctx = rclpy.Context()
+    rclpy.init(args=[], context=ctx, domain_id=int(ENV['ROS_DOMAIN_ID']))
+    node = rclpy.create_node('sim', context=ctx, namespace='/probe_burst')
+    pub_quad = node.create_publisher(Odometry, 'sim/ground_truth', STREAM)
+    pub_swing = node.create_publisher(JointState, 'sim/ground_truth/swing', STREAM)
+    probe = _Probe(int(ENV['ROS_DOMAIN_ID']), '/probe_burst')
+    n = 600
+    try:
+        end = time.monotonic() + 10.0
+        while time.monotonic() < end and (pub_quad.get_subscription_count() == 0
+                                          or pub_swing.get_subscription_count() == 0):
+            time.sleep(0.05)
+        time.sleep(0.5)
+        stamps = [Time(sec=1000 + k // 100, nanosec=(k % 100) * 10_000_000) for k in range(n)]
+        for k, st in enumerate(stamps):
+            m = Odometry()
+            m.header.stamp = st
+            m.pose.pose.position.x = 0.001 * k
+            m.pose.pose.orientation.w = 1.0
+            pub_quad.publish(m)
+            time.sleep(0.001)
+        for st in stamps:
+            m = JointState()
+            m.header.stamp = st
+            m.name = ['theta_l', 'phi_l']
+            m.position = [0.01, 0.0]
+            pub_swing.publish(m)
+            time.sleep(0.001)
+        end = time.monotonic() + 5.0
+        while time.monotonic() < end and len(probe.rec.truth) < n:
+            time.sleep(0.05)
+        truth = list(probe.rec.truth)
+        # Best effort may lose a few samples on a busy host; an unpaired burst loses 400.
+        assert len(truth) >= 0.95 * n
+        for t, pos, _ in truth:
+            k = round((t - 1000.0) * 100)
+            assert pos[0] == pytest.approx(0.001 * k)
+    finally:
+        probe.close()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)

@@ -368,6 +368,11 @@ class _Probe:
         n.create_subscription(DiagnosticStatus, 'drone/status', self._on_status, LATCHED)
         self._mocap_stamps: Dict[int, bool] = {}
         self._quad_truth: Dict[int, Tuple[float, float, float]] = {}
+        # A poll takes every queued sample of one stream before the next stream's: after the
+        # probe was starved that can be a whole queue. The maps that pair samples across
+        # streams (frames and commands, quad and swing truth) hold two queues' worth, or the
+        # pairs of the oldest samples would be dropped before their partners arrive.
+        self._keep = 2 * POLLED_DEEP.depth
         # The streams are polled (nodes/polled.py) with their middleware receive times: the
         # probe then wakes 20 times a second, not at every sample the graph's chain needs
         # the CPU for, and its own scheduling does not enter the figures. In this order:
@@ -461,9 +466,9 @@ class _Probe:
         ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         with self.lock:
             self._mocap_stamps[ns] = False
-            if len(self._mocap_stamps) > 2000:
-                # Commands refer to recent frames only; keep the map small.
-                for key in list(self._mocap_stamps)[:1000]:
+            if len(self._mocap_stamps) > self._keep:
+                # Commands refer to recent frames only; keep the map bounded.
+                for key in list(self._mocap_stamps)[:self._keep // 2]:
                     del self._mocap_stamps[key]
 
     def _on_command(self, msg, now_ns: int, src_ns: int) -> None:
@@ -499,8 +504,8 @@ class _Probe:
         with self.lock:
             self.rec.vertical_speed.append((_stamp_ns(msg) * 1e-9, vz))
         self._quad_truth[_stamp_ns(msg)] = (p.x, p.y, p.z)
-        if len(self._quad_truth) > 200:
-            for key in list(self._quad_truth)[:100]:
+        if len(self._quad_truth) > self._keep:
+            for key in list(self._quad_truth)[:self._keep // 2]:
                 del self._quad_truth[key]
 
     def _on_truth_swing(self, msg, _t_ns: int, _src_ns: int) -> None:
