@@ -359,7 +359,8 @@ class LandingController:
 
     def set_point(self, stamp: float) -> float:
         """Altitude set point [m] at ``stamp``."""
-        return self.z0 - self.p.rate_mps * max(0.0, stamp - (self.t0 or stamp))
+        t0 = stamp if self.t0 is None else self.t0  # (a descent may begin at t = 0.0)
+        return self.z0 - self.p.rate_mps * max(0.0, stamp - t0)
 
     def compute(self, est: StateEstimate, yaw: float = 0.0) -> Command:
         """Closed-loop descent command for this estimate."""
