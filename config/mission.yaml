@@ -46,6 +46,7 @@
       open_loop_thrust_ratio: 0.95  # no estimate: thrust = ratio * (m_Q + m_L) g, zero tilt
       open_loop_margin_s: 1.0    # ... for sqrt(2 h / (g (1 - ratio))) + margin [s]
       open_loop_max_s: 6.0       # ... but never longer, then minimum thrust [s]
+      spool_down_s: 0.5          # after touchdown: thrust falls hover -> minimum in this time [s]
     diagnostics:
       period_s: 1.0              # /diagnostics publication period [s]
       rate_warn_ratio: 0.8       # measured / expected rate below this -> WARN

@@ -235,11 +235,19 @@ def test_landing_then_landed(rig):
     assert law_of(rig) == 2
     assert abs(rig.cmds[-1][1].position[0] - rig.vehicle.f_eq) < 1.5
     ground = rig.node.landing_params.ground_z_m
-    rig.feed(0.2, hover_xi(ground))  # at ground height: touchdown, minimum thrust
-    assert rig.cmds[-1][1].position[0] == rig.vehicle.f_min
+    n = len(rig.cmds)
+    rig.feed(0.2, hover_xi(ground))  # at ground height: touchdown, the spool-down begins
+    f_land = [m.position[0] for _, m in rig.cmds[n:]]
+    assert f_land[-1] < f_land[0] and np.all(np.diff(f_land) <= 1e-9)
+    assert f_land[-1] > rig.vehicle.f_min
     rig.mission('Idle', 'landed')
-    rig.feed(0.2, hover_xi(ground))
+    n = len(rig.cmds)
+    rig.feed(0.6, hover_xi(ground))
     assert law_of(rig) == 0
+    # The idle law takes the ramp over where the landing law left it, and ends at idle thrust.
+    f_idle = [m.position[0] for _, m in rig.cmds[n:]]
+    assert f_idle[0] <= f_land[-1] + 1e-9 and np.all(np.diff(f_idle) <= 1e-9)
+    assert f_idle[-1] == rig.vehicle.f_min
 
 
 def test_stale_estimate_in_flight_descends_open_loop(rig):
@@ -292,6 +300,8 @@ def test_a_station_stall_is_not_taken_for_a_stale_estimate(rig):
 def test_idle_without_estimates_keeps_idle_thrust_streaming(rig):
     rig.mission('Idle', 'idle')
     rig.feed(0.1, hover_xi(0.0))
+    # The test before left the law descending open loop: its spool-down ends first.
+    rig.spin_until(lambda: False, rig.node.landing_params.spool_down_s)
     rig.cmds.clear()
     assert rig.spin_until(lambda: len(rig.cmds) > 10, 2.0)
     assert all(m.position[0] == rig.vehicle.f_min for _, m in rig.cmds)

@@ -138,8 +138,15 @@ def test_landing_law_descends_at_the_configured_rate_and_touches_down(params, ve
     assert rate == pytest.approx(lp.rate_mps, rel=0.1)
     assert law.touched_down and 'ground height' in law.detector.reason
     landed = [c for _, _, c in log if c.status == 'landed']
-    assert landed and all(c.thrust_n == vehicle.f_min and c.phi_ref == 0.0 for c in landed)
+    assert landed and all(c.phi_ref == 0.0 and c.theta_ref == 0.0 for c in landed)
     k = next(i for i, (_, _, c) in enumerate(log) if c.status == 'landed')
+    # Spool-down: from the last descent thrust at the rate (f_eq - f_min) / spool_down_s, then
+    # idle thrust.
+    f_last = log[k - 1][2].thrust_n
+    rate = (vehicle.f_eq - vehicle.f_min) / lp.spool_down_s
+    for j, c in enumerate(landed):
+        assert c.thrust_n == pytest.approx(max(vehicle.f_min, f_last - rate * j * TS))
+    assert landed[-1].thrust_n == vehicle.f_min
     assert log[k][1][2] - lp.ground_z_m <= lp.touchdown_height_m + 1e-9
     xy = np.array([s[0:2] for _, s, _ in log])
     assert np.max(np.linalg.norm(xy - [0.3, 0.2], axis=1)) < 0.02
@@ -195,6 +202,57 @@ def test_open_loop_descent_outlasts_the_fall_then_cuts_thrust(params, vehicle):
 def test_idle_law(vehicle):
     c = IdleLaw(vehicle).compute(3.0)
     assert (c.thrust_n, c.phi_ref, c.theta_ref, c.stamp) == (vehicle.f_min, 0.0, 0.0, 3.0)
+    # Entered from a landing: the spool-down goes on at its rate, then idle thrust.
+    law = IdleLaw(vehicle, 0.5)
+    law.spool_from(10.0, vehicle.f_eq)
+    rate = (vehicle.f_eq - vehicle.f_min) / 0.5
+    assert law.compute(10.1).thrust_n == pytest.approx(vehicle.f_eq - 0.1 * rate)
+    assert law.compute(10.6).thrust_n == vehicle.f_min
+    law.spool_from(20.0, vehicle.f_eq)
+    law.reset()
+    assert law.compute(20.0).thrust_n == vehicle.f_min
+
+
+def _land_on_the_floor(params, vehicle, spool_down_s):
+    """The landing law on the simulator's hybrid plant (floor contact, slack cable), from
+    1.3 m above the floor; returns the fastest descent before the quadrotor stands [m/s]."""
+    import dataclasses
+    from slungload_ros.sim.plant import HybridPlant, PlantConfig
+    cfg = PlantConfig()
+    lp = dataclasses.replace(LandingParams.from_params(params), ground_z_m=cfg.quad_rest_z,
+                             spool_down_s=spool_down_s)
+    law = LandingController(vehicle, HoverGains.from_params(params), lp, TS)
+    plant = HybridPlant(vehicle, config=cfg)
+    plant.reset_airborne([0.0, 0.0, cfg.quad_rest_z + 1.3])
+    fastest, t, touched = 0.0, 0.0, None
+    while t < 12.0 and not (touched is not None and t > touched + 1.0):
+        s = plant.snapshot()
+        xi = np.concatenate([s.quad_pos, [s.theta_l, s.phi_l], s.quad_vel,
+                             [s.dtheta_l, s.dphi_l], s.attitude_states])
+        e = est(t, xi)
+        if t == 0.0:
+            law.reset(e, vehicle.u_eq)
+        cmd = law.compute(e)
+        if cmd.status == 'landed' and touched is None:
+            touched = t
+        for _ in range(10):
+            plant.step(cmd.u, TS / 10)
+            if not plant.quad_on_ground:
+                fastest = max(fastest, -float(plant.snapshot().quad_vel[2]))
+        t += TS
+    assert touched is not None and plant.quad_on_ground
+    return fastest
+
+
+def test_spool_down_lands_near_the_descent_rate(params, vehicle):
+    """Touchdown is declared 2 cm above the floor. Cut to idle thrust there, the vehicle
+    drops onto it at three times the 0.2 m/s descent; spooled down, it lands near the rate."""
+    lp = LandingParams.from_params(params)
+    assert lp.spool_down_s == 0.5
+    cut = _land_on_the_floor(params, vehicle, 0.0)
+    spooled = _land_on_the_floor(params, vehicle, lp.spool_down_s)
+    assert cut > 2.5 * lp.rate_mps
+    assert spooled < 1.5 * lp.rate_mps and spooled < 0.5 * cut
 
 
 @pytest.mark.parametrize('kind,feedback', [('lqi', 'error'), ('lqi', 'position'),

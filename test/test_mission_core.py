@@ -294,12 +294,21 @@ def test_landing_ends_at_touchdown(params):
     rate = m.landing.rate_mps
     rig.vel = np.array([0.0, 0.0, -rate])
     notices = []
-    while rig.pos[2] > m.landing.ground_z_m and m.phase == Phase.LANDING:
+    t, touched = 0.0, None
+    while m.phase == Phase.LANDING and t < 30.0:
+        # The vehicle descends until it stands on the floor.
         rig.pos = rig.pos + rig.vel * 0.02
+        if rig.pos[2] <= m.landing.ground_z_m:
+            rig.pos[2], rig.vel = m.landing.ground_z_m, np.zeros(3)
+        if touched is None and rig.pos[2] <= m.landing.ground_z_m + m.landing.touchdown_height_m:
+            touched = t
         notices += rig.run(0.02)
+        t += 0.02
     assert m.phase == Phase.LANDED and m.state == S.IDLE
-    assert rig.pos[2] <= m.landing.ground_z_m + m.landing.touchdown_height_m + 1e-9
-    assert any('landed' in n.message for n in notices)
+    # 'landed' (kill is safe) once the controller's spool-down from touchdown is over.
+    assert touched is not None
+    assert t - touched == pytest.approx(m.landing.spool_down_s, abs=0.05)
+    assert any('landed' in n.message and 'spooled down' in n.message for n in notices)
     # Landed: take-off is allowed again.
     assert rig.request(Event.TAKEOFF).accepted
 

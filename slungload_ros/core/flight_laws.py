@@ -24,7 +24,7 @@ from .estimator import StateEstimate
 from .params import VehicleParams
 
 __all__ = ['HoverGains', 'LandingParams', 'AltitudeLoop', 'LateralHold', 'HoverController',
-           'TouchdownDetector', 'LandingController', 'IdleLaw', 'bumpless_start',
+           'TouchdownDetector', 'SpoolDown', 'LandingController', 'IdleLaw', 'bumpless_start',
            'LAW_IDLE', 'LAW_HOVER', 'LAW_LAND', 'LAW_TRACK']
 
 #: Law codes of control/solver (msg_docs/topics.md).
@@ -107,6 +107,8 @@ class LandingParams:
             descent (no estimate) [-].
         open_loop_margin_s: Added to the free-fall estimate of the open-loop duration [s].
         open_loop_max_s: Upper bound on the open-loop descent before thrust is cut [s].
+        spool_down_s: After touchdown the thrust falls to ``bounds.thrust_min_n`` at the rate
+            that takes hover thrust there in this time [s]; 0 cuts it at once.
     """
 
     rate_mps: float = 0.2
@@ -118,6 +120,7 @@ class LandingParams:
     open_loop_thrust_ratio: float = 0.95
     open_loop_margin_s: float = 1.0
     open_loop_max_s: float = 6.0
+    spool_down_s: float = 0.5
 
     def __post_init__(self):
         if not 0.0 < self.open_loop_thrust_ratio < 1.0:
@@ -141,7 +144,8 @@ class LandingParams:
                    open_loop_margin_s=_num(p, 'landing.open_loop_margin_s',
                                            cls.open_loop_margin_s, 0.0),
                    open_loop_max_s=_num(p, 'landing.open_loop_max_s', cls.open_loop_max_s,
-                                        0.0, True))
+                                        0.0, True),
+                   spool_down_s=_num(p, 'landing.spool_down_s', cls.spool_down_s, 0.0))
 
     def open_loop_duration(self, height_m: float, g: float = 9.81) -> float:
         """Time [s] the open-loop descent lasts from ``height_m`` above the ground.
@@ -308,12 +312,54 @@ class TouchdownDetector:
         return False
 
 
+class SpoolDown:
+    """Thrust ramp from the last flying command to idle thrust after touchdown.
+
+    Touchdown is declared ``landing.touchdown_height_m`` above the floor; cutting to idle
+    thrust there drops the vehicle the rest of the way (measured in the simulator: 0.5-0.6 m/s
+    at the floor against a 0.2 m/s descent). Like an autopilot's spool-down after its land
+    detector, the thrust instead falls at a fixed rate, hover thrust to ``f_min`` in
+    ``spool_down_s``. The rate, not the duration, is fixed, so a ramp handed from the landing
+    law to the idle law continues at the same slope.
+
+    Args:
+        vehicle: ``f_eq`` (hover thrust with the load) and ``f_min`` [N].
+        spool_down_s: Hover thrust to ``f_min`` in this time [s]; 0 cuts at once.
+    """
+
+    def __init__(self, vehicle: VehicleParams, spool_down_s: float):
+        self.f_min = vehicle.f_min
+        self.rate = (math.inf if spool_down_s <= 0.0
+                     else max(vehicle.f_eq - vehicle.f_min, 0.0) / spool_down_s)
+        self._t0: Optional[float] = None
+        self._f0 = self.f_min
+
+    @property
+    def started(self) -> bool:
+        return self._t0 is not None
+
+    def reset(self) -> None:
+        self._t0 = None
+
+    def start(self, stamp: float, thrust: float) -> None:
+        """Begin the ramp at ``stamp`` [s] from ``thrust`` [N] (never from below ``f_min``)."""
+        self._t0 = float(stamp)
+        self._f0 = max(float(thrust), self.f_min) if math.isfinite(thrust) else self.f_min
+
+    def thrust(self, stamp: float) -> float:
+        """Thrust [N] at ``stamp``: ``f_min`` before a start and once the ramp is done."""
+        if self._t0 is None or math.isinf(self.rate):
+            return self.f_min
+        return max(self.f_min, self._f0 - self.rate * max(0.0, stamp - self._t0))
+
+
 class LandingController:
     """Slow descent with touchdown detection; an open-loop descent without an estimate.
 
     Closed loop: the altitude set point starts at the altitude where landing began and falls
     at ``rate_mps``; the altitude loop tracks it (velocity feed-forward ``-rate``) while x/y
-    are held where landing began. After touchdown the thrust is ``bounds.thrust_min_n``.
+    are held where landing began. After touchdown the thrust spools down to
+    ``bounds.thrust_min_n`` (:class:`SpoolDown`, ``landing.spool_down_s``).
 
     Open loop (:meth:`open_loop`, for when the estimate is stale): thrust
     ``open_loop_thrust_ratio * f_eq`` with zero tilt for
@@ -328,6 +374,8 @@ class LandingController:
         self.alt = AltitudeLoop(vehicle, gains)
         self.lat = LateralHold(vehicle, gains)
         self.detector = TouchdownDetector(params)
+        self.spool = SpoolDown(vehicle, params.spool_down_s)
+        self._last_thrust = vehicle.f_eq
         self.hold_xy = np.zeros(2)
         self.z0 = 0.0
         self.t0: Optional[float] = None
@@ -343,6 +391,8 @@ class LandingController:
         """Begin a descent from the estimate, keeping the thrust trim of the last command."""
         xi = _check(est)
         self.detector.reset()
+        self.spool.reset()
+        self._last_thrust = self.v.f_eq if u_last is None else float(u_last[0])
         self.hold_xy = xi[0:2].copy()
         self.z0 = float(xi[2])
         self.t0 = est.stamp
@@ -373,14 +423,21 @@ class LandingController:
         self._last = est.stamp
         z_sp = self.set_point(est.stamp)
         if self.detector.update(est.stamp, xi[2], xi[7], z_sp):
-            return Command(self.v.f_min, 0.0, 0.0, yaw, est.stamp, status='landed')
+            return self._landed(est.stamp, yaw)
         f = self.alt.thrust(z_sp, -self.p.rate_mps, xi[2], xi[7], dt)
+        self._last_thrust = f
         phi, theta = self.lat.angles(self.hold_xy, xi)
         return Command(f, phi, theta, yaw, est.stamp, status='landing')
+
+    def _landed(self, stamp: float, yaw: float) -> Command:
+        if not self.spool.started:
+            self.spool.start(stamp, self._last_thrust)
+        return Command(self.spool.thrust(stamp), 0.0, 0.0, yaw, stamp, status='landed')
 
     def reset_open_loop(self) -> None:
         """Forget an earlier descent (and its touchdown) before a new open-loop one."""
         self.detector.reset()
+        self.spool.reset()
         self._ol_start = None
 
     def open_loop(self, now: float, height_m: float, yaw: float = 0.0) -> Command:
@@ -395,19 +452,35 @@ class LandingController:
                 self.detector.touched = True
                 self.detector.reason = (f'open-loop descent ended after '
                                         f'{self._ol_duration:.2f} s')
-            return Command(self.v.f_min, 0.0, 0.0, yaw, now, status='landed')
-        return Command(self.p.open_loop_thrust_ratio * self.v.f_eq, 0.0, 0.0, yaw, now,
-                       status='landing_open_loop')
+            return self._landed(now, yaw)
+        self._last_thrust = self.p.open_loop_thrust_ratio * self.v.f_eq
+        return Command(self._last_thrust, 0.0, 0.0, yaw, now, status='landing_open_loop')
 
 
 class IdleLaw:
-    """Motors armed on the ground: minimum thrust, zero tilt."""
+    """Motors armed on the ground: minimum thrust, zero tilt.
 
-    def __init__(self, vehicle: VehicleParams):
+    Entered from a landing, it first finishes the landing's spool-down (:meth:`spool_from`).
+
+    Args:
+        vehicle: ``f_min`` and ``f_eq`` [N].
+        spool_down_s: The landing's ``landing.spool_down_s`` [s].
+    """
+
+    def __init__(self, vehicle: VehicleParams, spool_down_s: float = 0.0):
         self.v = vehicle
+        self.spool = SpoolDown(vehicle, spool_down_s)
+
+    def spool_from(self, stamp: float, thrust: float) -> None:
+        """Continue a spool-down from ``thrust`` [N] at ``stamp`` [s] (the last command)."""
+        self.spool.start(stamp, thrust)
+
+    def reset(self) -> None:
+        """Idle thrust at once (entered from Off, or after a spool-down)."""
+        self.spool.reset()
 
     def compute(self, stamp: float, yaw: float = 0.0) -> Command:
-        return Command(self.v.f_min, 0.0, 0.0, yaw, stamp, status='idle')
+        return Command(self.spool.thrust(stamp), 0.0, 0.0, yaw, stamp, status='idle')
 
 
 def bumpless_start(controller, est: StateEstimate, ref: Reference,

@@ -262,6 +262,7 @@ class Mission:
         self._t_takeoff = 0.0
         self._free_since: Optional[float] = None
         self._detector = TouchdownDetector(landing)
+        self._touched_at: Optional[float] = None
         self._land_t0 = 0.0
         self._landing_automatic = False
         self._land_z0 = 0.0
@@ -474,6 +475,7 @@ class Mission:
         self.phase = Phase.LANDING
         self._landing_automatic = automatic
         self._detector.reset()
+        self._touched_at = None
         self._land_t0 = now
         self._stale_since = None
         if snap is not None:
@@ -574,8 +576,15 @@ class Mission:
             snap = self.snapshot
             z_sp = self._land_z0 - self.landing.rate_mps * (now - self._land_t0)
             if self._detector.update(now, snap.position[2], snap.velocity[2], z_sp):
-                self.phase = Phase.LANDED
-                return [Notice('info', f'landed: {self._detector.reason}')]
+                # 'landed' means the motors idle on the floor: kill is safe from then on. The
+                # controller spools down from touchdown (landing.spool_down_s); a kill during
+                # the ramp would drop the vehicle the last centimetres after all.
+                if self._touched_at is None:
+                    self._touched_at = now
+                if now - self._touched_at >= self.landing.spool_down_s:
+                    self.phase = Phase.LANDED
+                    return [Notice('info', f'landed: {self._detector.reason}, spooled down '
+                                           f'over {self.landing.spool_down_s:.2f} s')]
             return []
         if self._stale_since is None:
             self._stale_since = now

@@ -1,10 +1,12 @@
 """Controller node: picks the flight law from the mission state and runs it on each estimate.
 
-Off -> publish nothing. Idle -> idle thrust (bounds.thrust_min_n), zero tilt; Idle with phase
-'landing' -> core landing law. Hover -> core hover law (PI altitude, PD x/y on the take-off
-point). Auto and Manual -> the configured controller (controller.type lqi | mpc_i | mpc_du,
-controller.feedback) toward mission/reference, started bumplessly from the last applied
-command. The law runs once per new estimator/state and publishes control/attitude_thrust
+Off -> publish nothing. Idle -> idle thrust (bounds.thrust_min_n), zero tilt, reached from a
+landing by the spool-down it began (landing.spool_down_s); Idle with phase 'landing' -> core
+landing law. Hover -> core hover law (PI altitude, PD x/y on the take-off point). Auto and
+Manual -> the configured controller (controller.type lqi | mpc_i | mpc_du, controller.feedback),
+started bumplessly from the last applied command, toward a set point that moves to each new
+mission/reference along a minimum-jerk path (controller.shaping, core/reference_shaping.py).
+The law runs once per new estimator/state and publishes control/attitude_thrust
 (header.stamp = the estimate's stamp) and control/solver.
 
 A watchdog (control rate, same callback group) covers a silent estimator: in Idle it keeps
@@ -95,7 +97,7 @@ class ControllerNode(Node):
         self.landing_params = LandingParams.from_params(p)
         self.hover = HoverController(self.vehicle, gains, self.ts)
         self.landing = LandingController(self.vehicle, gains, self.landing_params, self.ts)
-        self.idle = IdleLaw(self.vehicle)
+        self.idle = IdleLaw(self.vehicle, self.landing_params.spool_down_s)
         self.shaper = ReferenceShaper(ShapingParams.from_params(p))
         #: The position set point the tracking law follows (nan outside Auto and Manual).
         self.set_point = np.full(3, np.nan)
@@ -230,8 +232,18 @@ class ControllerNode(Node):
         cmd, law = self._run(mode, est, ref)
         self._publish(cmd, law, msg.header.stamp)
 
+    def _enter_idle(self, stamp: float) -> None:
+        # From a landing (closed or open loop) the spool-down it began goes on; from anything
+        # else (init) idle thrust applies at once.
+        if self.mode in ('land', 'open_loop') and self.u_last is not None:
+            self.idle.spool_from(stamp, float(self.u_last[0]))
+        else:
+            self.idle.reset()
+
     def _enter(self, mode: str, est: StateEstimate, ref: np.ndarray) -> None:
-        if mode == 'hover':
+        if mode == 'idle':
+            self._enter_idle(est.stamp)
+        elif mode == 'hover':
             self.hover.reset(est)
         elif mode == 'land':
             self.landing.reset(est, self.u_last)
@@ -321,6 +333,7 @@ class ControllerNode(Node):
         if mode == 'idle':
             if self.mode != 'idle':
                 self.get_logger().info(f'flight law {self.mode} -> idle (no estimate)')
+                self._enter_idle(t)
                 self.mode = 'idle'
             cmd, law = self.idle.compute(t, self.vehicle.yaw), LAW_IDLE
         else:

@@ -152,6 +152,9 @@ PARAMETERS: Dict[str, ParamSpec] = {
                                      '[s]', 0.0, 60.0),
     'landing.open_loop_max_s': _P('Longest open-loop descent before minimum thrust [s]',
                                   1e-3, 120.0),
+    'landing.spool_down_s': _P('After touchdown the thrust falls to bounds.thrust_min_n at the '
+                               'rate that takes hover thrust there in this time (0 = cut at '
+                               'once) [s]', 0.0, 10.0),
     'diagnostics.period_s': _P('/diagnostics period [s]', 0.05, 60.0),
     'diagnostics.rate_warn_ratio': _P('Measured/expected rate below this: WARN', 0.0, 1.0),
     'diagnostics.rate_error_ratio': _P('Measured/expected rate below this: ERROR', 0.0, 1.0),
