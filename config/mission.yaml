@@ -66,6 +66,9 @@ estimator:
       pair_tolerance_s: 0.001    # quad and load poses within this are the same mocap frame [s]
       phase_lock_ratio: 0.75     # a mocap frame triggers a step once this * Ts has passed
       command_timeout_s: 0.1     # predict with u_eq when the last command is older [s]
+      # Within this of flight.ground_z_m and below hover thrust, the floor carries the rest of
+      # the weight: predict with hover thrust (no free fall on the floor); 0 = off [m].
+      ground_contact_m: 0.03
 
 controller:
   ros__parameters:

@@ -93,8 +93,18 @@ class Rig:
                 return True
         return pred()
 
-    def stream(self, seconds, quad, load, phi=0.01, theta=-0.02, mocap_hz=50.0, latency=0.004):
-        """Publish synchronised mocap pairs and attitude for ``seconds``; returns mocap stamps."""
+    def command(self, u):
+        cmd = self.JointState()
+        ns = self.now_ns()
+        cmd.header.stamp.sec, cmd.header.stamp.nanosec = ns // 10**9, ns % 10**9
+        cmd.name = ['thrust_n', 'phi_ref_rad', 'theta_ref_rad', 'yaw_ref_rad']
+        cmd.position = [float(v) for v in u] + [0.0]
+        self.pub_cmd.publish(cmd)
+
+    def stream(self, seconds, quad, load, phi=0.01, theta=-0.02, mocap_hz=50.0, latency=0.004,
+               u=None):
+        """Publish synchronised mocap pairs and attitude (and the command ``u`` with each
+        attitude sample) for ``seconds``; returns mocap stamps."""
         stamps = []
         end = time.monotonic() + seconds
         next_m = next_a = time.monotonic()
@@ -108,6 +118,8 @@ class Rig:
                 next_m += 1.0 / mocap_hz
             if t >= next_a:
                 self.pub_att.publish(self.imu(self.now_ns(), phi, theta))
+                if u is not None:
+                    self.command(u)
                 next_a += 0.01
             self.ex.spin_once(timeout_sec=0.002)
         return stamps
@@ -295,6 +307,26 @@ def test_applied_command_drives_the_prediction(rig):
     np.testing.assert_allclose(n._applied_input(rig.now_ns()), [3.0, 0.01, -0.01])
     later = rig.now_ns() + int(n.params['estimator_node.command_timeout_s'] * 1e9) + 1
     np.testing.assert_allclose(n._applied_input(later), n.vehicle.u_eq)
+
+
+def test_a_vehicle_standing_at_idle_thrust_is_estimated_at_rest(rig):
+    """On the floor (flight.ground_z_m) the floor carries what idle thrust does not: no
+    phantom free fall in the velocity estimate (it sat near -0.9 m/s before)."""
+    n = rig.node
+    ground = n.params['flight.ground_z_m']
+    assert n.params['estimator_node.ground_contact_m'] == 0.03
+    quad = np.array([0.3, -0.2, ground])
+    load = quad - [0.0, 0.0, 0.04]  # lying on the floor under it
+    idle = [n.vehicle.f_min, 0.0, 0.0]
+    rig.stream(0.3, quad, load, phi=0.0, theta=0.0, u=idle)
+    k = len(rig.states)
+    rig.stream(1.2, quad, load, phi=0.0, theta=0.0, u=idle)
+    assert n._u[0] == n.vehicle.f_min
+    names = list(rig.states[-1].name)
+    vz = [m.position[names.index('vz_q')] for m in rig.states[k:]]
+    z = [m.position[names.index('z_q')] for m in rig.states[k:]]
+    assert len(vz) > 50
+    assert max(abs(v) for v in vz) < 0.1 and max(abs(v - ground) for v in z) < 0.01
 
 
 def test_parameter_helpers_convert_values_and_describe_every_key(ros):

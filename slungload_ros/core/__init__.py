@@ -9,6 +9,7 @@ from .errors import (ParameterError, ShapeError, SlungLoadError, SolverError,
                      TransitionError, check_shape)
 from .estimator import ATTITUDE, MOCAP, DualRateKalman, EstimatorStats, StateEstimate
 from .factory import build_controller, build_estimator, build_model
+from .ground_contact import GroundContact
 from .kinematics import load_position, swing_angles, thrust_direction
 from .linear import LinearModel, discretise, linearise, output_matrix
 from .lqi import IntegralState, LQIController
@@ -30,6 +31,7 @@ __all__ = [
     'check_shape',
     'ATTITUDE', 'MOCAP', 'DualRateKalman', 'EstimatorStats', 'StateEstimate',
     'build_controller', 'build_estimator', 'build_model',
+    'GroundContact',
     'load_position', 'swing_angles', 'thrust_direction',
     'LinearModel', 'discretise', 'linearise', 'output_matrix',
     'IntegralState', 'LQIController',

@@ -38,6 +38,7 @@ from sensor_msgs.msg import Imu, JointState
 from ..core.errors import ParameterError, SlungLoadError
 from ..core.estimator import ATTITUDE, MOCAP, DualRateKalman
 from ..core.filter_clock import PhaseLockedClock
+from ..core.ground_contact import GroundContact
 from ..core.kinematics import swing_angles
 from ..core.linear import discretise, linearise
 from ..core.model import STATE_NAMES
@@ -62,6 +63,7 @@ SOURCES = (('vehicle.yaml', 'estimator'), ('estimator.yaml', 'estimator'),
            ('controller.yaml', 'controller'), ('mission.yaml', 'estimator'))
 PREFIXES = ('vehicle.', 'attitude.', 'bounds.', 'rates.', 'thrust_map.', 'estimator.',
             'controller.type', 'controller.discretisation', 'frames.', 'estimator_node.',
+            'flight.ground_z_m',
             'diagnostics.period_s', 'diagnostics.rate_', 'diagnostics.rejected_',
             'diagnostics.nis_')
 _INPUTS = ('quad_pose', 'load_pose', 'attitude', 'command')
@@ -99,6 +101,9 @@ class EstimatorNode(Node):
         self.pair_tol_ns = int(float(p['estimator_node.pair_tolerance_s']) * 1e9)
         self.lock_ratio = float(p['estimator_node.phase_lock_ratio'])
         self.cmd_timeout_ns = int(float(p['estimator_node.command_timeout_s']) * 1e9)
+        self.contact = GroundContact(float(p['flight.ground_z_m']),
+                                     float(p['estimator_node.ground_contact_m']),
+                                     self.vehicle.f_eq)
 
         self._lock = threading.Lock()
         self._poses: Dict[str, list] = {'quad': [], 'load': []}
@@ -348,7 +353,9 @@ class EstimatorNode(Node):
         # few ms older than the previous (timer) step's time, which the consumers accept.
         stamp = mocap if mocap is not None else now
         with self._lock:
-            est = self.kf.step(stamp * 1e-9, self._applied_input(now))
+            # On the floor with idle thrust the floor carries the weight (core/ground_contact).
+            u = self.contact.input(self._applied_input(now), self.kf.x[2])
+            est = self.kf.step(stamp * 1e-9, u)
             var = est.covariance_diag.copy()
             rot = self._rot.copy()
             orientation = self._orientation

@@ -173,6 +173,9 @@ PARAMETERS: Dict[str, ParamSpec] = {
                                           'one mocap frame [s]', 0.0, 1.0),
     'estimator_node.phase_lock_ratio': _P('A mocap frame triggers a step once this * Ts has '
                                           'passed since the last step', 0.0, 1.0),
+    'estimator_node.ground_contact_m': _P('Standing on the floor within this of '
+                                          'flight.ground_z_m: below hover thrust the filter '
+                                          'predicts with hover thrust (0 = off) [m]', 0.0, 1.0),
     'estimator_node.command_timeout_s': _P('Predict with u_eq when the last command is older '
                                            'than this (Off, before the first command) [s]',
                                            1e-3, 60.0),
