@@ -244,6 +244,44 @@ def _land_on_the_floor(params, vehicle, spool_down_s):
     return fastest
 
 
+def test_a_landing_onto_a_lying_load_does_not_slide_sideways(params, vehicle):
+    """The last metre of a landing, with the load already on the floor: swing angles from
+    the two positions are a slack cable's and grow towards 90 deg as the quadrotor descends
+    beside the load. Damping them slid the vehicle 1 m at the tilt bound (0.02 rad of swing
+    when the descent began); the damping is off with the load on the floor."""
+    import dataclasses
+    from slungload_ros.core import swing_angles
+    from slungload_ros.sim.plant import HybridPlant, PlantConfig
+    cfg = PlantConfig()
+    lp = dataclasses.replace(LandingParams.from_params(params), ground_z_m=cfg.quad_rest_z)
+    law = LandingController(vehicle, HoverGains.from_params(params), lp, TS)
+    assert law.lat.swing_weight(cfg.quad_rest_z + vehicle.l) == 0.0
+    assert law.lat.swing_weight(cfg.quad_rest_z + vehicle.l + 0.1) == 1.0
+    plant = HybridPlant(vehicle, config=cfg)
+    plant.reset_airborne([0.0, 0.0, cfg.quad_rest_z + 1.3], phi_l=0.02)
+    t, tilt, phantom = 0.0, [], 0.0
+    while t < 12.0:
+        s = plant.snapshot()
+        # The estimator's swing angles: from the mocap positions of the two bodies.
+        th, ph = swing_angles(s.quad_pos, s.load_pos)
+        xi = np.concatenate([s.quad_pos, [th, ph], s.quad_vel, [0.0, 0.0], s.attitude_states])
+        e = est(t, xi)
+        if t == 0.0:
+            law.reset(e, vehicle.u_eq)
+        cmd = law.compute(e)
+        if s.load_on_ground:
+            tilt.append(max(abs(cmd.phi_ref), abs(cmd.theta_ref)))
+            phantom = max(phantom, abs(ph))
+        for _ in range(10):
+            plant.step(cmd.u, TS / 10)
+        t += TS
+        if cmd.status == 'landed' and plant.quad_on_ground:
+            break
+    assert plant.quad_on_ground and phantom > math.radians(10.0)
+    assert np.linalg.norm(plant.snapshot().quad_pos[0:2]) < 0.02
+    assert max(tilt) < math.radians(0.5)
+
+
 def test_spool_down_lands_near_the_descent_rate(params, vehicle):
     """Touchdown is declared 2 cm above the floor. Cut to idle thrust there, the vehicle
     drops onto it at three times the 0.2 m/s descent; spooled down, it lands near the rate."""

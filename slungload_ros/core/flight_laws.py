@@ -196,23 +196,51 @@ class AltitudeLoop:
         return u_thrust - self.v.f_eq - g.kp_z * (z_sp - z) - g.kd_z * (vz_sp - vz)
 
 
+#: Height band above cable length over which the swing damping fades in [m].
+SWING_FADE_M = 0.1
+
+
 class LateralHold:
     """PD on x and y toward a point, plus swing damping, as (phi_ref, theta_ref) [rad].
 
     Positive theta accelerates +x and positive phi accelerates -y (Eq. 2-1), and
     ``phi_L > 0`` puts the load at +x, ``theta_L > 0`` at +y (Eq. 2-16).
+
+    Swing damping needs a hanging load. Less than a cable length above the floor the load
+    lies on it, and the "swing angles" measured from the two positions are those of a slack
+    cable: with the quadrotor a few centimetres beside the load they grow towards 90 deg as
+    it descends onto it, and damping them pushes it further sideways (in the simulator a
+    landing slid 0.2-1 m in its last metre, at the 5 deg tilt bound). With ``ground_z_m``
+    the damping is off below ``ground_z_m + l`` and fades in over :data:`SWING_FADE_M`.
+
+    Args:
+        vehicle: Tilt bound and cable length l.
+        gains: PD and swing-damping gains.
+        ground_z_m: World z of the quadrotor standing on the floor [m]; None: always damp.
     """
 
-    def __init__(self, vehicle: VehicleParams, gains: HoverGains):
+    def __init__(self, vehicle: VehicleParams, gains: HoverGains,
+                 ground_z_m: Optional[float] = None):
         self.g = gains
         self.lim = min(gains.max_angle_rad, vehicle.angle_max)
+        self.l = vehicle.l
+        self.ground_z_m = ground_z_m
+
+    def swing_weight(self, z: float) -> float:
+        """Share of the swing damping at quadrotor height ``z`` [m]: 0 with the load on the
+        floor, 1 once it hangs :data:`SWING_FADE_M` clear of that height."""
+        if self.ground_z_m is None:
+            return 1.0
+        h = float(z) - self.ground_z_m - self.l
+        return min(max(h / SWING_FADE_M, 0.0), 1.0)
 
     def angles(self, target_xy: Sequence[float], xi: np.ndarray) -> tuple:
         g = self.g
+        w = self.swing_weight(xi[2])
         ax = (g.kp_xy * (target_xy[0] - xi[0]) - g.kd_xy * xi[5]
-              + g.k_swing_rate * xi[9] - g.k_swing_angle * xi[4])
+              + w * (g.k_swing_rate * xi[9] - g.k_swing_angle * xi[4]))
         ay = (g.kp_xy * (target_xy[1] - xi[1]) - g.kd_xy * xi[6]
-              + g.k_swing_rate * xi[8] - g.k_swing_angle * xi[3])
+              + w * (g.k_swing_rate * xi[8] - g.k_swing_angle * xi[3]))
         theta = min(max(ax, -self.lim), self.lim)
         phi = min(max(-ay, -self.lim), self.lim)
         return phi, theta
@@ -232,14 +260,16 @@ class HoverController:
         vehicle: Masses (f_eq) and bounds.
         gains: See :class:`HoverGains`.
         ts: Nominal control period [s], used for the first step after a reset.
+        ground_z_m: Floor height for the swing damping (:class:`LateralHold`); None: always.
     """
 
-    def __init__(self, vehicle: VehicleParams, gains: HoverGains, ts: float = 0.01):
+    def __init__(self, vehicle: VehicleParams, gains: HoverGains, ts: float = 0.01,
+                 ground_z_m: Optional[float] = None):
         self.v = vehicle
         self.gains = gains
         self.ts = ts
         self.alt = AltitudeLoop(vehicle, gains)
-        self.lat = LateralHold(vehicle, gains)
+        self.lat = LateralHold(vehicle, gains, ground_z_m)
         self.z_sp: Optional[float] = None
         self._last: Optional[float] = None
 
@@ -372,7 +402,7 @@ class LandingController:
         self.p = params
         self.ts = ts
         self.alt = AltitudeLoop(vehicle, gains)
-        self.lat = LateralHold(vehicle, gains)
+        self.lat = LateralHold(vehicle, gains, params.ground_z_m)
         self.detector = TouchdownDetector(params)
         self.spool = SpoolDown(vehicle, params.spool_down_s)
         self._last_thrust = vehicle.f_eq

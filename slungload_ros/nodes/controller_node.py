@@ -95,7 +95,8 @@ class ControllerNode(Node):
         self.tracker = build_controller(self.vehicle, self.cp, model)
         gains = HoverGains.from_params(p)
         self.landing_params = LandingParams.from_params(p)
-        self.hover = HoverController(self.vehicle, gains, self.ts)
+        self.hover = HoverController(self.vehicle, gains, self.ts,
+                                     self.landing_params.ground_z_m)
         self.landing = LandingController(self.vehicle, gains, self.landing_params, self.ts)
         self.idle = IdleLaw(self.vehicle, self.landing_params.spool_down_s)
         self.shaper = ReferenceShaper(ShapingParams.from_params(p))
