@@ -7,6 +7,7 @@ ROS domain and ports moved by a free offset, so it can run next to other tests. 
 
 import json
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -267,3 +268,38 @@ def test_init_is_retried_only_while_a_link_was_never_received():
     with pytest.raises(_FlightFailed, match='never received'):
         _step(_FakeGraph(), probe, quiet, 'init', 'Idle', 5.0, retry_s=0.6)
     assert 2 <= probe.calls <= 3
+
+
+def test_sigterm_stops_the_motors_and_the_graph(tmp_path):
+    """`timeout`, `kill` or a closed terminal end the harness with SIGTERM / SIGHUP: it must
+    clean up as on Ctrl-C (before, the graph's seven processes were left running)."""
+    plan = tmp_path / 'plan.yaml'
+    plan.write_text(PLAN)
+    log_dir = tmp_path / 'logs'
+    offset = free_port_offset(200 + os.getpid() % 50)
+    cmd = [sys.executable, '-m', 'slungload_ros.tools.cli', 'fly', '--sim', '--plan',
+           str(plan), '--port-offset', str(offset), '--domain-id', '79',
+           '--log-dir', str(log_dir)]
+    env = dict(os.environ, PYTHONPATH=ROOT + os.pathsep + os.environ.get('PYTHONPATH', ''))
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=env, cwd=ROOT)
+    try:
+        mission_log = log_dir / 'mission.log'
+        deadline = time.monotonic() + 90.0
+        # Terminate in flight: once the take-off has been accepted.
+        while time.monotonic() < deadline and proc.poll() is None:
+            text = mission_log.read_text() if mission_log.exists() else ''
+            if 'mission/takeoff: Idle -> Hover' in text:
+                break
+            time.sleep(0.2)
+        assert proc.poll() is None, proc.communicate()[1][-2000:]
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 1, err[-2000:]
+    assert 'mission failed: terminated by SIGTERM' in err
+    log = mission_log.read_text()
+    assert 'mission/kill' in log and 'motors stopped' in log
+    assert groups_left(log_dir) == []

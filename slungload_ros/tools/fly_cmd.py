@@ -40,6 +40,7 @@ Definitions (msg_docs/bridges.md):
 
 import math
 import os
+import signal
 import sys
 import tempfile
 import threading
@@ -671,6 +672,33 @@ def _fly(graph: Graph, probe: _Probe, progress: Progress, plan: dict, args) -> N
     time.sleep(0.7)
 
 
+class _Terminated(Exception):
+    """SIGTERM or SIGHUP reached the harness (``timeout``, ``kill``, a closed terminal)."""
+
+
+class _TerminationSignals:
+    """While installed, SIGTERM and SIGHUP raise :class:`_Terminated` in the main thread, so
+    the harness kills the motors and stops its graph as it does on Ctrl-C; without this their
+    default action ended the harness at once and left every process of the graph running.
+    Later signals are ignored until the cleanup is over. Old handlers return on exit."""
+
+    SIGNALS = (signal.SIGTERM, signal.SIGHUP)
+
+    def __enter__(self):
+        self._old = {s: signal.signal(s, self._raise) for s in self.SIGNALS}
+        return self
+
+    def _raise(self, signum, _frame):
+        for s in self.SIGNALS:
+            signal.signal(s, signal.SIG_IGN)
+        raise _Terminated(signal.Signals(signum).name)
+
+    def __exit__(self, *exc):
+        for s, old in self._old.items():
+            signal.signal(s, old)
+        return False
+
+
 def _plan_info(params: dict, args) -> dict:
     from ..core.flight_plan import FlightPlan
     plan = FlightPlan.from_params(params)
@@ -720,11 +748,16 @@ def run(args) -> int:
                           nodes=('recorder',), files=files)
         specs = rec + specs
     graph = Graph(specs, log_dir, env={'ROS_DOMAIN_ID': str(domain)}, launcher=args.launcher)
+    with _TerminationSignals():
+        return _run_graph(args, t0, progress, plan, domain, log_dir, bag, graph)
+
+
+def _run_graph(args, t0, progress, plan, domain, log_dir, bag, graph) -> int:
     failure = None
     probe = None
     scheduling: Dict[str, str] = {}
     try:
-        progress.phase(f'starting {len(specs)} processes (logs in {log_dir})')
+        progress.phase(f'starting {len(graph.specs)} processes (logs in {log_dir})')
         graph.start()
         if bag is not None:
             rec_log = os.path.join(log_dir, 'recorder.log')
@@ -752,7 +785,12 @@ def run(args) -> int:
         failure = str(exc)
     except KeyboardInterrupt:
         failure = 'interrupted'
+    except _Terminated as exc:
+        failure = f'terminated by {exc}'
     finally:
+        # Nothing interrupts the cleanup: the motors must stop and the graph go.
+        for sig in _TerminationSignals.SIGNALS:
+            signal.signal(sig, signal.SIG_IGN)
         if probe is not None and failure is not None and probe.state not in (None, 'Off'):
             # Whatever went wrong, stop the motors before the graph goes away.
             probe.call('kill', timeout_s=5.0)
