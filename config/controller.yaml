@@ -25,5 +25,6 @@ controller:
     solver:
       eps_abs: 1.0e-6
       max_iter: 200
-      time_budget_ms: 8.0        # a slower solve falls back to the saturated LQ law
+      time_budget_ms: 8.0        # CPU time over this: counted as an overrun (WARN), still
+                                 # used; max_iter bounds the work, a failed solve falls back
       warm_start: true

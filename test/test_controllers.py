@@ -8,7 +8,7 @@ import pytest
 from slungload_ros.core.commands import Reference
 from slungload_ros.core.estimator import StateEstimate
 from slungload_ros.core.factory import build_controller
-from slungload_ros.core.mpc import MPCDuController, MPCIController
+from slungload_ros.core.mpc import MPCDuController
 from slungload_ros.core.params import ControllerParams, SolverParams
 
 
@@ -113,18 +113,23 @@ def test_time_budget_counts_solver_cpu_time_not_a_preemption(vehicle, cp):
             time.sleep(0.05)
     mpc.qp.qp = Preempted()
     cmd = mpc.compute(_est(np.zeros(14)), Reference(np.array([0.5, 0.0, 0.0])))
-    assert not cmd.fallback and mpc.stats.fallbacks == 0
+    assert not cmd.fallback and mpc.stats.fallbacks == 0 and mpc.stats.overruns == 0
     assert cmd.solve_time_ms >= 50.0 and mpc.qp.last_cpu_ms < 8.0
 
 
-def test_fallback_on_time_budget_is_counted(vehicle, cp):
-    p = dataclasses.replace(cp, kind='mpc_i', solver=SolverParams(time_budget_ms=1e-6))
-    mpc = build_controller(vehicle, p)
-    assert isinstance(mpc, MPCIController)
-    cmd = mpc.compute(_est(np.zeros(14)), Reference(np.array([0.5, 0.0, 0.0])))
-    assert cmd.fallback and mpc.stats.fallbacks == 1
-    assert mpc.stats.fallback_reasons == {'time_budget': 1}
-    assert np.all(cmd.u >= vehicle.u_min) and np.all(cmd.u <= vehicle.u_max)
+@pytest.mark.parametrize('kind', ['mpc_i', 'mpc_du'])
+def test_a_solve_over_budget_is_used_and_counted_as_an_overrun(vehicle, cp, kind):
+    # Its solution exists and is valid: the LQ law would make the command no earlier.
+    ref = Reference(np.array([0.5, 0.0, 0.0]))
+    u_hat = vehicle.u_eq if kind == 'mpc_du' else None
+    on_time = build_controller(vehicle, dataclasses.replace(cp, kind=kind))
+    late = build_controller(vehicle, dataclasses.replace(
+        cp, kind=kind, solver=SolverParams(time_budget_ms=1e-6)))
+    a = on_time.compute(_est(np.zeros(14), u_hat), ref)
+    b = late.compute(_est(np.zeros(14), u_hat), ref)
+    assert not b.fallback and late.stats.fallbacks == 0 and late.stats.overruns == 1
+    assert on_time.stats.overruns == 0
+    np.testing.assert_allclose(b.u, a.u, atol=1e-9)
 
 
 def test_fallback_on_solver_failure(vehicle, cp):

@@ -64,6 +64,10 @@ class ControllerStats:
     solve_times_ms: List[float] = field(default_factory=list)
     iterations: List[int] = field(default_factory=list)
     bound_violations: int = 0
+    #: Solves that used more than ``solver.time_budget_ms`` of CPU time. Their solutions are
+    #: still applied: they are computed and valid, and the fallback law would not make the
+    #: command any earlier. ``solver.max_iter`` is what bounds the solver's work.
+    overruns: int = 0
 
     def count_fallback(self, reason: str) -> None:
         self.fallbacks += 1

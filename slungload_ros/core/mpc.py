@@ -5,7 +5,8 @@ has only the 3N inputs (plus 3 slacks for soft MPC-du) and a Hessian that never 
 ProxSuite dense solver is built once; each step updates only the linear term and the bounds
 and warm-starts from the previous solution shifted by one step. The terminal cost is the DARE
 solution of the same augmented model (Sec. 3-7), so the unconstrained MPC equals the LQ law,
-and that saturated LQ law is the fallback when a solve fails or overruns its time budget.
+and that saturated LQ law is the fallback when a solve fails (a solve over its time budget
+is counted as an overrun and still used).
 """
 
 import time
@@ -147,11 +148,15 @@ class _MPCBase:
         self.stats.solve_times_ms.append(ms)
         self.stats.iterations.append(iters)
         fallback = False
-        # The budget bounds the solver's work, so it is checked on CPU time: a process the OS
-        # or a hypervisor preempts during the solve is late whatever law runs, and falling
-        # back would throw a valid solution away (ms, the wall time, is what is reported).
-        if not ok or self.qp.last_cpu_ms > self.params.solver.time_budget_ms:
-            reason = reason or (status if not ok else 'time_budget')
+        # A solve over the budget is counted, not replaced: by the time it is known to be
+        # slow its solution exists and is valid, and the saturated LQ law would make the
+        # command no earlier, only worse. It is checked on CPU time, so that a process the OS
+        # preempts is not counted (a paused VM still is: its guest clock runs on). Only a
+        # failed solve falls back (ms, the wall time, is what is reported).
+        if ok and self.qp.last_cpu_ms > self.params.solver.time_budget_ms:
+            self.stats.overruns += 1
+        if not ok:
+            reason = reason or status
             self.stats.count_fallback(reason)
             u_abs = fallback_u()
             fallback = True

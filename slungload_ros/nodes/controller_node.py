@@ -123,7 +123,7 @@ class ControllerNode(Node):
         self.rejected = {}
         self.received = 0
         self._win_solve = []
-        self._win = {'solves': 0, 'fallbacks': 0, 'received': 0, 'rejected': 0}
+        self._win = {'solves': 0, 'fallbacks': 0, 'received': 0, 'rejected': 0, 'overruns': 0}
         self._solves = 0
         self._mismatch_logged = False
         t0 = self._now_ns() * 1e-9
@@ -391,8 +391,10 @@ class ControllerNode(Node):
         d_rx = self.received - w['received']
         rej_total = sum(rejected.values())
         d_rej = rej_total - w['rejected']
+        overruns = self.tracker.stats.overruns
+        d_over = overruns - w['overruns']
         self._win = {'solves': self._solves, 'fallbacks': self.fallbacks_total,
-                     'received': self.received, 'rejected': rej_total}
+                     'received': self.received, 'rejected': rej_total, 'overruns': overruns}
         mode = mode_for(state, phase)
         hw = self.get_fully_qualified_name()
         lv = worst([rate_level(r_est, self.control_hz, th),
@@ -415,16 +417,18 @@ class ControllerNode(Node):
         lv_s = worst([above_level(pc['p99'], th.solver_warn_ms, th.solver_error_ms),
                       ratio_level(d_fb, d_solves, th.fallback_warn_ratio,
                                   th.fallback_error_ratio)])
-        if self.mode == 'track_fallback':
+        if self.mode == 'track_fallback' or d_over:
             lv_s = worst([lv_s, WARN])
         msg_s = ('solver idle' if not d_solves and mode != 'track' else
                  'solver nominal' if lv_s == OK else
-                 f'p99 {pc["p99"]:.2f} ms, {d_fb} fallbacks in {d_solves} solves')
+                 f'p99 {pc["p99"]:.2f} ms, {d_fb} fallbacks and {d_over} over budget in '
+                 f'{d_solves} solves')
         svals = {'type': self.cp.kind, 'feedback': self.cp.feedback,
                  'horizon': self.cp.horizon, 'solves': d_solves,
                  'solve_ms_p50': pc['p50'], 'solve_ms_p99': pc['p99'],
                  'solve_ms_max': pc['max'], 'budget_ms': self.cp.solver.time_budget_ms,
-                 'fallbacks': d_fb, 'fallbacks_total': self.fallbacks_total}
+                 'fallbacks': d_fb, 'fallbacks_total': self.fallbacks_total,
+                 'overruns': d_over, 'overruns_total': overruns}
         for k, n in sorted(self.tracker.stats.fallback_reasons.items()):
             svals[f'fallback_{k}'] = n
         s_solver = make_status(f'{hw}: solver', hw, lv_s, msg_s, svals)

@@ -116,7 +116,8 @@ PARAMETERS: Dict[str, ParamSpec] = {
                                             0.0, 100.0),
     'solver.eps_abs': _P('ProxSuite absolute tolerance', 1e-15, 1.0),
     'solver.max_iter': _P('ProxSuite iteration limit', 1, 100000, kind='integer'),
-    'solver.time_budget_ms': _P('A slower solve falls back to the saturated LQ law [ms]',
+    'solver.time_budget_ms': _P('A solve using more CPU time is counted as an overrun '
+                                '(solver diagnostics WARN); its solution is still used [ms]',
                                 1e-3, 1000.0),
     'solver.warm_start': _P('Warm-start each solve from the shifted previous solution'),
     # mission.yaml, shared
