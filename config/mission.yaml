@@ -107,6 +107,8 @@ mission:
       swing_threshold_rad: 0.05  # arrival: cable angle below this for the dwell [rad]
       land_at_end: false         # true: land after the last waypoint instead of holding
     geofence:
-      min_m: [-2.5, -2.5, 0.5]   # box corners, world frame [m]
+      # z: above flight.ground_z_m + cable length (0.67 m), or the load touches the floor
+      # (the mission warns at start-up).
+      min_m: [-2.5, -2.5, 0.7]   # box corners, world frame [m]
       max_m: [2.5, 2.5, 2.0]
       breach_margin_m: 0.3       # land when the vehicle is this far outside [m]

@@ -481,3 +481,17 @@ def test_a_station_stall_on_the_ground_changes_nothing(params):
     rig.t += 2.0                        # the station stops
     assert m.update(rig.t) == [] and (m.state, m.phase) == (S.IDLE, Phase.IDLE)
     assert m.counters.station_stalls == 1
+
+
+def test_settings_that_put_the_load_on_the_floor_are_named(params):
+    # The defaults keep the hanging load clear of the floor.
+    assert make(params).load_clearance_warnings() == []
+    m = make(params, **{'geofence.min_m': [-2.5, -2.5, 0.5],
+                        'plan.waypoints_m': [0.0, 0.0, 1.0, 1.0, 0.0, 0.6], 'plan.dwell_s': [1.0],
+                        'mission.hover_height_m': 1.0})
+    lines = m.load_clearance_warnings()
+    low = m.landing.ground_z_m + m.cfg.cable_length_m
+    assert len(lines) == 3, lines
+    assert lines[0].startswith('mission.hover_height_m') and 'take-off times out' in lines[0]
+    assert lines[1].startswith('plan.waypoints_m: waypoint 2 at z 0.60 m')
+    assert lines[2].startswith('geofence.min_m: z 0.50 m') and f'{low:.2f} m)' in lines[2]

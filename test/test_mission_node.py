@@ -201,7 +201,7 @@ def test_parameters_from_yaml_and_override_file(rig):
     assert p['plan.waypoints_m'] == [0.0, 0.0, 1.0, 1.5, 1.0, 1.0, 0.0, 0.0, 1.0]
     assert p['mission.hover_height_m'] == 1.45 and p['flight.ground_z_m'] == -0.45
     assert p['mission.drone_timeout_s'] == 0.5 and p['plan.dwell_s'] == [0.3]
-    assert p['geofence.min_m'] == [-2.5, -2.5, 0.5]
+    assert p['geofence.min_m'] == [-2.5, -2.5, 0.7]
     assert rig.node.describe_parameter('plan.waypoints_m').type == 8  # DOUBLE_ARRAY
     assert len(rig.node.core.plan) == 3
 

@@ -333,6 +333,30 @@ class Mission:
         """World z of the hover set point [m]."""
         return self.landing.ground_z_m + self.cfg.hover_height_m
 
+    def load_clearance_warnings(self) -> List[str]:
+        """Settings that would put the hanging load on the floor, one line each.
+
+        The load hangs ``cable_length_m`` below the quadrotor, and the quadrotor stands at
+        ``flight.ground_z_m``: below ``ground_z_m + cable_length_m`` the load touches the
+        floor. The hover height, the plan's waypoints and the geofence floor are checked.
+        """
+        low = self.landing.ground_z_m + self.cfg.cable_length_m
+        why = (f'less than the {self.cfg.cable_length_m:.2f} m cable above '
+               f'flight.ground_z_m {self.landing.ground_z_m:.2f} m (load on the floor below '
+               f'z {low:.2f} m)')
+        out = []
+        if self.hover_altitude() < low:
+            out.append(f'mission.hover_height_m: the hover at z {self.hover_altitude():.2f} m '
+                       f'is {why}: the load never hangs free and take-off times out')
+        for i, wp in enumerate(self.plan.waypoints):
+            if wp.position[2] < low:
+                out.append(f'plan.waypoints_m: waypoint {i + 1} at z {wp.position[2]:.2f} m is '
+                           f'{why}: the load drags on the floor')
+        if self.fence.lo[2] < low:
+            out.append(f'geofence.min_m: z {self.fence.lo[2]:.2f} m is {why}: a Manual goal '
+                       f'there sets the load down (raise it to at least {low:.2f} m)')
+        return out
+
     def cable_distance(self) -> Optional[float]:
         """Measured quadrotor-to-load distance [m], if both bodies were seen."""
         if 'quad' not in self._pose or 'load' not in self._pose:

@@ -113,6 +113,8 @@ class MissionNode(Node):
         self._publish()
         self.get_logger().info(f'mission: {len(self.core.plan)} waypoints, hover at z '
                                f'{self.core.hover_altitude():.2f} m')
+        for line in self.core.load_clearance_warnings():
+            self.get_logger().warning(line)
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
