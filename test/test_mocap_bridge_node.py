@@ -121,12 +121,15 @@ def test_publishes_both_poses_at_rate_with_mocap_stamps(context):
             assert got[body] <= sent + 3, (body, got[body], sent)
             assert len(probe.poses[body]) - n0[body] >= sent, (body, sent)
             assert 0.75 * RATE_HZ < sent / dt < 1.1 * RATE_HZ, (body, sent / dt)
-            msg, recv = probe.poses[body][-1]
-            assert msg.header.frame_id == 'map'
-            stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-            # The stamp is the mocap time: receive time minus the reported 7 ms latency.
-            lag = recv - stamp
-            assert CAMERA_LATENCY_S + SOFTWARE_LATENCY_S - 1e-4 < lag < 0.05, lag
+            window = probe.poses[body][n0[body]:]
+            assert all(msg.header.frame_id == 'map' for msg, _ in window)
+            # The stamp is the mocap time: receive time minus the reported 7 ms latency, for
+            # every pose. Typically no more than that: a host pause can hold one delivery
+            # for 100 ms, so the upper bound is on the median.
+            lags = [recv - (msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
+                    for msg, recv in window]
+            assert min(lags) > CAMERA_LATENCY_S + SOFTWARE_LATENCY_S - 1e-4, min(lags)
+            assert float(np.median(lags)) < 0.05, sorted(lags)[-5:]
         q = probe.poses['quad'][-1][0].pose
         assert np.allclose([q.position.x, q.position.y, q.position.z], QUAD_P, atol=1e-5)
         lm = probe.poses['load'][-1][0].pose
