@@ -209,3 +209,28 @@ def test_from_params_names_the_bad_parameter(params, name):
 def test_prefix_is_used_in_validation_messages():
     with pytest.raises(ParameterError, match='link.duplicate_pct'):
         FaultConfig.from_params({'link.duplicate_pct': -3}, prefix='link.')
+
+
+def test_a_copy_of_the_counters_taken_while_datagrams_move_is_consistent():
+    """The simulator's thread sends and pumps while diagnostics read the counters."""
+    import threading as th
+    t = FaultyTransport(lambda data, addr: None, FaultConfig(loss_pct=20.0, seed=3))
+    stop = th.Event()
+
+    def sender():
+        while not stop.is_set():
+            t.send(b'x')
+            t.pump()
+    worker = th.Thread(target=sender)
+    worker.start()
+    try:
+        bad = []
+        for _ in range(20000):
+            s = t.stats()
+            if s.offered + s.duplicated != (s.dropped_loss + s.dropped_overflow + s.delivered
+                                            + s.send_errors + s.queued):
+                bad.append(s)
+    finally:
+        stop.set()
+        worker.join()
+    assert t.stats().offered > 1000 and bad == []

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import heapq
 import logging
 import random
+import threading
 import time
 from typing import Any, Callable, List, Optional, Tuple
 
@@ -129,7 +130,7 @@ class FaultStats:
     """Counters of one :class:`FaultyTransport` (datagrams).
 
     ``offered + duplicated == dropped_loss + dropped_overflow + delivered + send_errors +
-    queued`` always holds.
+    queued`` always holds, also for a copy taken from another thread while datagrams move.
     """
 
     offered: int = 0
@@ -167,15 +168,24 @@ class FaultyTransport:
         self._order = 0
         self._held: Optional[Tuple[float, float, bytes, Any]] = None  # (due, held_at, d, a)
         self._stats = FaultStats()
+        # The sender's thread moves datagrams while diagnostics read the counters from
+        # another: a copy taken between 'offered' and its outcome broke the invariant (seen
+        # in CI: delivered 215 of 293 offered with 77 lost and none queued).
+        self._lock = threading.Lock()
 
     def stats(self) -> FaultStats:
-        """A copy of the counters."""
-        s = FaultStats(**vars(self._stats))
-        s.queued = self.pending()
+        """A consistent copy of the counters."""
+        with self._lock:
+            s = FaultStats(**vars(self._stats))
+            s.queued = self._pending()
         return s
 
     def pending(self) -> int:
         """Datagrams (originals and copies) not yet handed to the send function."""
+        with self._lock:
+            return self._pending()
+
+    def _pending(self) -> int:
         return len(self._heap) + (1 if self._held else 0)
 
     def send(self, data: bytes, addr: Any = None) -> None:
@@ -185,6 +195,10 @@ class FaultyTransport:
             data: The datagram.
             addr: Destination, passed through unchanged to the send function.
         """
+        with self._lock:
+            self._send(data, addr)
+
+    def _send(self, data: bytes, addr: Any) -> None:
         self._stats.offered += 1
         if self.config.is_clean and self._held is None and not self._heap:
             self._deliver(data, addr)
@@ -195,7 +209,7 @@ class FaultyTransport:
         if u_loss * 100.0 < cfg.loss_pct:
             self._stats.dropped_loss += 1
             return
-        if self.pending() >= cfg.max_queue:
+        if self._pending() >= cfg.max_queue:
             self._stats.dropped_overflow += 1
             return
         delay_s = (cfg.delay_ms + cfg.jitter_ms * (2.0 * u_jit - 1.0)) * 1e-3
@@ -227,6 +241,10 @@ class FaultyTransport:
         Returns:
             The number of datagrams sent in this call.
         """
+        with self._lock:
+            return self._pump(now)
+
+    def _pump(self, now: Optional[float]) -> int:
         if now is None:
             now = self._clock()
         if self._held is not None:
@@ -247,6 +265,10 @@ class FaultyTransport:
         Returns:
             The number of datagrams sent.
         """
+        with self._lock:
+            return self._flush()
+
+    def _flush(self) -> int:
         held, self._held = self._held, None
         sent = 0
         while self._heap:
@@ -261,7 +283,7 @@ class FaultyTransport:
     def _push(self, due: float, data: bytes, addr: Any) -> None:
         heapq.heappush(self._heap, (due, self._order, data, addr))
         self._order += 1
-        self._stats.max_queued = max(self._stats.max_queued, self.pending())
+        self._stats.max_queued = max(self._stats.max_queued, self._pending())
 
     def _deliver(self, data: bytes, addr: Any) -> None:
         try:
