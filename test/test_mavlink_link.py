@@ -534,7 +534,9 @@ def test_signing_on_both_ends_and_unsigned_or_wrong_key_rejected(tmp_path):
                 wrong.send(wrong.heartbeat(), ep.local_address)
             assert wait_for(lambda: ep.stats().rx_unsigned_rejected == 10
                             and ep.stats().rx_bad_signature == 10)
-            assert ep.stats().attitude_received > att0  # signed traffic keeps flowing
+            # Signed traffic keeps flowing (the rejections may all have come in before the
+            # next attitude sample: wait for it, as CI once had to).
+            assert wait_for(lambda: ep.stats().attitude_received > att0)
             # Unsigned kill towards the vehicle: rejected, counted, vehicle still armed.
             for peer in (unsigned, wrong):
                 peer.codec.mav.srcSystem, peer.codec.mav.srcComponent = 255, 191
