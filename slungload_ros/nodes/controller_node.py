@@ -38,17 +38,16 @@ from ..core.metrics import percentiles
 from ..core.params import ControllerParams, VehicleParams
 from ..core.reference_shaping import ReferenceShaper, ShapingParams
 from ..core.station_clock import StationClock
-from .estimator_node import COMMAND_NAMES, STATE_FIELDS, ns_to_time, stamp_ns
+from .estimator_node import ns_to_time, stamp_ns
 from .graph_diagnostics import (OK, WARN, DiagnosticThresholds, RateMeter, above_level,
                                 make_array, make_status, rate_level, ratio_level, worst)
 from .params import declare_flat, load_defaults, reject_runtime_changes
 from .executors import run_node
+from .msg_layout import COMMAND_NAMES, SOLVER_NAMES, STATE_FIELDS
 from .qos import EVENTS, LATCHED, STREAM
 
 __all__ = ['ControllerNode', 'SOLVER_NAMES', 'PHASES', 'PENDING', 'mode_for', 'main']
 
-SOLVER_NAMES = ('solve_time_ms', 'iterations', 'fallbacks_total', 'fallback', 'law',
-                'set_point_x', 'set_point_y', 'set_point_z')
 SOURCES = (('vehicle.yaml', 'controller'), ('controller.yaml', 'controller'),
            ('mission.yaml', 'controller'))
 PREFIXES = ('vehicle.', 'attitude.', 'bounds.', 'rates.control_hz', 'thrust_map.',

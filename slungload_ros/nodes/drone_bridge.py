@@ -39,13 +39,12 @@ from ..links.mavlink_endpoint import (ARDUPILOT_THRUST_MODES, PROFILES, Attitude
                                       MavlinkEndpoint)
 from .params import ParamSpec, declare_flat
 from .executors import GraphExecutor, InlineCallbackGroup, run_node
+from .msg_layout import COMMAND_NAMES
 from .qos import EVENTS, LATCHED, STREAM
 
 __all__ = ['DroneBridge', 'StampedEndpoint', 'CommandCounters', 'COMMAND_NAMES',
            'validate_command', 'stamp_to_ms', 'rpy_to_quaternion', 'main']
 
-#: Joint names of control/attitude_thrust (graph contract), in this order.
-COMMAND_NAMES = ('thrust_n', 'phi_ref_rad', 'theta_ref_rad', 'yaw_ref_rad')
 
 _OK, _WARN, _ERROR = 0, 1, 2
 

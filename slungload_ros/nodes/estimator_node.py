@@ -41,23 +41,18 @@ from ..core.filter_clock import PhaseLockedClock
 from ..core.ground_contact import GroundContact
 from ..core.kinematics import swing_angles
 from ..core.linear import discretise, linearise
-from ..core.model import STATE_NAMES
 from ..core.params import EstimatorParams, VehicleParams, default_config_dir, rates
 from ..links.attitude_frames import AttitudeError, quaternion_to_matrix
 from .graph_diagnostics import (OK, WARN, DiagnosticThresholds, RateMeter, above_level,
                                 make_array, make_status, rate_level, ratio_level, worst)
 from .params import declare_flat, load_defaults, reject_runtime_changes
 from .executors import run_node
+from .msg_layout import COMMAND_NAMES, STATE_FIELDS
 from .polled import POLLED, PolledGroup, receive_time_s, take_queued
 from .qos import EVENTS, STREAM
 
 __all__ = ['EstimatorNode', 'STATE_FIELDS', 'COMMAND_NAMES', 'main']
 
-#: Names of estimator/state, in order (msg_docs/topics.md).
-STATE_FIELDS = tuple(STATE_NAMES) + ('u_hat_thrust', 'u_hat_phi', 'u_hat_theta',
-                                     'd_thrust', 'd_phi', 'd_theta')
-#: Names of control/attitude_thrust.
-COMMAND_NAMES = ('thrust_n', 'phi_ref_rad', 'theta_ref_rad', 'yaw_ref_rad')
 
 SOURCES = (('vehicle.yaml', 'estimator'), ('estimator.yaml', 'estimator'),
            ('controller.yaml', 'controller'), ('mission.yaml', 'estimator'))

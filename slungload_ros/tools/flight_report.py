@@ -42,6 +42,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from ..core.metrics import cable_angle, percentiles, step_metrics
+from ..nodes.msg_layout import COMMAND_NAMES, SOLVER_NAMES
 from .bag import BagError, Messages, read_bag
 
 __all__ = ['Series', 'FlightData', 'Leg', 'FlightMetrics', 'load_flight', 'flight_from_messages',
@@ -51,11 +52,6 @@ __all__ = ['Series', 'FlightData', 'Leg', 'FlightMetrics', 'load_flight', 'fligh
 #: Shading of the mission states on every time plot.
 STATE_COLOURS = {'Off': '#bbbbbb', 'Idle': '#9ecae1', 'Hover': '#fdd49e', 'Auto': '#a1d99b',
                  'Manual': '#fcbba1'}
-COMMAND_NAMES = ('thrust_n', 'phi_ref_rad', 'theta_ref_rad', 'yaw_ref_rad')
-#: control/solver columns (controller_node.SOLVER_NAMES; bags from before the set-point
-#: columns read them as nan).
-SOLVER_NAMES = ('solve_time_ms', 'iterations', 'fallbacks_total', 'fallback', 'law',
-                'set_point_x', 'set_point_y', 'set_point_z')
 
 
 @dataclass
