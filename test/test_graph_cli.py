@@ -58,6 +58,14 @@ def test_call_refused_event_exits_nonzero_with_the_reason(graph):
 
 def test_call_allowed_event_succeeds_and_changes_state(graph):
     p = slungload('call', 'mission/init')
+    for _ in range(3):
+        # A paused process can leave a link silent past its timeout at that moment (CI:
+        # 'motion capture of the load: none for 0.62 s'); the mission is right to refuse
+        # then, and the call is right to report it. Once the link is back, init is allowed.
+        if p.returncode == 0 or 'none for' not in p.stderr:
+            break
+        time.sleep(1.0)
+        p = slungload('call', 'mission/init')
     assert p.returncode == 0, p.stdout + p.stderr
     assert 'success=True' in p.stdout
     p = slungload('echo', 'mission/state', '--once')
