@@ -28,6 +28,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from .errors import ParameterError, SlungLoadError, check_shape
+from .params import _float
 
 __all__ = ['ShapingParams', 'MinJerkSegment', 'ReferenceShaper']
 
@@ -35,17 +36,6 @@ __all__ = ['ShapingParams', 'MinJerkSegment', 'ReferenceShaper']
 PEAK_SPEED = 15.0 / 8.0
 #: Peak acceleration of a rest-to-rest minimum-jerk move is this times D / T^2.
 PEAK_ACCEL = 10.0 / math.sqrt(3.0)
-
-
-def _limit(p: dict, key: str, default: float) -> float:
-    raw = p.get(key, default)
-    try:
-        v = float(raw)
-    except (TypeError, ValueError) as exc:
-        raise ParameterError(f'{key}: expected a number, got {raw!r}') from exc
-    if not math.isfinite(v) or v < 0.0:
-        raise ParameterError(f'{key}: must be a finite number >= 0 (0 = no limit), got {v}')
-    return v
 
 
 @dataclass(frozen=True)
@@ -75,8 +65,8 @@ class ShapingParams:
     def from_params(cls, p: dict) -> 'ShapingParams':
         """From ``controller.shaping.max_speed_mps`` and ``controller.shaping.max_accel_mps2``
         (missing keys: 0, no shaping)."""
-        return cls(_limit(p, 'controller.shaping.max_speed_mps', 0.0),
-                   _limit(p, 'controller.shaping.max_accel_mps2', 0.0))
+        return cls(_float(p, 'controller.shaping.max_speed_mps', 0.0, lo=0.0),
+                   _float(p, 'controller.shaping.max_accel_mps2', 0.0, lo=0.0))
 
     def duration(self, distance_m: float) -> float:
         """Duration [s] of a rest-to-rest move of ``distance_m`` within both limits."""
@@ -202,8 +192,3 @@ class ReferenceShaper:
             if stamp >= self.segment.t0 + self.segment.duration:
                 self.segment = None
         return self._p.copy()
-
-    @property
-    def velocity(self) -> np.ndarray:
-        """Velocity of the set point at the last update [m/s], (3,)."""
-        return self._v.copy()

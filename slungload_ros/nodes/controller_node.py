@@ -54,6 +54,8 @@ PREFIXES = ('vehicle.', 'attitude.', 'bounds.', 'rates.control_hz', 'thrust_map.
             'controller.', 'solver.', 'frames.world', 'freshness.estimate_timeout_s', 'flight.',
             'landing.', 'hover_law.', 'diagnostics.period_s', 'diagnostics.rate_',
             'diagnostics.rejected_', 'diagnostics.solver_', 'diagnostics.fallback_')
+#: control/solver's set point under every law but tracking (read only, never modified).
+_NO_SET_POINT = np.full(3, np.nan)
 _LAW_CODE = {'idle': LAW_IDLE, 'hover': LAW_HOVER, 'land': LAW_LAND, 'open_loop': LAW_LAND,
              'track': LAW_TRACK}
 
@@ -100,7 +102,7 @@ class ControllerNode(Node):
         self.idle = IdleLaw(self.vehicle, self.landing_params.spool_down_s)
         self.shaper = ReferenceShaper(ShapingParams.from_params(p))
         #: The position set point the tracking law follows (nan outside Auto and Manual).
-        self.set_point = np.full(3, np.nan)
+        self.set_point = _NO_SET_POINT
         self.world = str(p['frames.world'])
         self.est_timeout_s = float(p['freshness.estimate_timeout_s'])
         self.est_timeout_ns = int(self.est_timeout_s * 1e9)
@@ -264,7 +266,7 @@ class ControllerNode(Node):
             self._enter(mode, est, ref)
         yaw = self.vehicle.yaw
         if mode != 'track':
-            self.set_point = np.full(3, np.nan)
+            self.set_point = _NO_SET_POINT
         if mode == 'idle':
             return self.idle.compute(est.stamp, yaw), LAW_IDLE
         if mode == 'land':
@@ -350,7 +352,7 @@ class ControllerNode(Node):
             height = (math.inf if last is None
                       else float(last.xi[2]) - self.landing_params.ground_z_m)
             cmd, law = self.landing.open_loop(t, height, self.vehicle.yaw), LAW_LAND
-        self.set_point = np.full(3, np.nan)
+        self.set_point = _NO_SET_POINT
         self._publish(cmd, law, ns_to_time(now))
 
     def _publish(self, cmd: Command, law: int, stamp) -> None:
