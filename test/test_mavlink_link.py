@@ -402,26 +402,29 @@ def test_setpoint_stream_100hz_and_attitude_500hz():
             time.sleep(0.3)  # let both streams settle
             sp0 = runner.read(lambda v: v.stats().setpoints_received)
             at0 = ep.stats().attitude_received
-            tx0 = ep.stats().tx_setpoints
             ta0 = runner.read(lambda v: v.stats().tx_attitude)
             t0 = time.perf_counter()
             time.sleep(1.0)
             sp1 = runner.read(lambda v: v.stats().setpoints_received)
             at1 = ep.stats().attitude_received
-            tx1 = ep.stats().tx_setpoints
             ta1 = runner.read(lambda v: v.stats().tx_attitude)
             dt = time.perf_counter() - t0
+            vehicle_rate = runner.read(lambda v: v.state.setpoint_rate_hz)
+            ep.set_streaming(False)
         sp_rate = (sp1 - sp0) / dt
         at_rate = (at1 - at0) / dt
-        # Loopback loses nothing: what one side sent, the other received (a few in flight).
-        assert abs((sp1 - sp0) - (tx1 - tx0)) <= 3
+        # Loopback loses nothing: once the stream stops, the vehicle has every setpoint the
+        # endpoint sent (the two counters are read one after the other, so a window of them
+        # could differ by what a pause holds in flight: CI saw 5).
+        assert wait_for(lambda: runner.read(lambda v: v.stats().setpoints_received)
+                        == ep.stats().tx_setpoints)
         assert abs((at1 - at0) - (ta1 - ta0)) <= 10
         # The rates: a host that pauses the VM pauses both senders, who do not make up for it,
         # so the wall-clock rates only have to be close.
         assert sp_rate == pytest.approx(100.0, rel=0.25)
         assert at_rate == pytest.approx(500.0, rel=0.25)
         # The vehicle's own rate estimate covers a shorter window: the same 25 % (CI: 81 Hz).
-        assert runner.read(lambda v: v.state.setpoint_rate_hz) == pytest.approx(100.0, rel=0.25)
+        assert vehicle_rate == pytest.approx(100.0, rel=0.25)
         assert ep.stats().rx_bad == 0
 
 
