@@ -22,6 +22,12 @@ controller:
       shaping:
         max_speed_mps: 1.0       # peak set-point speed [m/s]
         max_accel_mps2: 1.2      # peak set-point acceleration [m/s^2] (atan(a/g) = 7 deg)
+      # Conditional integration (not in the thesis): LQI and MPC-I (error feedback) stop
+      # integrating an axis while its set point moves and until the vehicle arrives, so v does
+      # not wind up over a leg (37 % -> 5 % overshoot offline with shaping). 0: the thesis.
+      integral_hold:
+        zone_m: 0.05             # an axis that moved integrates again within this [m]; 0 = off
+        max_hold_s: 3.0          # ... or at the latest this long after its set point stopped [s]
     solver:
       eps_abs: 1.0e-6
       max_iter: 200

@@ -228,6 +228,30 @@ def test_auto_moves_the_set_point_along_the_shaped_path(rig):
     assert np.allclose(x, 0.5 * (10 * s**3 - 15 * s**4 + 6 * s**5), atol=1e-6)
 
 
+def test_lqi_holds_the_integral_of_the_moving_axis_only(rig):
+    # config/controller.yaml holds the integral of an axis whose set point moves
+    # (controller.integral_hold): over a 0.5 m move in x, v_x stays where the bumpless start
+    # put it, while v_z keeps integrating a 2 cm altitude error. (The set point starts where
+    # the vehicle is, so the vehicle is at z 1.0 when the move begins.)
+    assert rig.node.integral_hold.params.enabled
+    rig.mission('Hover', 'hovering', (0.0, 0.0, 1.0))
+    rig.feed(0.1, hover_xi(1.0))
+    rig.mission('Auto', 'waypoint 1/3', (0.5, 0.0, 1.0))
+    rig.feed(0.15, hover_xi(1.0))
+    v0 = rig.node.tracker.integral.v.copy()
+    rig.feed(0.5, hover_xi(0.98))
+    v1 = rig.node.tracker.integral.v.copy()
+    assert rig.node.shaper.moving
+    assert v1[0] == v0[0] and v1[1] == v0[1]
+    assert v1[2] < v0[2] - 0.02 * 20  # at least 20 steps of -2 cm
+    # The set point comes to rest 1.55 s after the start, the vehicle is still 0.5 m short:
+    # x holds on (until controller.integral_hold.max_hold_s), as /diagnostics says.
+    rig.diag.clear()
+    rig.feed(1.2, hover_xi(0.98))
+    _, svals = rig.diag_values('solver')
+    assert svals['integral_held'] == 'x' and svals['integral_hold_timeouts'] == '0'
+
+
 def test_landing_then_landed(rig):
     rig.mission('Idle', 'landing')
     rig.cmds.clear()

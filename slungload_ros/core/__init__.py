@@ -12,6 +12,7 @@ from .factory import build_controller, build_estimator, build_model
 from .ground_contact import GroundContact
 from .kinematics import load_position, swing_angles, thrust_direction
 from .linear import LinearModel, discretise, linearise, output_matrix
+from .integral_hold import IntegralHold, IntegralHoldParams
 from .lqi import IntegralState, LQIController
 from .metrics import StepMetrics, cable_angle, percentiles, step_metrics, windup_overshoot
 from .model import (INPUT_NAMES, N_INPUTS, N_OUTPUTS, N_STATES, OUTPUT_NAMES, STATE_NAMES,
@@ -34,6 +35,7 @@ __all__ = [
     'GroundContact',
     'load_position', 'swing_angles', 'thrust_direction',
     'LinearModel', 'discretise', 'linearise', 'output_matrix',
+    'IntegralHold', 'IntegralHoldParams',
     'IntegralState', 'LQIController',
     'StepMetrics', 'cable_angle', 'percentiles', 'step_metrics', 'windup_overshoot',
     'INPUT_NAMES', 'N_INPUTS', 'N_OUTPUTS', 'N_STATES', 'OUTPUT_NAMES', 'STATE_NAMES',

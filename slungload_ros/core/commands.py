@@ -1,7 +1,7 @@
 """Dataclasses that flow between the estimator, the controllers and the mission."""
 
 from dataclasses import dataclass, field
-from typing import List
+from typing import List, Optional
 
 import numpy as np
 
@@ -10,10 +10,18 @@ __all__ = ['Reference', 'Command', 'ControllerStats']
 
 @dataclass
 class Reference:
-    """Position set point of the quadrotor, ENU [m], and the held yaw [rad]."""
+    """Position set point of the quadrotor, ENU [m], and the held yaw [rad].
+
+    Attributes:
+        position: Set point, ENU [m], (3,).
+        yaw: Held yaw [rad].
+        hold_integral: Axes whose position integral v (Eq. 3-10) must not grow at this step,
+            bool (3,) (:mod:`.integral_hold`); None integrates every axis, as the thesis.
+    """
 
     position: np.ndarray = field(default_factory=lambda: np.zeros(3))
     yaw: float = 0.0
+    hold_integral: Optional[np.ndarray] = None
 
     def xi_ref(self) -> np.ndarray:
         """xi_ref of Eq. 3-9: the position set point, zeros elsewhere (14,)."""

@@ -17,7 +17,9 @@ class IntegralState:
 
     With position feedback (Sec. 3-8-1) the set point enters only through v, so at the first
     step v is set so that the feedback is zero there (bumpless start); otherwise the vehicle
-    would be commanded towards the world origin until the integral catches up.
+    would be commanded towards the world origin until the integral catches up. For the same
+    reason ``ref.hold_integral`` applies to error feedback only: holding v there would hold
+    the set point.
     """
 
     def __init__(self):
@@ -38,7 +40,10 @@ class IntegralState:
             feedback: 'error' or 'position'.
             K: LQ gain (3, 17) of the integral model, used for the bumpless start.
         """
-        self.v = self.v + (xi[0:3] - ref.position)
+        e = xi[0:3] - ref.position
+        if feedback == 'error' and ref.hold_integral is not None:
+            e = np.where(ref.hold_integral, 0.0, e)
+        self.v = self.v + e
         if feedback == 'error':
             return np.concatenate([xi - ref.xi_ref(), self.v])
         if not self.started:

@@ -6,8 +6,9 @@ landing law. Hover -> core hover law (PI altitude, PD x/y on the take-off point)
 Manual -> the configured controller (controller.type lqi | mpc_i | mpc_du, controller.feedback),
 started bumplessly from the last applied command, toward a set point that moves to each new
 mission/reference along a minimum-jerk path (controller.shaping, core/reference_shaping.py).
-The law runs once per new estimator/state and publishes control/attitude_thrust
-(header.stamp = the estimate's stamp) and control/solver.
+LQI and MPC-I hold the integral of an axis whose set point moves until the vehicle arrives
+(controller.integral_hold, core/integral_hold.py). The law runs once per new estimator/state
+and publishes control/attitude_thrust (header.stamp = the estimate's stamp) and control/solver.
 
 A watchdog (control rate, same callback group) covers a silent estimator: in Idle it keeps
 the idle thrust streaming; while flying it switches to the open-loop descent of the landing
@@ -36,6 +37,7 @@ from ..core.flight_laws import (LAW_HOVER, LAW_IDLE, LAW_LAND, LAW_TRACK, HoverC
                                 bumpless_start)
 from ..core.metrics import percentiles
 from ..core.params import ControllerParams, VehicleParams
+from ..core.integral_hold import IntegralHold, IntegralHoldParams
 from ..core.reference_shaping import ReferenceShaper, ShapingParams
 from ..core.station_clock import StationClock
 from .estimator_node import ns_to_time, stamp_ns
@@ -101,6 +103,7 @@ class ControllerNode(Node):
         self.landing = LandingController(self.vehicle, gains, self.landing_params, self.ts)
         self.idle = IdleLaw(self.vehicle, self.landing_params.spool_down_s)
         self.shaper = ReferenceShaper(ShapingParams.from_params(p))
+        self.integral_hold = IntegralHold(IntegralHoldParams.from_params(p))
         #: The position set point the tracking law follows (nan outside Auto and Manual).
         self.set_point = _NO_SET_POINT
         self.world = str(p['frames.world'])
@@ -253,6 +256,7 @@ class ControllerNode(Node):
             # The shaped set point starts where the vehicle is, so the law starts on zero
             # position error and the move to the target follows the minimum-jerk path.
             self.shaper.reset(est.xi[0:3])
+            self.integral_hold.reset()
             sp = self.shaper.update(est.stamp, ref)
             bumpless_start(self.tracker, est, Reference(sp, self.vehicle.yaw), self.u_last)
         self.get_logger().info(f'flight law {self.mode} -> {mode}')
@@ -277,7 +281,9 @@ class ControllerNode(Node):
 
     def _track(self, est: StateEstimate, ref: np.ndarray):
         self.set_point = self.shaper.update(est.stamp, ref)
-        r = Reference(self.set_point, self.vehicle.yaw)
+        held = self.integral_hold.update(est.stamp, self.set_point, est.xi[0:3],
+                                         self.shaper.moving)
+        r = Reference(self.set_point, self.vehicle.yaw, held)
         if self.mode == 'track_fallback':
             # Stays on the hover law until the mission leaves Auto/Manual: flipping back and
             # forth between laws would be worse than holding.
@@ -429,7 +435,10 @@ class ControllerNode(Node):
                  'solve_ms_p50': pc['p50'], 'solve_ms_p99': pc['p99'],
                  'solve_ms_max': pc['max'], 'budget_ms': self.cp.solver.time_budget_ms,
                  'fallbacks': d_fb, 'fallbacks_total': self.fallbacks_total,
-                 'overruns': d_over, 'overruns_total': overruns}
+                 'overruns': d_over, 'overruns_total': overruns,
+                 'integral_held': ''.join(a for a, h in zip('xyz', self.integral_hold.held)
+                                          if h),
+                 'integral_hold_timeouts': self.integral_hold.timeouts}
         for k, n in sorted(self.tracker.stats.fallback_reasons.items()):
             svals[f'fallback_{k}'] = n
         s_solver = make_status(f'{hw}: solver', hw, lv_s, msg_s, svals)

@@ -114,6 +114,12 @@ PARAMETERS: Dict[str, ParamSpec] = {
     'controller.shaping.max_accel_mps2': _P('Peak acceleration of the minimum-jerk set-point '
                                             'path (0 = no limit; both 0: steps) [m/s^2]',
                                             0.0, 100.0),
+    'controller.integral_hold.zone_m': _P('LQI/MPC-I: an axis whose set point moved integrates '
+                                          'again once within this of it (0 = off, the '
+                                          'thesis) [m]', 0.0, 10.0),
+    'controller.integral_hold.max_hold_s': _P('LQI/MPC-I: integration resumes at the latest '
+                                              'this long after the set point stopped [s]',
+                                              1e-3, 60.0),
     'solver.eps_abs': _P('ProxSuite absolute tolerance', 1e-15, 1.0),
     'solver.max_iter': _P('ProxSuite iteration limit', 1, 100000, kind='integer'),
     'solver.time_budget_ms': _P('A solve using more CPU time is counted as an overrun '

@@ -20,6 +20,7 @@ from ..core.kinematics import swing_angles
 from ..core.metrics import cable_angle, percentiles, step_metrics, windup_overshoot
 from ..core.model import Disturbance, SlungLoadModel, hover_state
 from ..core.params import ControllerParams, EstimatorParams, VehicleParams, rates
+from ..core.integral_hold import IntegralHold, IntegralHoldParams
 from ..core.reference_shaping import ReferenceShaper, ShapingParams
 
 __all__ = ['Scenario', 'Trace', 'run_closed_loop', 'step_scenario', 'disturbance_scenario',
@@ -107,7 +108,8 @@ def disturbance_scenario(p: dict, vehicle: VehicleParams) -> Scenario:
 def run_closed_loop(p: dict, scenario: Scenario, kind: str = None, feedback: str = None,
                     mass_mismatch: float = None,
                     progress: Optional[Callable[[float], None]] = None,
-                    shaping: Optional[ShapingParams] = None) -> Trace:
+                    shaping: Optional[ShapingParams] = None,
+                    integral_hold: Optional[IntegralHoldParams] = None) -> Trace:
     """Run one scenario and return its trace.
 
     Args:
@@ -120,6 +122,9 @@ def run_closed_loop(p: dict, scenario: Scenario, kind: str = None, feedback: str
         shaping: Move the set point to each new scenario reference along the controller
             node's minimum-jerk path (:mod:`slungload_ros.core.reference_shaping`); None
             (default) steps it, as the thesis's Sec. 3-8 scenarios do.
+        integral_hold: Hold the position integral of LQI and MPC-I on the axes whose set
+            point moves, as the controller node does (:mod:`slungload_ros.core.integral_hold`);
+            None (default) integrates throughout, as the thesis.
     """
     vehicle = VehicleParams.from_params(p)
     ctrl_p = ControllerParams.from_params(p, kind=kind, feedback=feedback)
@@ -154,6 +159,8 @@ def run_closed_loop(p: dict, scenario: Scenario, kind: str = None, feedback: str
         shaper = ReferenceShaper(shaping)
         # As the controller node does: the set point starts where the vehicle is.
         shaper.reset(scenario.x0[0:3])
+    hold = IntegralHold(integral_hold) \
+        if integral_hold is not None and integral_hold.enabled else None
     ctrl.reset(u) if ctrl.kind == 'mpc_du' else ctrl.reset()
     n_ctrl = int(round(scenario.duration_s * control_hz))
     rec = {k: [] for k in ('t', 'x', 'load', 'att', 'u', 'uh', 'xh', 'ref', 'd')}
@@ -163,7 +170,11 @@ def run_closed_loop(p: dict, scenario: Scenario, kind: str = None, feedback: str
         t = k * ts
         est = kf.step(t, u)
         target = np.asarray(scenario.reference(t), dtype=float)
-        ref = Reference(target if shaper is None else shaper.update(t, target), vehicle.yaw)
+        sp = target if shaper is None else shaper.update(t, target)
+        held = None
+        if hold is not None:
+            held = hold.update(t, sp, est.xi[0:3], shaper is not None and shaper.moving)
+        ref = Reference(sp, vehicle.yaw, held)
         cmd = ctrl.compute(est, ref)
         u = cmd.u
         d_now = scenario.input_offset(t) if scenario.input_offset else np.zeros(3)

@@ -3,6 +3,7 @@
 import sys
 
 from ..core.errors import ParameterError
+from ..core.integral_hold import IntegralHoldParams
 from ..core.params import VehicleParams
 from ..core.reference_shaping import ShapingParams
 from ..sim.offline import disturbance_scenario, run_closed_loop, step_scenario, summarise
@@ -30,8 +31,10 @@ def register(sub) -> None:
     p.add_argument('--mass-mismatch', type=float, default=None, metavar='F',
                    help='plant quadrotor mass = (1 + F) x model mass (default from YAML: 0.1)')
     p.add_argument('--shaping', action='store_true',
-                   help='move the set point along the controller node\'s minimum-jerk path '
-                   '(controller.shaping.*) instead of the thesis\'s step')
+                   help='handle the set point as the controller node does: move it along '
+                   'the minimum-jerk path (controller.shaping.*) instead of the thesis\'s '
+                   'step, and hold the LQI/MPC-I integral over the move '
+                   '(controller.integral_hold.*)')
     p.add_argument('--plot', default=None, metavar='DIR', help='write PNG figures here')
     p.add_argument('--json', action='store_true')
     add_config_args(p)
@@ -50,7 +53,9 @@ def evaluate(p, controller, feedback, scenario_name, mass_mismatch=None, progres
     """Run one scenario; returns (summary dict, trace, scenario).
 
     ``shaping`` True shapes the set point with ``controller.shaping.*`` (an error if both
-    limits are 0); False steps it, as the thesis does.
+    limits are 0) and holds the LQI/MPC-I integral over the move with
+    ``controller.integral_hold.*`` (zone 0: no hold), as the controller node does; False
+    steps the set point and integrates throughout, as the thesis does.
     """
     vehicle = VehicleParams.from_params(p)
     if scenario_name == 'step':
@@ -59,13 +64,15 @@ def evaluate(p, controller, feedback, scenario_name, mass_mismatch=None, progres
         scenario = disturbance_scenario(p, vehicle)
     else:
         raise ParameterError(f'--scenario: unknown {scenario_name!r}')
-    shape = None
+    shape = hold = None
     if shaping:
+        hold = IntegralHoldParams.from_params(p)
         shape = ShapingParams.from_params(p)
         if not shape.enabled:
             raise ParameterError('--shaping: controller.shaping.max_speed_mps and '
                                  'max_accel_mps2 are both 0 (shaping off)')
-    trace = run_closed_loop(p, scenario, controller, feedback, mass_mismatch, progress, shape)
+    trace = run_closed_loop(p, scenario, controller, feedback, mass_mismatch, progress, shape,
+                            hold)
     return summarise(trace, scenario), trace, scenario
 
 
