@@ -75,6 +75,9 @@ class Rig:
         self.drone = {'arm': (True, 'armed, OFFBOARD'), 'disarm': (True, 'disarmed'),
                       'kill': (True, 'motors stopped')}
         self.delay = {'arm': 0.0, 'disarm': 0.0, 'kill': 0.0}
+        # Set by close(): a hanging answer must not outlive the rig (its response would meet a
+        # destroyed service and leave an unretrieved InvalidHandle behind).
+        self._closing = threading.Event()
         self.calls = []
         group = ReentrantCallbackGroup()
         self.drone_services = {}
@@ -97,12 +100,13 @@ class Rig:
             self.calls.append(name)
             if self.delay[name]:
                 # A bridge that hangs (e.g. an autopilot that never ACKs).
-                threading.Event().wait(self.delay[name])
+                self._closing.wait(self.delay[name])
             response.success, response.message = self.drone[name]
             return response
         return cb
 
     def close(self):
+        self._closing.set()
         self.ex.shutdown()
         self.node.destroy_node()
         self.probe.destroy_node()
