@@ -75,10 +75,37 @@ def test_a_target_that_changes_mid_move_bends_the_path_without_a_jump():
     ts, x = _run(s, [(0.0, B), (1.0, C)], t1=12.0, dt=dt)
     v = np.diff(x, axis=0) / dt
     acc = np.diff(v, axis=0) / dt
-    # Continuous position and velocity through the switch (a bounded acceleration).
-    assert np.max(np.linalg.norm(acc, axis=1)) < 3.0 * p.max_accel_mps2
+    # Continuous position, velocity and acceleration through the switch, and the bent path
+    # keeps both limits (finite differences: 2 % for their own error).
+    assert np.max(np.linalg.norm(v, axis=1)) <= 1.02 * p.max_speed_mps
+    assert np.max(np.linalg.norm(acc, axis=1)) <= 1.02 * p.max_accel_mps2
     assert np.allclose(x[-1], C, atol=1e-9) and not s.moving
     assert np.linalg.norm(v[-1]) < 1e-9
+
+
+@pytest.mark.parametrize('v_max, a_max', [(1.0, 1.2), (0.5, 0.0), (0.0, 0.8)])
+def test_random_mid_move_targets_keep_the_limits(v_max, a_max):
+    # Manual goals arriving in quick succession: each bends the path from a moving start.
+    rng = np.random.default_rng(7)
+    p = ShapingParams(v_max, a_max)
+    s = ReferenceShaper(p)
+    s.reset(A)
+    targets = [(0.0, B)]
+    t = 0.0
+    for _ in range(12):
+        t += rng.uniform(0.2, 1.5)
+        targets.append((t, A + rng.uniform(-2.0, 2.0, 3)))
+    dt = 0.0005
+    ts, x = _run(s, targets, t1=t + 30.0, dt=dt)
+    v = np.linalg.norm(np.diff(x, axis=0) / dt, axis=1)
+    acc = np.linalg.norm(np.diff(np.diff(x, axis=0), axis=0) / dt ** 2, axis=1)
+    if v_max:
+        # A speed limit alone leaves the acceleration free, and a switch that finds the set
+        # point speeding up at the limit cannot stop it at once: a few percent over.
+        assert np.max(v) <= (1.02 if a_max else 1.05) * v_max
+    if a_max:
+        assert np.max(acc) <= 1.02 * a_max
+    assert np.allclose(x[-1], targets[-1][1], atol=1e-9) and not s.moving
 
 
 def test_segment_boundary_conditions_with_a_moving_start():

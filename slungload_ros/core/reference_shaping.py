@@ -10,7 +10,9 @@ metres from rest to rest its duration is
     T = max(15/8 D / v_max, sqrt(10/sqrt(3) D / a_max)),
 
 the shortest for which the path's peak speed (15/8 D/T) and peak acceleration
-(10/sqrt(3) D/T^2) stay within ``max_speed_mps`` and ``max_accel_mps2``.
+(10/sqrt(3) D/T^2) stay within ``max_speed_mps`` and ``max_accel_mps2``. A target that changes
+mid-move starts the new path with the speed and acceleration the set point has then; that
+path is stretched until its sampled peaks are within the limits too.
 
 Only the position set point is shaped; ``xi_ref`` keeps zero velocity. Measured with
 :mod:`slungload_ros.sim.offline` on the 1.8 m leg: feeding the path's velocity into
@@ -36,6 +38,12 @@ __all__ = ['ShapingParams', 'MinJerkSegment', 'ReferenceShaper']
 PEAK_SPEED = 15.0 / 8.0
 #: Peak acceleration of a rest-to-rest minimum-jerk move is this times D / T^2.
 PEAK_ACCEL = 10.0 / math.sqrt(3.0)
+#: A path bent from a moving start is stretched by this factor until within the limits ...
+_STRETCH = 1.1
+#: ... at most this many times (x 117 in duration).
+_MAX_STRETCHES = 50
+#: Sampled peaks may exceed a limit by this factor (sampling and rounding).
+_LIMIT_TOLERANCE = 1.01
 
 
 @dataclass(frozen=True)
@@ -119,6 +127,14 @@ class MinJerkSegment:
         a = 2.0 * c[2] + s * (6.0 * c[3] + s * (12.0 * c[4] + s * 20.0 * c[5]))
         return p, v, a
 
+    def peaks(self, samples: int = 128):
+        """(peak speed [m/s], peak acceleration [m/s^2]) over the segment, sampled."""
+        s = np.linspace(0.0, self.duration, int(samples))[:, None]
+        c = self.c
+        v = c[1] + s * (2.0 * c[2] + s * (3.0 * c[3] + s * (4.0 * c[4] + s * 5.0 * c[5])))
+        a = 2.0 * c[2] + s * (6.0 * c[3] + s * (12.0 * c[4] + s * 20.0 * c[5]))
+        return float(np.max(np.linalg.norm(v, axis=1))), float(np.max(np.linalg.norm(a, axis=1)))
+
 
 class ReferenceShaper:
     """The set point a controller tracks, moving along minimum-jerk paths to each target.
@@ -168,7 +184,34 @@ class ReferenceShaper:
             self._p, self._v, self._a = target.copy(), np.zeros(3), np.zeros(3)
             self.segment = None
             return
-        self.segment = MinJerkSegment(stamp, self._p, self._v, self._a, target, T)
+        seg = MinJerkSegment(stamp, self._p, self._v, self._a, target, T)
+        if speed > 0.0 or np.any(self._a):
+            # From a moving start the rest-to-rest time is only a first guess: the leftover
+            # speed and acceleration can push the peaks past the limits. Take the shortest
+            # stretch of it whose sampled peaks are within them; if none is (a speed limit
+            # alone, with the acceleration pushing the speed up), the least excessive one.
+            best, worst = seg, self._excess(seg)
+            for k in range(1, _MAX_STRETCHES + 1):
+                if worst <= _LIMIT_TOLERANCE:
+                    break
+                cand = MinJerkSegment(stamp, self._p, self._v, self._a, target,
+                                      T * _STRETCH ** k)
+                e = self._excess(cand)
+                if e < worst:
+                    best, worst = cand, e
+            seg = best
+        self.segment = seg
+
+    def _excess(self, seg: 'MinJerkSegment') -> float:
+        """Largest ratio of a sampled peak to its limit (limits of 0 are not limits)."""
+        v_pk, a_pk = seg.peaks()
+        lim = self.params
+        ratios = [0.0]
+        if lim.max_speed_mps > 0.0:
+            ratios.append(v_pk / lim.max_speed_mps)
+        if lim.max_accel_mps2 > 0.0:
+            ratios.append(a_pk / lim.max_accel_mps2)
+        return max(ratios)
 
     def update(self, stamp: float, target: Sequence[float]) -> np.ndarray:
         """The set point [m] at ``stamp`` on the way to ``target`` [m], (3,)."""
