@@ -182,6 +182,7 @@ def test_telemetry_at_500_hz_and_status(rig):
     assert probe.status[-1].name == 'drone'
     assert values['link'] == 'up' and values['armed'] == 'false'
     assert values['mode'] == 'MANUAL' and values['profile'] == 'px4'
+    assert values['offboard'] == 'false'
     for key in ('battery_v', 'battery_pct', 'heartbeat_age_s'):
         assert key in values
 
@@ -198,6 +199,7 @@ def test_arm_px4_commands_reach_the_vehicle_and_kill(rig):
     # Idle thrust (bounds.thrust_min_n) was streamed for the warm-up.
     assert abs(st.setpoint.thrust_n - 0.4) < 1e-3
     assert _spin(ex, 3.0, lambda: probe.status_values().get('armed') == 'true')
+    assert _spin(ex, 3.0, lambda: probe.status_values().get('offboard') == 'true')
 
     stamp = probe.node.get_clock().now().to_msg()
     probe.command(5.0, 0.03, -0.02, 0.0, stamp=stamp)

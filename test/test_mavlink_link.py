@@ -18,7 +18,7 @@ from slungload_ros.core.thrust_map import ThrustMap
 from slungload_ros.links.faults import FaultConfig, FaultyTransport
 from slungload_ros.links.mavlink_endpoint import (
     AttitudeSetpoint, MavlinkCodec, MavlinkConfig, MavlinkEndpoint, SetpointError,
-    load_signing_key, mode_name, thrust_to_command)
+    load_signing_key, mode_name, offboard_mode, thrust_to_command)
 from slungload_ros.sim.mavlink_vehicle import (AttitudeState, MavlinkVehicle,
                                                MavlinkVehicleConfig)
 
@@ -229,6 +229,14 @@ def test_signing_key_file_formats(tmp_path):
         load_signing_key(str(tmp_path / 'missing.key'))
 
 
+def test_offboard_modes():
+    assert offboard_mode('px4', 6 << 16) and offboard_mode('px4', (6 << 16) | (1 << 24))
+    assert not offboard_mode('px4', 3 << 16)  # POSCTL: the safety pilot's switch
+    assert not offboard_mode('px4', (4 << 16) | (6 << 24))  # AUTO.LAND: a failsafe
+    assert offboard_mode('ardupilot', 20) and not offboard_mode('ardupilot', 4)
+    assert offboard_mode('generic', 0)
+
+
 def test_mode_names():
     assert mode_name('px4', 6 << 16) == 'OFFBOARD'
     assert mode_name('px4', (4 << 16) | (3 << 24)) == 'AUTO.LOITER'
@@ -252,6 +260,7 @@ def test_px4_offboard_refused_before_warmup_then_accepted():
     with link('px4') as (ep, veh, runner):
         assert ep.arm().ok
         assert wait_for(lambda: ep.vehicle_status().armed)
+        assert ep.vehicle_status().mode == 'MANUAL' and not ep.vehicle_status().offboard
         res = ep.set_mode()
         assert (res.ok, res.result) == (False, 'refused_locally')
         with Feeder(ep, sp):
@@ -266,6 +275,7 @@ def test_px4_offboard_refused_before_warmup_then_accepted():
             assert res.ok and res.result == 'accepted', res
             assert runner.read(lambda v: v.state.mode) == 'OFFBOARD'
             assert wait_for(lambda: ep.vehicle_status().mode == 'OFFBOARD')
+            assert ep.vehicle_status().offboard
 
 
 def test_px4_vehicle_itself_denies_offboard_without_a_long_enough_stream():

@@ -154,6 +154,7 @@ def test_failsafe_lands_and_disarms_when_setpoints_stop():
         with Feeder(endpoint, world.nominal.f_eq) as feeder:
             offboard_and_arm(endpoint)
             assert wait_for(lambda: not world.ground_truth().held, 3.0)
+            assert wait_for(lambda: endpoint.vehicle_status().offboard, 1.0)
             time.sleep(0.3)
             feeder.stop()
             endpoint.set_streaming(False)
@@ -162,6 +163,7 @@ def test_failsafe_lands_and_disarms_when_setpoints_stop():
             t_fs = world.sim_time
             assert t_fs - t_stop >= world.scenario.failsafe.setpoint_timeout_s - 0.05
             assert wait_for(lambda: endpoint.vehicle_status().mode == 'AUTO.LAND', 3.0)
+            assert not endpoint.vehicle_status().offboard  # what the mission goes Off on
             descent = []
             world.on_ground_truth = descent.append
             assert wait_for(lambda: world.ground_truth().quad_pos[2] < -0.2, 6.0)

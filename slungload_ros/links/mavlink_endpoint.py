@@ -58,6 +58,7 @@ __all__ = [
     'MavlinkEndpoint',
     'config_from_params',
     'load_signing_key',
+    'offboard_mode',
     'mode_name',
     'parse_udp_url',
     'thrust_to_command',
@@ -342,6 +343,19 @@ def mode_name(profile: str, custom_mode: int) -> str:
     return f'CUSTOM_{custom_mode}'
 
 
+def offboard_mode(profile: str, custom_mode: int) -> bool:
+    """Whether HEARTBEAT.custom_mode is the mode in which the vehicle follows our setpoints.
+
+    px4: OFFBOARD (main mode 6); ardupilot: GUIDED_NOGPS (copter mode 20), the modes that
+    drone/arm asks for. A generic autopilot has no such mode, so it always follows.
+    """
+    if profile == 'px4':
+        return (int(custom_mode) >> 16) & 0xFF == PX4_MAIN_MODE_OFFBOARD
+    if profile == 'ardupilot':
+        return int(custom_mode) == COPTER_MODE_GUIDED_NOGPS
+    return True
+
+
 # --------------------------------------------------------------------------------------------
 # Samples, commands, counters
 # --------------------------------------------------------------------------------------------
@@ -413,6 +427,8 @@ class VehicleStatus:
         armed: MAV_MODE_FLAG_SAFETY_ARMED of the last HEARTBEAT.
         base_mode, custom_mode, system_status, autopilot: Raw HEARTBEAT fields.
         mode: Readable mode, see :func:`mode_name`.
+        offboard: The vehicle is in the mode that follows our setpoints
+            (:func:`offboard_mode`); False before the first HEARTBEAT.
         battery: Last SYS_STATUS battery fields, or None.
         attitude: Last ATTITUDE sample, or None.
         streaming: Setpoint streaming is enabled.
@@ -429,6 +445,7 @@ class VehicleStatus:
     system_status: int
     autopilot: int
     mode: str
+    offboard: bool
     battery: Optional[BatteryStatus]
     attitude: Optional[AttitudeSample]
     streaming: bool
@@ -1031,6 +1048,7 @@ class MavlinkEndpoint:
             base_mode=base_mode, custom_mode=custom_mode, system_status=system_status,
             autopilot=autopilot,
             mode=mode_name(self.config.profile, custom_mode) if self._hb_time else 'UNKNOWN',
+            offboard=self._hb_time is not None and offboard_mode(self.config.profile, custom_mode),
             battery=self._battery, attitude=self._attitude, streaming=streaming,
             stream_running_s=self.stream_running_s(), peer=self._peer)
 

@@ -589,6 +589,7 @@ class DroneBridge(Node):
             'link': 'up' if st.connected else 'down',
             'armed': 'true' if st.armed else 'false',
             'mode': st.mode,
+            'offboard': 'true' if st.offboard else 'false',
             'battery_v': 'unknown' if volt is None else f'{volt:.2f}',
             'battery_pct': 'unknown' if pct is None else str(pct),
             'heartbeat_age_s': ('inf' if not math.isfinite(st.heartbeat_age_s)

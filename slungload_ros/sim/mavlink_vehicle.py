@@ -26,11 +26,11 @@ from ..core.thrust_map import ThrustMap
 from ..links.attitude_frames import (AttitudeError, enu_rpy_to_ned_rpy, flu_rates_to_frd,
                                      ned_quaternion_to_enu_rpy)
 from ..links.rx_timestamps import enable_rx_timestamps, recv_stamped
-from ..links.mavlink_endpoint import (ARDUPILOT_THRUST_MODES, COPTER_MODE_GUIDED_NOGPS,
-                                      COPTER_MODES, FORCE_DISARM_MAGIC,
-                                      PROFILES, PX4_MAIN_MODE_OFFBOARD, PX4_MAIN_MODES,
-                                      MavlinkCodec, RxCounters, command_to_thrust,
-                                      config_from_params, load_signing_key, mode_name)
+from ..links.mavlink_endpoint import (ARDUPILOT_THRUST_MODES, COPTER_MODES,
+                                      FORCE_DISARM_MAGIC, PROFILES, PX4_MAIN_MODE_OFFBOARD,
+                                      PX4_MAIN_MODES, MavlinkCodec, RxCounters,
+                                      command_to_thrust, config_from_params, load_signing_key,
+                                      mode_name, offboard_mode)
 
 __all__ = ['MavlinkVehicleConfig', 'AttitudeState', 'VehicleSetpoint', 'VehicleLinkState',
            'VehicleStats', 'MavlinkVehicle']
@@ -565,12 +565,7 @@ class MavlinkVehicle:
         return True, ''
 
     def _offboard_active(self) -> bool:
-        profile = self.config.profile
-        if profile == 'px4':
-            return (self._custom_mode >> 16) & 0xFF == PX4_MAIN_MODE_OFFBOARD
-        if profile == 'ardupilot':
-            return self._custom_mode == COPTER_MODE_GUIDED_NOGPS
-        return True
+        return offboard_mode(self.config.profile, self._custom_mode)
 
     def _on_command(self, msg: Any) -> None:
         command = int(msg.command)
