@@ -396,6 +396,49 @@ def test_drone_disarm_means_off(params):
     assert m.on_drone_status(rig.t, armed=True, link_up=True) == []
     notices = m.on_drone_status(rig.t, armed=False, link_up=True)
     assert m.state == S.OFF and 'disarmed' in notices[0].message
+    assert m.counters.last_off_reason == 'drone reports disarmed in Hover'
+
+
+@pytest.mark.parametrize('state', [S.IDLE, S.HOVER, S.AUTO, S.MANUAL])
+def test_leaving_offboard_control_means_off_with_the_reason(params, state):
+    m = make(params)
+    rig = Rig(m)
+    # Before init the vehicle is armed-off in its own mode: nothing to follow.
+    assert m.on_drone_status(rig.t, False, True, offboard=False, mode='MANUAL') == []
+    rig.to(state)
+    assert m.on_drone_status(rig.t, True, True, offboard=True, mode='OFFBOARD') == []
+    # Unknown (an older bridge) and unchanged reports change nothing.
+    assert m.on_drone_status(rig.t, True, True, offboard=None) == []
+    assert m.on_drone_status(rig.t, True, True, offboard=True, mode='OFFBOARD') == []
+    assert m.state == state
+    notices = m.on_drone_status(rig.t, True, True, offboard=False, mode='AUTO.LAND')
+    assert m.state == S.OFF and m.phase == Phase.OFF
+    assert len(notices) == 1 and notices[0].level == 'warn'
+    assert 'left offboard control (now AUTO.LAND)' in notices[0].message
+    assert f'{state.value} -> Off' in notices[0].message
+    assert m.counters.offboard_losses == 1
+    assert m.counters.last_off_reason.endswith(f'(in {state.value})')
+    # Off stays Off, and a later report does not count again.
+    assert m.on_drone_status(rig.t, True, True, offboard=False, mode='AUTO.LAND') == []
+    assert m.counters.offboard_losses == 1
+
+
+def test_offboard_lost_with_the_disarm_reads_as_the_disarm(params):
+    m = make(params)
+    rig = Rig(m)
+    rig.to(S.HOVER, Phase.HOVERING)
+    m.on_drone_status(rig.t, True, True, offboard=True, mode='OFFBOARD')
+    notices = m.on_drone_status(rig.t, False, True, offboard=False, mode='MANUAL')
+    assert m.state == S.OFF and 'disarmed' in notices[0].message
+    assert m.counters.offboard_losses == 0
+
+
+def test_a_kill_leaves_no_off_reason(params):
+    m = make(params)
+    rig = Rig(m)
+    rig.to(S.HOVER, Phase.HOVERING)
+    assert rig.request(Event.KILL).accepted
+    assert m.state == S.OFF and m.counters.last_off_reason == ''
 
 
 def test_full_flight_visits_off_idle_hover_auto_idle_off(params):

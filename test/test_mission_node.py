@@ -350,6 +350,36 @@ def test_link_loss_lands_when_mocap_stops(rig):
     assert float(lvals['quad_hz']) == 0.0 and float(lvals['attitude_hz']) > 0.0
 
 
+def test_a_pilot_taking_over_ends_the_mission_without_a_kill(rig):
+    from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+    from slungload_ros.nodes.qos import LATCHED
+    pub = rig.probe.create_publisher(DiagnosticStatus, 'drone/status', LATCHED)
+
+    def status(mode, offboard):
+        m = DiagnosticStatus(name='drone', message='ok')
+        m.values = [KeyValue(key=k, value=v) for k, v in (
+            ('link', 'up'), ('armed', 'true'), ('mode', mode), ('offboard', offboard))]
+        pub.publish(m)
+
+    rig.hover()
+    status('OFFBOARD', 'true')
+    rig.run(0.3)
+    assert rig.state() == ('Hover', 'hovering')
+    # The safety pilot flips the RC switch to position control.
+    status('POSCTL', 'false')
+    assert rig.run(1.0, lambda: rig.state() == ('Off', 'off'))
+    assert rig.run(1.0, lambda: rig.states[-1] == 'Off')
+    # The motors are the pilot's now: no kill was sent, and the reason is on /diagnostics.
+    assert 'kill' not in rig.calls
+    assert rig.run(1.5, lambda: rig.diag_values('state')[1].get('last_off_reason'))
+    st, vals = rig.diag_values('state')
+    assert 'left offboard control (now POSCTL)' in vals['last_off_reason']
+    assert vals['offboard_losses'] == '1' and st.level == b'\x01'
+    # Taking off again needs a new init; the refusal says so and changes nothing.
+    res, _ = rig.call('takeoff')
+    assert not res.success and rig.state() == ('Off', 'off')
+
+
 def test_kill_goes_off_even_when_drone_kill_fails(rig):
     rig.hover()
     rig.drone['kill'] = (False, 'link down')

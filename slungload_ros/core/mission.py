@@ -224,8 +224,11 @@ class MissionCounters:
     refused_goals: int = 0
     automatic_landings: int = 0
     station_stalls: int = 0
+    offboard_losses: int = 0
     last_refusal: str = ''
     last_landing_reason: str = ''
+    #: Why the mission last went to Off on its own (a disarm or a loss of offboard control).
+    last_off_reason: str = ''
 
 
 class Mission:
@@ -259,6 +262,7 @@ class Mission:
         self._pose: Dict[str, np.ndarray] = {}
         self._drone_armed: Optional[bool] = None
         self._drone_link: Optional[bool] = None
+        self._drone_offboard: Optional[bool] = None
         self._t_takeoff = 0.0
         self._free_since: Optional[float] = None
         self._detector = TouchdownDetector(landing)
@@ -288,20 +292,49 @@ class Mission:
         self._seen['estimate'] = now
         self.snapshot = snapshot
 
-    def on_drone_status(self, now: float, armed: Optional[bool],
-                        link_up: Optional[bool]) -> List[Notice]:
-        """drone/status: a disarm reported by the vehicle while the mission is not Off
-        means the motors stopped, so the mission follows to Off."""
+    def on_drone_status(self, now: float, armed: Optional[bool], link_up: Optional[bool],
+                        offboard: Optional[bool] = None, mode: str = '') -> List[Notice]:
+        """drone/status: what the vehicle reports about itself (None: not reported).
+
+        - A disarm while the mission is not Off means the motors stopped, so the mission
+          follows to Off.
+        - The vehicle leaving offboard control (``offboard`` true -> false) while armed and
+          the mission is not Off means something else flies it: a safety pilot's mode switch,
+          or the autopilot's own failsafe (PX4's offboard-loss failsafe lands in AUTO.LAND).
+          The mission goes to Off, so the controller streams nothing: the autopilot cannot be
+          switched back into a stream of stale setpoints, and the integrators restart at the
+          next take-off instead of carrying what they gathered while ignored. Flying again
+          takes a new ``mission/init``.
+
+        Args:
+            now: Receive time [s].
+            armed: The vehicle's armed flag.
+            link_up: Whether its HEARTBEAT is fresh.
+            offboard: Whether it is in the mode that follows our setpoints.
+            mode: Its readable mode, for the message.
+        """
         notices = []
         was = self._drone_armed
+        was_offboard = self._drone_offboard
         if armed is not None:
             self._drone_armed = armed
         if link_up is not None:
             self._drone_link = link_up
-        if was is True and armed is False and self.state != MissionState.OFF:
-            old = self.state
-            self._to_off()
+        if offboard is not None:
+            self._drone_offboard = offboard
+        if self.state == MissionState.OFF:
+            return notices
+        old = self.state
+        if was is True and armed is False:
+            self._to_off(f'drone reports disarmed in {old.value}')
             notices.append(Notice('warn', f'drone reports disarmed: {old.value} -> Off'))
+        elif was_offboard is True and offboard is False and self._drone_armed is not False:
+            why = (f'vehicle left offboard control (now {mode or "unknown mode"}): a pilot or '
+                   f'an autopilot failsafe flies it')
+            self.counters.offboard_losses += 1
+            self._to_off(f'{why} (in {old.value})')
+            notices.append(Notice('warn', f'{why}; {old.value} -> Off, nothing is commanded '
+                                          f'until mission/init'))
         return notices
 
     # ----------------------------------------------------------------- queries
@@ -489,9 +522,12 @@ class Mission:
         self.counters.last_refusal = reason
         return self._no(reason)
 
-    def _to_off(self) -> None:
+    def _to_off(self, reason: str = '') -> None:
+        """Off; ``reason`` is given when the mission went there on its own."""
         self.state = MissionState.OFF
         self.phase = Phase.OFF
+        if reason:
+            self.counters.last_off_reason = reason
 
     def _begin_landing(self, now: float, automatic: bool = False) -> None:
         snap = self.snapshot

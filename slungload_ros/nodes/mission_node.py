@@ -10,7 +10,8 @@ the bridge never blocks the freshness checks or the other services.
 Publishes mission/state, mission/phase and mission/reference (latched) on every change;
 subscribes mission/goal (Manual set points, refused outside the geofence), the mocap poses,
 drone/attitude and estimator/state (freshness for the link-loss landing, take-off completion
-and waypoint arrival) and drone/status (a disarm reported by the vehicle means Off).
+and waypoint arrival) and drone/status (a disarm reported by the vehicle, or the vehicle
+leaving offboard control for a pilot or its failsafe, means Off).
 The streams (mocap, attitude, estimate) are polled at mission.update_hz (nodes/polled.py)
 with their middleware receive times: the supervisor then wakes 50 times a second, not at
 every frame, when the estimator and controller need the CPU.
@@ -285,6 +286,7 @@ class MissionNode(Node):
         vals = {kv.key: kv.value for kv in msg.values}
         armed = {'true': True, 'false': False}.get(vals.get('armed', '').lower())
         link = {'up': True, 'down': False}.get(vals.get('link', '').lower())
+        offboard = {'true': True, 'false': False}.get(vals.get('offboard', '').lower())
         now = self._now()
         age = None
         if self.telemetry_source == 'status' and link:
@@ -297,7 +299,8 @@ class MissionNode(Node):
         with self._lock:
             if age is not None:
                 self.core.on_attitude(now - age)
-            notices = self.core.on_drone_status(now, armed, link)
+            notices = self.core.on_drone_status(now, armed, link, offboard,
+                                                vals.get('mode', ''))
         if age is not None:
             self._meters['attitude'].tick()
         self._log_notices(notices)
@@ -339,7 +342,7 @@ class MissionNode(Node):
             dist = c.cable_distance()
         hw = self.get_fully_qualified_name()
         flying = state in FLYING
-        lv_state = WARN if cnt.automatic_landings else OK
+        lv_state = WARN if cnt.automatic_landings or cnt.offboard_losses else OK
         s_state = make_status(
             f'{hw}: state', hw, lv_state, f'{state.value} ({phase})',
             {'state': state.value, 'phase': phase,
