@@ -9,7 +9,9 @@
 # Uses `ros2 service call` / `ros2 topic echo` when the ros2 CLI exists, else `slungload call` /
 # `slungload echo` (one subscriber per latched topic for the whole mission). Exits 1 as soon as
 # a call is refused or the mission lands on its own (link loss, geofence, take-off timeout,
-# station stall), and then prints the mission's reason (its last_landing_reason on /diagnostics).
+# station stall) or goes Off on its own (a disarm, a pilot or failsafe taking the vehicle out of
+# offboard control), and then prints the mission's reason (its last_landing_reason or
+# last_off_reason on /diagnostics).
 set -euo pipefail
 
 NS=''
@@ -18,7 +20,7 @@ while [ $# -gt 0 ]; do
   case "$1" in
     --ns) NS="/${2#/}"; shift 2 ;;
     --timeout) TIMEOUT="${2:?--timeout needs seconds}"; shift 2 ;;
-    -h|--help) sed -n '2,12p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,14p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "mission.sh: unknown argument $1" >&2; exit 2 ;;
   esac
 done
@@ -52,18 +54,19 @@ else
   exit 2
 fi
 latest() { sed -n 's/^data: *//p' "$WORK/$1" 2> /dev/null | tail -n 1 | tr -d "'\""; }
-# The mission's last_landing_reason, from its /diagnostics status "<ns>/mission: state" (published
-# every diagnostics.period_s, 1 s): why it landed on its own.
-landing_reason() {
-  local out
+# A value of the mission's /diagnostics status "<ns>/mission: state" (published every
+# diagnostics.period_s, 1 s): last_landing_reason (why it landed on its own) or last_off_reason
+# (why it went Off on its own: a disarm, or the vehicle leaving offboard control).
+state_value() {
+  local key="$1" out
   if command -v ros2 > /dev/null 2>&1; then
     out="$(timeout 4 ros2 topic echo --full-length /diagnostics diagnostic_msgs/msg/DiagnosticArray 2> /dev/null || true)"
   else
     out="$(slungload echo /diagnostics --duration 3 --truncate-length 0 2> /dev/null || true)"
   fi
-  printf '%s\n' "$out" | awk -v want="$NS/mission: state" '
+  printf '%s\n' "$out" | awk -v want="$NS/mission: state" -v key="$key" '
     /^ *(- )?name:/ { v = $0; sub(/^ *(- )?name: */, "", v); gsub(/^['"'"'"]|['"'"'"]$/, "", v); cur = v }
-    cur == want && /key: *last_landing_reason/ { grab = 1; next }
+    cur == want && $0 ~ ("key: *" key) { grab = 1; next }
     grab && /value:/ { v = $0; sub(/^ *value: */, "", v); gsub(/^['"'"'"]|['"'"'"]$/, "", v); reason = v; grab = 0 }
     END { if (reason != "") print reason }'
 }
@@ -72,7 +75,7 @@ watch phase
 
 wait_for() {  # wait_for STATE [PHASE]: until mission/state is STATE (and mission/phase PHASE)
   local want="$1" want_phase="${2:-}" why=""
-  local deadline=$((SECONDS + TIMEOUT)) state='' phase='' seen=0
+  local deadline=$((SECONDS + TIMEOUT)) start=$SECONDS state='' phase='' seen=0
   while [ $SECONDS -lt $deadline ]; do
     state="$(latest state || true)"
     phase="$(latest phase || true)"
@@ -90,13 +93,22 @@ wait_for() {  # wait_for STATE [PHASE]: until mission/state is STATE (and missio
     if [ "$want" != Off ] && [ "$want_phase" != landed ]; then
       case "$phase" in
         landing|landed)
-          why="$(landing_reason)"
+          why="$(state_value last_landing_reason)"
           echo "mission.sh: the mission is $phase on its own: ${why:-no reason on /diagnostics; see the mission log}" >&2
           return 1 ;;
       esac
     fi
     if [ "$seen" = 1 ] && [ -n "$state" ] && [ "$state" != "$want" ]; then
-      echo "mission.sh: mission/state left $want on its own: now $state" >&2
+      why=''
+      [ "$state" = Off ] && why="$(state_value last_off_reason)"
+      echo "mission.sh: mission/state left $want on its own: now $state${why:+: $why}" >&2
+      return 1
+    fi
+    # Off while waiting for a flight state, longer than the latched echo takes to catch up
+    # with the call: the mission went Off on its own, maybe before this loop saw $want.
+    if [ "$want" != Off ] && [ "$state" = Off ] && [ $((SECONDS - start)) -ge 3 ]; then
+      why="$(state_value last_off_reason)"
+      echo "mission.sh: mission/state is Off on its own, expected $want${why:+: $why}" >&2
       return 1
     fi
     sleep 0.5
@@ -110,7 +122,7 @@ explain_landing() {  # a refusal while the mission lands on its own: say why it 
   phase="$(latest phase || true)"
   case "$phase" in
     landing|landed)
-      why="$(landing_reason)"
+      why="$(state_value last_landing_reason)"
       echo "mission.sh: the mission is $phase on its own: ${why:-no reason on /diagnostics; see the mission log}" >&2 ;;
   esac
 }

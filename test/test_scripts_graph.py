@@ -113,3 +113,52 @@ def test_mission_sh_stops_with_the_reason_when_the_mission_lands_on_its_own(tmp_
     assert 'mission/takeoff' in flown.stdout and 'mission/automatic' not in flown.stdout
     assert re.search(r'mission.sh: the mission is land(ing|ed) on its own: take-off not '
                      r'complete after', flown.stderr), flown.stderr
+
+
+def test_a_crashed_controller_hands_the_vehicle_to_its_failsafe_and_the_mission_says_so(
+        tmp_path):
+    # The controller dies in Auto. The drone bridge stops streaming its stale setpoint
+    # (mavlink.setpoint_timeout_s), the vehicle's own offboard-loss failsafe takes over
+    # (AUTO.LAND in its HEARTBEAT), and the mission, seeing the vehicle leave offboard
+    # control, goes Off with the reason; mission.sh stops and prints it.
+    import signal
+    import time
+    log_dir = tmp_path / 'graph'
+    offset = free_port_offset(500 + os.getpid() % 50)
+    started = _script('start_graph.sh', '--log-dir', str(log_dir), '--port-offset',
+                      str(offset), *LENIENT_LINKS, timeout=60)
+    assert started.returncode == 0, started.stderr
+    pids = {p[0]: p for p in (line.split() for line in
+                              (log_dir / 'graph.pids').read_text().splitlines())}
+    out_path = tmp_path / 'mission_sh.out'
+    try:
+        with open(out_path, 'w') as out:
+            sh = subprocess.Popen(['bash', os.path.join(ROOT, 'scripts', 'mission.sh'),
+                                   '--timeout', '90'], stdout=out, stderr=subprocess.STDOUT,
+                                  text=True, env=_env(), cwd=ROOT)
+            try:
+                deadline = time.monotonic() + 90
+                while 'Hover -> Auto' not in (log_dir / 'mission.log').read_text():
+                    assert sh.poll() is None, out_path.read_text()
+                    assert time.monotonic() < deadline, out_path.read_text()
+                    time.sleep(0.2)
+                time.sleep(1.0)  # into the first leg
+                os.killpg(int(pids['controller'][2]), signal.SIGKILL)
+                rc = sh.wait(timeout=60)
+            finally:
+                if sh.poll() is None:
+                    sh.kill()
+    finally:
+        stopped = _script('stop_graph.sh', '--log-dir', str(log_dir), timeout=60)
+    text = out_path.read_text()
+    mission_log = (log_dir / 'mission.log').read_text()
+    assert rc == 1, text + mission_log[-2000:]
+    # mission.sh may or may not have seen Auto before the mission went Off.
+    assert re.search(r'mission.sh: mission/state (left Auto on its own: now Off|is Off on its '
+                     r'own, expected Auto): vehicle left offboard control \(now AUTO.LAND\)',
+                     text), text + mission_log[-2000:]
+    assert 'Auto -> Off, nothing is commanded until mission/init' in mission_log
+    assert 'failsafe land' in (log_dir / 'sim.log').read_text()
+    assert 'mission/kill' not in text  # the autopilot lands it: no kill in the air
+    assert stopped.returncode == 0, stopped.stderr
+    assert [p[0] for p in pids.values() if group_alive(int(p[2]))] == []
