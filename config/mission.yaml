@@ -99,6 +99,14 @@ mission:
       # drone/attitude stream itself. 'status' spares the mission the 500 Hz stream, which on
       # a 2-core ground station costs the control chain latency.
       telemetry_source: status   # status | stream
+      # Remaining charge from drone/status battery_pct (the autopilot's SYS_STATUS). An
+      # unknown charge (no SYS_STATUS, e.g. the simulator) skips both checks. PX4's own
+      # low-battery failsafe leaves OFFBOARD, which also ends the mission (docs/design.md);
+      # landing first keeps the swing damping of our landing law.
+      battery:
+        min_start_pct: 30.0      # refuse init and takeoff below this [%]; 0 = no check
+        land_pct: 20.0           # land when below this ... [%]; 0 = no check
+        low_for_s: 3.0           # ... for this long (a hard manoeuvre sags the pack) [s]
     plan:
       # Carry the load from (0, 0, 1) to (1.5, 1.0, 1), hold, come back to (0, 0, 1), hold.
       waypoints_m: [0.0, 0.0, 1.0, 1.5, 1.0, 1.0, 0.0, 0.0, 1.0]   # x, y, z triples [m]

@@ -441,6 +441,60 @@ def test_a_kill_leaves_no_off_reason(params):
     assert m.state == S.OFF and m.counters.last_off_reason == ''
 
 
+def _status(m, rig, pct):
+    return m.on_drone_status(rig.t, True, True, True, 'OFFBOARD', pct)
+
+
+def test_a_low_pack_refuses_init_and_takeoff_and_an_unknown_one_does_not(params):
+    m = make(params, **{'mission.battery.min_start_pct': 30.0})
+    rig = Rig(m)
+    _status(m, rig, 25.0)
+    d = rig.request(Event.INIT)
+    assert not d.accepted and m.state == S.OFF
+    assert d.reason == 'init refused: battery at 25 %, below mission.battery.min_start_pct 30 %'
+    _status(m, rig, None)  # no SYS_STATUS: nothing to check
+    assert rig.request(Event.INIT).accepted
+    _status(m, rig, 29.0)
+    d = rig.request(Event.TAKEOFF)
+    assert not d.accepted and m.state == S.IDLE and 'takeoff refused: battery at 29 %' in d.reason
+    _status(m, rig, 30.0)
+    assert rig.request(Event.TAKEOFF).accepted
+
+
+def test_a_pack_that_stays_low_lands_and_a_sag_does_not(params):
+    m = make(params, **{'mission.battery.land_pct': 20.0, 'mission.battery.low_for_s': 3.0,
+                        'mission.battery.min_start_pct': 0.0})
+    rig = Rig(m)
+    rig.to(S.AUTO)
+    # A 2 s sag under load, then back: no landing, and the low time starts again.
+    _status(m, rig, 18.0)
+    rig.run(2.0)
+    assert m.state == S.AUTO
+    _status(m, rig, 22.0)
+    rig.run(1.0)
+    _status(m, rig, 19.0)
+    rig.run(2.9)
+    assert m.state == S.AUTO
+    notices = rig.run(0.2)
+    assert m.state == S.IDLE and m.phase == Phase.LANDING
+    assert 'battery low: 19 % for 3.0 s (mission.battery.land_pct 20 %)' in \
+        m.counters.last_landing_reason
+    assert any('battery low' in n.message for n in notices)
+
+
+def test_battery_checks_off_with_zero(params):
+    m = make(params, **{'mission.battery.land_pct': 0.0, 'mission.battery.min_start_pct': 0.0})
+    rig = Rig(m)
+    _status(m, rig, 1.0)
+    rig.to(S.AUTO)
+    rig.run(5.0)
+    assert m.state == S.AUTO
+    with pytest.raises(ParameterError, match='mission.battery.land_pct'):
+        make(params, **{'mission.battery.land_pct': 120.0})
+    with pytest.raises(ParameterError, match='mission.battery.min_start_pct'):
+        make(params, **{'mission.battery.min_start_pct': -5.0})
+
+
 def test_full_flight_visits_off_idle_hover_auto_idle_off(params):
     m = make(params, **{'plan.dwell_s': [0.2]})
     rig = Rig(m)

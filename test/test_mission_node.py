@@ -380,6 +380,38 @@ def test_a_pilot_taking_over_ends_the_mission_without_a_kill(rig):
     assert not res.success and rig.state() == ('Off', 'off')
 
 
+def test_an_empty_pack_lands_with_the_reason(rig):
+    from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+    from slungload_ros.nodes.qos import LATCHED
+    pub = rig.probe.create_publisher(DiagnosticStatus, 'drone/status', LATCHED)
+
+    def status(pct):
+        m = DiagnosticStatus(name='drone', message='ok')
+        m.values = [KeyValue(key=k, value=v) for k, v in (
+            ('link', 'up'), ('armed', 'true'), ('mode', 'OFFBOARD'), ('offboard', 'true'),
+            ('battery_pct', pct))]
+        pub.publish(m)
+
+    p = rig.node.params
+    assert p['mission.battery.land_pct'] > 0.0 and p['mission.battery.min_start_pct'] > 0.0
+    rig.hover()
+    status('not a number')
+    assert rig.run(0.5, lambda: rig.node.rejected.get('status', 0) >= 1)
+    assert rig.state() == ('Hover', 'hovering')
+    status(str(int(p['mission.battery.land_pct']) - 5))
+    t0 = time.monotonic()
+    assert rig.run(p['mission.battery.low_for_s'] + 2.0,
+                   lambda: rig.state() == ('Idle', 'landing'))
+    assert time.monotonic() - t0 >= p['mission.battery.low_for_s'] - 0.1
+    assert 'battery low' in rig.node.core.counters.last_landing_reason
+    # Down again, a new init on the same pack is refused with the reason.
+    rig.pos = np.array([0.0, 0.0, rig.ground_z])
+    assert rig.run(3.0, lambda: rig.state() == ('Idle', 'landed'))
+    assert rig.call('kill')[0].success
+    res, _ = rig.call('init')
+    assert not res.success and 'below mission.battery.min_start_pct' in res.message
+
+
 def test_kill_goes_off_even_when_drone_kill_fails(rig):
     rig.hover()
     rig.drone['kill'] = (False, 'link down')

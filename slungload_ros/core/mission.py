@@ -107,6 +107,13 @@ def _num(p: dict, key: str, default: float, lo: float = 0.0, strict: bool = True
     return v
 
 
+def _pct(p: dict, key: str, default: float) -> float:
+    v = _num(p, key, default, strict=False)
+    if v > 100.0:
+        raise ParameterError(f'{key}: a charge in percent must be <= 100, got {v}')
+    return v
+
+
 @dataclass(frozen=True)
 class MissionConfig:
     """Thresholds and timeouts of the mission.
@@ -131,6 +138,12 @@ class MissionConfig:
         ground_check_m: Init is refused when the quadrotor, standing on the ground (Off),
             is further than this from ``flight.ground_z_m`` in z: touchdown detection and the
             open-loop descent both count height from that value [m]. 0 turns the check off.
+        battery_min_start_pct: Init and take-off are refused below this remaining charge
+            (drone/status ``battery_pct``) [%]; 0 = no check.
+        battery_land_pct: Flying, the mission lands once the remaining charge has stayed
+            below this for ``battery_low_for_s`` [%]; 0 = no check.
+        battery_low_for_s: How long the charge must stay low before the landing, so that the
+            sag of a hard manoeuvre is not taken for an empty pack [s].
     """
 
     hover_height_m: float = 1.0
@@ -146,6 +159,9 @@ class MissionConfig:
     breach_margin_m: float = 0.3
     cable_length_m: float = 1.12
     ground_check_m: float = 0.05
+    battery_min_start_pct: float = 0.0
+    battery_land_pct: float = 0.0
+    battery_low_for_s: float = 3.0
 
     @classmethod
     def from_params(cls, p: dict) -> 'MissionConfig':
@@ -170,7 +186,12 @@ class MissionConfig:
                                         strict=False),
                    cable_length_m=_num(p, 'vehicle.cable_length_m', cls.cable_length_m),
                    ground_check_m=_num(p, 'landing.ground_check_m', cls.ground_check_m,
-                                       strict=False))
+                                       strict=False),
+                   battery_min_start_pct=_pct(p, 'mission.battery.min_start_pct',
+                                              cls.battery_min_start_pct),
+                   battery_land_pct=_pct(p, 'mission.battery.land_pct', cls.battery_land_pct),
+                   battery_low_for_s=_num(p, 'mission.battery.low_for_s',
+                                          cls.battery_low_for_s, strict=False))
 
 
 @dataclass
@@ -263,6 +284,8 @@ class Mission:
         self._drone_armed: Optional[bool] = None
         self._drone_link: Optional[bool] = None
         self._drone_offboard: Optional[bool] = None
+        self._battery_pct: Optional[float] = None
+        self._battery_low_since: Optional[float] = None
         self._t_takeoff = 0.0
         self._free_since: Optional[float] = None
         self._detector = TouchdownDetector(landing)
@@ -293,7 +316,8 @@ class Mission:
         self.snapshot = snapshot
 
     def on_drone_status(self, now: float, armed: Optional[bool], link_up: Optional[bool],
-                        offboard: Optional[bool] = None, mode: str = '') -> List[Notice]:
+                        offboard: Optional[bool] = None, mode: str = '',
+                        battery_pct: Optional[float] = None) -> List[Notice]:
         """drone/status: what the vehicle reports about itself (None: not reported).
 
         - A disarm while the mission is not Off means the motors stopped, so the mission
@@ -312,8 +336,11 @@ class Mission:
             link_up: Whether its HEARTBEAT is fresh.
             offboard: Whether it is in the mode that follows our setpoints.
             mode: Its readable mode, for the message.
+            battery_pct: Remaining charge [%] (None: unknown; the checks of
+                ``battery_min_start_pct`` and ``battery_land_pct`` then do not apply).
         """
         notices = []
+        self._battery_pct = battery_pct
         was = self._drone_armed
         was_offboard = self._drone_offboard
         if armed is not None:
@@ -409,7 +436,7 @@ class Mission:
                 return self._no(f'init refused: {why}')
             if self._drone_link is False:
                 return self._no('init refused: drone/status reports the link down')
-            why = self._ground_mismatch()
+            why = self._ground_mismatch() or self._battery_too_low()
             if why:
                 return self._no(f'init refused: {why}')
         elif event == Event.TAKEOFF:
@@ -417,6 +444,9 @@ class Mission:
                 return self._no("takeoff refused: still landing; wait for phase 'landed'")
             ok, why = self.links_ok(now)
             if not ok:
+                return self._no(f'takeoff refused: {why}')
+            why = self._battery_too_low()
+            if why:
                 return self._no(f'takeoff refused: {why}')
         elif event in (Event.MANUAL, Event.AUTOMATIC):
             if self.state == MissionState.HOVER and self.phase != Phase.HOVERING:
@@ -426,6 +456,15 @@ class Mission:
             if not ok:
                 return self._no(f'{event.value} refused: {why}')
         return Decision(True, f'{self.state.value} -> {target.value}', self.state, self.phase)
+
+    def _battery_too_low(self) -> str:
+        """Why the pack is too low to start a flight, or ''."""
+        limit = self.cfg.battery_min_start_pct
+        pct = self._battery_pct
+        if limit <= 0.0 or pct is None or pct >= limit:
+            return ''
+        return (f'battery at {pct:.0f} %, below mission.battery.min_start_pct '
+                f'{limit:.0f} %')
 
     def _ground_mismatch(self) -> str:
         """Why the quadrotor's mocap z on the ground contradicts flight.ground_z_m, or ''."""
@@ -577,6 +616,8 @@ class Mission:
         return notices + self._update_states(now)
 
     def _update_states(self, now: float) -> List[Notice]:
+        if self.state not in FLYING:
+            self._battery_low_since = None
         if self.state in FLYING:
             ok, why = self.links_ok(now)
             if not ok:
@@ -586,6 +627,9 @@ class Mission:
                 inside, why = self.fence.check(snap.position, self.cfg.breach_margin_m)
                 if not inside:
                     return [self._auto_land(now, f'geofence breach: {why}')]
+            why = self._battery_empty(now)
+            if why:
+                return [self._auto_land(now, why)]
         if self.state == MissionState.HOVER and self.phase == Phase.TAKING_OFF:
             return self._update_takeoff(now)
         if self.state == MissionState.AUTO:
@@ -593,6 +637,22 @@ class Mission:
         if self.state == MissionState.IDLE and self.phase == Phase.LANDING:
             return self._update_landing(now)
         return []
+
+    def _battery_empty(self, now: float) -> str:
+        """Why the flight must end for the battery, or '' (tracks how long it was low)."""
+        limit = self.cfg.battery_land_pct
+        pct = self._battery_pct
+        if limit <= 0.0 or pct is None or pct >= limit:
+            self._battery_low_since = None
+            return ''
+        if self._battery_low_since is None:
+            self._battery_low_since = now
+        low_for = now - self._battery_low_since
+        if low_for < self.cfg.battery_low_for_s:
+            return ''
+        self._battery_low_since = None
+        return (f'battery low: {pct:.0f} % for {low_for:.1f} s (mission.battery.land_pct '
+                f'{limit:.0f} %)')
 
     def _update_takeoff(self, now: float) -> List[Notice]:
         snap = self.snapshot

@@ -287,6 +287,16 @@ class MissionNode(Node):
         armed = {'true': True, 'false': False}.get(vals.get('armed', '').lower())
         link = {'up': True, 'down': False}.get(vals.get('link', '').lower())
         offboard = {'true': True, 'false': False}.get(vals.get('offboard', '').lower())
+        battery = None
+        raw = vals.get('battery_pct', 'unknown')
+        if raw != 'unknown':
+            try:
+                battery = float(raw)
+            except ValueError:
+                battery = None
+            if battery is None or not (math.isfinite(battery) and 0.0 <= battery <= 100.0):
+                self._reject('status', f'battery_pct {raw!r}')
+                battery = None
         now = self._now()
         age = None
         if self.telemetry_source == 'status' and link:
@@ -300,7 +310,7 @@ class MissionNode(Node):
             if age is not None:
                 self.core.on_attitude(now - age)
             notices = self.core.on_drone_status(now, armed, link, offboard,
-                                                vals.get('mode', ''))
+                                                vals.get('mode', ''), battery)
         if age is not None:
             self._meters['attitude'].tick()
         self._log_notices(notices)

@@ -213,6 +213,13 @@ PARAMETERS: Dict[str, ParamSpec] = {
     'mission.drone_timeout_s': _P('Wait this long for drone/arm, drone/disarm, drone/kill '
                                   '[s]', 0.01, 120.0),
     'mission.update_hz': _P('State machine update and freshness check rate [Hz]', 1.0, 1000.0),
+    'mission.battery.min_start_pct': _P('Refuse init and takeoff below this remaining charge '
+                                        '(drone/status battery_pct; 0 = no check) [%]',
+                                        0.0, 100.0),
+    'mission.battery.land_pct': _P('Land once the charge stays below this for '
+                                   'mission.battery.low_for_s (0 = no check) [%]', 0.0, 100.0),
+    'mission.battery.low_for_s': _P('How long the charge must stay below land_pct [s]',
+                                    0.0, 600.0),
     'mission.telemetry_source': _P('Telemetry freshness from drone/status attitude_age_s '
                                    '(status) or from the drone/attitude stream (stream)',
                                    choices=('status', 'stream'), read_only=True),
