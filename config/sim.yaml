@@ -42,6 +42,9 @@ sim:
         land_ki: 2.0                # land: thrust per integrated speed error [N/m]
         disarm_delay_s: 1.0         # land: disarm after standing on the floor this long [s]
         descend_thrust_fraction: 0.95  # level_descend: thrust / nominal hover thrust
+      battery:                      # SYS_STATUS battery_remaining (rehearse the mission's checks)
+        start_pct: -1.0             # charge at start [%]; -1: unknown (no battery monitor)
+        drain_pct_per_s: 0.0        # charge used per second while the motors run [%/s]
       trace:
         max_samples: 100000         # latency trace ring: frames and setpoints kept
       realtime:

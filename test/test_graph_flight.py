@@ -186,6 +186,22 @@ def test_failure_is_reported_and_nothing_is_left_running(tmp_path):
     assert recorder['/**']['ros__parameters']['scheduling.nice'] == 10
 
 
+def test_a_draining_pack_lands_the_mission_with_the_reason(tmp_path):
+    # The simulated autopilot reports 31 % (init needs mission.battery.min_start_pct, 30 %)
+    # and drains 2 %/s with the motors running: below mission.battery.land_pct (20 %) for
+    # low_for_s (3 s) the mission lands, on the real graph, from the SYS_STATUS the drone
+    # bridge parsed; the flight fails and says why.
+    proc, _, log_dir = fly(tmp_path, '--sim-set', 'sim.battery.start_pct=31',
+                           '--sim-set', 'sim.battery.drain_pct_per_s=2.0', timeout=120.0)
+    assert proc.returncode == 1, proc.stderr[-2000:]
+    assert 'battery low' in proc.stderr and 'mission.battery.land_pct 20 %' in proc.stderr
+    summary = json.loads(proc.stdout)
+    assert summary['success'] is False
+    visited = summary['states_visited']
+    assert visited[:3] == ['Off', 'Idle', 'Hover'] and visited[-2:] == ['Idle', 'Off']
+    assert groups_left(log_dir) == []
+
+
 def test_summary_definitions_on_a_synthetic_record():
     import math
     import numpy as np

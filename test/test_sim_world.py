@@ -179,6 +179,28 @@ def test_failsafe_lands_and_disarms_when_setpoints_stop():
         assert st.failsafe_activations == 1 and st.failsafe_disarms == 1
 
 
+def test_battery_drains_only_while_the_motors_run():
+    with world_and_endpoint(**{'sim.battery.start_pct': 50.0,
+                               'sim.battery.drain_pct_per_s': 10.0}) as (world, endpoint):
+        assert endpoint.request_message_interval('SYS_STATUS', 20.0).ok
+        assert wait_for(lambda: endpoint.vehicle_status().battery is not None, 3.0)
+        with Feeder(endpoint, 0.5 * world.nominal.f_eq):
+            endpoint.set_streaming(True)
+            time.sleep(0.5)
+            # Disarmed: the pack holds its charge.
+            assert endpoint.vehicle_status().battery.remaining_pct == 50
+            offboard_and_arm(endpoint)
+            t_arm = world.sim_time
+            assert wait_for(lambda: endpoint.vehicle_status().battery.remaining_pct <= 45, 3.0)
+            used = 50 - endpoint.vehicle_status().battery.remaining_pct
+            # 10 %/s of simulated time, with the SYS_STATUS period (50 ms) and rounding.
+            assert used <= 10.0 * (world.sim_time - t_arm) + 1.5
+    with world_and_endpoint() as (world, endpoint):
+        assert endpoint.request_message_interval('SYS_STATUS', 20.0).ok
+        assert wait_for(lambda: endpoint.vehicle_status().battery is not None, 3.0)
+        assert endpoint.vehicle_status().battery.remaining_pct is None  # -1: unknown
+
+
 # ---- NatNet: frames at the ground truth -----------------------------------------------------
 
 @pytest.mark.parametrize('up_axis', ['y', 'z'])

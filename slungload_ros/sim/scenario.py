@@ -116,6 +116,11 @@ _OWN = (
               'level_descend: thrust as a fraction of the nominal hover thrust', 0.0, 1.0),
     ParamSpec('sim.failsafe.disarm_delay_s', 1.0,
               'land failsafe: disarm after standing on the ground this long [s]', 0.0, 60.0),
+    ParamSpec('sim.battery.start_pct', -1.0,
+              'remaining charge reported in SYS_STATUS at start (-1: unknown, as a vehicle '
+              'without a battery monitor) [%]', -1.0, 100.0),
+    ParamSpec('sim.battery.drain_pct_per_s', 0.0,
+              'charge used per second while the motors run [%/s]', 0.0, 100.0),
     ParamSpec('sim.trace.max_samples', 100000,
               'latency trace: frames and setpoints kept (oldest dropped) [count]', 100, 10 ** 7),
     ParamSpec('sim.realtime.max_catchup_s', 0.1,
@@ -374,6 +379,8 @@ class SimScenario:
         force_quad_n, force_load_n: Constant external forces, ENU [N], shape (3,).
         gust: Gust model.
         failsafe: Offboard-loss failsafe.
+        battery_start_pct: Charge reported at start [%]; negative: unknown.
+        battery_drain_pct_per_s: Charge used per second of motors running [%/s].
         trace_max_samples: Latency-trace ring size.
         max_catchup_s: Behind by more than this, the loop re-anchors its clock [s].
         mavlink: Simulated MAVLink vehicle (ports, profile ...).
@@ -396,6 +403,8 @@ class SimScenario:
     force_load_n: Tuple[float, float, float] = (0.0, 0.0, 0.0)
     gust: GustConfig = GustConfig()
     failsafe: FailsafeConfig = FailsafeConfig()
+    battery_start_pct: float = -1.0
+    battery_drain_pct_per_s: float = 0.0
     trace_max_samples: int = 100000
     max_catchup_s: float = 0.1
     mavlink: MavlinkVehicleConfig = MavlinkVehicleConfig()
@@ -466,6 +475,8 @@ class SimScenario:
             force_quad_n=_tuple(v['sim.force_quad_n']),
             force_load_n=_tuple(v['sim.force_load_n']),
             gust=gust, failsafe=failsafe,
+            battery_start_pct=float(v['sim.battery.start_pct']),
+            battery_drain_pct_per_s=float(v['sim.battery.drain_pct_per_s']),
             trace_max_samples=int(v['sim.trace.max_samples']),
             max_catchup_s=float(v['sim.realtime.max_catchup_s']),
             mavlink=mav, natnet=natnet, faults=faults)

@@ -367,6 +367,8 @@ class SimWorld:
         self._failsafe = _Failsafe()
         self._failsafe_activations = 0
         self._failsafe_disarms = 0
+        # Remaining charge [%], drained while the motors run; None: not reported.
+        self._battery = sc.battery_start_pct if sc.battery_start_pct >= 0.0 else None
         self._gt_calls = 0
         self._gt_errors = 0
         self._gt_every = max(int(round(sc.rate_hz / sc.ground_truth_rate_hz)), 1)
@@ -382,6 +384,8 @@ class SimWorld:
         clock = self._sim_time
         self._ft: Dict[str, FaultyTransport] = {}
         self.vehicle = MavlinkVehicle(sc.mavlink, self.nominal.thrust_map)
+        if self._battery is not None:
+            self.vehicle.battery_remaining_pct = int(round(self._battery))
         try:
             self._ft['mavlink_tx'] = FaultyTransport(self.vehicle.sendto_raw,
                                                      sc.faults['mavlink_tx'], clock)
@@ -528,6 +532,10 @@ class SimWorld:
         self.natnet.poll(t)
         vs = vehicle.state
         u, motors_on = self._command(vs, t)
+        if self._battery is not None and motors_on:
+            self._battery = max(0.0, self._battery
+                                - self.scenario.battery_drain_pct_per_s * self._dt)
+            vehicle.battery_remaining_pct = int(round(self._battery))
         plant = self.plant
         vehicle.landed = plant.quad_on_ground
         roll, pitch = plant.attitude()
