@@ -50,6 +50,11 @@ def _sdk_client(command_port, stdout):
                 with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as waker:
                     for sock in (client.data_socket, client.command_socket):
                         waker.sendto(nn.pack_keepalive(), sock.getsockname())
+                # Let its threads leave their loops before shutdown() closes their sockets:
+                # a command thread between its stop check and its keep-alive would otherwise
+                # send on a closed socket (EBADF in natnetsdk's thread, seen once in CI).
+                for thread in (client.command_thread, client.data_thread):
+                    thread.join(timeout=2.0)
                 client.shutdown()
 
 
