@@ -185,6 +185,20 @@ class Rig:
         self.pos = np.array([0.0, 0.0, 1.0])
         assert self.run(3.0, lambda: self.state() == ('Hover', 'hovering'))
 
+    def drone_status(self, **values):
+        """Publish drone/status as the drone bridge would: link up, armed, OFFBOARD, plus
+        ``values``."""
+        from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+        from slungload_ros.nodes.qos import LATCHED
+        if not hasattr(self, '_pub_status'):
+            self._pub_status = self.probe.create_publisher(DiagnosticStatus, 'drone/status',
+                                                           LATCHED)
+        vals = {'link': 'up', 'armed': 'true', 'mode': 'OFFBOARD', 'offboard': 'true',
+                **values}
+        m = DiagnosticStatus(name='drone', message='ok')
+        m.values = [KeyValue(key=k, value=v) for k, v in vals.items()]
+        self._pub_status.publish(m)
+
     def diag_values(self, part):
         for arr in reversed(self.diag):
             for st in arr.status:
@@ -351,22 +365,12 @@ def test_link_loss_lands_when_mocap_stops(rig):
 
 
 def test_a_pilot_taking_over_ends_the_mission_without_a_kill(rig):
-    from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-    from slungload_ros.nodes.qos import LATCHED
-    pub = rig.probe.create_publisher(DiagnosticStatus, 'drone/status', LATCHED)
-
-    def status(mode, offboard):
-        m = DiagnosticStatus(name='drone', message='ok')
-        m.values = [KeyValue(key=k, value=v) for k, v in (
-            ('link', 'up'), ('armed', 'true'), ('mode', mode), ('offboard', offboard))]
-        pub.publish(m)
-
     rig.hover()
-    status('OFFBOARD', 'true')
+    rig.drone_status(mode='OFFBOARD', offboard='true')
     rig.run(0.3)
     assert rig.state() == ('Hover', 'hovering')
     # The safety pilot flips the RC switch to position control.
-    status('POSCTL', 'false')
+    rig.drone_status(mode='POSCTL', offboard='false')
     assert rig.run(1.0, lambda: rig.state() == ('Off', 'off'))
     assert rig.run(1.0, lambda: rig.states[-1] == 'Off')
     # The motors are the pilot's now: no kill was sent, and the reason is on /diagnostics.
@@ -381,24 +385,13 @@ def test_a_pilot_taking_over_ends_the_mission_without_a_kill(rig):
 
 
 def test_an_empty_pack_lands_with_the_reason(rig):
-    from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-    from slungload_ros.nodes.qos import LATCHED
-    pub = rig.probe.create_publisher(DiagnosticStatus, 'drone/status', LATCHED)
-
-    def status(pct):
-        m = DiagnosticStatus(name='drone', message='ok')
-        m.values = [KeyValue(key=k, value=v) for k, v in (
-            ('link', 'up'), ('armed', 'true'), ('mode', 'OFFBOARD'), ('offboard', 'true'),
-            ('battery_pct', pct))]
-        pub.publish(m)
-
     p = rig.node.params
     assert p['mission.battery.land_pct'] > 0.0 and p['mission.battery.min_start_pct'] > 0.0
     rig.hover()
-    status('not a number')
+    rig.drone_status(battery_pct='not a number')
     assert rig.run(0.5, lambda: rig.node.rejected.get('status', 0) >= 1)
     assert rig.state() == ('Hover', 'hovering')
-    status(str(int(p['mission.battery.land_pct']) - 5))
+    rig.drone_status(battery_pct=str(int(p['mission.battery.land_pct']) - 5))
     t0 = time.monotonic()
     assert rig.run(p['mission.battery.low_for_s'] + 2.0,
                    lambda: rig.state() == ('Idle', 'landing'))
