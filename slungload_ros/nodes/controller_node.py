@@ -104,6 +104,9 @@ class ControllerNode(Node):
         self.idle = IdleLaw(self.vehicle, self.landing_params.spool_down_s)
         self.shaper = ReferenceShaper(ShapingParams.from_params(p))
         self.integral_hold = IntegralHold(IntegralHoldParams.from_params(p))
+        # Only LQI and MPC-I with error feedback have an integral the hold applies to.
+        self._holds = (self.integral_hold.params.enabled and self.cp.kind != 'mpc_du'
+                       and self.cp.feedback == 'error')
         #: The position set point the tracking law follows (nan outside Auto and Manual).
         self.set_point = _NO_SET_POINT
         self.world = str(p['frames.world'])
@@ -281,8 +284,10 @@ class ControllerNode(Node):
 
     def _track(self, est: StateEstimate, ref: np.ndarray):
         self.set_point = self.shaper.update(est.stamp, ref)
-        held = self.integral_hold.update(est.stamp, self.set_point, est.xi[0:3],
-                                         self.shaper.moving)
+        held = None
+        if self._holds:
+            held = self.integral_hold.update(est.stamp, self.set_point, est.xi[0:3],
+                                             self.shaper.moving)
         r = Reference(self.set_point, self.vehicle.yaw, held)
         if self.mode == 'track_fallback':
             # Stays on the hover law until the mission leaves Auto/Manual: flipping back and
