@@ -35,9 +35,32 @@ def _env():
                 PYTHONPATH=ROOT + os.pathsep + os.environ.get('PYTHONPATH', ''))
 
 
+def _kill_group(proc):
+    """SIGTERM, then SIGKILL, to a script's whole session: a script killed alone would
+    leave its `slungload echo` watchers running."""
+    import signal
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            return
+        try:
+            proc.wait(timeout=3.0)
+            return
+        except subprocess.TimeoutExpired:
+            pass
+
+
 def _script(name, *args, timeout):
-    return subprocess.run(['bash', os.path.join(ROOT, 'scripts', name)] + list(args),
-                          capture_output=True, text=True, timeout=timeout, env=_env(), cwd=ROOT)
+    proc = subprocess.Popen(['bash', os.path.join(ROOT, 'scripts', name)] + list(args),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=_env(), cwd=ROOT, start_new_session=True)
+    try:
+        out, err = proc.communicate(timeout=timeout)
+    except BaseException:
+        _kill_group(proc)
+        raise
+    return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
 
 
 def _mission_on_a_graph(log_dir, port_base, *sets, timeout=90):
@@ -135,7 +158,7 @@ def test_a_crashed_controller_hands_the_vehicle_to_its_failsafe_and_the_mission_
         with open(out_path, 'w') as out:
             sh = subprocess.Popen(['bash', os.path.join(ROOT, 'scripts', 'mission.sh'),
                                    '--timeout', '90'], stdout=out, stderr=subprocess.STDOUT,
-                                  text=True, env=_env(), cwd=ROOT)
+                                  text=True, env=_env(), cwd=ROOT, start_new_session=True)
             try:
                 deadline = time.monotonic() + 90
                 while 'Hover -> Auto' not in (log_dir / 'mission.log').read_text():
@@ -147,7 +170,7 @@ def test_a_crashed_controller_hands_the_vehicle_to_its_failsafe_and_the_mission_
                 rc = sh.wait(timeout=60)
             finally:
                 if sh.poll() is None:
-                    sh.kill()
+                    _kill_group(sh)
     finally:
         stopped = _script('stop_graph.sh', '--log-dir', str(log_dir), timeout=60)
     text = out_path.read_text()
