@@ -191,8 +191,15 @@ def test_a_draining_pack_lands_the_mission_with_the_reason(tmp_path):
     # and drains 2 %/s with the motors running: below mission.battery.land_pct (20 %) for
     # low_for_s (3 s) the mission lands, on the real graph, from the SYS_STATUS the drone
     # bridge parsed; the flight fails and says why.
-    proc, _, log_dir = fly(tmp_path, '--sim-set', 'sim.battery.start_pct=31',
-                           '--sim-set', 'sim.battery.drain_pct_per_s=2.0', timeout=120.0)
+    for attempt in range(2):
+        run_dir = tmp_path / f'attempt{attempt}'
+        run_dir.mkdir()
+        proc, _, log_dir = fly(run_dir, '--sim-set', 'sim.battery.start_pct=31',
+                               '--sim-set', 'sim.battery.drain_pct_per_s=2.0', timeout=120.0)
+        # A host pause of the whole station lands the mission first, as it must (seen once
+        # in CI: 1.1 s); that says nothing about the battery: fly again.
+        if 'ground station stalled' not in proc.stderr:
+            break
     assert proc.returncode == 1, proc.stderr[-2000:]
     assert 'battery low' in proc.stderr and 'mission.battery.land_pct 20 %' in proc.stderr
     summary = json.loads(proc.stdout)

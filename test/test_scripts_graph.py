@@ -138,22 +138,21 @@ def test_mission_sh_stops_with_the_reason_when_the_mission_lands_on_its_own(tmp_
                      r'complete after', flown.stderr), flown.stderr
 
 
-def test_a_crashed_controller_hands_the_vehicle_to_its_failsafe_and_the_mission_says_so(
-        tmp_path):
-    # The controller dies in Auto. The drone bridge stops streaming its stale setpoint
-    # (mavlink.setpoint_timeout_s), the vehicle's own offboard-loss failsafe takes over
-    # (AUTO.LAND in its HEARTBEAT), and the mission, seeing the vehicle leave offboard
-    # control, goes Off with the reason; mission.sh stops and prints it.
+def _crash_the_controller_in_auto(log_dir, out_path):
+    """start_graph.sh, mission.sh, SIGKILL to the controller 1 s into Auto, stop_graph.sh.
+
+    Returns (mission.sh exit status, its output, the mission log, graph.pids rows, the
+    stop_graph.sh result).
+    """
     import signal
     import time
-    log_dir = tmp_path / 'graph'
     offset = free_port_offset(500 + os.getpid() % 50)
     started = _script('start_graph.sh', '--log-dir', str(log_dir), '--port-offset',
                       str(offset), *LENIENT_LINKS, timeout=60)
     assert started.returncode == 0, started.stderr
     pids = {p[0]: p for p in (line.split() for line in
                               (log_dir / 'graph.pids').read_text().splitlines())}
-    out_path = tmp_path / 'mission_sh.out'
+    rc = None
     try:
         with open(out_path, 'w') as out:
             sh = subprocess.Popen(['bash', os.path.join(ROOT, 'scripts', 'mission.sh'),
@@ -173,8 +172,25 @@ def test_a_crashed_controller_hands_the_vehicle_to_its_failsafe_and_the_mission_
                     _kill_group(sh)
     finally:
         stopped = _script('stop_graph.sh', '--log-dir', str(log_dir), timeout=60)
-    text = out_path.read_text()
-    mission_log = (log_dir / 'mission.log').read_text()
+    return (rc, out_path.read_text(), (log_dir / 'mission.log').read_text(), pids, stopped)
+
+
+def test_a_crashed_controller_hands_the_vehicle_to_its_failsafe_and_the_mission_says_so(
+        tmp_path):
+    # The controller dies in Auto. The drone bridge stops streaming its stale setpoint
+    # (mavlink.setpoint_timeout_s), the vehicle's own offboard-loss failsafe takes over
+    # (AUTO.LAND in its HEARTBEAT), and the mission, seeing the vehicle leave offboard
+    # control, goes Off with the reason; mission.sh stops and prints it.
+    for attempt in range(2):
+        log_dir = tmp_path / f'graph{attempt}'
+        rc, text, mission_log, pids, stopped = _crash_the_controller_in_auto(
+            log_dir, tmp_path / f'mission_sh{attempt}.out')
+        assert stopped.returncode == 0, stopped.stderr
+        assert [p[0] for p in pids.values() if group_alive(int(p[2]))] == []
+        # A pause of the whole station (1.3 s, seen once in CI) lands the mission before
+        # the controller is killed, as it must; that says nothing of this path: again.
+        if STATION_STALL not in mission_log:
+            break
     assert rc == 1, text + mission_log[-2000:]
     # mission.sh may or may not have seen Auto before the mission went Off.
     assert re.search(r'mission.sh: mission/state (left Auto on its own: now Off|is Off on its '
@@ -183,5 +199,3 @@ def test_a_crashed_controller_hands_the_vehicle_to_its_failsafe_and_the_mission_
     assert 'Auto -> Off, nothing is commanded until mission/init' in mission_log
     assert 'failsafe land' in (log_dir / 'sim.log').read_text()
     assert 'mission/kill' not in text  # the autopilot lands it: no kill in the air
-    assert stopped.returncode == 0, stopped.stderr
-    assert [p[0] for p in pids.values() if group_alive(int(p[2]))] == []
