@@ -123,17 +123,19 @@ class MinJerkSegment:
         s = max(0.0, stamp - self.t0)
         c = self.c
         p = c[0] + s * (c[1] + s * (c[2] + s * (c[3] + s * (c[4] + s * c[5]))))
-        v = c[1] + s * (2.0 * c[2] + s * (3.0 * c[3] + s * (4.0 * c[4] + s * 5.0 * c[5])))
-        a = 2.0 * c[2] + s * (6.0 * c[3] + s * (12.0 * c[4] + s * 20.0 * c[5]))
-        return p, v, a
+        return (p,) + self._rates(s)
 
     def peaks(self, samples: int = 128):
         """(peak speed [m/s], peak acceleration [m/s^2]) over the segment, sampled."""
-        s = np.linspace(0.0, self.duration, int(samples))[:, None]
+        v, a = self._rates(np.linspace(0.0, self.duration, int(samples))[:, None])
+        return float(np.max(np.linalg.norm(v, axis=1))), float(np.max(np.linalg.norm(a, axis=1)))
+
+    def _rates(self, s):
+        """Velocity and acceleration at time ``s`` since t0 (a scalar, or a column of them)."""
         c = self.c
         v = c[1] + s * (2.0 * c[2] + s * (3.0 * c[3] + s * (4.0 * c[4] + s * 5.0 * c[5])))
         a = 2.0 * c[2] + s * (6.0 * c[3] + s * (12.0 * c[4] + s * 20.0 * c[5]))
-        return float(np.max(np.linalg.norm(v, axis=1))), float(np.max(np.linalg.norm(a, axis=1)))
+        return v, a
 
 
 class ReferenceShaper:

@@ -284,17 +284,17 @@ class MissionNode(Node):
 
     def _on_drone_status(self, msg: DiagnosticStatus) -> None:
         vals = {kv.key: kv.value for kv in msg.values}
-        armed = {'true': True, 'false': False}.get(vals.get('armed', '').lower())
-        link = {'up': True, 'down': False}.get(vals.get('link', '').lower())
-        offboard = {'true': True, 'false': False}.get(vals.get('offboard', '').lower())
+        armed = _flag(vals, 'armed')
+        link = _flag(vals, 'link', 'up', 'down')
+        offboard = _flag(vals, 'offboard')
         battery = None
         raw = vals.get('battery_pct', 'unknown')
         if raw != 'unknown':
             try:
                 battery = float(raw)
             except ValueError:
-                battery = None
-            if battery is None or not (math.isfinite(battery) and 0.0 <= battery <= 100.0):
+                battery = math.nan
+            if not (math.isfinite(battery) and 0.0 <= battery <= 100.0):
                 self._reject('status', f'battery_pct {raw!r}')
                 battery = None
         now = self._now()
@@ -377,6 +377,11 @@ class MissionNode(Node):
             vals[f'rejected_{k}'] = n
         s_links = make_status(f'{hw}: links', hw, lv, msg, vals)
         self.pub_diag.publish(make_array(ns_to_time(int(now * 1e9)), [s_state, s_links]))
+
+
+def _flag(values: dict, key: str, yes: str = 'true', no: str = 'false') -> Optional[bool]:
+    """A drone/status flag: True, False, or None when absent or neither word."""
+    return {yes: True, no: False}.get(values.get(key, '').lower())
 
 
 def main(args=None) -> None:
