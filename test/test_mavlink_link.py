@@ -651,9 +651,12 @@ def test_vehicle_stamps_datagrams_with_their_arrival_not_the_poll():
     seen = []
     try:
         vehicle.receive_hook = lambda data, addr: seen.append((data, vehicle.arrival_wall))
+        # The kernel stamps a loopback datagram inside sendto, so the arrival lies between
+        # the clock reads around the two calls, however long a host pause holds either.
         sent = time.time()
         sock.sendto(b'\xfd first', vehicle.address)
         sock.sendto(b'\xfd second', vehicle.address)
+        sent_end = time.time()
         time.sleep(0.05)
         polled = time.time()
         assert vehicle.poll(1.0) == 2
@@ -662,6 +665,7 @@ def test_vehicle_stamps_datagrams_with_their_arrival_not_the_poll():
         vehicle.close()
     assert [d for d, _ in seen] == [b'\xfd first', b'\xfd second']
     for _, arrival in seen:
-        assert sent - 0.001 <= arrival <= sent + 0.02 < polled
+        assert sent - 0.001 <= arrival <= sent_end + 0.001
+        assert polled - arrival >= 0.045
     assert seen[0][1] <= seen[1][1]
     assert vehicle.arrival_wall is None  # only set while a datagram is handed on
