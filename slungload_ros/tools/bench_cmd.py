@@ -26,11 +26,16 @@ _BIG = 1e20
 
 
 def register(sub) -> None:
-    p = sub.add_parser('bench', help='benchmarks that print figures')
-    p.add_argument('what', choices=('solver',))
+    p = sub.add_parser('bench', help='benchmarks that print figures',
+                       description='solver: ProxSuite, OSQP and DAQP on closed-loop QPs. '
+                       'host: the timing floor of this machine (the graph\'s hops, no work).')
+    p.add_argument('what', choices=('solver', 'host'))
     p.add_argument('--horizons', default='10,20,40,80')
     p.add_argument('--controller', choices=('mpc_i', 'mpc_du'), default=None)
-    p.add_argument('--seconds', type=float, default=10.0, help='closed-loop run per horizon')
+    p.add_argument('--seconds', type=float, default=None,
+                   help='solver: closed-loop run per horizon (10); host: measurement (30)')
+    p.add_argument('--rate', type=float, default=100.0, help='host: send rate [Hz]')
+    p.add_argument('--plot', default=None, metavar='PNG', help='host: plot the distributions')
     p.add_argument('--solvers', default='proxsuite,osqp,daqp')
     p.add_argument('--json', action='store_true')
     add_config_args(p)
@@ -121,6 +126,11 @@ def time_solvers(H, C, seq, names, solver: SolverParams):
 
 
 def run(args) -> int:
+    if args.what == 'host':
+        from .host_floor import run_host
+        return run_host(args)
+    if args.seconds is None:
+        args.seconds = 10.0
     p = load_config(args)
     kind = args.controller or p.get('controller.type', 'mpc_du')
     if kind not in ('mpc_i', 'mpc_du'):
