@@ -13,7 +13,8 @@ processes, not only what the graph does. This benchmark measures that part alone
   controller, drone bridge) as relays that do nothing but pass each sample on, over the
   same transports with the same QoS and message types: UDP in, three DDS hops
   (PoseStamped, JointState, JointState, ``STREAM`` QoS), UDP out. The round trip of each
-  datagram is the floor of the flight's latency.
+  datagram, from just before its send to the kernel's receive stamp on the way back (as the
+  simulator measures a frame's latency), is the floor of the flight's latency.
 
 Each relay applies the scheduling of its node (config/scheduling.yaml, SCHED_FIFO 50 for the
 chain and 40 for the simulator), so what remains is the machine: its scheduler, its timer
@@ -39,13 +40,14 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from ..core.errors import ParameterError, SlungLoadError
+from ..links.rx_timestamps import enable_rx_timestamps, recv_stamped
 
 __all__ = ['HostFloor', 'TimingSamples', 'next_deadline', 'summarize', 'measure_floor',
            'floor_from_config', 'plot_floor', 'run_host', 'relay_main', 'RELAY_ROLES']
 
 #: The relays of the chain, in order, named after the node whose hop each one stands in for.
 RELAY_ROLES = ('mocap_bridge', 'estimator', 'controller', 'drone_bridge')
-_PACKET = struct.Struct('<Qd')      # sequence number, send time [s] (the sender's monotonic)
+_PACKET = struct.Struct('<Qd')      # sequence number, send time [s] (wall clock)
 _PERCENTILES = (50, 99, 99.9)
 
 
@@ -83,11 +85,12 @@ def summarize(samples_s: Sequence[float], limit_ms: Optional[float] = None) -> D
 
 @dataclass
 class TimingSamples:
-    """What the sender saw (all times are its monotonic clock [s]).
+    """What the sender saw, on the wall clock (``time.time()``) as the simulator times [s].
 
     Attributes:
         sent: Send time of each datagram, by sequence number.
-        received: First arrival time of each datagram that came back, by sequence number.
+        received: First arrival time of each datagram that came back, by sequence number:
+            the kernel's receive stamp, so the sender's own wake-up is not in the figure.
         duplicates: Datagrams that came back more than once (a relay fault: never expected).
         malformed: Datagrams of the wrong size on the return socket (ignored, counted).
     """
@@ -278,6 +281,7 @@ def measure_floor(floor: HostFloor, progress=None) -> Tuple[Dict[str, object], T
     back = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     back.bind(('127.0.0.1', 0))
     back.settimeout(0.2)
+    stamped = enable_rx_timestamps(back)
     prefix = f'host_floor_{os.getpid()}_{int(time.time() * 1e3) % 100000}'
     procs = _start_relays(prefix, back.getsockname()[1], floor)
     samples = TimingSamples()
@@ -286,10 +290,9 @@ def measure_floor(floor: HostFloor, progress=None) -> Tuple[Dict[str, object], T
     def receive():
         while not stop.is_set():
             try:
-                data = back.recv(64)
+                data, _addr, now = recv_stamped(back, 64, stamped)
             except socket.timeout:
                 continue
-            now = time.monotonic()
             if len(data) != _PACKET.size:
                 samples.malformed += 1
                 continue
@@ -318,7 +321,7 @@ def measure_floor(floor: HostFloor, progress=None) -> Tuple[Dict[str, object], T
             dead = [r for r, p in zip(RELAY_ROLES, procs) if p.poll() is not None]
             if dead:
                 raise SlungLoadError(f'host floor: the {dead[0]} relay exited')
-            out.sendto(_PACKET.pack(probe, time.monotonic()), target)
+            out.sendto(_PACKET.pack(probe, time.time()), target)
             probe += 1
             time.sleep(0.05)
         period = 1.0 / floor.rate_hz
@@ -332,7 +335,8 @@ def measure_floor(floor: HostFloor, progress=None) -> Tuple[Dict[str, object], T
                 if delay <= 0.0:
                     break
                 time.sleep(delay)
-            now = time.monotonic()
+            # Stamped just before the send, as the simulator stamps a frame.
+            now = time.time()
             out.sendto(_PACKET.pack(seq, now), target)
             if seq >= n_warm:
                 samples.sent[seq] = now
