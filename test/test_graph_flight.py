@@ -17,7 +17,7 @@ import pytest
 from slungload_ros.core.params import default_config_dir, load_param_files
 from slungload_ros.nodes.scheduling import SchedulingRequest
 from slungload_ros.tools.fly_cmd import EXPECTED_STATES, SUMMARY_KEYS
-from slungload_ros.tools.graph import free_port_offset, group_alive
+from slungload_ros.tools.graph import config_files, free_port_offset, group_alive, node_parameters
 
 pytestmark = pytest.mark.graph
 
@@ -63,6 +63,9 @@ def test_short_mission_through_the_graph(tmp_path):
     assert 0.0 <= summary['max_swing_transport_deg'] < 20.0
     assert summary['residual_swing_deg'] < 5.0
     assert 5.0 < summary['control_period_ms']['p50'] < 20.0
+    sim = node_parameters('sim', config_files())
+    assert summary['mocap_period_ms']['p50'] == pytest.approx(1e3 / sim['sim.natnet.rate_hz'],
+                                                              abs=0.5)
     assert summary['latency_ms']['p50'] is not None and summary['latency_ms']['p50'] > 0.0
     assert summary['fallbacks'] is not None
     # A landing that ends on the floor: the last centimetres drop at well under 1 m/s.
@@ -212,7 +215,8 @@ def test_a_draining_pack_lands_the_mission_with_the_reason(tmp_path):
 def test_summary_definitions_on_a_synthetic_record():
     import math
     import numpy as np
-    from slungload_ros.tools.fly_cmd import FlightRecord, delivery_index, summarise_flight
+    from slungload_ros.tools.fly_cmd import (FlightRecord, delivery_index, mocap_periods,
+                                             summarise_flight)
     wps = np.array([[0.0, 0.0, 1.0], [1.5, 1.0, 1.0], [0.0, 0.0, 1.0]])
     assert delivery_index(wps) == 1 and delivery_index(wps, -1) == 2
     rec = FlightRecord()
@@ -237,6 +241,11 @@ def test_summary_definitions_on_a_synthetic_record():
     # (frame time, latency): only the frames between the takeoff and land calls count.
     rec.latency_s = [(1.0, 0.05), (2.5, 0.002), (3.0, 0.003), (29.0, 0.004), (31.0, 0.05)]
     rec.fallbacks_total = 3
+    # Frames sent every 10 ms from 1 s, one 40 ms late at 10 s, frame 1500 (15 s) without a
+    # setpoint (not in the record), and frames before takeoff and after the land call that do
+    # not count.
+    rec.mocap_frames = [(100 + k, 1.0 + 0.01 * k + (0.04 if k >= 900 else 0.0))
+                        for k in range(3500) if k != 1400]
     s = summarise_flight(rec, wps, 0.1, 1, 5.0, True, 41.0)
     assert s['states_visited'] == EXPECTED_STATES
     assert abs(s['delivery_error_m'] - 0.03) < 1e-6
@@ -244,6 +253,13 @@ def test_summary_definitions_on_a_synthetic_record():
     assert abs(s['residual_swing_deg'] - 1.0) < 1e-6  # arrival 11.6 s (within 0.1 m) + 5 s
     assert abs(s['control_period_ms']['p50'] - 10.0) < 1e-6
     assert s['latency_ms'] == {'p50': 3.0, 'p99': 3.98}
+    # 2.0 s to 30.0 s: about 2800 periods of 10 ms, less the two around the missing frame
+    # (no 20 ms period), and the late one of 50 ms.
+    assert s['mocap_period_ms']['p50'] == pytest.approx(10.0)
+    assert s['mocap_period_ms']['p99'] == pytest.approx(10.0)
+    periods = mocap_periods(rec.mocap_frames, 2.0, 30.0)
+    assert len(periods) == 2794 and max(periods) == pytest.approx(0.05)
+    assert not any(0.015 < p < 0.045 for p in periods)
     assert s['fallbacks'] == 3 and s['duration_s'] == 41.0
     assert s['touchdown_speed_mps'] == pytest.approx(0.6, abs=1e-6)
     # No land call, no touchdown figure.

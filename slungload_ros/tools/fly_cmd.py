@@ -27,6 +27,13 @@ Definitions (msg_docs/bridges.md):
   controller published them (the middleware's source timestamps, taken in the controller's
   process), from the takeoff call to the land call. The probe runs time-shared, so its own
   receive times would add its scheduling to the figure; the delivery is in the latency.
+* mocap period: the interval between consecutive NatNet frames as the simulator sent them
+  (the send times of ``sim/latency``), over the same window; nominally 1 /
+  ``sim.natnet.rate_hz`` (20 ms at 50 Hz). The simulator's frame timer runs real time and does
+  little else, so its tail above the nominal period is what this machine does to a timer
+  during this flight. The control period (the estimator steps on each frame and on its own
+  clock between frames) cannot have a shorter tail. ``slungload bench host`` measures the
+  same without a flight.
 * fallbacks: ``fallbacks_total`` of ``control/solver`` at the end.
 * touchdown speed: the quadrotor's fastest descent (ground-truth velocity) from the land
   call to the end of the record: the descent rate until touchdown, then the drop of the last
@@ -63,7 +70,8 @@ __all__ = ['register', 'run', 'SUMMARY_KEYS', 'FlightRecord', 'summarise_flight'
            'load_plan_file', 'delivery_index', 'cable_angle']
 
 SUMMARY_KEYS = ('success', 'states_visited', 'delivery_error_m', 'max_swing_transport_deg',
-                'residual_swing_deg', 'latency_ms', 'control_period_ms', 'fallbacks',
+                'residual_swing_deg', 'latency_ms', 'control_period_ms', 'mocap_period_ms',
+                'fallbacks',
                 'touchdown_speed_mps', 'duration_s', 'bag', 'scheduling')
 #: The state sequence of a complete flight (graph contract).
 EXPECTED_STATES = ['Off', 'Idle', 'Hover', 'Auto', 'Idle', 'Off']
@@ -196,6 +204,8 @@ class FlightRecord:
             a mocap frame leaving the simulator to the first setpoint computed from it
             reaching it. The summary's latency uses these when there are any (the probe's
             misses both UDP hops).
+        mocap_frames: (frame number, send time [s]) of the frames in ``sim_latency_s``: the
+            simulator's own frame timing.
         events: (t, event name) of the service calls that succeeded.
     """
 
@@ -208,6 +218,18 @@ class FlightRecord:
     latency_s: List[Tuple[float, float]] = field(default_factory=list)
     events: List[Tuple[float, str]] = field(default_factory=list)
     sim_latency_s: List[Tuple[float, float]] = field(default_factory=list)
+    mocap_frames: List[Tuple[int, float]] = field(default_factory=list)
+
+
+def mocap_periods(frames: Sequence[Tuple[int, float]], lo: float = -math.inf,
+                  hi: float = math.inf) -> List[float]:
+    """Intervals between consecutive frames sent between ``lo`` and ``hi`` [s].
+
+    Only pairs of consecutive frame numbers count: a frame that never got a setpoint is not
+    in the record, and the gap around it is not a period.
+    """
+    by_number = sorted((n, t) for n, t in frames if lo <= t <= hi)
+    return [t1 - t0 for (n0, t0), (n1, t1) in zip(by_number, by_number[1:]) if n1 == n0 + 1]
 
 
 def _stamp_ns(msg) -> int:
@@ -296,6 +318,7 @@ def summarise_flight(rec: FlightRecord, waypoints: np.ndarray, tolerance_m: floa
         'residual_swing_deg': residual,
         'latency_ms': _percentiles_ms(latencies),
         'control_period_ms': _percentiles_ms(periods),
+        'mocap_period_ms': _percentiles_ms(mocap_periods(rec.mocap_frames, lo, hi)),
         'fallbacks': rec.fallbacks_total,
         'touchdown_speed_mps': touchdown_speed(rec, land_t),
         'duration_s': round(float(duration_s), 2),
@@ -488,6 +511,8 @@ class _Probe:
         with self.lock:
             self.rec.sim_latency_s.extend(
                 (float(t), float(lat)) for lat, t in zip(msg.data[1::3], msg.data[2::3]))
+            self.rec.mocap_frames.extend(
+                (int(n), float(t)) for n, t in zip(msg.data[0::3], msg.data[2::3]))
 
     def _on_solver(self, msg, _t_ns: int, _src_ns: int) -> None:
         if 'fallbacks_total' in msg.name:
@@ -853,6 +878,8 @@ def _print_summary(s: dict, log_dir: str) -> None:
         f"{fmt(s['latency_ms']['p99'], ' ms')}",
         f"control period p50/p99:  {fmt(s['control_period_ms']['p50'])} / "
         f"{fmt(s['control_period_ms']['p99'], ' ms')}",
+        f"mocap period p50/p99:    {fmt(s['mocap_period_ms']['p50'])} / "
+        f"{fmt(s['mocap_period_ms']['p99'], ' ms')}  (the simulator's frames, nominal 1/rate)",
         f"solver fallbacks:        {fmt(s['fallbacks'])}",
         f"touchdown speed:         {fmt(s['touchdown_speed_mps'], ' m/s')}",
         f"duration:                {fmt(s['duration_s'], ' s')}",
