@@ -30,10 +30,10 @@ Definitions (msg_docs/bridges.md):
 * mocap period: the interval between consecutive NatNet frames as the simulator sent them
   (the send times of ``sim/latency``), over the same window; nominally 1 /
   ``sim.natnet.rate_hz`` (20 ms at 50 Hz). The simulator's frame timer runs real time and does
-  little else, so its tail above the nominal period is what this machine does to a timer
-  during this flight. The control period (the estimator steps on each frame and on its own
-  clock between frames) cannot have a shorter tail. ``slungload bench host`` measures the
-  same without a flight.
+  little else, so a frame late by more than a millisecond or two is a pause of the machine
+  during this flight, not the graph's doing. (Its p99 is not a bound of the control
+  period's: the two run at different rates.) ``slungload bench host`` measures such pauses
+  without a flight.
 * fallbacks: ``fallbacks_total`` of ``control/solver`` at the end.
 * touchdown speed: the quadrotor's fastest descent (ground-truth velocity) from the land
   call to the end of the record: the descent rate until touchdown, then the drop of the last
