@@ -103,9 +103,16 @@ mission:
       # unknown charge (no SYS_STATUS, e.g. the simulator) skips both checks. PX4's own
       # low-battery failsafe leaves OFFBOARD, which also ends the mission (docs/design.md);
       # landing first keeps the swing damping of our landing law.
+      # The voltage per cell (drone/status battery_v / cells) needs no calibrated monitor;
+      # either check that is low for low_for_s lands. The thesis's AR.Drone pack is 3S:
+      # thrust_table_B1.csv runs from 12.60 V (3 x 4.20 V, full, at rest) down to 10.35 V
+      # (3.45 V per cell at full thrust).
       battery:
         min_start_pct: 30.0      # refuse init and takeoff below this [%]; 0 = no check
         land_pct: 20.0           # land when below this ... [%]; 0 = no check
+        cells: 3                 # cells in series; 0 = no voltage checks
+        min_start_cell_v: 3.7    # refuse init and takeoff below this, per cell [V]; 0 = none
+        land_cell_v: 3.5         # land when below this per cell ... [V] (PX4 BAT_V_EMPTY)
         low_for_s: 3.0           # ... for this long (a hard manoeuvre sags the pack) [s]
     plan:
       # Carry the load from (0, 0, 1) to (1.5, 1.0, 1), hold, come back to (0, 0, 1), hold.

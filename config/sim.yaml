@@ -45,6 +45,8 @@ sim:
       battery:                      # SYS_STATUS battery_remaining (rehearse the mission's checks)
         start_pct: -1.0             # charge at start [%]; -1: unknown (no battery monitor)
         drain_pct_per_s: 0.0        # charge used per second while the motors run [%/s]
+        cells: 3                    # LiPo cells: SYS_STATUS voltage = cells x resting voltage; 0: none
+        report_pct: true            # false: voltage only (a monitor without a charge estimate)
       trace:
         max_samples: 100000         # latency trace ring: frames and setpoints kept
       realtime:

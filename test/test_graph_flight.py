@@ -189,22 +189,31 @@ def test_failure_is_reported_and_nothing_is_left_running(tmp_path):
     assert recorder['/**']['ros__parameters']['scheduling.nice'] == 10
 
 
-def test_a_draining_pack_lands_the_mission_with_the_reason(tmp_path):
+@pytest.mark.parametrize('sim_set, reason', [
     # The simulated autopilot reports 31 % (init needs mission.battery.min_start_pct, 30 %)
     # and drains 2 %/s with the motors running: below mission.battery.land_pct (20 %) for
-    # low_for_s (3 s) the mission lands, on the real graph, from the SYS_STATUS the drone
-    # bridge parsed; the flight fails and says why.
+    # low_for_s (3 s) the mission lands.
+    (['sim.battery.start_pct=31', 'sim.battery.drain_pct_per_s=2.0'],
+     'mission.battery.land_pct 20 %'),
+    # A voltage-only monitor (no charge in SYS_STATUS): 3 cells at 3.77 V (30 %) draining
+    # 3 %/s; below mission.battery.land_cell_v (3.5 V, about 3 %) for 3 s it lands.
+    (['sim.battery.start_pct=30', 'sim.battery.drain_pct_per_s=3.0',
+      'sim.battery.report_pct=false'], 'mission.battery.land_cell_v 3.50 V'),
+], ids=['charge', 'cell_voltage'])
+def test_a_draining_pack_lands_the_mission_with_the_reason(tmp_path, sim_set, reason):
+    # On the real graph, from the SYS_STATUS the drone bridge parsed; the flight fails and
+    # says why.
+    args = [arg for kv in sim_set for arg in ('--sim-set', kv)]
     for attempt in range(2):
         run_dir = tmp_path / f'attempt{attempt}'
         run_dir.mkdir()
-        proc, _, log_dir = fly(run_dir, '--sim-set', 'sim.battery.start_pct=31',
-                               '--sim-set', 'sim.battery.drain_pct_per_s=2.0', timeout=120.0)
+        proc, _, log_dir = fly(run_dir, *args, timeout=120.0)
         # A host pause of the whole station lands the mission first, as it must (seen once
         # in CI: 1.1 s); that says nothing about the battery: fly again.
         if 'ground station stalled' not in proc.stderr:
             break
     assert proc.returncode == 1, proc.stderr[-2000:]
-    assert 'battery low' in proc.stderr and 'mission.battery.land_pct 20 %' in proc.stderr
+    assert 'battery low' in proc.stderr and reason in proc.stderr, proc.stderr[-2000:]
     summary = json.loads(proc.stdout)
     assert summary['success'] is False
     visited = summary['states_visited']

@@ -495,6 +495,83 @@ def test_battery_checks_off_with_zero(params):
         make(params, **{'mission.battery.min_start_pct': -5.0})
 
 
+def _volts(m, rig, volts, pct=None):
+    return m.on_drone_status(rig.t, True, True, True, 'OFFBOARD', pct, volts)
+
+
+_CELLS = {'mission.battery.cells': 3, 'mission.battery.min_start_cell_v': 3.7,
+          'mission.battery.land_cell_v': 3.5, 'mission.battery.low_for_s': 3.0,
+          'mission.battery.min_start_pct': 0.0, 'mission.battery.land_pct': 0.0}
+
+
+def test_a_low_cell_voltage_refuses_init_without_a_charge_estimate(params):
+    m = make(params, **_CELLS)
+    rig = Rig(m)
+    # 10.95 V on 3 cells: 3.65 V per cell, no charge estimate (an uncalibrated monitor).
+    _volts(m, rig, 10.95)
+    d = rig.request(Event.INIT)
+    assert not d.accepted and m.state == S.OFF
+    assert d.reason == ('init refused: battery at 10.95 V (3.65 V per cell of 3), below '
+                        'mission.battery.min_start_cell_v 3.70 V')
+    _volts(m, rig, None)  # voltage unknown: nothing to check
+    assert rig.request(Event.INIT).accepted
+    _volts(m, rig, 11.0)
+    d = rig.request(Event.TAKEOFF)
+    assert not d.accepted and 'takeoff refused: battery at 11.00 V' in d.reason
+    _volts(m, rig, 11.13)  # 3.71 V per cell
+    assert rig.request(Event.TAKEOFF).accepted
+
+
+def test_a_cell_voltage_that_stays_low_lands_and_a_sag_does_not(params):
+    m = make(params, **_CELLS)
+    rig = Rig(m)
+    _volts(m, rig, 12.0)
+    rig.to(S.AUTO)
+    # A 2.5 s sag to 3.3 V per cell in a hard manoeuvre, then recovery: no landing.
+    _volts(m, rig, 9.9)
+    rig.run(2.5)
+    assert m.state == S.AUTO
+    _volts(m, rig, 10.8)
+    rig.run(1.0)
+    assert m.state == S.AUTO
+    # The charge estimate says 60 %, the cells say empty: the cells win.
+    _volts(m, rig, 10.35, pct=60.0)
+    rig.run(2.9)
+    assert m.state == S.AUTO
+    rig.run(0.2)
+    assert m.state == S.IDLE and m.phase == Phase.LANDING
+    assert m.counters.last_landing_reason == (
+        'battery low: 10.35 V (3.45 V per cell of 3) for 3.0 s '
+        '(mission.battery.land_cell_v 3.50 V)')
+
+
+def test_charge_and_voltage_low_together_name_both(params):
+    m = make(params, **{**_CELLS, 'mission.battery.land_pct': 20.0})
+    rig = Rig(m)
+    rig.to(S.AUTO)
+    _volts(m, rig, 10.2, pct=15.0)
+    rig.run(3.1)
+    assert m.state == S.IDLE
+    reason = m.counters.last_landing_reason
+    assert reason.startswith('battery low: 15 % and 10.20 V (3.40 V per cell of 3) for 3.')
+    assert reason.endswith('(mission.battery.land_pct 20 %, mission.battery.land_cell_v '
+                           '3.50 V)')
+
+
+@pytest.mark.parametrize('over, match', [
+    ({'mission.battery.cells': 15}, 'mission.battery.cells'),
+    ({'mission.battery.cells': 2.5}, 'mission.battery.cells'),
+    ({'mission.battery.cells': True}, 'mission.battery.cells'),
+    ({'mission.battery.land_cell_v': 5.0}, 'land_cell_v: 5.0 V per cell is outside'),
+    ({'mission.battery.min_start_cell_v': 2.0}, 'min_start_cell_v: 2.0 V'),
+    ({'mission.battery.land_cell_v': 3.8}, 'must be below min_start_cell_v 3.7'),
+    ({'mission.battery.cells': 0}, 'needs mission.battery.cells'),
+])
+def test_bad_cell_limits_are_refused_with_the_key(params, over, match):
+    with pytest.raises(ParameterError, match=match):
+        make(params, **{**_CELLS, **over})
+
+
 def test_full_flight_visits_off_idle_hover_auto_idle_off(params):
     m = make(params, **{'plan.dwell_s': [0.2]})
     rig = Rig(m)

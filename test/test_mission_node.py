@@ -405,6 +405,31 @@ def test_an_empty_pack_lands_with_the_reason(rig):
     assert not res.success and 'below mission.battery.min_start_pct' in res.message
 
 
+def test_a_low_cell_voltage_lands_without_a_charge_estimate(rig):
+    p = rig.node.params
+    cells, land_v = p['mission.battery.cells'], p['mission.battery.land_cell_v']
+    assert cells > 0 and land_v > 0.0
+    rig.hover()
+    before = rig.node.rejected.get('status', 0)
+    rig.drone_status(battery_v='-3.0')
+    assert rig.run(0.5, lambda: rig.node.rejected.get('status', 0) > before)
+    assert rig.state() == ('Hover', 'hovering')
+    # battery_pct unknown (a voltage-only monitor), the cells below the landing limit.
+    volts = cells * (land_v - 0.1)
+    rig.drone_status(battery_v=f'{volts:.2f}', battery_pct='unknown')
+    assert rig.run(p['mission.battery.low_for_s'] + 2.0,
+                   lambda: rig.state() == ('Idle', 'landing'))
+    reason = rig.node.core.counters.last_landing_reason
+    assert f'{volts:.2f} V ({land_v - 0.1:.2f} V per cell of {cells})' in reason
+    assert 'mission.battery.land_cell_v' in reason
+    # Down again, a new init on the same pack is refused with the voltage.
+    rig.pos = np.array([0.0, 0.0, rig.ground_z])
+    assert rig.run(3.0, lambda: rig.state() == ('Idle', 'landed'))
+    assert rig.call('kill')[0].success
+    res, _ = rig.call('init')
+    assert not res.success and 'below mission.battery.min_start_cell_v' in res.message
+
+
 def test_kill_goes_off_even_when_drone_kill_fails(rig):
     rig.hover()
     rig.drone['kill'] = (False, 'link down')

@@ -21,6 +21,7 @@ from slungload_ros.links.faults import FaultConfig, FaultyTransport
 from slungload_ros.links.mavlink_endpoint import (AttitudeSetpoint, MavlinkCodec, MavlinkConfig,
                                                   MavlinkEndpoint, SETPOINT_TYPE_MASK)
 from slungload_ros.links.natnet_client import NatNetClient, NatNetConfig
+from slungload_ros.sim.battery import lipo_rest_cell_v
 from slungload_ros.sim.scenario import (SIM_PARAMETERS, GustConfig, GustModel, SimScenario,
                                         sim_parameter_defaults)
 from slungload_ros.sim.world import SimWorld, load_sim_params, quaternion_from_rpy
@@ -195,10 +196,34 @@ def test_battery_drains_only_while_the_motors_run():
             used = 50 - endpoint.vehicle_status().battery.remaining_pct
             # 10 %/s of simulated time, with the SYS_STATUS period (50 ms) and rounding.
             assert used <= 10.0 * (world.sim_time - t_arm) + 1.5
+            # The voltage is 3 cells at the resting voltage of the charge, within the 50 ms
+            # of drain between two SYS_STATUS (0.5 %) and the mV rounding.
+            battery = endpoint.vehicle_status().battery
+            assert battery.voltage_v == pytest.approx(
+                3 * lipo_rest_cell_v(battery.remaining_pct), abs=0.02)
     with world_and_endpoint() as (world, endpoint):
         assert endpoint.request_message_interval('SYS_STATUS', 20.0).ok
         assert wait_for(lambda: endpoint.vehicle_status().battery is not None, 3.0)
         assert endpoint.vehicle_status().battery.remaining_pct is None  # -1: unknown
+        assert endpoint.vehicle_status().battery.voltage_v is None
+
+
+def test_a_voltage_only_monitor_reports_no_charge():
+    with world_and_endpoint(**{'sim.battery.start_pct': 20.0, 'sim.battery.cells': 4,
+                               'sim.battery.report_pct': False}) as (world, endpoint):
+        assert endpoint.request_message_interval('SYS_STATUS', 20.0).ok
+        assert wait_for(lambda: endpoint.vehicle_status().battery is not None, 3.0)
+        battery = endpoint.vehicle_status().battery
+        assert battery.remaining_pct is None
+        assert battery.voltage_v == pytest.approx(4 * 3.74, abs=1e-3)
+
+
+def test_the_cell_curve_rises_with_the_charge_and_is_clipped():
+    charges = np.linspace(-10.0, 110.0, 121)
+    volts = [lipo_rest_cell_v(c) for c in charges]
+    assert np.all(np.diff(volts) >= 0.0)
+    assert volts[0] == lipo_rest_cell_v(0.0) and volts[-1] == lipo_rest_cell_v(100.0) == 4.2
+    assert lipo_rest_cell_v(25.0) == pytest.approx(0.5 * (3.74 + 3.77))
 
 
 # ---- NatNet: frames at the ground truth -----------------------------------------------------

@@ -114,6 +114,37 @@ def _pct(p: dict, key: str, default: float) -> float:
     return v
 
 
+#: Voltages per cell a threshold may take [V]: Li-ion empty under load to LiHV full.
+CELL_V_RANGE = (2.8, 4.45)
+
+
+def _cell_limits(p: dict) -> Dict[str, object]:
+    """``mission.battery.cells`` and the two per-cell thresholds, checked together."""
+    raw = p.get('mission.battery.cells', 0)
+    if isinstance(raw, bool) or not isinstance(raw, (int, float)) or int(raw) != raw \
+            or not 0 <= raw <= 14:
+        raise ParameterError(f'mission.battery.cells: expected an integer 0..14 (0: no '
+                             f'voltage checks), got {raw!r}')
+    cells = int(raw)
+    out: Dict[str, object] = {'battery_cells': cells}
+    for name in ('min_start_cell_v', 'land_cell_v'):
+        key = f'mission.battery.{name}'
+        v = _num(p, key, 0.0, strict=False)
+        if v > 0.0 and not CELL_V_RANGE[0] <= v <= CELL_V_RANGE[1]:
+            raise ParameterError(f'{key}: {v} V per cell is outside {CELL_V_RANGE[0]}.. '
+                                 f'{CELL_V_RANGE[1]} V (0: no check)')
+        if v > 0.0 and cells == 0:
+            raise ParameterError(f'{key}: {v} V per cell needs mission.battery.cells '
+                                 f'(the cells in series), which is 0')
+        out[f'battery_{name}'] = v
+    start, land = out['battery_min_start_cell_v'], out['battery_land_cell_v']
+    if start > 0.0 and land > 0.0 and land >= start:
+        raise ParameterError(f'mission.battery.land_cell_v: {land} V must be below '
+                             f'min_start_cell_v {start} V, or a pack could start a flight '
+                             f'it must end at once')
+    return out
+
+
 @dataclass(frozen=True)
 class MissionConfig:
     """Thresholds and timeouts of the mission.
@@ -142,8 +173,16 @@ class MissionConfig:
             (drone/status ``battery_pct``) [%]; 0 = no check.
         battery_land_pct: Flying, the mission lands once the remaining charge has stayed
             below this for ``battery_low_for_s`` [%]; 0 = no check.
-        battery_low_for_s: How long the charge must stay low before the landing, so that the
-            sag of a hard manoeuvre is not taken for an empty pack [s].
+        battery_low_for_s: How long the charge (or the cell voltage) must stay low before
+            the landing, so that the sag of a hard manoeuvre is not taken for an empty pack
+            [s].
+        battery_cells: Cells in series of the pack; 0 turns the voltage checks off. The
+            voltage checks work without the autopilot's charge estimate, which needs a
+            calibrated battery monitor (PX4's ``BAT1_*``); the voltage needs none.
+        battery_min_start_cell_v: Init and take-off are refused below this voltage per cell
+            (drone/status ``battery_v`` / ``battery_cells``) [V]; 0 = no check.
+        battery_land_cell_v: Flying, the mission lands once the voltage per cell has stayed
+            below this for ``battery_low_for_s`` [V]; 0 = no check.
     """
 
     hover_height_m: float = 1.0
@@ -162,6 +201,9 @@ class MissionConfig:
     battery_min_start_pct: float = 0.0
     battery_land_pct: float = 0.0
     battery_low_for_s: float = 3.0
+    battery_cells: int = 0
+    battery_min_start_cell_v: float = 0.0
+    battery_land_cell_v: float = 0.0
 
     @classmethod
     def from_params(cls, p: dict) -> 'MissionConfig':
@@ -191,7 +233,8 @@ class MissionConfig:
                                               cls.battery_min_start_pct),
                    battery_land_pct=_pct(p, 'mission.battery.land_pct', cls.battery_land_pct),
                    battery_low_for_s=_num(p, 'mission.battery.low_for_s',
-                                          cls.battery_low_for_s, strict=False))
+                                          cls.battery_low_for_s, strict=False),
+                   **_cell_limits(p))
 
 
 @dataclass
@@ -285,6 +328,7 @@ class Mission:
         self._drone_link: Optional[bool] = None
         self._drone_offboard: Optional[bool] = None
         self._battery_pct: Optional[float] = None
+        self._battery_v: Optional[float] = None
         self._battery_low_since: Optional[float] = None
         self._t_takeoff = 0.0
         self._free_since: Optional[float] = None
@@ -317,7 +361,8 @@ class Mission:
 
     def on_drone_status(self, now: float, armed: Optional[bool], link_up: Optional[bool],
                         offboard: Optional[bool] = None, mode: str = '',
-                        battery_pct: Optional[float] = None) -> List[Notice]:
+                        battery_pct: Optional[float] = None,
+                        battery_v: Optional[float] = None) -> List[Notice]:
         """drone/status: what the vehicle reports about itself (None: not reported).
 
         - A disarm while the mission is not Off means the motors stopped, so the mission
@@ -338,9 +383,12 @@ class Mission:
             mode: Its readable mode, for the message.
             battery_pct: Remaining charge [%] (None: unknown; the checks of
                 ``battery_min_start_pct`` and ``battery_land_pct`` then do not apply).
+            battery_v: Pack voltage [V] (None: unknown; the per-cell checks then do not
+                apply).
         """
         notices = []
         self._battery_pct = battery_pct
+        self._battery_v = battery_v
         was = self._drone_armed
         was_offboard = self._drone_offboard
         if armed is not None:
@@ -457,14 +505,28 @@ class Mission:
                 return self._no(f'{event.value} refused: {why}')
         return Decision(True, f'{self.state.value} -> {target.value}', self.state, self.phase)
 
+    def _cell_v(self) -> Optional[float]:
+        """The pack voltage per cell [V], None when unknown or not checked."""
+        if self.cfg.battery_cells <= 0 or self._battery_v is None:
+            return None
+        return self._battery_v / self.cfg.battery_cells
+
+    def _volts(self, cell: float) -> str:
+        return (f'{self._battery_v:.2f} V ({cell:.2f} V per cell of '
+                f'{self.cfg.battery_cells})')
+
     def _battery_too_low(self) -> str:
         """Why the pack is too low to start a flight, or ''."""
         limit = self.cfg.battery_min_start_pct
         pct = self._battery_pct
-        if limit <= 0.0 or pct is None or pct >= limit:
-            return ''
-        return (f'battery at {pct:.0f} %, below mission.battery.min_start_pct '
-                f'{limit:.0f} %')
+        if limit > 0.0 and pct is not None and pct < limit:
+            return (f'battery at {pct:.0f} %, below mission.battery.min_start_pct '
+                    f'{limit:.0f} %')
+        v_limit, cell = self.cfg.battery_min_start_cell_v, self._cell_v()
+        if v_limit > 0.0 and cell is not None and cell < v_limit:
+            return (f'battery at {self._volts(cell)}, below '
+                    f'mission.battery.min_start_cell_v {v_limit:.2f} V')
+        return ''
 
     def _ground_mismatch(self) -> str:
         """Why the quadrotor's mocap z on the ground contradicts flight.ground_z_m, or ''."""
@@ -639,20 +701,30 @@ class Mission:
         return []
 
     def _battery_empty(self, now: float) -> str:
-        """Why the flight must end for the battery, or '' (tracks how long it was low)."""
-        limit = self.cfg.battery_land_pct
-        pct = self._battery_pct
-        if limit <= 0.0 or pct is None or pct >= limit:
+        """Why the flight must end for the battery, or '' (tracks how long it was low).
+
+        The pack is low while its charge is below ``battery_land_pct`` or its voltage per
+        cell below ``battery_land_cell_v``; either may carry the low time on.
+        """
+        cfg = self.cfg
+        pct, cell = self._battery_pct, self._cell_v()
+        low, limits = [], []
+        if cfg.battery_land_pct > 0.0 and pct is not None and pct < cfg.battery_land_pct:
+            low.append(f'{pct:.0f} %')
+            limits.append(f'mission.battery.land_pct {cfg.battery_land_pct:.0f} %')
+        if cfg.battery_land_cell_v > 0.0 and cell is not None and cell < cfg.battery_land_cell_v:
+            low.append(self._volts(cell))
+            limits.append(f'mission.battery.land_cell_v {cfg.battery_land_cell_v:.2f} V')
+        if not low:
             self._battery_low_since = None
             return ''
         if self._battery_low_since is None:
             self._battery_low_since = now
         low_for = now - self._battery_low_since
-        if low_for < self.cfg.battery_low_for_s:
+        if low_for < cfg.battery_low_for_s:
             return ''
         self._battery_low_since = None
-        return (f'battery low: {pct:.0f} % for {low_for:.1f} s (mission.battery.land_pct '
-                f'{limit:.0f} %)')
+        return f'battery low: {" and ".join(low)} for {low_for:.1f} s ({", ".join(limits)})'
 
     def _update_takeoff(self, now: float) -> List[Notice]:
         snap = self.snapshot

@@ -19,7 +19,7 @@ every frame, when the estimator and controller need the CPU.
 
 import math
 import threading
-from typing import Optional, Tuple
+from typing import Dict, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped, PoseStamped
@@ -287,16 +287,8 @@ class MissionNode(Node):
         armed = _flag(vals, 'armed')
         link = _flag(vals, 'link', 'up', 'down')
         offboard = _flag(vals, 'offboard')
-        battery = None
-        raw = vals.get('battery_pct', 'unknown')
-        if raw != 'unknown':
-            try:
-                battery = float(raw)
-            except ValueError:
-                battery = math.nan
-            if not (math.isfinite(battery) and 0.0 <= battery <= 100.0):
-                self._reject('status', f'battery_pct {raw!r}')
-                battery = None
+        battery = self._reading(vals, 'battery_pct', lambda v: 0.0 <= v <= 100.0)
+        volts = self._reading(vals, 'battery_v', lambda v: 0.0 < v <= 100.0)
         now = self._now()
         age = None
         if self.telemetry_source == 'status' and link:
@@ -310,11 +302,25 @@ class MissionNode(Node):
             if age is not None:
                 self.core.on_attitude(now - age)
             notices = self.core.on_drone_status(now, armed, link, offboard,
-                                                vals.get('mode', ''), battery)
+                                                vals.get('mode', ''), battery, volts)
         if age is not None:
             self._meters['attitude'].tick()
         self._log_notices(notices)
         self._publish()
+
+    def _reading(self, vals: Dict[str, str], key: str, valid) -> Optional[float]:
+        """A number of drone/status: None if 'unknown' or absent; rejected if malformed."""
+        raw = vals.get(key, 'unknown')
+        if raw == 'unknown':
+            return None
+        try:
+            value = float(raw)
+        except ValueError:
+            value = math.nan
+        if not (math.isfinite(value) and valid(value)):
+            self._reject('status', f'{key} {raw!r}')
+            return None
+        return value
 
     def _on_goal(self, msg: PointStamped) -> None:
         pt = (msg.point.x, msg.point.y, msg.point.z)

@@ -218,8 +218,16 @@ PARAMETERS: Dict[str, ParamSpec] = {
                                         0.0, 100.0),
     'mission.battery.land_pct': _P('Land once the charge stays below this for '
                                    'mission.battery.low_for_s (0 = no check) [%]', 0.0, 100.0),
-    'mission.battery.low_for_s': _P('How long the charge must stay below land_pct [s]',
-                                    0.0, 600.0),
+    'mission.battery.low_for_s': _P('How long the charge or the cell voltage must stay below '
+                                    'its landing limit [s]', 0.0, 600.0),
+    'mission.battery.cells': _P('Cells in series of the pack, for the per-cell voltage checks '
+                                '(drone/status battery_v; 0 = no voltage checks)', 0, 14,
+                                kind='integer'),
+    'mission.battery.min_start_cell_v': _P('Refuse init and takeoff below this voltage per '
+                                           'cell (0 = no check) [V]', 0.0, 4.45),
+    'mission.battery.land_cell_v': _P('Land once the voltage per cell stays below this for '
+                                      'mission.battery.low_for_s (0 = no check) [V]',
+                                      0.0, 4.45),
     'mission.telemetry_source': _P('Telemetry freshness from drone/status attitude_age_s '
                                    '(status) or from the drone/attitude stream (stream)',
                                    choices=('status', 'stream'), read_only=True),

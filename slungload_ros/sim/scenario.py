@@ -121,6 +121,12 @@ _OWN = (
               'without a battery monitor) [%]', -1.0, 100.0),
     ParamSpec('sim.battery.drain_pct_per_s', 0.0,
               'charge used per second while the motors run [%/s]', 0.0, 100.0),
+    ParamSpec('sim.battery.cells', 3,
+              'LiPo cells in series; SYS_STATUS reports the resting voltage of the charge '
+              '(0: voltage unknown)', 0, 14),
+    ParamSpec('sim.battery.report_pct', True,
+              'report the charge in SYS_STATUS (false: voltage only, as a monitor without a '
+              'charge estimate)'),
     ParamSpec('sim.trace.max_samples', 100000,
               'latency trace: frames and setpoints kept (oldest dropped) [count]', 100, 10 ** 7),
     ParamSpec('sim.realtime.max_catchup_s', 0.1,
@@ -381,6 +387,10 @@ class SimScenario:
         failsafe: Offboard-loss failsafe.
         battery_start_pct: Charge reported at start [%]; negative: unknown.
         battery_drain_pct_per_s: Charge used per second of motors running [%/s].
+        battery_cells: LiPo cells in series (0: no voltage reported). The voltage is the
+            resting voltage of the charge (``sim.battery.LIPO_REST_CELL_V``); the sag under load
+            is not modelled.
+        battery_report_pct: Report the charge, not only the voltage.
         trace_max_samples: Latency-trace ring size.
         max_catchup_s: Behind by more than this, the loop re-anchors its clock [s].
         mavlink: Simulated MAVLink vehicle (ports, profile ...).
@@ -405,6 +415,8 @@ class SimScenario:
     failsafe: FailsafeConfig = FailsafeConfig()
     battery_start_pct: float = -1.0
     battery_drain_pct_per_s: float = 0.0
+    battery_cells: int = 3
+    battery_report_pct: bool = True
     trace_max_samples: int = 100000
     max_catchup_s: float = 0.1
     mavlink: MavlinkVehicleConfig = MavlinkVehicleConfig()
@@ -477,6 +489,8 @@ class SimScenario:
             gust=gust, failsafe=failsafe,
             battery_start_pct=float(v['sim.battery.start_pct']),
             battery_drain_pct_per_s=float(v['sim.battery.drain_pct_per_s']),
+            battery_cells=int(v['sim.battery.cells']),
+            battery_report_pct=bool(v['sim.battery.report_pct']),
             trace_max_samples=int(v['sim.trace.max_samples']),
             max_catchup_s=float(v['sim.realtime.max_catchup_s']),
             mavlink=mav, natnet=natnet, faults=faults)

@@ -42,6 +42,7 @@ from ..core.model import Disturbance
 from ..core.params import VehicleParams, default_config_files, load_param_files
 from ..links.faults import FaultStats, FaultyTransport
 from ..links.mavlink_endpoint import COPTER_MODES, PX4_AUTO_SUB_MODES
+from .battery import lipo_rest_cell_v
 from .mavlink_vehicle import AttitudeState, MavlinkVehicle, VehicleStats
 from .natnet_server import NatNetServer, NatNetServerStats
 from .plant import HybridPlant, PlantStats
@@ -384,8 +385,7 @@ class SimWorld:
         clock = self._sim_time
         self._ft: Dict[str, FaultyTransport] = {}
         self.vehicle = MavlinkVehicle(sc.mavlink, self.nominal.thrust_map)
-        if self._battery is not None:
-            self.vehicle.battery_remaining_pct = int(round(self._battery))
+        self._report_battery()
         try:
             self._ft['mavlink_tx'] = FaultyTransport(self.vehicle.sendto_raw,
                                                      sc.faults['mavlink_tx'], clock)
@@ -535,7 +535,7 @@ class SimWorld:
         if self._battery is not None and motors_on:
             self._battery = max(0.0, self._battery
                                 - self.scenario.battery_drain_pct_per_s * self._dt)
-            vehicle.battery_remaining_pct = int(round(self._battery))
+            self._report_battery()
         plant = self.plant
         vehicle.landed = plant.quad_on_ground
         roll, pitch = plant.attitude()
@@ -622,6 +622,16 @@ class SimWorld:
         fs.integral = min(max(fs.integral + err * self._dt, -5.0), 5.0)
         f = hover + cfg.land_kp * err + cfg.land_ki * fs.integral
         return [min(max(f, 0.0), self.nominal.f_max), 0.0, 0.0]
+
+    def _report_battery(self) -> None:
+        """Put the charge and the pack voltage it implies into the vehicle's SYS_STATUS."""
+        sc = self.scenario
+        if self._battery is None:
+            return
+        if sc.battery_report_pct:
+            self.vehicle.battery_remaining_pct = int(round(self._battery))
+        if sc.battery_cells > 0:
+            self.vehicle.battery_voltage_v = sc.battery_cells * lipo_rest_cell_v(self._battery)
 
     def _publish_frame(self, t: float, roll: float, pitch: float, yaw: float) -> None:
         p_q, _, p_l, _ = self.plant.cartesian()

@@ -1,0 +1,23 @@
+"""The simulated pack's voltage: a LiPo cell's resting voltage as a function of its charge.
+
+Only what the mission's checks need to be rehearsed: the voltage a vehicle would report in
+SYS_STATUS for the charge the simulator drains. The curve is a typical LiPo resting (open
+circuit) voltage per cell; published tables differ by about 0.05 V, and the sag under load
+(0.1-0.3 V per cell at hover for a small pack) is not modelled, so a flight that should land
+on voltage must drain the charge far enough (about 3 % for 3.5 V per cell).
+"""
+
+import numpy as np
+
+__all__ = ['LIPO_REST_CELL_V', 'lipo_rest_cell_v']
+
+#: (charge [%], resting voltage per cell [V]), increasing in both.
+LIPO_REST_CELL_V = (
+    (0.0, 3.27), (5.0, 3.61), (10.0, 3.69), (20.0, 3.74), (30.0, 3.77), (40.0, 3.80),
+    (50.0, 3.84), (60.0, 3.87), (70.0, 3.94), (80.0, 4.01), (90.0, 4.09), (100.0, 4.20))
+
+
+def lipo_rest_cell_v(charge_pct: float) -> float:
+    """Resting voltage of one cell at ``charge_pct`` (clipped to 0..100 %) [V]."""
+    pct, volts = zip(*LIPO_REST_CELL_V)
+    return float(np.interp(min(max(float(charge_pct), 0.0), 100.0), pct, volts))
