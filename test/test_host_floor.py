@@ -16,8 +16,8 @@ import pytest
 
 from slungload_ros.core.errors import ParameterError
 from slungload_ros.tools.graph import config_files
-from slungload_ros.tools.host_floor import (HostFloor, TimingSamples, floor_from_config,
-                                            next_deadline, summarize)
+from slungload_ros.links.deadlines import next_deadline
+from slungload_ros.tools.host_floor import HostFloor, TimingSamples, floor_from_config, summarize
 
 DOMAIN_ID = 95
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -63,7 +63,9 @@ def test_samples_account_for_every_datagram():
 @pytest.mark.parametrize('kw, match', [({'rate_hz': 0.0}, '--rate'),
                                        ({'rate_hz': 5000.0}, '--rate'),
                                        ({'seconds': 0.0}, '--seconds'),
-                                       ({'warmup_s': -1.0}, 'warm-up')])
+                                       ({'warmup_s': -1.0}, 'warm-up'),
+                                       ({'chain_policy': 'fast'}, 'scheduling.policy'),
+                                       ({'sim_priority': 0}, 'scheduling.priority')])
 def test_bad_parameters_are_refused_with_their_name(kw, match):
     with pytest.raises(ParameterError, match=match):
         HostFloor(**kw)

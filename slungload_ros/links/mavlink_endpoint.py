@@ -33,6 +33,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from ..core.errors import ParameterError, SlungLoadError
 from ..core.thrust_map import ThrustMap
 from .attitude_frames import (enu_rpy_to_ned_quaternion, frd_rates_to_flu, ned_rpy_to_enu_rpy)
+from .deadlines import next_deadline
 
 __all__ = [
     'PROFILES',
@@ -1128,10 +1129,10 @@ class MavlinkEndpoint:
             try:
                 if now >= next_hb:
                     self._send_heartbeat()
-                    next_hb = _next_deadline(next_hb, hb_period, now)
+                    next_hb = next_deadline(next_hb, hb_period, now)
                 if now >= next_sp:
                     self._stream_tick(now)
-                    next_sp = _next_deadline(next_sp, sp_period, now)
+                    next_sp = next_deadline(next_sp, sp_period, now)
             except Exception:  # noqa: BLE001 - the stream must survive a bad send
                 _log.exception('mavlink streamer tick failed')
             self._stop.wait(max(min(next_hb, next_sp) - time.monotonic(), 0.0))
@@ -1264,9 +1265,3 @@ class MavlinkEndpoint:
                 slot.final = CommandResult(msg.result == mavlink2.MAV_RESULT_ACCEPTED,
                                            result, detail)
             self._cmd_cond.notify_all()
-
-
-def _next_deadline(previous: float, period: float, now: float) -> float:
-    """Next periodic deadline; after a stall, restart from now instead of bursting."""
-    nxt = previous + period
-    return nxt if nxt > now - period else now + period

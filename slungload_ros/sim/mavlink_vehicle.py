@@ -25,6 +25,7 @@ from ..core.errors import ParameterError
 from ..core.thrust_map import ThrustMap
 from ..links.attitude_frames import (AttitudeError, enu_rpy_to_ned_rpy, flu_rates_to_frd,
                                      ned_quaternion_to_enu_rpy)
+from ..links.deadlines import next_deadline
 from ..links.rx_timestamps import enable_rx_timestamps, recv_stamped
 from ..links.mavlink_endpoint import (ARDUPILOT_THRUST_MODES, COPTER_MODES,
                                       FORCE_DISARM_MAGIC, PROFILES, PX4_MAIN_MODE_OFFBOARD,
@@ -425,7 +426,7 @@ class MavlinkVehicle:
         hb_period = 1.0 / self.config.heartbeat_rate_hz
         if self._next_hb is None or now_s >= self._next_hb:
             self._send_heartbeat()
-            self._next_hb = _next_deadline(self._next_hb, hb_period, now_s)
+            self._next_hb = next_deadline(self._next_hb, hb_period, now_s)
         for msg_id, interval in self._intervals.items():
             due = self._next_due.get(msg_id)
             if due is not None and now_s < due:
@@ -434,7 +435,7 @@ class MavlinkVehicle:
                 self._send_attitude(attitude)
             else:
                 self._send_sys_status()
-            self._next_due[msg_id] = _next_deadline(due, interval, now_s)
+            self._next_due[msg_id] = next_deadline(due, interval, now_s)
 
     # ---- sending -----------------------------------------------------------------------
 
@@ -642,11 +643,3 @@ class MavlinkVehicle:
             return mavlink2.MAV_RESULT_DENIED, f'set mode: unknown copter mode {custom_i}'
         self._custom_mode = custom_i
         return mavlink2.MAV_RESULT_ACCEPTED, ''
-
-
-def _next_deadline(previous: Optional[float], period: float, now: float) -> float:
-    """Next periodic deadline; the first one and any after a stall restart from ``now``."""
-    if previous is None:
-        return now + period
-    nxt = previous + period
-    return nxt if nxt > now - period else now + period

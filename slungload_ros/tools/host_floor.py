@@ -33,6 +33,7 @@ import socket
 import struct
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from typing import Dict, List, Optional, Sequence, Tuple
@@ -40,27 +41,16 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from ..core.errors import ParameterError, SlungLoadError
+from ..links.deadlines import next_deadline
 from ..links.rx_timestamps import enable_rx_timestamps, recv_stamped
 
-__all__ = ['HostFloor', 'TimingSamples', 'next_deadline', 'summarize', 'measure_floor',
+__all__ = ['HostFloor', 'TimingSamples', 'summarize', 'measure_floor',
            'floor_from_config', 'plot_floor', 'run_host', 'relay_main', 'RELAY_ROLES']
 
 #: The relays of the chain, in order, named after the node whose hop each one stands in for.
 RELAY_ROLES = ('mocap_bridge', 'estimator', 'controller', 'drone_bridge')
 _PACKET = struct.Struct('<Qd')      # sequence number, send time [s] (wall clock)
 _PERCENTILES = (50, 99, 99.9)
-
-
-def next_deadline(previous: Optional[float], period: float, now: float) -> float:
-    """Next periodic deadline, as the simulator schedules its frames.
-
-    Deadlines follow each other by ``period``; the first one, and any after a stall of a
-    period or more, restart from ``now`` rather than firing a burst to catch up.
-    """
-    if previous is None:
-        return now + period
-    nxt = previous + period
-    return nxt if nxt > now - period else now + period
 
 
 def summarize(samples_s: Sequence[float], limit_ms: Optional[float] = None) -> Dict[str, float]:
@@ -142,6 +132,9 @@ class HostFloor:
             raise ParameterError(f'--seconds: {self.seconds} s must be > 0')
         if not self.warmup_s >= 0.0:
             raise ParameterError(f'warm-up: {self.warmup_s} s must be >= 0')
+        from ..nodes.scheduling import SchedulingRequest
+        SchedulingRequest(policy=self.chain_policy, priority=self.chain_priority)
+        SchedulingRequest(policy=self.sim_policy, priority=self.sim_priority)
 
 
 def _schedule(policy: str, priority: int) -> str:
@@ -231,11 +224,14 @@ def relay_main(argv: Optional[Sequence[str]] = None) -> int:
 def _start_relays(prefix: str, port_back: int, floor: HostFloor) -> List[subprocess.Popen]:
     procs: List[subprocess.Popen] = []
     for index in reversed(range(len(RELAY_ROLES))):
-        procs.insert(0, subprocess.Popen(
+        # stderr to a file: a pipe nobody reads would block a relay that logs a lot.
+        log = tempfile.TemporaryFile(mode='w+')
+        proc = subprocess.Popen(
             [sys.executable, '-m', 'slungload_ros.tools.host_floor', str(index), prefix, '0',
              str(port_back), floor.chain_policy, str(floor.chain_priority)],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-            start_new_session=True))
+            stdout=subprocess.PIPE, stderr=log, text=True, start_new_session=True)
+        proc.log_file = log
+        procs.insert(0, proc)
     return procs
 
 
@@ -249,9 +245,13 @@ def _stop_relays(procs: Sequence[subprocess.Popen]) -> None:
         except subprocess.TimeoutExpired:
             os.killpg(p.pid, signal.SIGKILL)
             p.wait()
-        for stream in (p.stdout, p.stderr):
-            if stream is not None:
-                stream.close()
+        p.stdout.close()
+        p.log_file.close()
+
+
+def _stderr_tail(p: subprocess.Popen, chars: int = 800) -> str:
+    p.log_file.seek(0)
+    return p.log_file.read()[-chars:]
 
 
 def _read_ready(procs: Sequence[subprocess.Popen], timeout_s: float) -> List[str]:
@@ -264,7 +264,7 @@ def _read_ready(procs: Sequence[subprocess.Popen], timeout_s: float) -> List[str
         reader.start()
         reader.join(max(deadline - time.monotonic(), 0.0))
         if not holder or not holder[0].startswith('ready'):
-            err = '' if p.poll() is None else p.stderr.read()[-800:]
+            err = '' if p.poll() is None else _stderr_tail(p)
             raise SlungLoadError(f'host floor: the {role} relay did not start within '
                                  f'{timeout_s:.0f} s{": " + err if err else ""}')
         lines.append(holder[0].strip())
