@@ -492,6 +492,13 @@ def test_battery_from_sys_status():
         assert bat.voltage_v == pytest.approx(11.1) and bat.remaining_pct == 64
         assert bat.current_a is None
 
+        # No voltage sensor: 0 mV is "unknown", not an empty pack.
+        def no_sensor(v):
+            v.battery_voltage_v = 0.0
+        runner.read(no_sensor)
+        assert wait_for(lambda: ep.vehicle_status().battery.voltage_v is None)
+        assert ep.vehicle_status().battery.remaining_pct == 64
+
 
 def test_stale_setpoint_is_no_longer_streamed():
     with link('px4', ep={'setpoint_timeout_s': 0.2}) as (ep, veh, runner):

@@ -1198,7 +1198,9 @@ class MavlinkEndpoint:
         elif mtype == 'COMMAND_ACK':
             self._on_ack(msg, now)
         elif mtype == 'SYS_STATUS':
-            volt = None if msg.voltage_battery == _UINT16_MAX else msg.voltage_battery * 1e-3
+            # UINT16_MAX is MAVLink's "unknown"; autopilots without a voltage sensor send 0.
+            volt = (None if msg.voltage_battery in (0, _UINT16_MAX)
+                    else msg.voltage_battery * 1e-3)
             curr = None if msg.current_battery < 0 else msg.current_battery * 1e-2
             rem = None if msg.battery_remaining < 0 else int(msg.battery_remaining)
             self._battery = BatteryStatus(volt, curr, rem, now)
