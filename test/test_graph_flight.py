@@ -221,6 +221,23 @@ def test_a_draining_pack_lands_the_mission_with_the_reason(tmp_path, sim_set, re
     assert groups_left(log_dir) == []
 
 
+def test_timing_notes_name_the_missed_target_and_a_paused_machine():
+    from slungload_ros.tools.fly_cmd import timing_notes
+    ok = {'latency_ms': {'p50': 2.0, 'p99': 4.0}, 'control_period_ms': {'p50': 10.0, 'p99': 11.5},
+          'mocap_period_ms': {'p50': 20.0, 'p99': 40.0}}
+    assert timing_notes(ok) == []
+    late = dict(ok, latency_ms={'p50': 3.0, 'p99': 9.5})
+    notes = timing_notes(late)
+    assert 'missed latency p99 9.5 ms > 5 ms' in notes[0]
+    assert 'the machine paused' in notes[1] and 'p99 40 ms for 20' in notes[1]
+    jitter = dict(ok, control_period_ms={'p50': 10.0, 'p99': 12.5},
+                  mocap_period_ms={'p50': 20.0, 'p99': 20.5})
+    notes = timing_notes(jitter)
+    assert notes == ['timing:                  missed control period p99 12.5 ms > p50 + 2 ms']
+    unknown = {k: {'p50': None, 'p99': None} for k in ok}
+    assert timing_notes(unknown) == []
+
+
 def test_summary_definitions_on_a_synthetic_record():
     import math
     import numpy as np

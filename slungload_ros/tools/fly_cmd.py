@@ -889,4 +889,37 @@ def _print_summary(s: dict, log_dir: str) -> None:
         lines.append(f'scheduling {name + ":":13s} {how}')
     if s.get('bag'):
         lines.append(f"bag:                     {s['bag']}  (slungload plot {s['bag']} -o DIR)")
+    lines.extend(timing_notes(s))
     print('\n'.join(lines))
+
+
+#: The timing targets of a flight [ms]: latency p99, and the control period's p99 over its
+#: p50 (10 ms at 100 Hz: within 2 ms).
+LATENCY_P99_TARGET_MS = 5.0
+PERIOD_P99_MARGIN_MS = 2.0
+
+
+def timing_notes(s: dict) -> List[str]:
+    """Lines that say which timing target a summary missed, and whether the machine paused.
+
+    The simulator's frame timer does almost nothing, so frames late by more than the period
+    margin mean the machine itself paused during the flight (docs/design.md, "Node graph
+    timing"); ``slungload bench host`` then measures how often, without a flight.
+    """
+    lat, per, moc = s['latency_ms'], s['control_period_ms'], s['mocap_period_ms']
+    missed = []
+    if lat['p99'] is not None and lat['p99'] > LATENCY_P99_TARGET_MS:
+        missed.append(f"latency p99 {lat['p99']:g} ms > {LATENCY_P99_TARGET_MS:g} ms")
+    if per['p99'] is not None and per['p50'] is not None \
+            and per['p99'] > per['p50'] + PERIOD_P99_MARGIN_MS:
+        missed.append(f"control period p99 {per['p99']:g} ms > p50 + "
+                      f"{PERIOD_P99_MARGIN_MS:g} ms")
+    if not missed:
+        return []
+    out = [f"timing:                  missed {'; '.join(missed)}"]
+    if moc['p99'] is not None and moc['p50'] is not None \
+            and moc['p99'] > moc['p50'] + PERIOD_P99_MARGIN_MS:
+        out.append(f"                         the simulator's own frames were late too (p99 "
+                   f"{moc['p99']:g} ms for {moc['p50']:g}): the machine paused; "
+                   f"`slungload bench host` measures its floor")
+    return out
