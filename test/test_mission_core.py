@@ -522,6 +522,17 @@ def test_a_low_cell_voltage_refuses_init_without_a_charge_estimate(params):
     assert rig.request(Event.TAKEOFF).accepted
 
 
+def test_a_pack_with_more_cells_than_configured_is_refused(params):
+    # A full 4S pack (16.8 V) on a config for 3S would never read low: refuse, say why.
+    m = make(params, **_CELLS)
+    rig = Rig(m)
+    _volts(m, rig, 16.8)
+    d = rig.request(Event.INIT)
+    assert not d.accepted and m.state == S.OFF
+    assert d.reason == ('init refused: battery at 16.80 V (5.60 V per cell of 3), above a '
+                        'full cell (4.45 V): is mission.battery.cells right?')
+
+
 def test_a_cell_voltage_that_stays_low_lands_and_a_sag_does_not(params):
     m = make(params, **_CELLS)
     rig = Rig(m)

@@ -523,6 +523,11 @@ class Mission:
             return (f'battery at {pct:.0f} %, below mission.battery.min_start_pct '
                     f'{limit:.0f} %')
         v_limit, cell = self.cfg.battery_min_start_cell_v, self._cell_v()
+        if cell is not None and cell > CELL_V_RANGE[1]:
+            # More than a full LiHV cell: the pack has more cells than configured, and its
+            # per-cell voltage would never read low.
+            return (f'battery at {self._volts(cell)}, above a full cell '
+                    f'({CELL_V_RANGE[1]:.2f} V): is mission.battery.cells right?')
         if v_limit > 0.0 and cell is not None and cell < v_limit:
             return (f'battery at {self._volts(cell)}, below '
                     f'mission.battery.min_start_cell_v {v_limit:.2f} V')
