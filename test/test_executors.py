@@ -66,6 +66,67 @@ def test_inline_group_runs_in_the_spinning_thread_beside_a_blocked_pool_callback
         spinner.join(timeout=5.0)
 
 
+def test_shutdown_waits_for_a_running_callback_before_the_node_goes(ros):
+    import rclpy
+    from std_msgs.msg import Int32
+    from slungload_ros.nodes.executors import GraphExecutor
+    from slungload_ros.nodes.qos import EVENTS
+    node = rclpy.create_node('shutdown_probe', namespace='/exec', context=ros)
+    executor = GraphExecutor(num_threads=2, context=ros)
+    executor.add_node(node)
+    pub = node.create_publisher(Int32, 'echo', EVENTS)
+    started, ended, failures = threading.Event(), threading.Event(), []
+
+    def on_tick():
+        if started.is_set():
+            return
+        started.set()
+        time.sleep(0.3)     # a callback in flight when the shutdown comes
+        try:
+            pub.publish(Int32(data=1))  # uses the node: fails if it is already destroyed
+        except Exception as exc:  # noqa: BLE001 - recorded for the assertion
+            failures.append(exc)
+        ended.set()
+    node.create_timer(0.01, on_tick)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    try:
+        assert started.wait(5.0)
+        t0 = time.monotonic()
+        assert executor.shutdown(timeout_sec=5.0) is True
+        assert ended.is_set() and time.monotonic() - t0 < 1.0
+    finally:
+        node.destroy_node()
+        spinner.join(timeout=5.0)
+    assert failures == []
+
+
+def test_shutdown_gives_up_after_its_timeout(ros):
+    import rclpy
+    from slungload_ros.nodes.executors import GraphExecutor
+    node = rclpy.create_node('shutdown_timeout_probe', namespace='/exec', context=ros)
+    executor = GraphExecutor(num_threads=2, context=ros)
+    executor.add_node(node)
+    started, release = threading.Event(), threading.Event()
+
+    def on_tick():
+        if not started.is_set():
+            started.set()
+            release.wait(5.0)   # an arm that never gets its ACK
+    node.create_timer(0.01, on_tick)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    try:
+        assert started.wait(5.0)
+        t0 = time.monotonic()
+        assert executor.shutdown(timeout_sec=0.2) is False
+        assert 0.15 < time.monotonic() - t0 < 4.0
+    finally:
+        release.set()
+        spinner.join(timeout=5.0)
+        node.destroy_node()
+
+
 def _config(tmp_path, body):
     (tmp_path / 'scheduling.yaml').write_text(body)
     return str(tmp_path)

@@ -107,7 +107,7 @@ class Rig:
 
     def close(self):
         self._closing.set()
-        self.ex.shutdown()
+        self.ex.shutdown(timeout_sec=5.0)
         self.node.destroy_node()
         self.probe.destroy_node()
 

@@ -23,6 +23,7 @@ from typing import Callable, List, Optional
 import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.exceptions import InvalidHandle
+from rclpy.logging import get_logger
 from rclpy.executors import (ConditionReachedException, Executor, ExternalShutdownException,
                              MultiThreadedExecutor, ShutdownException, TimeoutException)
 
@@ -112,6 +113,41 @@ class GraphExecutor(MultiThreadedExecutor):
     def __init__(self, num_threads: int = 2, *, context=None):
         super().__init__(num_threads=max(2, int(num_threads)), context=context)
 
+    def shutdown(self, timeout_sec: Optional[float] = None) -> bool:
+        """Stop executing callbacks, wait for the running ones, and collect how they ended.
+
+        rclpy's ``Executor.shutdown`` (Jazzy wheels) does not wait for callbacks in flight,
+        although its docstring says so, and ``MultiThreadedExecutor`` leaves its pool
+        running: a node destroyed right after would race its own callbacks, which then end
+        in InvalidHandle ("The following exception was never retrieved" at exit). This
+        waits for them, so the node can be destroyed next.
+
+        Args:
+            timeout_sec: How long to wait [s]; None or negative: until they are done.
+
+        Returns:
+            True if every running callback finished in time.
+        """
+        super().shutdown(timeout_sec)
+        deadline = (None if timeout_sec is None or timeout_sec < 0
+                    else time.monotonic() + timeout_sec)
+        finished = True
+        while any(not f.done() for f in self._futures):
+            if deadline is not None and time.monotonic() >= deadline:
+                finished = False
+                break
+            time.sleep(0.002)
+        for future in self._futures[:]:
+            if future.done():
+                self._futures.remove(future)
+                exc = future.exception()
+                # InvalidHandle is what a callback that raced the shutdown meets.
+                if exc is not None and not isinstance(exc, InvalidHandle):
+                    get_logger('executor').error(
+                        f'a callback failed during the shutdown: {exc!r}')
+        self._executor.shutdown(wait=False)
+        return finished
+
     def _spin_once_impl(self, timeout_sec=None, wait_condition=lambda: False) -> None:
         try:
             handler, _entity, _node = self.wait_for_ready_callbacks(timeout_sec, None,
@@ -134,8 +170,9 @@ class GraphExecutor(MultiThreadedExecutor):
                 handler()
             finally:
                 finished.set()
-        self._executor.submit(run)
+        # Listed before it can start, so that a shutdown never misses a running callback.
         self._futures.append(handler)
+        self._executor.submit(run)
         while not started.wait(0.1):
             if self._is_shutdown:
                 return
@@ -152,6 +189,12 @@ class GraphExecutor(MultiThreadedExecutor):
                     # entity; only outside a shutdown is that an error.
                     if not self._is_shutdown:
                         raise
+
+
+#: How long a node process waits for its running callbacks at exit [s]: far longer than a
+#: callback takes, shorter than the graph's SIGINT grace (tools/graph.py, 8 s). A service
+#: call blocked on the vehicle (drone/arm: up to mission.drone_timeout_s) may outlast it.
+_SHUTDOWN_WAIT_S = 2.0
 
 
 def run_node(name: str, make_node: Callable[[], 'rclpy.node.Node'],
@@ -172,17 +215,22 @@ def run_node(name: str, make_node: Callable[[], 'rclpy.node.Node'],
     tune_interpreter()
     rclpy.init(args=args)
     node = None
+    executor = None
     failed = False
     try:
         node = make_node()
         configure_scheduling(node, name)
-        rclpy.spin(node, make_executor())
+        executor = make_executor()
+        rclpy.spin(node, executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except SlungLoadError as exc:
         print(f'{name}: {exc}', file=sys.stderr)
         failed = True
     finally:
+        if executor is not None:
+            # Callbacks still running in a pool must end before their node is destroyed.
+            executor.shutdown(timeout_sec=_SHUTDOWN_WAIT_S)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
