@@ -130,4 +130,7 @@ def test_the_hold_removes_the_windup_overshoot_of_a_shaped_step(params, kind):
 def test_mpc_du_has_no_integral_to_hold(params):
     off, a = _step(params, 'mpc_du', None)
     on, b = _step(params, 'mpc_du', IntegralHoldParams.from_params(params))
-    assert np.array_equal(a.x, b.x)
+    # The same run to rounding: two identical runs of this closed loop differ by up to ~1e-15
+    # once in a while (the BLAS and solver kernels' summation order); a hold acting on MPC-du
+    # would move the states by millimetres.
+    np.testing.assert_allclose(a.x, b.x, rtol=0.0, atol=1e-9)
