@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Fly the default mission on a running graph: init, takeoff, automatic, land, kill.
 #
-#   scripts/mission.sh [--ns NAME] [--timeout SECONDS]
+#   scripts/mission.sh [--ns NAME] [--timeout SECONDS] [--ready-timeout SECONDS]
 #
 # Each service call waits for the state (and phase) that should follow before the next one:
 #   init -> Idle; takeoff -> Hover, phase hovering; automatic -> Auto, then phase holding (plan
@@ -11,16 +11,21 @@
 # a call is refused or the mission lands on its own (link loss, geofence, take-off timeout,
 # station stall) or goes Off on its own (a disarm, a pilot or failsafe taking the vehicle out of
 # offboard control), and then prints the mission's reason (its last_landing_reason or
-# last_off_reason on /diagnostics).
+# last_off_reason on /diagnostics). An init refused because the mission has not yet heard from a
+# link at all ("never received": DDS discovery on a loaded station takes seconds after
+# start_graph.sh) is asked again every second for --ready-timeout (60 s), as `slungload fly`
+# does; a link that was up and went quiet fails at once.
 set -euo pipefail
 
 NS=''
 TIMEOUT=120
+READY_TIMEOUT=60
 while [ $# -gt 0 ]; do
   case "$1" in
     --ns) NS="/${2#/}"; shift 2 ;;
     --timeout) TIMEOUT="${2:?--timeout needs seconds}"; shift 2 ;;
-    -h|--help) sed -n '2,14p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    --ready-timeout) READY_TIMEOUT="${2:?--ready-timeout needs seconds}"; shift 2 ;;
+    -h|--help) sed -n '2,17p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "mission.sh: unknown argument $1" >&2; exit 2 ;;
   esac
 done
@@ -129,8 +134,18 @@ explain_landing() {  # a refusal while the mission lands on its own: say why it 
 
 step() {  # step EVENT: call mission/EVENT and fail on success=false
   echo "mission/$1"
-  local out
-  if ! out="$(call "$1" 2>&1)"; then
+  local out rc ready_by=$((SECONDS + ${READY_TIMEOUT%.*}))
+  while true; do
+    rc=0
+    out="$(call "$1" 2>&1)" || rc=$?
+    if [ "$1" = init ] && [ $SECONDS -lt $ready_by ] && printf '%s' "$out" | grep -q 'never received'; then
+      echo "  not ready yet ($(printf '%s\n' "$out" | grep -o '[a-z ]*: never received ([^)]*)' | tail -n 1 | sed 's/^ *//')); asking again"
+      sleep 1
+      continue
+    fi
+    break
+  done
+  if [ $rc -ne 0 ]; then
     echo "$out" >&2
     echo "mission.sh: mission/$1 call failed" >&2
     explain_landing
