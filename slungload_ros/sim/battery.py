@@ -7,7 +7,7 @@ circuit) voltage per cell; published tables differ by about 0.05 V, and the sag 
 on voltage must drain the charge far enough (about 3 % for 3.5 V per cell).
 """
 
-import numpy as np
+import bisect
 
 __all__ = ['LIPO_REST_CELL_V', 'lipo_rest_cell_v']
 
@@ -17,7 +17,16 @@ LIPO_REST_CELL_V = (
     (50.0, 3.84), (60.0, 3.87), (70.0, 3.94), (80.0, 4.01), (90.0, 4.09), (100.0, 4.20))
 
 
+_PCT, _VOLTS = zip(*LIPO_REST_CELL_V)
+
+
 def lipo_rest_cell_v(charge_pct: float) -> float:
-    """Resting voltage of one cell at ``charge_pct`` (clipped to 0..100 %) [V]."""
-    pct, volts = zip(*LIPO_REST_CELL_V)
-    return float(np.interp(min(max(float(charge_pct), 0.0), 100.0), pct, volts))
+    """Resting voltage of one cell at ``charge_pct`` (clipped to 0..100 %) [V].
+
+    Called on every step of the 1 kHz loop while the pack drains, hence plain Python on a
+    scalar rather than ``np.interp``.
+    """
+    c = min(max(float(charge_pct), 0.0), 100.0)
+    i = min(bisect.bisect_right(_PCT, c), len(_PCT) - 1)
+    p0, p1, v0, v1 = _PCT[i - 1], _PCT[i], _VOLTS[i - 1], _VOLTS[i]
+    return v0 + (v1 - v0) * (c - p0) / (p1 - p0)

@@ -368,14 +368,13 @@ def measure_floor(floor: HostFloor, progress=None) -> Tuple[Dict[str, object], T
 
 def floor_from_config(files: Sequence[str], rate_hz: float, seconds: float) -> HostFloor:
     """A measurement at the scheduling config/scheduling.yaml gives the controller and sim."""
+    from ..nodes.scheduling import SchedulingRequest
     from .graph import node_parameters
-    chain = node_parameters('controller', files)
-    sim = node_parameters('sim', files)
+    chain = SchedulingRequest.from_params(node_parameters('controller', files))
+    sim = SchedulingRequest.from_params(node_parameters('sim', files))
     return HostFloor(rate_hz=rate_hz, seconds=seconds,
-                     chain_policy=str(chain.get('scheduling.policy', 'other')),
-                     chain_priority=int(chain.get('scheduling.priority', 0)),
-                     sim_policy=str(sim.get('scheduling.policy', 'other')),
-                     sim_priority=int(sim.get('scheduling.priority', 0)))
+                     chain_policy=chain.policy, chain_priority=chain.priority,
+                     sim_policy=sim.policy, sim_priority=sim.priority)
 
 
 def plot_floor(samples: TimingSamples, figures: Dict[str, object], path: str) -> str:
