@@ -12,3 +12,13 @@ estimator:
       qd_diag: [1.0, 1.0e-3, 1.0e-3]
       gain: time_varying         # or steady_state (DARE gain for the mocap+attitude step)
       max_age_s: 0.1             # older measurements are rejected and counted
+      # What an estimate is built on (estimator/state mocap_age_s, health): 'measured' while
+      # its newest motion-capture correction is at most measured_age_s old, 'predicting' up to
+      # max_prediction_s, then 'lost' (mission and controller treat it as a lost link).
+      measured_age_s: 0.05       # [s] (2.5 frames at 50 Hz)
+      max_prediction_s: 0.5      # [s] (as freshness.mocap_timeout_s)
+      # Innovation gate on the measured quadrotor position (3 dof chi-square); 0 = off.
+      # sigma(t) = hypot(gate_sigma_m, gate_accel_mps2 t^2 / 2), t since the last correction.
+      gate_chi2: 16.27           # P(reject a consistent pose) = 1e-3 [-]
+      gate_sigma_m: 0.03         # innovation sigma per axis right after a correction [m]
+      gate_accel_mps2: 1.0       # unmodelled acceleration that widens the gate [m/s^2]

@@ -108,3 +108,93 @@ def test_disturbance_states_estimate_u_hat_not_copy(vehicle, setup):
     assert est.u_hat[0] == pytest.approx(vehicle.f_eq, abs=0.02)
     assert est.disturbance[0] == pytest.approx(vehicle.f_eq - applied[0], abs=0.02)
     assert abs(est.u_hat[0] - applied[0]) > 0.4
+
+
+def _hover_filter(vehicle, ep, **changes):
+    import dataclasses
+    model = discretise(linearise(vehicle), 0.01)
+    kf = DualRateKalman(model, dataclasses.replace(ep, **changes))
+    return kf
+
+
+def _hover_steps(kf, vehicle, t0, seconds, mocap=True, z=1.0, rng=None):
+    """Hover at (0, 0, z): mocap every 2nd step (50 Hz), attitude every step."""
+    est = None
+    for k in range(int(round(seconds * 100))):
+        t = t0 + k * 0.01
+        if mocap and k % 2 == 0:
+            noise = np.zeros(3) if rng is None else rng.normal(0.0, 1e-3, 3)
+            kf.add_measurement(MOCAP, t, [noise[0], noise[1], z + noise[2], 0.0, 0.0])
+        kf.add_measurement(ATTITUDE, t, [0.0, 0.0])
+        est = kf.step(t, vehicle.u_eq)
+    return est
+
+
+@pytest.mark.parametrize('gain', ['time_varying', 'steady_state'])
+def test_health_ages_from_measured_to_lost_and_covariance_grows(vehicle, setup, gain):
+    _, ep = setup
+    kf = _hover_filter(vehicle, ep, gain=gain)
+    est = _hover_steps(kf, vehicle, 0.0, 2.0)
+    assert est.health == 'measured' and est.mocap_age_s <= 0.02 + 1e-9
+    p_measured = est.covariance_diag[:3].copy()
+    # Attitude keeps coming, motion capture stops: predicting, then lost.
+    healths, ages = [], []
+    for k in range(80):
+        t = 2.0 + k * 0.01
+        kf.add_measurement(ATTITUDE, t, [0.0, 0.0])
+        e = kf.step(t, vehicle.u_eq)
+        healths.append(e.health)
+        ages.append(e.mocap_age_s)
+    assert np.all(np.diff(ages) > 0)
+    assert healths[2] == 'measured' and healths[10] == 'predicting'
+    assert healths[-1] == 'lost'
+    first_lost = healths.index('lost')
+    assert ages[first_lost] > ep.max_prediction_s >= ages[first_lost - 1]
+    # The position variance grows while it predicts, also with the steady-state gains.
+    assert np.all(e.covariance_diag[:3] > 10.0 * p_measured)
+
+
+def test_gate_rejects_a_replayed_pose_and_counts_it(vehicle, setup):
+    _, ep = setup
+    kf = _hover_filter(vehicle, ep)
+    _hover_steps(kf, vehicle, 0.0, 2.0, rng=np.random.default_rng(3))
+    assert kf.stats.rejected_gate == 0
+    # An old frame from the floor (z -0.45 m) between genuine ones.
+    kf.add_measurement(MOCAP, 2.0, [0.0, 0.0, -0.45, 0.0, 0.0])
+    est = kf.step(2.0, vehicle.u_eq)
+    assert kf.stats.rejected_gate == 1 and not est.mocap_used
+    assert abs(est.xi[2] - 1.0) < 0.01
+    est = _hover_steps(kf, vehicle, 2.01, 1.0, rng=np.random.default_rng(4))
+    assert kf.stats.rejected_gate == 1 and est.health == 'measured'
+    assert abs(est.xi[2] - 1.0) < 0.01
+
+
+def test_persistent_rejection_is_loss_not_a_jump(vehicle, setup):
+    _, ep = setup
+    kf = _hover_filter(vehicle, ep)
+    _hover_steps(kf, vehicle, 0.0, 2.0)
+    # Every pose from now on is 1 m off: never taken as a position, the estimate ages out.
+    est = _hover_steps(kf, vehicle, 2.0, ep.max_prediction_s, z=2.0)
+    assert est.health == 'lost'
+    assert abs(est.xi[2] - 1.0) < 0.05
+    assert kf.stats.rejected_gate >= 25 and kf.stats.gate_rejections_in_row >= 25
+    # Once lost, the next pose starts the estimate again where motion capture says.
+    est = _hover_steps(kf, vehicle, 2.0 + ep.max_prediction_s, 0.5, z=2.0)
+    assert kf.stats.reacquisitions == 1
+    assert est.health == 'measured' and abs(est.xi[2] - 2.0) < 0.01
+
+
+def test_gate_off_takes_every_pose(vehicle, setup):
+    _, ep = setup
+    kf = _hover_filter(vehicle, ep, gate_chi2=0.0)
+    _hover_steps(kf, vehicle, 0.0, 2.0)
+    kf.add_measurement(MOCAP, 2.0, [0.0, 0.0, -0.45, 0.0, 0.0])
+    est = kf.step(2.0, vehicle.u_eq)
+    assert est.mocap_used and kf.stats.rejected_gate == 0 and est.xi[2] < 0.9
+
+
+def test_health_limits_are_checked(params):
+    from slungload_ros.core.errors import ParameterError
+    bad = dict(params, **{'estimator.measured_age_s': 0.6, 'estimator.max_prediction_s': 0.5})
+    with pytest.raises(ParameterError, match='measured_age_s'):
+        EstimatorParams.from_params(bad)

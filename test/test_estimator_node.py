@@ -376,3 +376,49 @@ def test_polled_inputs_are_taken_before_the_first_mocap_frame(rig):
     assert n.rejected['attitude'].get('frame_id', 0) >= 1
     assert n._u[0] == 4.0 and n._u_ns <= rig.now_ns()
     assert not n.kf.initialised  # no frame yet: no step took them
+
+
+def _stream_attitude_only(rig, seconds):
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        rig.pub_att.publish(rig.imu(rig.now_ns(), 0.0, 0.0))
+        rig.ex.spin_once(timeout_sec=0.005)
+
+
+def test_estimate_says_what_it_is_built_on_when_mocap_stops(rig):
+    from slungload_ros.nodes.estimator_node import STATE_FIELDS
+    quad = np.array([0.0, 0.0, 1.0])
+    rig.stream(1.0, quad, quad + np.array([0.0, 0.0, -1.12]))
+    i_age, i_health = STATE_FIELDS.index('mocap_age_s'), STATE_FIELDS.index('health')
+    last = rig.states[-1].position
+    assert last[i_health] == 0.0 and 0.0 <= last[i_age] <= 0.05
+    var_measured = rig.odom[-1].pose.covariance[14]
+    n = len(rig.states)
+    # The mocap bridge dies: attitude goes on, the filter predicts, then gives up.
+    _stream_attitude_only(rig, 0.9)
+    after = rig.states[n:]
+    healths = [m.position[i_health] for m in after]
+    ages = [m.position[i_age] for m in after]
+    assert 1.0 in healths and healths[-1] == 2.0
+    assert ages[-1] > 0.5 and all(b >= a for a, b in zip(ages, ages[1:]))
+    # Odometry's covariance grows while it predicts.
+    assert rig.odom[-1].pose.covariance[14] > 10.0 * var_measured
+    assert rig.spin_until(lambda: rig.diag_values('filter')[1].get('health') == 'lost', 2.5)
+    st, vals = rig.diag_values('filter')
+    assert st.level == b'\x02' and 'lost' in st.message
+
+
+def test_a_pose_the_filter_cannot_explain_is_gated_and_counted(rig):
+    quad = np.array([0.0, 0.0, 1.0])
+    load = quad + np.array([0.0, 0.0, -1.12])
+    rig.stream(1.0, quad, load)
+    # One replayed frame from the floor, stamped now like a genuine one.
+    ns = rig.now_ns()
+    floor = np.array([0.0, 0.0, -0.45])
+    rig.pub_quad.publish(rig.pose(ns, floor))
+    rig.pub_load.publish(rig.pose(ns, floor + np.array([0.3, 0.0, -0.05])))
+    rig.stream(0.5, quad, load)
+    z = [m.position[2] for m in rig.states[-60:]]
+    assert max(abs(v - 1.0) for v in z) < 0.01
+    assert rig.node.kf.stats.rejected_gate == 1
+    assert rig.spin_until(lambda: rig.diag_values('filter')[1].get('rejected_gate') == '1', 2.5)

@@ -9,6 +9,17 @@ still shrink P with no measurement).
 With ``disturbance_states=True`` the state is augmented with a constant input disturbance d
 (``xi+ = A xi + B (u + d)``, ``d+ = d``), so ``u_hat = u_applied + d_hat`` is *estimated*, as
 MPC-du needs (Sec. 3-4-4), not copied from the last command.
+
+Every estimate says what it is built on (not in the thesis): the age of the newest
+motion-capture correction it used, and a health of MEASURED, PREDICTING or LOST
+(``measured_age_s``, ``max_prediction_s``). Motion capture is the only measurement of
+position, so an estimate past ``max_prediction_s`` is a model run open loop and must not be
+flown on. A chi-square gate on the position innovation rejects poses the filter cannot explain
+(a replayed or foreign frame); a rejected pose is not a correction, so persistent rejection
+ages the estimate into LOST instead of moving it. The gate cannot use the filter's own S: the
+thesis's R (0.1 m^2 on positions, sigma 0.32 m) would pass a 1 m jump, so it uses a physical
+model of the innovation (``gate_sigma_m``, widened by ``gate_accel_mps2`` with the time since
+the last correction).
 """
 
 from dataclasses import dataclass, field
@@ -21,11 +32,28 @@ from .linear import LinearModel
 from .model import N_INPUTS, N_STATES
 from .params import EstimatorParams
 
-__all__ = ['StateEstimate', 'EstimatorStats', 'DualRateKalman', 'MOCAP', 'ATTITUDE']
+__all__ = ['StateEstimate', 'EstimatorStats', 'DualRateKalman', 'MOCAP', 'ATTITUDE',
+           'MEASURED', 'PREDICTING', 'LOST', 'HEALTH_CODES', 'health_from_code']
 
 MOCAP = 'mocap'
 ATTITUDE = 'attitude'
 _ROWS = {MOCAP: slice(0, 5), ATTITUDE: slice(5, 7)}
+
+#: Health of an estimate: corrected by motion capture recently, predicting on the model alone
+#: for a while, or predicting for longer than ``max_prediction_s``.
+MEASURED = 'measured'
+PREDICTING = 'predicting'
+LOST = 'lost'
+#: The number that carries the health on estimator/state (msg_docs/topics.md).
+HEALTH_CODES = {MEASURED: 0, PREDICTING: 1, LOST: 2}
+
+
+def health_from_code(code: float) -> str:
+    """The health for its code on estimator/state; anything unknown counts as LOST."""
+    for name, value in HEALTH_CODES.items():
+        if code == value:
+            return name
+    return LOST
 
 
 @dataclass
@@ -41,6 +69,9 @@ class StateEstimate:
         covariance_diag: Diagonal of P, shape (14,) or (17,).
         mocap_used: Whether a motion-capture correction was applied this step.
         attitude_used: Whether an attitude correction was applied this step.
+        mocap_age_s: Filter time since the newest motion-capture correction used [s] (inf
+            before the first).
+        health: MEASURED, PREDICTING or LOST (see the module docstring).
     """
 
     stamp: float
@@ -50,6 +81,8 @@ class StateEstimate:
     covariance_diag: np.ndarray
     mocap_used: bool = False
     attitude_used: bool = False
+    mocap_age_s: float = float('inf')
+    health: str = LOST
 
 
 @dataclass
@@ -62,6 +95,12 @@ class EstimatorStats:
     rejected_stale: int = 0
     rejected_out_of_order: int = 0
     rejected_invalid: int = 0
+    #: Motion-capture poses rejected by the innovation gate.
+    rejected_gate: int = 0
+    #: Gate rejections in a row, reset by the next accepted pose.
+    gate_rejections_in_row: int = 0
+    #: Times a pose re-initialised the position after the estimate was LOST.
+    reacquisitions: int = 0
     nis_mocap_mean: float = 0.0
     nis_attitude_mean: float = 0.0
     innovation_rms: dict = field(default_factory=dict)
@@ -114,6 +153,9 @@ class DualRateKalman:
         self.stamp = stamp
         self._pending = {}
         self._last_stamp = {MOCAP: -np.inf, ATTITUDE: -np.inf}
+        # Measurement time of the newest motion-capture pose used in a correction.
+        self._mocap_used_stamp = stamp if xi0 is not None else -np.inf
+        self._pending_mocap_stamp = -np.inf
         self._nis = {MOCAP: [0, 0.0], ATTITUDE: [0, 0.0]}
         self._sq = {MOCAP: np.zeros(5), ATTITUDE: np.zeros(2)}
         self.initialised = xi0 is not None
@@ -181,10 +223,38 @@ class DualRateKalman:
         self._last_stamp[kind] = stamp
         # Several attitude samples may arrive per step: the newest one carries the most news.
         self._pending[kind] = v
-        if kind == MOCAP and not self.initialised:
-            self.x[:5] = v
-            self.initialised = True
+        if kind == MOCAP:
+            self._pending_mocap_stamp = stamp
+            if not self.initialised:
+                self.x[:5] = v
+                self.initialised = True
+                self._mocap_used_stamp = stamp
         return True
+
+    def mocap_age(self, now: Optional[float] = None) -> float:
+        """Time since the newest motion-capture pose used in a correction [s] (inf before)."""
+        t = self.stamp if now is None else now
+        return max(0.0, t - self._mocap_used_stamp) if np.isfinite(self._mocap_used_stamp) \
+            else float('inf')
+
+    def health(self, now: Optional[float] = None) -> str:
+        """MEASURED, PREDICTING or LOST at filter time ``now`` (default: the last step)."""
+        age = self.mocap_age(now)
+        if age <= self.params.measured_age_s:
+            return MEASURED
+        if age <= self.params.max_prediction_s:
+            return PREDICTING
+        return LOST
+
+    def _gate(self, y: np.ndarray) -> bool:
+        """Whether the motion-capture pose ``y`` passes the innovation gate (3 dof)."""
+        p = self.params
+        if p.gate_chi2 <= 0.0:
+            return True
+        t = self.mocap_age()
+        sigma = float(np.hypot(p.gate_sigma_m, 0.5 * p.gate_accel_mps2 * t * t))
+        e = y[0:3] - self.x[0:3]
+        return float(e @ e) / (sigma * sigma) <= p.gate_chi2
 
     def predict(self, u_applied) -> None:
         """Time update (Eq. 3-3) with the absolute input applied over the last period."""
@@ -195,6 +265,25 @@ class DualRateKalman:
 
     def correct(self) -> tuple:
         """Measurement update (Eq. 3-4, 3-5) with the groups that are new since last step."""
+        if MOCAP in self._pending:
+            y = self._pending[MOCAP]
+            if self.health() == LOST:
+                # Nothing the filter holds is worth defending: start again from the pose, at
+                # rest (the velocities of a long prediction are as wrong as its positions).
+                self.x[:5] = y
+                self.x[5:10] = 0.0
+                self.P = self.params.P0 * np.eye(self.n)
+                self._mocap_used_stamp = self._pending_mocap_stamp
+                self.stats.reacquisitions += 1
+                self.stats.gate_rejections_in_row = 0
+                del self._pending[MOCAP]
+            elif not self._gate(y):
+                self.stats.rejected_gate += 1
+                self.stats.gate_rejections_in_row += 1
+                del self._pending[MOCAP]
+            else:
+                self.stats.gate_rejections_in_row = 0
+                self._mocap_used_stamp = self._pending_mocap_stamp
         kinds = [k for k in (MOCAP, ATTITUDE) if k in self._pending]
         if not kinds:
             return False, False
@@ -206,14 +295,15 @@ class DualRateKalman:
             key = 'both' if len(kinds) == 2 else kinds[0]
             K, S = self._steady[key]
             self.x = self.x + K @ innov
-            self.P = self.P_steady.copy()
         else:
             S = C @ self.P @ C.T + self.R[np.ix_(rows, rows)]
             K = np.linalg.solve(S, C @ self.P).T
             self.x = self.x + K @ innov
-            # Joseph form: keeps P symmetric and positive over long runs.
-            ikc = np.eye(self.n) - K @ C
-            self.P = ikc @ self.P @ ikc.T + K @ self.R[np.ix_(rows, rows)] @ K.T
+        # Joseph form: keeps P symmetric and positive over long runs, and is right for any
+        # gain, so with the steady-state gains P still grows while motion capture is missing
+        # (it equals P_steady on the nominal measurement pattern).
+        ikc = np.eye(self.n) - K @ C
+        self.P = ikc @ self.P @ ikc.T + K @ self.R[np.ix_(rows, rows)] @ K.T
         offset = 0
         for k in kinds:
             n = 5 if k == MOCAP else 2
@@ -250,7 +340,7 @@ class DualRateKalman:
             d = np.zeros(N_INPUTS)
             u_hat = None
         return StateEstimate(self.stamp, xi, u_hat, d, np.diag(self.P).copy(),
-                             mocap_used, attitude_used)
+                             mocap_used, attitude_used, self.mocap_age(), self.health())
 
     def innovation_rms(self) -> dict:
         """RMS innovation per output group since reset (m and rad)."""

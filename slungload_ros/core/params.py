@@ -297,6 +297,17 @@ class EstimatorParams:
         max_age_s: Measurements older than this (w.r.t. the filter clock) are rejected.
         mocap_every: Control steps per mocap frame (rates.control_hz / rates.mocap_hz), the
             period of the measurement pattern the steady-state gains are computed for.
+        measured_age_s: An estimate whose newest motion-capture correction is at most this
+            old is 'measured'; older, it is 'predicting' [s].
+        max_prediction_s: Past this without a motion-capture correction the estimate is
+            'lost': it no longer claims to know where the vehicle is [s].
+        gate_chi2: Chi-square threshold (3 degrees of freedom) of the innovation gate on the
+            measured quadrotor position; 0 turns the gate off [-].
+        gate_sigma_m: Standard deviation per axis of a position innovation right after a
+            correction (marker noise plus one frame of model error) [m].
+        gate_accel_mps2: Unmodelled acceleration that widens the gate with the time t since
+            the last correction: sigma(t) = hypot(gate_sigma_m, gate_accel_mps2 t^2 / 2)
+            [m/s^2].
     """
 
     Q: np.ndarray
@@ -306,6 +317,11 @@ class EstimatorParams:
     gain: str = 'time_varying'
     max_age_s: float = 0.1
     mocap_every: int = 2
+    measured_age_s: float = 0.05
+    max_prediction_s: float = 0.5
+    gate_chi2: float = 16.27
+    gate_sigma_m: float = 0.03
+    gate_accel_mps2: float = 1.0
 
     @classmethod
     def from_params(cls, p: dict) -> 'EstimatorParams':
@@ -319,7 +335,20 @@ class EstimatorParams:
                    Qd=_weights(p, 'estimator.qd_diag', 3, default=[1e-4, 1e-6, 1e-6]),
                    gain=gain,
                    max_age_s=_float(p, 'estimator.max_age_s', 0.1, lo=0.0, strict_lo=True),
-                   mocap_every=max(1, int(round(rates(p)[0] / rates(p)[1]))))
+                   mocap_every=max(1, int(round(rates(p)[0] / rates(p)[1]))),
+                   measured_age_s=_float(p, 'estimator.measured_age_s', 0.05, lo=0.0,
+                                         strict_lo=True),
+                   max_prediction_s=_float(p, 'estimator.max_prediction_s', 0.5, lo=0.0,
+                                           strict_lo=True),
+                   gate_chi2=_float(p, 'estimator.gate_chi2', 16.27, lo=0.0),
+                   gate_sigma_m=_float(p, 'estimator.gate_sigma_m', 0.03, lo=0.0,
+                                       strict_lo=True),
+                   gate_accel_mps2=_float(p, 'estimator.gate_accel_mps2', 1.0, lo=0.0))
+
+    def __post_init__(self):
+        if self.measured_age_s > self.max_prediction_s:
+            raise ParameterError(f'estimator.measured_age_s: {self.measured_age_s} s must not '
+                                 f'exceed estimator.max_prediction_s {self.max_prediction_s} s')
 
 
 @dataclass(frozen=True)

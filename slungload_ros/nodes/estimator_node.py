@@ -36,14 +36,14 @@ from builtin_interfaces.msg import Time
 from sensor_msgs.msg import Imu, JointState
 
 from ..core.errors import ParameterError, SlungLoadError
-from ..core.estimator import ATTITUDE, MOCAP, DualRateKalman
+from ..core.estimator import ATTITUDE, HEALTH_CODES, MEASURED, MOCAP, DualRateKalman
 from ..core.filter_clock import PhaseLockedClock
 from ..core.ground_contact import GroundContact
 from ..core.kinematics import swing_angles
 from ..core.linear import discretise, linearise
 from ..core.params import EstimatorParams, VehicleParams, default_config_dir, rates
 from ..links.attitude_frames import AttitudeError, quaternion_to_matrix
-from .graph_diagnostics import (OK, WARN, DiagnosticThresholds, RateMeter, above_level,
+from .graph_diagnostics import (ERROR, OK, WARN, DiagnosticThresholds, RateMeter, above_level,
                                 make_array, make_status, rate_level, ratio_level, worst)
 from .params import declare_flat, load_defaults, reject_runtime_changes
 from .executors import run_node
@@ -111,6 +111,7 @@ class EstimatorNode(Node):
         self.received = {k: 0 for k in _INPUTS}
         self.rejected: Dict[str, Dict[str, int]] = {k: {} for k in _INPUTS}
         self.unpaired = 0
+        self._health = 'none'
         t0 = self._now_ns() * 1e-9
         self._meters = {k: RateMeter(t0) for k in ('pairs', 'attitude', 'command', 'steps')}
         self._win = {'rx': dict(self.received), 'rej': 0, 'nis': (0, 0.0, 0, 0.0)}
@@ -355,6 +356,15 @@ class EstimatorNode(Node):
             rot = self._rot.copy()
             orientation = self._orientation
         self._meters['steps'].tick()
+        if est.health != self._health:
+            text = (f'estimate {self._health} -> {est.health} (newest motion-capture '
+                    f'correction {est.mocap_age_s:.2f} s old)')
+            # rclpy binds one severity to each logging call site, hence two calls.
+            if est.health == MEASURED:
+                self.get_logger().info(text)
+            else:
+                self.get_logger().warning(text)
+            self._health = est.health
         self._publish(stamp, est, var, rot, orientation)
 
     def _publish(self, stamp: int, est, var, rot, orientation) -> None:
@@ -365,7 +375,9 @@ class EstimatorNode(Node):
         st.header.stamp = t
         st.header.frame_id = self.world
         st.name = list(STATE_FIELDS)
-        st.position = [float(v) for v in np.concatenate([xi, u_hat, est.disturbance])]
+        age = est.mocap_age_s if math.isfinite(est.mocap_age_s) else -1.0
+        st.position = [float(v) for v in np.concatenate([xi, u_hat, est.disturbance])] + [
+            float(age), float(HEALTH_CODES[est.health])]
         self.pub_state.publish(st)
 
         od = Odometry()
@@ -417,6 +429,9 @@ class EstimatorNode(Node):
             n_m, m_m = stats.mocap_updates, stats.nis_mocap_mean
             n_a, m_a = stats.attitude_updates, stats.nis_attitude_mean
             kf_rej = (stats.rejected_stale, stats.rejected_out_of_order, stats.rejected_invalid)
+            gate = (stats.rejected_gate, stats.reacquisitions)
+            health = self._health
+        d_gate = gate[0] - self._win.get('gate', 0)
         rej_total = sum(sum(v.values()) for v in rejected.values())
         rx_total = sum(received.values())
         w = self._win
@@ -426,7 +441,8 @@ class EstimatorNode(Node):
         # Windowed NIS from the running means: (n2 m2 - n1 m1) / (n2 - n1).
         nis_m = (n_m * m_m - pn_m * pm_m) / (n_m - pn_m) / 5.0 if n_m > pn_m else 0.0
         nis_a = (n_a * m_a - pn_a * pm_a) / (n_a - pn_a) / 2.0 if n_a > pn_a else 0.0
-        self._win = {'rx': received, 'rej': rej_total, 'nis': (n_m, m_m, n_a, m_a)}
+        self._win = {'rx': received, 'rej': rej_total, 'nis': (n_m, m_m, n_a, m_a),
+                     'gate': gate[0]}
 
         levels = [rate_level(rates_now['pairs'], self.mocap_hz, th),
                   rate_level(rates_now['attitude'], self.attitude_hz, th),
@@ -449,8 +465,15 @@ class EstimatorNode(Node):
         lv_f = worst([rate_level(rates_now['steps'], self.control_hz, th),
                       above_level(nis_m, th.nis_warn, th.nis_error),
                       above_level(nis_a, th.nis_warn, th.nis_error)])
+        if d_gate:
+            lv_f = worst([lv_f, WARN])
         if not initialised:
             lv_f, msg_f = WARN, 'waiting for the first motion-capture frame (both bodies)'
+        elif health != MEASURED:
+            lv_f = worst([lv_f, WARN if health == 'predicting' else ERROR])
+            msg_f = f'estimate {health}: no motion-capture correction for a while'
+        elif d_gate:
+            msg_f = f'{d_gate} motion-capture poses rejected by the innovation gate'
         else:
             msg_f = ('filter nominal' if lv_f == OK else
                      f'steps {rates_now["steps"]:.0f}/{self.control_hz:.0f} Hz, NIS per value '
@@ -460,7 +483,9 @@ class EstimatorNode(Node):
                  'nis_per_value_mocap': nis_m, 'nis_per_value_attitude': nis_a,
                  'mocap_updates': n_m, 'attitude_updates': n_a,
                  'rejected_stale': kf_rej[0], 'rejected_out_of_order': kf_rej[1],
-                 'rejected_invalid': kf_rej[2]}
+                 'rejected_invalid': kf_rej[2], 'health': health,
+                 'rejected_gate': gate[0], 'rejected_gate_window': d_gate,
+                 'reacquisitions': gate[1]}
         for i, name in enumerate(('x', 'y', 'z', 'theta_l', 'phi_l')):
             fvals[f'innovation_rms_{name}'] = float(rms[MOCAP][i])
         for i, name in enumerate(('phi', 'theta')):

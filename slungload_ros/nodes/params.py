@@ -92,6 +92,16 @@ PARAMETERS: Dict[str, ParamSpec] = {
                          choices=('time_varying', 'steady_state')),
     'estimator.max_age_s': _P('Measurements older than this w.r.t. the filter are rejected '
                               '[s]', 1e-4, 10.0),
+    'estimator.measured_age_s': _P('Estimate health is measured while its newest motion-capture '
+                                   'correction is at most this old [s]', 1e-3, 10.0),
+    'estimator.max_prediction_s': _P('Past this without a motion-capture correction the '
+                                     'estimate is lost [s]', 1e-3, 10.0),
+    'estimator.gate_chi2': _P('Chi-square threshold (3 dof) of the position innovation gate; '
+                              '0 = off', 0.0, 1e6),
+    'estimator.gate_sigma_m': _P('Position innovation sigma per axis right after a correction '
+                                 '[m]', 1e-4, 10.0),
+    'estimator.gate_accel_mps2': _P('Unmodelled acceleration that widens the gate with the '
+                                    'time since the last correction [m/s^2]', 0.0, 100.0),
     # controller.yaml
     'controller.type': _P('Formulation: lqi, mpc_i or mpc_du (the estimator adds '
                           'disturbance states for mpc_du)', choices=('lqi', 'mpc_i', 'mpc_du')),
