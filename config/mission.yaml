@@ -29,6 +29,10 @@
       mocap_timeout_s: 0.5       # no pose of either body for this long [s]
       attitude_timeout_s: 0.5    # no drone/attitude for this long [s]
       estimate_timeout_s: 0.3    # no estimator/state for this long [s]
+      # The controller stops commanding (in any state but Off) when mission/heartbeat is
+      # older than this: a dead mission supervises nothing (the drone bridge then asks the
+      # autopilot to land).
+      mission_timeout_s: 0.5     # [s]
       # The mission's own update did not run for this long while flying -> land: the whole
       # station stalled (its setpoints stopped too). A shorter stall is not taken for link
       # loss; the link timeouts then count from its end.
@@ -43,9 +47,14 @@
       touchdown_speed_mps: 0.1   # ... or once stalled: |vz| below this
       touchdown_hold_s: 0.5      #     for this long
       stall_error_m: 0.2         #     while this far above the descending set point [m]
-      open_loop_thrust_ratio: 0.95  # no estimate: thrust = ratio * (m_Q + m_L) g, zero tilt
-      open_loop_margin_s: 1.0    # ... for sqrt(2 h / (g (1 - ratio))) + margin [s]
-      open_loop_max_s: 6.0       # ... but never longer, then minimum thrust [s]
+      # No estimate in flight (none for freshness.estimate_timeout_s, or health 'lost'):
+      # autopilot: the controller stops commanding and the drone bridge hands the vehicle to
+      # the autopilot's land mode (PX4 AUTO.LAND, ArduPilot LAND: IMU and barometer);
+      # open_loop: the descent below, for an autopilot without a land mode (profile generic).
+      on_estimate_loss: autopilot   # autopilot | open_loop
+      open_loop_thrust_ratio: 0.95  # open_loop: thrust = ratio * (m_Q + m_L) g, zero tilt
+      open_loop_margin_s: 1.0    # ... expected to reach the floor in sqrt(2 h / (g (1 - ratio)))
+      open_loop_max_s: 6.0       #     + margin, at most this [s]; the thrust is never cut
       spool_down_s: 0.5          # after touchdown: thrust falls hover -> minimum in this time [s]
     diagnostics:
       period_s: 1.0              # /diagnostics publication period [s]

@@ -46,6 +46,11 @@ class Rig:
         self.pub_phase = pr.create_publisher(String, 'mission/phase', LATCHED)
         self.pub_ref = pr.create_publisher(PointStamped, 'mission/reference', LATCHED)
         self.pub_est = pr.create_publisher(JointState, 'estimator/state', STREAM)
+        # The mission's heartbeat: beats while spinning unless a test silences it.
+        self.pub_hb = pr.create_publisher(String, 'mission/heartbeat', STREAM)
+        self.beating = True
+        self.hb_state = 'Off'
+        self._next_beat = 0.0
         self.cmds, self.solver, self.diag = [], [], []
         pr.create_subscription(JointState, 'control/attitude_thrust',
                                lambda m: self.cmds.append((time.monotonic(), m)), STREAM)
@@ -59,7 +64,14 @@ class Rig:
         self.node.destroy_node()
         self.probe.destroy_node()
 
+    def beat(self):
+        now = time.monotonic()
+        if self.beating and now >= self._next_beat:
+            self.pub_hb.publish(self.String(data=self.hb_state))
+            self._next_beat = now + 0.05
+
     def mission(self, state, phase, ref=None):
+        self.hb_state = state
         self.pub_state.publish(self.String(data=state))
         self.pub_phase.publish(self.String(data=phase))
         if ref is not None:
@@ -72,7 +84,7 @@ class Rig:
                         and (ref is None or node.reference is not None
                              and np.allclose(node.reference, ref)), 2.0)
 
-    def estimate(self, xi, u_hat=(math.nan,) * 3, ns=None):
+    def estimate(self, xi, u_hat=(math.nan,) * 3, ns=None, health=0.0, mocap_age_s=0.01):
         from builtin_interfaces.msg import Time
         from slungload_ros.nodes.estimator_node import STATE_FIELDS
         ns = self.probe.get_clock().now().nanoseconds if ns is None else ns
@@ -80,27 +92,30 @@ class Rig:
         m.header.stamp = Time(sec=ns // 10**9, nanosec=ns % 10**9)
         m.header.frame_id = 'map'
         m.name = list(STATE_FIELDS)
-        m.position = [float(v) for v in list(xi) + list(u_hat) + [0.0, 0.0, 0.0]]
+        m.position = [float(v) for v in list(xi) + list(u_hat) + [0.0, 0.0, 0.0]
+                      + [mocap_age_s, health]]
         self.pub_est.publish(m)
         return ns
 
     def spin_until(self, pred, timeout=3.0):
         end = time.monotonic() + timeout
         while time.monotonic() < end:
+            self.beat()
             self.ex.spin_once(timeout_sec=0.01)
             if pred():
                 return True
         return pred()
 
-    def feed(self, seconds, xi, u_hat=(math.nan,) * 3, hz=100.0):
+    def feed(self, seconds, xi, u_hat=(math.nan,) * 3, hz=100.0, **kw):
         """Publish estimates at ``hz`` for ``seconds``; returns their stamps."""
         stamps = []
         end = time.monotonic() + seconds
         nxt = time.monotonic()
         while time.monotonic() < end:
             if time.monotonic() >= nxt:
-                stamps.append(self.estimate(xi, u_hat))
+                stamps.append(self.estimate(xi, u_hat, **kw))
                 nxt += 1.0 / hz
+            self.beat()
             self.ex.spin_once(timeout_sec=0.002)
         return stamps
 
@@ -274,26 +289,84 @@ def test_landing_then_landed(rig):
     assert f_idle[-1] == rig.vehicle.f_min
 
 
-def test_stale_estimate_in_flight_descends_open_loop(rig):
+def test_stale_estimate_in_flight_stops_commanding(rig):
     rig.mission('Hover', 'hovering', (0.0, 0.0, 1.0))
     rig.feed(0.3, hover_xi(1.0))
     # Let the command of the last estimate arrive, so that what follows is the watchdog's.
     rig.spin_until(lambda: False, 0.05)
-    rig.cmds.clear()
     last_rx_ns = rig.node._last_rx_ns
     timeout = rig.node.params['freshness.estimate_timeout_s']
-    assert rig.spin_until(lambda: len(rig.cmds) > 20, timeout + 1.0)
-    # On the controller's clock: not before the timeout since the last estimate it received
-    # (the harness's own clock would add its spin after the last publication).
-    assert stamp_of(rig.cmds[0][1]) - last_rx_ns >= timeout * 1e9
-    ratio = rig.node.params['landing.open_loop_thrust_ratio']
-    for _, m in rig.cmds:
-        assert m.position[0] == pytest.approx(ratio * rig.vehicle.f_eq)
-        assert m.position[1] == 0.0 and m.position[2] == 0.0
-    assert law_of(rig) == 2
-    # Estimates back: closed loop again.
+    assert rig.spin_until(lambda: rig.node.mode == 'stopped', timeout + 1.0)
+    # On the controller's clock: not before the timeout since the last estimate it received.
+    assert rig.node.get_clock().now().nanoseconds - last_rx_ns >= timeout * 1e9
+    rig.cmds.clear()
+    # Stopped means silent, so that the drone bridge hands over to the autopilot's landing.
+    assert not rig.spin_until(lambda: rig.cmds, 0.3)
+    assert rig.spin_until(lambda: rig.diag_values('loop')[0] is not None
+                          and 'stopped commanding' in rig.diag_values('loop')[0].message, 2.5)
+    assert rig.diag_values('loop')[0].level == b'\x02'
+    # Estimates back before the bridge's command-loss time: closed loop again.
     rig.feed(0.2, hover_xi(1.0))
-    assert law_of(rig) == 1 and rig.node.mode == 'hover'
+    assert law_of(rig) == 1 and rig.node.mode == 'hover' and rig.node.stop_reason == ''
+
+
+def test_a_lost_estimate_stops_commanding_at_once(rig):
+    rig.mission('Auto', 'holding', (0.0, 0.0, 1.0))
+    rig.feed(0.3, hover_xi(1.0))
+    rig.spin_until(lambda: False, 0.05)
+    n = len(rig.cmds)
+    # Fresh messages, but the estimator says they are predictions past max_prediction_s.
+    t0 = time.monotonic()
+    rig.feed(0.2, hover_xi(1.0), health=2.0, mocap_age_s=0.6)
+    assert rig.node.mode == 'stopped' and 'estimate lost' in rig.node.stop_reason
+    # Not a single command was computed from a lost estimate.
+    late = [m for t, m in rig.cmds[n:] if t > t0 + 0.02]
+    assert late == []
+    rig.feed(0.1, hover_xi(1.0))
+    assert rig.node.mode == 'track'
+
+
+def test_open_loop_loss_action_descends_and_never_cuts(ros, tmp_path):
+    path = tmp_path / 'open_loop.yaml'
+    path.write_text('/**:\n  ros__parameters:\n    landing:\n      on_estimate_loss: open_loop\n'
+                    '      open_loop_max_s: 0.5\n')
+    r = Rig(ros, '--params-file', kind_file(tmp_path, 'lqi'), '--params-file', str(path))
+    try:
+        r.mission('Hover', 'hovering', (0.0, 0.0, 1.0))
+        r.feed(0.3, hover_xi(1.0))
+        r.spin_until(lambda: False, 0.05)
+        r.cmds.clear()
+        timeout = r.node.params['freshness.estimate_timeout_s']
+        # Past the open-loop time (0.5 s) the thrust stays: no estimate proves a touchdown.
+        assert r.spin_until(lambda: len(r.cmds) > 100, timeout + 3.0)
+        ratio = r.node.params['landing.open_loop_thrust_ratio']
+        for _, m in r.cmds:
+            assert m.position[0] == pytest.approx(ratio * r.vehicle.f_eq)
+            assert m.position[1] == 0.0 and m.position[2] == 0.0
+        assert law_of(r) == 2 and r.node.mode == 'open_loop'
+        # Estimates back: closed loop again.
+        r.feed(0.2, hover_xi(1.0))
+        assert law_of(r) == 1 and r.node.mode == 'hover'
+    finally:
+        r.close()
+
+
+def test_a_silent_mission_stops_the_controller(rig):
+    rig.mission('Auto', 'holding', (0.0, 0.0, 1.0))
+    rig.feed(0.3, hover_xi(1.0))
+    assert rig.node.mode == 'track'
+    rig.beating = False
+    timeout = rig.node.params['freshness.mission_timeout_s']
+    t0 = time.monotonic()
+    rig.feed(timeout + 0.3, hover_xi(1.0))
+    assert rig.node.mode == 'stopped' and 'mission silent' in rig.node.stop_reason
+    stop_at = max(t for t, _ in rig.cmds)
+    assert timeout - 0.05 <= stop_at - t0 <= timeout + 0.2
+    # A mission that was stalled, not dead, takes the controller back.
+    rig.beating = True
+    rig.cmds.clear()
+    rig.feed(0.2, hover_xi(1.0))
+    assert rig.cmds and rig.node.mode == 'track'
 
 
 def test_a_station_stall_is_not_taken_for_a_stale_estimate(rig):
@@ -314,9 +387,9 @@ def test_a_station_stall_is_not_taken_for_a_stale_estimate(rig):
         laws = [int(m.position[4]) for m in rig.solver[n:]]
         assert laws and 2 not in laws, laws
         assert rig.node.mode == 'hover'
-        # Without estimates after the stall, the descent starts one timeout after it.
+        # Without estimates after the stall, the controller stops one timeout after it.
         timeout = rig.node.params['freshness.estimate_timeout_s']
-        assert rig.spin_until(lambda: rig.node.mode == 'open_loop', timeout + 1.0)
+        assert rig.spin_until(lambda: rig.node.mode == 'stopped', timeout + 1.0)
     finally:
         rig.node._now_ns = real
 

@@ -172,7 +172,7 @@ def test_touchdown_on_ground_higher_than_configured(params):
     assert not any(det.update(k * TS, z0, -0.3, z0 - 1.0) for k in range(200))
 
 
-def test_open_loop_descent_outlasts_the_fall_then_cuts_thrust(params, vehicle):
+def test_open_loop_descent_outlasts_the_fall_and_never_cuts_thrust(params, vehicle):
     lp = LandingParams.from_params(params)
     gains = HoverGains.from_params(params)
     law = LandingController(vehicle, gains, lp, TS)
@@ -181,20 +181,19 @@ def test_open_loop_descent_outlasts_the_fall_then_cuts_thrust(params, vehicle):
     duration = lp.open_loop_duration(1.0, vehicle.g)
     assert duration == pytest.approx(
         math.sqrt(2.0 / (vehicle.g * (1 - lp.open_loop_thrust_ratio))) + lp.open_loop_margin_s)
-    cmds, z_at_cut = [], None
-    for k in range(int((duration + 1.0) / TS)):
+    cmds = []
+    for k in range(int((duration + 2.0) / TS)):
         c = law.open_loop(50.0 + k * TS, 1.0)
         cmds.append(c)
-        if c.status == 'landed' and z_at_cut is None:
-            z_at_cut = x[2]
         for _ in range(5):
             x = model.step(x, c.u, TS / 5)
     flying = [c for c in cmds if c.status == 'landing_open_loop']
     assert len(flying) == pytest.approx(duration / TS, abs=1)
+    # Nothing proves a touchdown without an estimate: after the expected time the thrust is
+    # held, never cut, and the law does not claim to have landed.
     assert all(c.thrust_n == pytest.approx(lp.open_loop_thrust_ratio * vehicle.f_eq)
-               and c.phi_ref == 0.0 and c.theta_ref == 0.0 for c in flying)
-    assert cmds[-1].thrust_n == vehicle.f_min and law.touched_down
-    assert z_at_cut is not None and z_at_cut <= lp.ground_z_m
+               and c.phi_ref == 0.0 and c.theta_ref == 0.0 for c in cmds)
+    assert cmds[-1].status == 'landing_open_loop_hold' and not law.touched_down
     assert lp.open_loop_duration(1e6, vehicle.g) == lp.open_loop_max_s
     assert lp.open_loop_duration(math.inf, vehicle.g) == lp.open_loop_max_s
 

@@ -106,7 +106,9 @@ class LandingParams:
         open_loop_thrust_ratio: Thrust as a fraction of hover thrust in the open-loop
             descent (no estimate) [-].
         open_loop_margin_s: Added to the free-fall estimate of the open-loop duration [s].
-        open_loop_max_s: Upper bound on the open-loop descent before thrust is cut [s].
+        open_loop_max_s: Upper bound on the expected open-loop descent time [s]; the thrust
+            stays at ``open_loop_thrust_ratio`` after it (it is never cut without an
+            estimate).
         spool_down_s: After touchdown the thrust falls to ``bounds.thrust_min_n`` at the rate
             that takes hover thrust there in this time [s]; 0 cuts it at once.
     """
@@ -477,14 +479,16 @@ class LandingController:
             self._ol_duration = self.p.open_loop_duration(height_m, self.v.g)
             # A later estimate restarts the closed loop from scratch.
             self.t0 = None
-        if self.detector.touched or now - self._ol_start >= self._ol_duration:
-            if not self.detector.touched:
-                self.detector.touched = True
-                self.detector.reason = (f'open-loop descent ended after '
-                                        f'{self._ol_duration:.2f} s')
+        if self.detector.touched:
+            # A touchdown the closed loop saw before the estimate went: that one is real.
             return self._landed(now, yaw)
+        # Without an estimate nothing proves a touchdown, so the thrust is never cut here:
+        # below hover thrust a vehicle on the floor stays there, and one still in the air
+        # keeps sinking slowly. Only a kill (or the autopilot's land detector) stops it.
         self._last_thrust = self.p.open_loop_thrust_ratio * self.v.f_eq
-        return Command(self._last_thrust, 0.0, 0.0, yaw, now, status='landing_open_loop')
+        status = ('landing_open_loop' if now - self._ol_start < self._ol_duration
+                  else 'landing_open_loop_hold')
+        return Command(self._last_thrust, 0.0, 0.0, yaw, now, status=status)
 
 
 class IdleLaw:

@@ -10,9 +10,13 @@ LQI and MPC-I hold the integral of an axis whose set point moves until the vehic
 (controller.integral_hold, core/integral_hold.py). The law runs once per new estimator/state
 and publishes control/attitude_thrust (header.stamp = the estimate's stamp) and control/solver.
 
-A watchdog (control rate, same callback group) covers a silent estimator: in Idle it keeps
-the idle thrust streaming; while flying it switches to the open-loop descent of the landing
-law until estimates come back.
+A watchdog (control rate, same callback group, core/upstream_watch.py) covers the nodes
+before it. A silent mission (mission/heartbeat older than freshness.mission_timeout_s) in any
+state but Off, or a lost estimate while flying (none for freshness.estimate_timeout_s, or one
+whose health is 'lost'), makes it stop commanding, so that the drone bridge hands the vehicle
+to the autopilot's land mode (landing.on_estimate_loss: open_loop flies the landing law's
+open-loop descent instead, for autopilots without one). In Idle without an estimate it keeps
+the idle thrust streaming.
 """
 
 import math
@@ -30,7 +34,7 @@ from std_msgs.msg import String
 
 from ..core.commands import Command, Reference
 from ..core.errors import SlungLoadError
-from ..core.estimator import StateEstimate
+from ..core.estimator import LOST, StateEstimate, health_from_code
 from ..core.factory import build_controller, build_model
 from ..core.flight_laws import (LAW_HOVER, LAW_IDLE, LAW_LAND, LAW_TRACK, HoverController,
                                 HoverGains, IdleLaw, LandingController, LandingParams,
@@ -39,9 +43,9 @@ from ..core.metrics import percentiles
 from ..core.params import ControllerParams, VehicleParams
 from ..core.integral_hold import IntegralHold, IntegralHoldParams
 from ..core.reference_shaping import ReferenceShaper, ShapingParams
-from ..core.station_clock import StationClock
+from ..core.upstream_watch import UpstreamWatch, WatchLimits
 from .estimator_node import ns_to_time, stamp_ns
-from .graph_diagnostics import (OK, WARN, DiagnosticThresholds, RateMeter, above_level,
+from .graph_diagnostics import (ERROR, OK, WARN, DiagnosticThresholds, RateMeter, above_level,
                                 make_array, make_status, rate_level, ratio_level, worst)
 from .params import declare_flat, load_defaults, reject_runtime_changes
 from .executors import run_node
@@ -53,13 +57,16 @@ __all__ = ['ControllerNode', 'SOLVER_NAMES', 'PHASES', 'PENDING', 'mode_for', 'm
 SOURCES = (('vehicle.yaml', 'controller'), ('controller.yaml', 'controller'),
            ('mission.yaml', 'controller'))
 PREFIXES = ('vehicle.', 'attitude.', 'bounds.', 'rates.control_hz', 'thrust_map.',
-            'controller.', 'solver.', 'frames.world', 'freshness.estimate_timeout_s', 'flight.',
+            'controller.', 'solver.', 'frames.world', 'freshness.estimate_timeout_s',
+            'freshness.mission_timeout_s', 'flight.',
             'landing.', 'hover_law.', 'diagnostics.period_s', 'diagnostics.rate_',
             'diagnostics.rejected_', 'diagnostics.solver_', 'diagnostics.fallback_')
 #: control/solver's set point under every law but tracking (read only, never modified).
 _NO_SET_POINT = np.full(3, np.nan)
 _LAW_CODE = {'idle': LAW_IDLE, 'hover': LAW_HOVER, 'land': LAW_LAND, 'open_loop': LAW_LAND,
              'track': LAW_TRACK}
+#: Laws under which the vehicle flies (a lost estimate there is the measurement chain's loss).
+_AIRBORNE = ('hover', 'track', 'track_fallback', 'land', 'open_loop')
 
 
 #: Phases the mission publishes with each state (mission/state and mission/phase are two
@@ -110,8 +117,11 @@ class ControllerNode(Node):
         #: The position set point the tracking law follows (nan outside Auto and Manual).
         self.set_point = _NO_SET_POINT
         self.world = str(p['frames.world'])
-        self.est_timeout_s = float(p['freshness.estimate_timeout_s'])
+        self.watch = UpstreamWatch(WatchLimits.from_params(p))
+        self.est_timeout_s = self.watch.limits.estimate_timeout_s
         self.est_timeout_ns = int(self.est_timeout_s * 1e9)
+        #: Why the controller does not command now ('' while it commands).
+        self.stop_reason = ''
 
         self._lock = threading.Lock()
         self.mission_state: Optional[str] = None
@@ -121,8 +131,6 @@ class ControllerNode(Node):
         self._selected: Optional[str] = None
         self.u_last: Optional[np.ndarray] = None
         self._last_rx_ns: Optional[int] = None
-        # The watchdog's own gaps are station stalls, not a silent estimator.
-        self._station = StationClock(0.5 * self.est_timeout_s)
         self._last_est_ns = -1
         self._last_est: Optional[StateEstimate] = None
         self._index = None
@@ -145,6 +153,8 @@ class ControllerNode(Node):
                                  callback_group=self._mission_group)
         self.create_subscription(String, 'mission/phase', self._on_mission_phase, LATCHED,
                                  callback_group=self._mission_group)
+        self.create_subscription(String, 'mission/heartbeat', self._on_mission_heartbeat,
+                                 STREAM, callback_group=self._mission_group)
         self.create_subscription(PointStamped, 'mission/reference', self._on_reference,
                                  LATCHED, callback_group=self._mission_group)
         self.pub_cmd = self.create_publisher(JointState, 'control/attitude_thrust', STREAM)
@@ -167,6 +177,10 @@ class ControllerNode(Node):
             if msg.data != self.mission_state:
                 self.get_logger().info(f'mission state {self.mission_state} -> {msg.data}')
             self.mission_state = msg.data
+
+    def _on_mission_heartbeat(self, msg: String) -> None:
+        with self._lock:
+            self.watch.mission(self._now_ns() * 1e-9)
 
     def _on_mission_phase(self, msg: String) -> None:
         with self._lock:
@@ -203,7 +217,11 @@ class ControllerNode(Node):
             return None
         u_hat = vals[14:17] if len(vals) >= 17 and np.all(np.isfinite(vals[14:17])) else None
         d = vals[17:20] if len(vals) >= 20 and np.all(np.isfinite(vals[17:20])) else np.zeros(3)
-        return StateEstimate(stamp_ns(msg.header.stamp) * 1e-9, xi, u_hat, d, np.zeros(14))
+        # An estimator that does not say what its estimate is built on cannot be trusted.
+        health = health_from_code(vals[21]) if len(vals) >= 22 else LOST
+        age = float(vals[20]) if len(vals) >= 21 and vals[20] >= 0.0 else float('inf')
+        return StateEstimate(stamp_ns(msg.header.stamp) * 1e-9, xi, u_hat, d, np.zeros(14),
+                             mocap_age_s=age, health=health)
 
     def _select(self) -> Optional[str]:
         """The law for the mission state now; while the phase lags the state, the last one."""
@@ -228,9 +246,16 @@ class ControllerNode(Node):
                                          f'{self._last_est_ns * 1e-9:.6f} s')
             return
         self._last_est_ns = max(ns, self._last_est_ns)
-        self._last_rx_ns = self._now_ns()
-        self._last_est = est
+        now = self._now_ns()
         self._meters['estimates'].tick()
+        with self._lock:
+            self.watch.estimate(now * 1e-9, lost=est.health == LOST)
+        if est.health == LOST:
+            return
+        self._last_rx_ns = now
+        self._last_est = est
+        if self.stop_reason:
+            return
         mode = self._select()
         with self._lock:
             ref = self.reference
@@ -329,31 +354,37 @@ class ControllerNode(Node):
     def _on_watchdog(self) -> None:
         now = self._now_ns()
         t = now * 1e-9
-        gap = self._station.update(t)
-        if gap > self._station.resume_gap_s:
+        with self._lock:
+            gap = self.watch.clock.update(t)
+            state = self.mission_state
+        if gap > self.watch.clock.resume_gap_s:
             self.get_logger().warning(f'the controller did not run for {gap:.2f} s (station '
-                                      'stall): estimate timeout counts from now',
+                                      'stall): input timeouts count from now',
                                       throttle_duration_sec=1.0)
-        last_rx = None if self._last_rx_ns is None else self._last_rx_ns * 1e-9
-        if self._station.age(t, last_rx) <= self.est_timeout_s:
-            return
         mode = self._select()
         with self._lock:
-            state = self.mission_state
+            verdict = self.watch.check(t, state, airborne=mode in _AIRBORNE)
+        if verdict.action == 'stop':
+            if not self.stop_reason:
+                self.get_logger().error(f'{verdict.reason}: stopped commanding; the drone '
+                                        'bridge hands the vehicle to the autopilot\'s landing')
+                self.stop_reason = verdict.reason
+                self.get_logger().info(f'flight law {self.mode} -> stopped')
+                self.mode = 'stopped'
+                self.set_point = _NO_SET_POINT
+            return
+        if self.stop_reason:
+            self.get_logger().warning(f'inputs back after "{self.stop_reason}": commanding '
+                                      'again')
+            self.stop_reason = ''
+            self.mode = None
         if mode is None:
             self.mode = None
             return
-        if mode == 'idle':
-            if self.mode != 'idle':
-                self.get_logger().info(f'flight law {self.mode} -> idle (no estimate)')
-                self._enter_idle(t)
-                self.mode = 'idle'
-            cmd, law = self.idle.compute(t, self.vehicle.yaw), LAW_IDLE
-        else:
+        if verdict.action == 'open_loop':
             if self.mode != 'open_loop':
-                age = math.inf if self._last_rx_ns is None else (now - self._last_rx_ns) * 1e-9
-                self.get_logger().error(f'no estimate for {age:.2f} s in {state}: open-loop '
-                                        'descent')
+                self.get_logger().error(f'{verdict.reason}: open-loop descent '
+                                        '(landing.on_estimate_loss open_loop)')
                 if self.mode != 'land':
                     # A closed-loop landing in progress keeps its touchdown; anything else
                     # starts a fresh descent.
@@ -363,6 +394,15 @@ class ControllerNode(Node):
             height = (math.inf if last is None
                       else float(last.xi[2]) - self.landing_params.ground_z_m)
             cmd, law = self.landing.open_loop(t, height, self.vehicle.yaw), LAW_LAND
+        elif mode == 'idle' and self.watch.estimate_age(t) > self.est_timeout_s:
+            # On the ground without an estimate: idle thrust keeps the vehicle armed and still.
+            if self.mode != 'idle':
+                self.get_logger().info(f'flight law {self.mode} -> idle (no estimate)')
+                self._enter_idle(t)
+                self.mode = 'idle'
+            cmd, law = self.idle.compute(t, self.vehicle.yaw), LAW_IDLE
+        else:
+            return
         self.set_point = _NO_SET_POINT
         self._publish(cmd, law, ns_to_time(now))
 
@@ -413,6 +453,8 @@ class ControllerNode(Node):
                     ratio_level(d_rej, d_rx, th.rejected_warn_ratio, th.rejected_error_ratio)])
         if state is None:
             lv, msg = WARN, 'waiting for mission/state'
+        elif self.stop_reason:
+            lv, msg = ERROR, f'stopped commanding: {self.stop_reason}'
         elif self.mode == 'open_loop':
             lv, msg = worst([lv, WARN]), 'no estimate: open-loop descent'
         else:

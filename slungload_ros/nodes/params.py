@@ -146,6 +146,8 @@ PARAMETERS: Dict[str, ParamSpec] = {
                                        1e-3, 60.0),
     'freshness.estimate_timeout_s': _P('Estimate older than this is stale: mission lands, '
                                        'controller descends open-loop [s]', 1e-3, 60.0),
+    'freshness.mission_timeout_s': _P('The controller stops commanding when mission/heartbeat '
+                                      'is older than this [s]', 1e-3, 60.0),
     'freshness.station_stall_s': _P('Mission lands when its own update did not run for this '
                                     'long while flying (station stall); shorter stalls restart '
                                     'the link timeouts [s]', 1e-3, 60.0),
@@ -154,6 +156,10 @@ PARAMETERS: Dict[str, ParamSpec] = {
     'flight.landing_rate_mps': _P('Descent rate of the landing law [m/s]', 1e-3, 5.0),
     'flight.ground_z_m': _P('World z of the quadrotor standing on the ground [m]',
                             -100.0, 100.0),
+    'landing.on_estimate_loss': _P('No estimate in flight: autopilot (stop commanding, the '
+                                   'drone bridge asks the autopilot to land) or open_loop '
+                                   '(open-loop descent, for autopilots without a land mode)',
+                                   choices=('autopilot', 'open_loop')),
     'landing.touchdown_height_m': _P('Touchdown once z - ground_z is at most this [m]',
                                      0.0, 10.0),
     'landing.ground_check_m': _P('Init refused when the quadrotor on the ground is further '
@@ -167,7 +173,7 @@ PARAMETERS: Dict[str, ParamSpec] = {
                                          0.01, 0.999),
     'landing.open_loop_margin_s': _P('Added to the free-fall time of the open-loop descent '
                                      '[s]', 0.0, 60.0),
-    'landing.open_loop_max_s': _P('Longest open-loop descent before minimum thrust [s]',
+    'landing.open_loop_max_s': _P('Longest expected open-loop descent; the thrust is kept [s]',
                                   1e-3, 120.0),
     'landing.spool_down_s': _P('After touchdown the thrust falls to bounds.thrust_min_n at the '
                                'rate that takes hover thrust there in this time (0 = cut at '
