@@ -104,6 +104,10 @@ mission:
       takeoff_timeout_s: 30.0    # land if the take-off has not completed by then [s]
       drone_timeout_s: 5.0       # wait this long for drone/arm and drone/kill [s]
       update_hz: 50.0            # state machine update and freshness checks [Hz]
+      heartbeat_hz: 10.0         # mission/heartbeat from that update (controller watches it) [Hz]
+      # A disarm reported over an unsigned MAVLink link while the vehicle flies is believed
+      # only once motion capture has the quadrotor within this of flight.ground_z_m.
+      disarm_floor_m: 0.1        # [m]
       # Telemetry freshness from drone/status (attitude_age_s, 10 Hz) or from the 500 Hz
       # drone/attitude stream itself. 'status' spares the mission the 500 Hz stream, which on
       # a 2-core ground station costs the control chain latency.

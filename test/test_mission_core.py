@@ -219,40 +219,74 @@ def test_takeoff_timeout_lands(params):
     assert any(n.level == 'warn' and 'take-off not complete' in n.message for n in notices)
 
 
-@pytest.mark.parametrize('lost,text', [('load', 'motion capture of the load'),
-                                       ('quad', 'motion capture of the quadrotor'),
-                                       ('attitude', 'attitude telemetry'),
-                                       ('estimate', 'state estimate')])
 @pytest.mark.parametrize('state', [S.HOVER, S.AUTO, S.MANUAL])
-def test_link_loss_lands_and_says_why(params, lost, text, state):
+def test_telemetry_loss_lands_and_says_why(params, state):
     m = make(params)
     rig = Rig(m)
     rig.to(state, Phase.HOVERING)
-    rig.live.discard(lost)
-    timeout = {'load': m.cfg.mocap_timeout_s, 'quad': m.cfg.mocap_timeout_s,
-               'attitude': m.cfg.attitude_timeout_s, 'estimate': m.cfg.estimate_timeout_s}[lost]
-    assert rig.run(timeout - 0.05) == [] and m.state == state
+    rig.live.discard('attitude')
+    assert rig.run(m.cfg.attitude_timeout_s - 0.05) == [] and m.state == state
     notices = rig.run(0.1)
     assert m.state == S.IDLE and m.phase == Phase.LANDING
-    assert len(notices) == 1 and notices[0].level == 'warn'
-    assert 'link loss' in notices[0].message and text in notices[0].message
-    assert m.counters.automatic_landings == 1 and text in m.counters.last_landing_reason
+    assert len(notices) == 1 and notices[0].level == 'warn' and notices[0].action == ''
+    assert 'link loss' in notices[0].message and 'attitude telemetry' in notices[0].message
+    assert m.counters.automatic_landings == 1
+    assert 'attitude telemetry' in m.counters.last_landing_reason
     # The landing reference is under the vehicle, at ground height.
     np.testing.assert_allclose(m.reference, [0.0, 0.0, m.landing.ground_z_m])
+
+
+@pytest.mark.parametrize('lost,text', [('load', 'motion capture of the load'),
+                                       ('quad', 'motion capture of the quadrotor'),
+                                       ('estimate', 'state estimate')])
+@pytest.mark.parametrize('state,phase', [(S.HOVER, Phase.HOVERING), (S.AUTO, None),
+                                         (S.MANUAL, None), (S.IDLE, Phase.LANDING)])
+def test_measurement_chain_loss_hands_over_to_the_autopilot(params, lost, text, state, phase):
+    m = make(params)
+    rig = Rig(m)
+    rig.to(state, phase)
+    if state == S.IDLE:
+        rig.pos = np.array([0.0, 0.0, 0.5])
+    rig.live.discard(lost)
+    timeout = {'load': m.cfg.mocap_timeout_s, 'quad': m.cfg.mocap_timeout_s,
+               'estimate': m.cfg.estimate_timeout_s}[lost]
+    assert rig.run(timeout - 0.05) == [] and m.state == state
+    notices = rig.run(0.1)
+    # No landing law can close its loop on nothing: the autopilot lands, the mission is Off.
+    assert m.state == S.OFF and m.phase == Phase.OFF
+    assert len(notices) == 1 and notices[0].level == 'error'
+    assert notices[0].action == 'autopilot_land'
+    assert 'measurement chain lost' in notices[0].message and text in notices[0].message
+    assert m.counters.autopilot_handovers == 1 and m.counters.automatic_landings == 0
+    assert text in m.counters.last_off_reason and 'autopilot lands' in m.counters.last_off_reason
+    # Off stays Off: nothing more to do or say.
+    assert rig.run(0.5) == []
+
+
+def test_a_lost_estimate_is_the_chain_lost_at_once(params):
+    m = make(params)
+    rig = Rig(m)
+    rig.to(S.AUTO)
+    rig.feed()
+    m.on_estimate(rig.t, VehicleSnapshot(rig.t, rig.pos.copy(), rig.vel.copy(), health='lost'))
+    rig.live.discard('estimate')
+    notices = m.update(rig.t + 0.02)
+    assert m.state == S.OFF and notices[0].action == 'autopilot_land'
+    assert 'lost' in notices[0].message
 
 
 def test_land_during_an_automatic_landing_is_refused_with_its_reason(params):
     m = make(params)
     rig = Rig(m)
     rig.to(S.AUTO, Phase.HOVERING)
-    rig.live.discard('estimate')
-    rig.run(m.cfg.estimate_timeout_s + 0.1)
+    rig.live.discard('attitude')
+    rig.run(m.cfg.attitude_timeout_s + 0.1)
     assert (m.state, m.phase) == (S.IDLE, Phase.LANDING)
-    rig.live.add('estimate')
+    rig.live.add('attitude')
     d = rig.request(Event.LAND)
     assert not d.accepted
     assert d.reason.startswith('land refused: already landing (link loss: ')
-    assert 'state estimate' in d.reason
+    assert 'attitude telemetry' in d.reason
     # A landing that was asked for has no reason to add.
     m2 = make(params)
     rig2 = Rig(m2)
@@ -313,16 +347,24 @@ def test_landing_ends_at_touchdown(params):
     assert rig.request(Event.TAKEOFF).accepted
 
 
-def test_landing_without_estimate_ends_after_the_open_loop_time(params):
+def test_only_a_measured_estimate_declares_touchdown(params):
     m = make(params)
     rig = Rig(m)
     rig.to(S.IDLE, Phase.LANDING)
+    # The estimator predicts (no motion capture behind it) a vehicle on the floor.
+    rig.pos = np.array([0.0, 0.0, m.landing.ground_z_m])
     rig.live.discard('estimate')
-    rig.run(m.cfg.estimate_timeout_s + m.landing.open_loop_max_s - 0.1)
+    for _ in range(40):
+        rig.t += 0.02
+        rig.feed()
+        m.on_estimate(rig.t, VehicleSnapshot(rig.t, rig.pos.copy(), rig.vel.copy(),
+                                             health='predicting'))
+        m.update(rig.t)
     assert m.phase == Phase.LANDING
-    notices = rig.run(0.4)
+    # Measured again: the touchdown counts.
+    rig.live.add('estimate')
+    rig.run(m.landing.spool_down_s + 0.1)
     assert m.phase == Phase.LANDED
-    assert notices[0].level == 'warn' and 'no estimate' in notices[0].message
 
 
 def test_automatic_flies_the_plan_with_swing_damped_arrivals(params):
@@ -394,9 +436,44 @@ def test_drone_disarm_means_off(params):
     assert m.on_drone_status(rig.t, armed=False, link_up=True) == []
     rig.to(S.HOVER, Phase.HOVERING)
     assert m.on_drone_status(rig.t, armed=True, link_up=True) == []
-    notices = m.on_drone_status(rig.t, armed=False, link_up=True)
+    notices = m.on_drone_status(rig.t, armed=False, link_up=True, signed=True)
     assert m.state == S.OFF and 'disarmed' in notices[0].message
     assert m.counters.last_off_reason == 'drone reports disarmed in Hover'
+    # On the ground (Idle) a disarm needs no signature: nothing flies.
+    m2 = make(params)
+    rig2 = Rig(m2)
+    rig2.to(S.IDLE)
+    m2.on_drone_status(rig2.t, armed=True, link_up=True)
+    m2.on_drone_status(rig2.t, armed=False, link_up=True)
+    assert m2.state == S.OFF
+
+
+@pytest.mark.parametrize('state', [S.HOVER, S.AUTO])
+def test_an_unsigned_disarm_in_the_air_is_believed_only_on_the_floor(params, state):
+    m = make(params)
+    rig = Rig(m)
+    rig.to(state, Phase.HOVERING)
+    m.on_drone_status(rig.t, armed=True, link_up=True, signed=False)
+    notices = m.on_drone_status(rig.t, armed=False, link_up=True, signed=False)
+    assert m.state == state and notices[0].level == 'error'
+    assert 'not believed' in notices[0].message and '1.45 m above the floor' in notices[0].message
+    assert m.counters.unconfirmed_disarms == 1
+    # The vehicle flies on: no Off, however long the report stays.
+    assert rig.run(2.0) == [] and m.state == state
+    # A real disarm drops it onto the floor: then it is believed.
+    rig.pos = np.array([0.0, 0.0, m.landing.ground_z_m + 0.03])
+    notices = rig.run(0.1)
+    assert m.state == S.OFF and 'on the floor' in notices[0].message
+    # Re-armed before it lands: the report is forgotten.
+    m3 = make(params)
+    rig3 = Rig(m3)
+    rig3.to(state, Phase.HOVERING)
+    m3.on_drone_status(rig3.t, armed=True, link_up=True)
+    m3.on_drone_status(rig3.t, armed=False, link_up=True)
+    m3.on_drone_status(rig3.t, armed=True, link_up=True)
+    rig3.pos = np.array([0.0, 0.0, m3.landing.ground_z_m])
+    later = rig3.run(0.1)
+    assert m3.state != S.OFF and not any('disarmed' in n.message for n in later)
 
 
 @pytest.mark.parametrize('state', [S.IDLE, S.HOVER, S.AUTO, S.MANUAL])
@@ -428,7 +505,7 @@ def test_offboard_lost_with_the_disarm_reads_as_the_disarm(params):
     rig = Rig(m)
     rig.to(S.HOVER, Phase.HOVERING)
     m.on_drone_status(rig.t, True, True, offboard=True, mode='OFFBOARD')
-    notices = m.on_drone_status(rig.t, False, True, offboard=False, mode='MANUAL')
+    notices = m.on_drone_status(rig.t, False, True, offboard=False, mode='MANUAL', signed=True)
     assert m.state == S.OFF and 'disarmed' in notices[0].message
     assert m.counters.offboard_losses == 0
 
@@ -641,7 +718,7 @@ def test_after_a_stall_the_link_timeouts_count_from_its_end(params):
     timeout = m.cfg.estimate_timeout_s
     assert [n.level for n in rig.run(timeout - 0.05)] == ['warn'] and m.state == S.AUTO
     notices = rig.run(0.1)
-    assert m.state == S.IDLE and 'link loss' in notices[0].message
+    assert m.state == S.OFF and 'measurement chain lost' in notices[0].message
     assert 'state estimate' in notices[0].message
 
 

@@ -73,8 +73,9 @@ class Rig:
         pr.create_subscription(DiagnosticArray, '/diagnostics', self.diag.append, EVENTS)
         # The drone bridge's services: answers are configurable, calls are recorded.
         self.drone = {'arm': (True, 'armed, OFFBOARD'), 'disarm': (True, 'disarmed'),
-                      'kill': (True, 'motors stopped')}
-        self.delay = {'arm': 0.0, 'disarm': 0.0, 'kill': 0.0}
+                      'kill': (True, 'motors stopped'),
+                      'land': (True, 'autopilot landing (AUTO.LAND), confirmed by HEARTBEAT')}
+        self.delay = {'arm': 0.0, 'disarm': 0.0, 'kill': 0.0, 'land': 0.0}
         # Set by close(): a hanging answer must not outlive the rig (its response would meet a
         # destroyed service and leave an unretrieved InvalidHandle behind).
         self._closing = threading.Event()
@@ -141,7 +142,7 @@ class Rig:
             m = self.JointState()
             m.header.stamp = now
             m.name = list(STATE_FIELDS)
-            xi = np.zeros(20)
+            xi = np.zeros(len(STATE_FIELDS))
             xi[0:3] = self.pos
             m.position = [float(v) for v in xi]
             self.pub_est.publish(m)
@@ -340,28 +341,47 @@ def test_automatic_plan_progresses(rig):
         ['waypoint 1/3', 'waypoint 2/3', 'waypoint 3/3']
 
 
-def test_link_loss_lands_when_mocap_stops(rig):
+def test_mocap_loss_hands_the_vehicle_to_the_autopilot(rig):
     rig.hover()
+    rig.calls.clear()
     rig.live.discard('mocap')
     t0 = time.monotonic()
-    assert rig.run(2.0, lambda: rig.state() == ('Idle', 'landing'))
+    assert rig.run(2.0, lambda: rig.state() == ('Off', 'off'))
     took = time.monotonic() - t0
     timeout = rig.node.params['freshness.mocap_timeout_s']
     # Not before the timeout on the mission's own clock (the age it gives in the reason);
     # the harness's t0 may come after its last pose, which only shortens 'took'.
-    reason = rig.node.core.counters.last_landing_reason
-    assert 'motion capture' in reason
+    reason = rig.node.core.counters.last_off_reason
+    assert 'measurement chain lost' in reason and 'motion capture' in reason
     age = float(re.search(r'none for ([0-9.]+) s', reason).group(1))
     # At most an update period late, or a pause under the station-stall limit (0.15 s: a
     # longer one restarts the ages).
     assert timeout <= age <= timeout + 0.2, reason
     assert took <= timeout + 0.5
-    assert rig.run(1.5, lambda: rig.diag_values('state')[1].get('last_landing_reason'))
-    st, vals = rig.diag_values('state')
-    assert 'link loss' in vals['last_landing_reason'] and st.level == b'\x01'
+    # The autopilot is asked to land, once, and its answer is logged; no kill.
+    assert rig.run(1.0, lambda: rig.node.handover_answers)
+    assert rig.calls.count('land') == 1 and 'kill' not in rig.calls
+    assert rig.node.handover_answers[0][0] is True
+    assert rig.run(1.5, lambda: rig.diag_values('state')[1].get('autopilot_handovers') == '1')
     links, lvals = rig.diag_values('links')
-    assert links.level == b'\x02' and 'motion capture' in links.message  # the stream is dead
     assert float(lvals['quad_hz']) == 0.0 and float(lvals['attitude_hz']) > 0.0
+
+
+def test_the_mission_heartbeat_carries_its_state(rig):
+    beats = []
+    from slungload_ros.nodes.qos import STREAM
+    sub = rig.probe.create_subscription(rig.String, 'mission/heartbeat',
+                                        lambda m: beats.append((time.monotonic(), m.data)),
+                                        STREAM)
+    try:
+        rig.run(1.0)
+        hz = rig.node.params['mission.heartbeat_hz']
+        assert len(beats) >= 0.7 * hz
+        gaps = np.diff([t for t, _ in beats])
+        assert np.median(gaps) == pytest.approx(1.0 / hz, rel=0.3)
+        assert beats[-1][1] == rig.state()[0]
+    finally:
+        rig.probe.destroy_subscription(sub)
 
 
 def test_a_pilot_taking_over_ends_the_mission_without_a_kill(rig):

@@ -16,11 +16,15 @@ kill       any                    none: the emergency stop (the thesis allowed i
                                   the ground; here it stops the motors wherever the vehicle is)
 =========  =====================  ============================================================
 
-While flying (Hover, Auto, Manual) the mission lands by itself, and says why, on link loss
-(no motion capture of either body, no telemetry or no estimate for longer than its timeout),
-on leaving the geofence, when the take-off does not complete in time, and after the last
-waypoint if the plan says so. Phases: 'off', 'idle', 'taking_off', 'hovering',
-'waypoint i/n', 'holding', 'manual', 'landing', 'landed'.
+While flying (Hover, Auto, Manual) the mission lands by itself, and says why, on the loss of
+attitude telemetry, on leaving the geofence, when the take-off does not complete in time, and
+after the last waypoint if the plan says so. The loss of the measurement chain (no motion
+capture of either body, no estimate, or an estimate whose health is 'lost') leaves nothing a
+landing law could close its loop on: in flight or during a landing, the mission then hands the
+vehicle to the autopilot's own land mode (a Notice with ``action='autopilot_land'``, which
+the node turns into a drone/land call) and goes Off, so the controller commands nothing.
+Phases: 'off', 'idle', 'taking_off', 'hovering', 'waypoint i/n', 'holding', 'manual',
+'landing', 'landed'.
 """
 
 from dataclasses import dataclass
@@ -31,12 +35,13 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from .errors import ParameterError
+from .estimator import LOST, MEASURED
 from .flight_laws import LandingParams, TouchdownDetector
 from .flight_plan import FlightPlan, Geofence, PlanProgress, swing_magnitude
 from .station_clock import StationClock
 
 __all__ = ['MissionState', 'Event', 'Phase', 'TRANSITIONS', 'MissionConfig', 'VehicleSnapshot',
-           'Decision', 'Notice', 'Mission', 'FLYING']
+           'Decision', 'Notice', 'Mission', 'FLYING', 'MEASUREMENT_CHAIN', 'AUTOPILOT_LAND']
 
 
 class MissionState(str, enum.Enum):
@@ -92,6 +97,10 @@ TRANSITIONS: Dict[Tuple[MissionState, Event], MissionState] = {
 FLYING = (_S.HOVER, _S.AUTO, _S.MANUAL)
 
 _LINKS = ('quad', 'load', 'attitude')
+#: The links that carry the vehicle's position: without any one of them no estimate exists.
+MEASUREMENT_CHAIN = ('quad', 'load', 'estimate')
+#: Notice action: the node asks the autopilot to land on its own (drone/land).
+AUTOPILOT_LAND = 'autopilot_land'
 _LINK_TEXT = {'quad': 'motion capture of the quadrotor', 'load': 'motion capture of the load',
               'attitude': 'attitude telemetry', 'estimate': 'state estimate'}
 
@@ -183,6 +192,10 @@ class MissionConfig:
             (drone/status ``battery_v`` / ``battery_cells``) [V]; 0 = no check.
         battery_land_cell_v: Flying, the mission lands once the voltage per cell has stayed
             below this for ``battery_low_for_s`` [V]; 0 = no check.
+        disarm_floor_m: A disarm reported over an unsigned MAVLink link while the vehicle
+            flies is believed only once motion capture has the quadrotor within this of
+            ``flight.ground_z_m``: a real disarm in the air drops it there, a forged one
+            does not [m].
     """
 
     hover_height_m: float = 1.0
@@ -204,6 +217,7 @@ class MissionConfig:
     battery_cells: int = 0
     battery_min_start_cell_v: float = 0.0
     battery_land_cell_v: float = 0.0
+    disarm_floor_m: float = 0.1
 
     @classmethod
     def from_params(cls, p: dict) -> 'MissionConfig':
@@ -234,6 +248,7 @@ class MissionConfig:
                    battery_land_pct=_pct(p, 'mission.battery.land_pct', cls.battery_land_pct),
                    battery_low_for_s=_num(p, 'mission.battery.low_for_s',
                                           cls.battery_low_for_s, strict=False),
+                   disarm_floor_m=_num(p, 'mission.disarm_floor_m', cls.disarm_floor_m),
                    **_cell_limits(p))
 
 
@@ -246,6 +261,7 @@ class VehicleSnapshot:
         position: Quadrotor position, ENU [m], shape (3,).
         velocity: Quadrotor velocity, ENU [m/s], shape (3,).
         theta_l, phi_l: Swing angles [rad].
+        health: The estimate's health (core/estimator.py: 'measured', 'predicting', 'lost').
     """
 
     stamp: float
@@ -253,11 +269,13 @@ class VehicleSnapshot:
     velocity: np.ndarray
     theta_l: float = 0.0
     phi_l: float = 0.0
+    health: str = MEASURED
 
     @classmethod
-    def from_xi(cls, stamp: float, xi: Sequence[float]) -> 'VehicleSnapshot':
+    def from_xi(cls, stamp: float, xi: Sequence[float],
+                health: str = MEASURED) -> 'VehicleSnapshot':
         x = np.asarray(xi, dtype=float)
-        return cls(stamp, x[0:3].copy(), x[5:8].copy(), float(x[3]), float(x[4]))
+        return cls(stamp, x[0:3].copy(), x[5:8].copy(), float(x[3]), float(x[4]), health)
 
 
 @dataclass
@@ -276,6 +294,8 @@ class Notice:
 
     level: str
     message: str
+    #: What the node must do about it: '' (log only) or AUTOPILOT_LAND.
+    action: str = ''
 
 
 @dataclass
@@ -289,6 +309,10 @@ class MissionCounters:
     automatic_landings: int = 0
     station_stalls: int = 0
     offboard_losses: int = 0
+    #: Flights handed to the autopilot's land mode for the loss of the measurement chain.
+    autopilot_handovers: int = 0
+    #: Disarm reports not believed (unsigned link, vehicle still in the air).
+    unconfirmed_disarms: int = 0
     last_refusal: str = ''
     last_landing_reason: str = ''
     #: Why the mission last went to Off on its own (a disarm or a loss of offboard control).
@@ -337,7 +361,8 @@ class Mission:
         self._land_t0 = 0.0
         self._landing_automatic = False
         self._land_z0 = 0.0
-        self._stale_since: Optional[float] = None
+        self._estimate_lost = False
+        self._disarm_unconfirmed = False
         # A gap of half the shortest link timeout would already eat into it: a stall.
         self._clock = StationClock(0.5 * min(config.mocap_timeout_s, config.attitude_timeout_s,
                                              config.estimate_timeout_s))
@@ -355,18 +380,30 @@ class Mission:
         self._seen['attitude'] = now
 
     def on_estimate(self, now: float, snapshot: VehicleSnapshot) -> None:
-        """A state estimate arrived at ``now``."""
+        """A state estimate arrived at ``now``.
+
+        One whose health is LOST is not an estimate: it refreshes nothing, and the
+        estimate link counts as lost at once.
+        """
+        self._estimate_lost = snapshot.health == LOST
+        if self._estimate_lost:
+            return
         self._seen['estimate'] = now
         self.snapshot = snapshot
 
     def on_drone_status(self, now: float, armed: Optional[bool], link_up: Optional[bool],
                         offboard: Optional[bool] = None, mode: str = '',
                         battery_pct: Optional[float] = None,
-                        battery_v: Optional[float] = None) -> List[Notice]:
+                        battery_v: Optional[float] = None,
+                        signed: Optional[bool] = None) -> List[Notice]:
         """drone/status: what the vehicle reports about itself (None: not reported).
 
         - A disarm while the mission is not Off means the motors stopped, so the mission
-          follows to Off.
+          follows to Off. With the vehicle in the air (Hover, Auto, Manual, or landing) and a
+          link that is not signed, anybody on the network could have forged it, and going Off
+          would stop the controller of a vehicle that still flies: such a report is believed
+          only once motion capture has the quadrotor within ``disarm_floor_m`` of the floor
+          (where a real disarm drops it), and is logged as unconfirmed until then.
         - The vehicle leaving offboard control (``offboard`` true -> false) while armed and
           the mission is not Off means something else flies it: a safety pilot's mode switch,
           or the autopilot's own failsafe (PX4's offboard-loss failsafe lands in AUTO.LAND).
@@ -385,6 +422,7 @@ class Mission:
                 ``battery_min_start_pct`` and ``battery_land_pct`` then do not apply).
             battery_v: Pack voltage [V] (None: unknown; the per-cell checks then do not
                 apply).
+            signed: Whether the MAVLink link is signed (None: not reported, as unsigned).
         """
         notices = []
         self._battery_pct = battery_pct
@@ -400,9 +438,16 @@ class Mission:
         if self.state == MissionState.OFF:
             return notices
         old = self.state
+        if armed is True:
+            self._disarm_unconfirmed = False
         if was is True and armed is False:
-            self._to_off(f'drone reports disarmed in {old.value}')
-            notices.append(Notice('warn', f'drone reports disarmed: {old.value} -> Off'))
+            if signed or not self._in_air() or self._on_floor(now):
+                self._to_off(f'drone reports disarmed in {old.value}')
+                notices.append(Notice('warn', f'drone reports disarmed: {old.value} -> Off'))
+            else:
+                self._disarm_unconfirmed = True
+                self.counters.unconfirmed_disarms += 1
+                notices.append(Notice('error', self._unconfirmed_text(now)))
         elif was_offboard is True and offboard is False and self._drone_armed is not False:
             why = (f'vehicle left offboard control (now {mode or "unknown mode"}): a pilot or '
                    f'an autopilot failsafe flies it')
@@ -411,6 +456,28 @@ class Mission:
             notices.append(Notice('warn', f'{why}; {old.value} -> Off, nothing is commanded '
                                           f'until mission/init'))
         return notices
+
+    def _in_air(self) -> bool:
+        return self.state in FLYING or (self.state == MissionState.IDLE
+                                        and self.phase == Phase.LANDING)
+
+    def _on_floor(self, now: float) -> bool:
+        """Whether fresh motion capture has the quadrotor on the floor."""
+        quad = self._pose.get('quad')
+        if quad is None or self.age(now, 'quad') > self.cfg.mocap_timeout_s:
+            return False
+        return float(quad[2]) - self.landing.ground_z_m <= self.cfg.disarm_floor_m
+
+    def _unconfirmed_text(self, now: float) -> str:
+        quad = self._pose.get('quad')
+        where = ('no fresh motion capture of the quadrotor' if quad is None
+                 or self.age(now, 'quad') > self.cfg.mocap_timeout_s else
+                 f'motion capture has the quadrotor '
+                 f'{float(quad[2]) - self.landing.ground_z_m:.2f} m above the floor')
+        return (f'drone reports disarmed in {self.state.value} over an unsigned link, but '
+                f'{where}: not believed until it is within mission.disarm_floor_m '
+                f'{self.cfg.disarm_floor_m:.2f} m of the floor (sign the link: '
+                'msg_docs/mavlink.md)')
 
     # ----------------------------------------------------------------- queries
     def age(self, now: float, what: str) -> float:
@@ -428,14 +495,22 @@ class Mission:
 
     def links_ok(self, now: float, with_estimate: bool = True) -> Tuple[bool, str]:
         """Whether motion capture, telemetry (and the estimate) are fresh, else why not."""
+        ok, why, _ = self._link_check(now, with_estimate)
+        return ok, why
+
+    def _link_check(self, now: float, with_estimate: bool = True) -> Tuple[bool, str, str]:
+        """(ok, why, which link) for :meth:`links_ok`."""
         names = _LINKS + (('estimate',) if with_estimate else ())
         for what in names:
+            if what == 'estimate' and self._estimate_lost:
+                return False, ('state estimate: lost (its health says no motion-capture '
+                               'correction is behind it)'), what
             age = self.age(now, what)
             if age > self._timeout(what):
                 when = 'never received' if math.isinf(age) else f'none for {age:.2f} s'
                 return False, (f'{_LINK_TEXT[what]}: {when} (timeout '
-                               f'{self._timeout(what):.2f} s)')
-        return True, ''
+                               f'{self._timeout(what):.2f} s)'), what
+        return True, '', ''
 
     def hover_altitude(self) -> float:
         """World z of the hover set point [m]."""
@@ -643,13 +718,23 @@ class Mission:
         self._detector.reset()
         self._touched_at = None
         self._land_t0 = now
-        self._stale_since = None
         if snap is not None:
             self._land_z0 = float(snap.position[2])
             self.reference = np.array([snap.position[0], snap.position[1],
                                        self.landing.ground_z_m])
         else:
             self._land_z0 = self.hover_altitude()
+
+    def _hand_over(self, reason: str) -> Notice:
+        """Give the vehicle to the autopilot's land mode and go Off (nothing to close a
+        landing law's loop on)."""
+        old = self.state
+        self._to_off(f'{reason} (in {old.value}): the autopilot lands')
+        self.counters.autopilot_handovers += 1
+        self.counters.last_landing_reason = reason
+        return Notice('error', f'{reason}: the autopilot lands on its own (drone/land); '
+                               f'{old.value} -> Off, nothing is commanded until mission/init',
+                      action=AUTOPILOT_LAND)
 
     def _auto_land(self, now: float, reason: str) -> Notice:
         old = self.state
@@ -685,6 +770,16 @@ class Mission:
     def _update_states(self, now: float) -> List[Notice]:
         if self.state not in FLYING:
             self._battery_low_since = None
+        if self._disarm_unconfirmed and self._drone_armed is False and self._on_floor(now):
+            self._disarm_unconfirmed = False
+            old = self.state
+            self._to_off(f'drone reports disarmed in {old.value} (confirmed: on the floor)')
+            return [Notice('warn', f'drone reports disarmed, now on the floor: {old.value} -> '
+                                   'Off')]
+        if self._in_air():
+            ok, why, what = self._link_check(now)
+            if not ok and what in MEASUREMENT_CHAIN:
+                return [self._hand_over(f'measurement chain lost: {why}')]
         if self.state in FLYING:
             ok, why = self.links_ok(now)
             if not ok:
@@ -768,26 +863,21 @@ class Mission:
         return notices
 
     def _update_landing(self, now: float) -> List[Notice]:
-        if self.age(now, 'estimate') <= self.cfg.estimate_timeout_s:
-            self._stale_since = None
-            snap = self.snapshot
-            z_sp = self._land_z0 - self.landing.rate_mps * (now - self._land_t0)
-            if self._detector.update(now, snap.position[2], snap.velocity[2], z_sp):
-                # 'landed' means the motors idle on the floor: kill is safe from then on. The
-                # controller spools down from touchdown (landing.spool_down_s); a kill during
-                # the ramp would drop the vehicle the last centimetres after all.
-                if self._touched_at is None:
-                    self._touched_at = now
-                if now - self._touched_at >= self.landing.spool_down_s:
-                    self.phase = Phase.LANDED
-                    return [Notice('info', f'landed: {self._detector.reason}, spooled down '
-                                           f'over {self.landing.spool_down_s:.2f} s')]
+        # The measurement chain is checked before (a lost one hands over): here the estimate
+        # is fresh. Only a measured one may declare a touchdown: a prediction that has run
+        # into the floor is no proof the vehicle has.
+        snap = self.snapshot
+        if snap is None or snap.health != MEASURED:
             return []
-        if self._stale_since is None:
-            self._stale_since = now
-        if now - self._stale_since >= self.landing.open_loop_max_s:
-            self.phase = Phase.LANDED
-            return [Notice('warn', f'landed (assumed): no estimate for '
-                                   f'{now - self._stale_since:.1f} s, the open-loop descent '
-                                   f'has ended')]
+        z_sp = self._land_z0 - self.landing.rate_mps * (now - self._land_t0)
+        if self._detector.update(now, snap.position[2], snap.velocity[2], z_sp):
+            # 'landed' means the motors idle on the floor: kill is safe from then on. The
+            # controller spools down from touchdown (landing.spool_down_s); a kill during
+            # the ramp would drop the vehicle the last centimetres after all.
+            if self._touched_at is None:
+                self._touched_at = now
+            if now - self._touched_at >= self.landing.spool_down_s:
+                self.phase = Phase.LANDED
+                return [Notice('info', f'landed: {self._detector.reason}, spooled down '
+                                       f'over {self.landing.spool_down_s:.2f} s')]
         return []

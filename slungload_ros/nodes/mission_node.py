@@ -15,6 +15,12 @@ leaving offboard control for a pilot or its failsafe, means Off).
 The streams (mocap, attitude, estimate) are polled at mission.update_hz (nodes/polled.py)
 with their middleware receive times: the supervisor then wakes 50 times a second, not at
 every frame, when the estimator and controller need the CPU.
+
+mission/heartbeat (String, the state) is published from the same update at
+mission.heartbeat_hz: the controller stops commanding when it goes silent, so a dead or hung
+mission never leaves the vehicle flying unsupervised. When the measurement chain is lost in
+the air the core hands the vehicle to the autopilot: this node then calls drone/land (from a
+thread of its own, so the update and the heartbeat go on) and logs its answer.
 """
 
 import math
@@ -32,7 +38,9 @@ from std_srvs.srv import Trigger
 
 from ..core.flight_laws import LandingParams
 from ..core.flight_plan import FlightPlan, Geofence
-from ..core.mission import FLYING, Event, Mission, MissionConfig, VehicleSnapshot
+from ..core.estimator import health_from_code
+from ..core.mission import (AUTOPILOT_LAND, FLYING, Event, Mission, MissionConfig,
+                            VehicleSnapshot)
 from ..core.model import STATE_NAMES
 from ..core.params import rates
 from .estimator_node import ns_to_time, stamp_ns
@@ -41,7 +49,7 @@ from .graph_diagnostics import (ERROR, OK, WARN, DiagnosticThresholds, RateMeter
                                 make_status, rate_level, worst)
 from .params import declare_flat, load_defaults, reject_runtime_changes
 from .polled import POLLED, PolledGroup, receive_time_s, take_queued
-from .qos import EVENTS, LATCHED
+from .qos import EVENTS, LATCHED, STREAM
 
 __all__ = ['MissionNode', 'main']
 
@@ -86,10 +94,16 @@ class MissionNode(Node):
                                                 callback_group=self._client_group)
         self.kill_client = self.create_client(Trigger, 'drone/kill',
                                               callback_group=self._client_group)
+        self.land_client = self.create_client(Trigger, 'drone/land',
+                                              callback_group=self._client_group)
         self.pub_state = self.create_publisher(String, 'mission/state', LATCHED)
         self.pub_phase = self.create_publisher(String, 'mission/phase', LATCHED)
         self.pub_ref = self.create_publisher(PointStamped, 'mission/reference', LATCHED)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', EVENTS)
+        self.pub_heartbeat = self.create_publisher(String, 'mission/heartbeat', STREAM)
+        self._heartbeat_period = 1.0 / float(p['mission.heartbeat_hz'])
+        self._next_heartbeat = 0.0
+        self.handover_answers = []
         g = self._input_group
         polled = PolledGroup()
         streams = [(PoseStamped, 'mocap/quad/pose', lambda m, t=None: self._on_pose('quad', m, t)),
@@ -145,10 +159,27 @@ class MissionNode(Node):
 
     def _log_notices(self, notices) -> None:
         for n in notices:
+            # rclpy binds one severity to each logging call site, hence three calls.
             if n.level == 'info':
                 self.get_logger().info(n.message)
+            elif n.level == 'error':
+                self.get_logger().error(n.message)
             else:
                 self.get_logger().warning(n.message)
+            if n.action == AUTOPILOT_LAND:
+                threading.Thread(target=self._hand_over, name='mission-handover',
+                                 daemon=True).start()
+
+    def _hand_over(self) -> None:
+        """Ask the drone bridge for the autopilot's land mode and log what it said."""
+        ok, text = self._call_drone(self.land_client, 'drone/land')
+        self.handover_answers.append((ok, text))
+        if ok:
+            self.get_logger().warning(f'autopilot landing: {text}')
+        else:
+            self.get_logger().error(f'autopilot landing not confirmed: {text}; the setpoints '
+                                    'have stopped, so the autopilot\'s offboard-loss failsafe '
+                                    'lands it')
 
     # ------------------------------------------------------------ services
     def _handler(self, event: Event):
@@ -166,7 +197,10 @@ class MissionNode(Node):
             if ok:
                 self.get_logger().info(f'mission/{event.value}: {text}')
             else:
-                self.get_logger().warning(f'mission/{event.value}: {text}')
+                # Throttled: a script asking again and again must not flood the log; the
+                # answer carries every reason.
+                self.get_logger().warning(f'mission/{event.value}: {text}',
+                                          throttle_duration_sec=1.0)
             response.success = ok
             response.message = text
             return response
@@ -270,6 +304,8 @@ class MissionNode(Node):
     def _on_estimate(self, msg: JointState, t: Optional[float] = None) -> None:
         names = list(msg.name)
         try:
+            if len(msg.position) != len(names):
+                raise IndexError
             xi = np.array([msg.position[names.index(n)] for n in STATE_NAMES], dtype=float)
         except (ValueError, IndexError):
             self._reject('estimate', f'names {names[:4]}... with {len(msg.position)} values')
@@ -277,7 +313,10 @@ class MissionNode(Node):
         if not np.all(np.isfinite(xi)):
             self._reject('estimate', 'state is not finite')
             return
-        snap = VehicleSnapshot.from_xi(stamp_ns(msg.header.stamp) * 1e-9, xi)
+        # An estimate that does not say what it is built on is taken as lost.
+        code = msg.position[names.index('health')] if 'health' in names else math.nan
+        snap = VehicleSnapshot.from_xi(stamp_ns(msg.header.stamp) * 1e-9, xi,
+                                       health_from_code(code))
         with self._lock:
             self.core.on_estimate(self._now() if t is None else t, snap)
         self._meters['estimate'].tick()
@@ -287,6 +326,7 @@ class MissionNode(Node):
         armed = _flag(vals, 'armed')
         link = _flag(vals, 'link', 'up', 'down')
         offboard = _flag(vals, 'offboard')
+        signed = _flag(vals, 'signed')
         battery = self._reading(vals, 'battery_pct', lambda v: 0.0 <= v <= 100.0)
         volts = self._reading(vals, 'battery_v', lambda v: 0.0 < v <= 100.0)
         now = self._now()
@@ -302,7 +342,7 @@ class MissionNode(Node):
             if age is not None:
                 self.core.on_attitude(now - age)
             notices = self.core.on_drone_status(now, armed, link, offboard,
-                                                vals.get('mode', ''), battery, volts)
+                                                vals.get('mode', ''), battery, volts, signed)
         if age is not None:
             self._meters['attitude'].tick()
         self._log_notices(notices)
@@ -334,11 +374,17 @@ class MissionNode(Node):
 
     def _on_update(self) -> None:
         self._take_streams()
+        now = self._now()
         with self._lock:
-            notices = self.core.update(self._now())
-        self._log_notices(notices)
+            notices = self.core.update(now)
+            state = self.core.state.value
         if notices:
             self._publish()
+        self._log_notices(notices)
+        # The heartbeat proves that this update runs, not only that the process exists.
+        if now >= self._next_heartbeat:
+            self.pub_heartbeat.publish(String(data=state))
+            self._next_heartbeat = now + self._heartbeat_period
 
     # ------------------------------------------------------------ diagnostics
     def _on_diagnostics(self) -> None:

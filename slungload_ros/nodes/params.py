@@ -228,6 +228,10 @@ PARAMETERS: Dict[str, ParamSpec] = {
                                     0.1, 3600.0),
     'mission.drone_timeout_s': _P('Wait this long for drone/arm, drone/disarm, drone/kill '
                                   '[s]', 0.01, 120.0),
+    'mission.heartbeat_hz': _P('mission/heartbeat rate; the controller stops commanding when '
+                               'it goes silent [Hz]', 0.5, 1000.0),
+    'mission.disarm_floor_m': _P('An unsigned disarm report in flight is believed only with the '
+                                 'quadrotor this close to the floor [m]', 1e-3, 10.0),
     'mission.update_hz': _P('State machine update and freshness check rate [Hz]', 1.0, 1000.0),
     'mission.battery.min_start_pct': _P('Refuse init and takeoff below this remaining charge '
                                         '(drone/status battery_pct; 0 = no check) [%]',
