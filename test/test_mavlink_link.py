@@ -18,7 +18,7 @@ from slungload_ros.core.thrust_map import ThrustMap
 from slungload_ros.links.faults import FaultConfig, FaultyTransport
 from slungload_ros.links.mavlink_endpoint import (
     AttitudeSetpoint, MavlinkCodec, MavlinkConfig, MavlinkEndpoint, SetpointError,
-    load_signing_key, mode_name, offboard_mode, thrust_to_command)
+    land_mode, load_signing_key, mode_name, offboard_mode, thrust_to_command)
 from slungload_ros.sim.mavlink_vehicle import (AttitudeState, MavlinkVehicle,
                                                MavlinkVehicleConfig)
 
@@ -185,6 +185,13 @@ def test_config_defaults_are_the_real_world_ones():
     ({'mavlink.profile': 'ardupilot', 'mavlink.ardupilot_thrust_mode': 'climb_rate'},
      'mavlink.climb_rate_hover_thrust_n'),
     ({'mavlink.sysid': 3}, 'mavlink.sysid'),
+    ({'mavlink.vehicle_address': '127.0.0.1'}, 'mavlink.vehicle_address'),
+    ({'mavlink.vehicle_address': '127.0.0.1:0'}, 'mavlink.vehicle_address'),
+    ({'mavlink.vehicle_address': 'host:port'}, 'mavlink.vehicle_address'),
+    ({'mavlink.vehicle_address': '127.0.0.1:14580', 'mavlink.url': 'udpout:127.0.0.1:14580'},
+     'mavlink.vehicle_address'),
+    ({'mavlink.heartbeat_confirm': 0}, 'mavlink.heartbeat_confirm'),
+    ({'mavlink.heartbeat_confirm': 11}, 'mavlink.heartbeat_confirm'),
 ])
 def test_from_params_names_the_bad_parameter(params, name):
     with pytest.raises(ParameterError, match=name):
@@ -676,3 +683,239 @@ def test_vehicle_stamps_datagrams_with_their_arrival_not_the_poll():
         assert polled - arrival >= 0.045
     assert seen[0][1] <= seen[1][1]
     assert vehicle.arrival_wall is None  # only set while a datagram is handed on
+
+
+# ---- links a stranger cannot steer ---------------------------------------------------------
+
+ARMED = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED | mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+OFFBOARD = 6 << 16
+PX4_LAND = (4 << 16) | (6 << 24)
+
+
+class FakeClock:
+    def __init__(self, t=100.0):
+        self.t = t
+
+    def __call__(self):
+        return self.t
+
+
+def vehicle_heartbeat(codec, armed, custom_mode):
+    base = ARMED if armed else mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    return codec.encode(codec.mav.heartbeat_encode(mavlink2.MAV_TYPE_QUADROTOR,
+                                                   mavlink2.MAV_AUTOPILOT_PX4, base,
+                                                   custom_mode, 4))
+
+
+def test_land_modes():
+    assert land_mode('px4', PX4_LAND) and not land_mode('px4', 4 << 16)
+    assert not land_mode('px4', OFFBOARD) and not land_mode('px4', (4 << 16) | (5 << 24))
+    assert land_mode('ardupilot', 9) and not land_mode('ardupilot', 20)
+    assert not land_mode('generic', 0) and not land_mode('generic', 9)
+
+
+def test_forged_disarmed_heartbeats_from_another_port_are_dropped_signing_off():
+    with link('px4') as (ep, veh, runner):
+        assert ep.arm().ok
+        assert wait_for(lambda: ep.vehicle_status().armed)
+        peer = ep.vehicle_status().peer
+        assert peer == veh.address
+        forger = RawPeer(1, 1)  # the vehicle's ids, another local port
+        try:
+            for _ in range(5):
+                forger.send(forger.heartbeat(), ep.local_address)  # base_mode 0: disarmed
+                forger.send(forger.attitude(), ep.local_address)
+            assert wait_for(lambda: ep.stats().rx_wrong_endpoint == 10)
+            time.sleep(1.2)  # a genuine HEARTBEAT or two in between
+            st = ep.vehicle_status()
+            assert st.armed and st.peer == peer and not st.signed
+            assert ep.latest_attitude() is None  # the forged ATTITUDE was not taken either
+            assert ep.stats().heartbeats_received >= 1
+        finally:
+            forger.close()
+        # Setpoints still go to the vehicle, not to the forger.
+        with Feeder(ep, AttitudeSetpoint(0.0, 0.0, 0.0, HOVER_N)):
+            ep.set_streaming(True)
+            assert wait_for(lambda: runner.read(lambda v: v.stats().setpoints_received) > 5)
+
+
+def test_forged_heartbeats_from_another_port_are_rejected_signing_on(tmp_path):
+    kf = write_key(tmp_path, os.urandom(32))
+    with link('px4', ep={'signing_key_file': kf}, veh={'signing_key_file': kf}) as (ep, veh,
+                                                                                    runner):
+        assert ep.arm().ok
+        assert wait_for(lambda: ep.vehicle_status().armed)
+        assert ep.vehicle_status().signed
+        forger = RawPeer(1, 1)
+        try:
+            for _ in range(3):
+                forger.send(forger.heartbeat(), ep.local_address)
+            assert wait_for(lambda: ep.stats().rx_unsigned_rejected == 3)
+            time.sleep(1.2)
+            assert ep.vehicle_status().armed
+            assert ep.stats().rx_wrong_endpoint == 0  # rejected before the address check
+        finally:
+            forger.close()
+
+
+def test_a_single_inconsistent_heartbeat_from_the_peer_is_not_adopted():
+    clock = FakeClock()
+    ep = MavlinkEndpoint(MavlinkConfig(url='udpin:127.0.0.1:0'), TM, clock=clock)
+    vehicle = MavlinkCodec(1, 1)
+    addr = ('127.0.0.1', 40001)
+    try:
+        assert ep.heartbeat_confirmations == 3
+        ep._handle_datagram(vehicle_heartbeat(vehicle, True, OFFBOARD), addr)
+        st = ep.vehicle_status()
+        assert st.armed and st.mode == 'OFFBOARD'  # the first HEARTBEAT counts at once
+        clock.t += 1.0
+        ep._handle_datagram(vehicle_heartbeat(vehicle, False, OFFBOARD), addr)
+        st = ep.vehicle_status()
+        assert st.armed and st.heartbeat_age_s == 0.0  # fresh link, state not adopted
+        clock.t += 1.0
+        ep._handle_datagram(vehicle_heartbeat(vehicle, True, OFFBOARD), addr)
+        assert ep.stats().heartbeat_unconfirmed == 1
+        for i in range(3):
+            clock.t += 1.0
+            ep._handle_datagram(vehicle_heartbeat(vehicle, False, PX4_LAND), addr)
+            st = ep.vehicle_status()
+            assert (st.armed, st.landing) == ((True, False) if i < 2 else (False, True)), i
+        assert st.mode == 'AUTO.LAND' and not st.offboard
+        assert ep.stats().heartbeat_unconfirmed == 1
+        assert ep.stats().heartbeats_received == 6
+    finally:
+        ep.close()
+
+
+def test_signed_link_adopts_a_heartbeat_change_at_once(tmp_path):
+    key = os.urandom(32)
+    clock = FakeClock()
+    ep = MavlinkEndpoint(MavlinkConfig(url='udpin:127.0.0.1:0',
+                                       signing_key_file=write_key(tmp_path, key)), TM,
+                         clock=clock)
+    vehicle = MavlinkCodec(1, 1, key, link_id=2)
+    addr = ('127.0.0.1', 40002)
+    try:
+        assert ep.heartbeat_confirmations == 1
+        ep._handle_datagram(vehicle_heartbeat(vehicle, True, OFFBOARD), addr)
+        clock.t += 1.0
+        ep._handle_datagram(vehicle_heartbeat(vehicle, False, OFFBOARD), addr)
+        assert not ep.vehicle_status().armed and ep.vehicle_status().signed
+    finally:
+        ep.close()
+
+
+def test_a_replayed_signed_frame_is_rejected_and_counted(tmp_path):
+    kf = write_key(tmp_path, os.urandom(32))
+    sent = []
+    with link('px4', ep={'signing_key_file': kf}, veh={'signing_key_file': kf}) as (ep, veh,
+                                                                                    runner):
+        def record(data, addr):
+            sent.append(data)
+            veh.sendto_raw(data, addr)
+        runner.read(lambda v: v.set_send_hook(record))
+        assert wait_for(lambda: any(d[7] == 0 for d in sent), 3.0)  # a HEARTBEAT (id 0)
+        disarmed_hb = [d for d in sent if d[7] == 0][0]
+        assert ep.arm().ok
+        assert wait_for(lambda: ep.vehicle_status().armed)
+        bad0 = ep.stats().rx_bad_signature
+        # Replayed from the vehicle's own address: only the signature timestamp tells.
+        for _ in range(3):
+            runner.read(lambda v: v.sendto_raw(disarmed_hb, ep.local_address))
+        assert wait_for(lambda: ep.stats().rx_bad_signature == bad0 + 3)
+        time.sleep(1.2)
+        assert ep.vehicle_status().armed
+
+
+def test_peer_is_relearnt_only_after_the_locked_one_was_silent():
+    clock = FakeClock()
+    ep = MavlinkEndpoint(MavlinkConfig(url='udpin:127.0.0.1:0', heartbeat_timeout_s=3.0), TM,
+                         clock=clock)
+    vehicle = MavlinkCodec(1, 1)
+    a, b = ('127.0.0.1', 40010), ('127.0.0.1', 40011)
+    try:
+        ep._handle_datagram(vehicle_heartbeat(vehicle, False, 1 << 16), a)
+        assert ep.vehicle_status().peer == a
+        clock.t += 2.9
+        ep._handle_datagram(vehicle_heartbeat(vehicle, False, 1 << 16), b)
+        assert ep.vehicle_status().peer == a and ep.stats().rx_wrong_endpoint == 1
+        ep._handle_datagram(vehicle_heartbeat(vehicle, False, 1 << 16), a)  # a speaks again
+        clock.t += 2.9
+        ep._handle_datagram(vehicle_heartbeat(vehicle, False, 1 << 16), b)
+        assert ep.vehicle_status().peer == a and ep.stats().rx_wrong_endpoint == 2
+        clock.t += 0.2  # a silent for 3.1 s
+        ep._handle_datagram(vehicle_heartbeat(vehicle, False, 1 << 16), b)
+        assert ep.vehicle_status().peer == b
+        st = ep.stats()
+        assert st.peer_relearned == 1 and st.rx_wrong_endpoint == 2 and st.rx_accepted == 3
+    finally:
+        ep.close()
+
+
+def test_pinned_vehicle_address_is_never_relearnt():
+    clock = FakeClock()
+    ep = MavlinkEndpoint(MavlinkConfig(url='udpin:127.0.0.1:0',
+                                       vehicle_address='127.0.0.1:40020'), TM, clock=clock)
+    vehicle = MavlinkCodec(1, 1)
+    try:
+        assert ep.vehicle_status().peer == ('127.0.0.1', 40020)  # known before any message
+        clock.t += 100.0
+        ep._handle_datagram(vehicle_heartbeat(vehicle, True, 1 << 16), ('127.0.0.1', 40021))
+        assert ep.stats().rx_wrong_endpoint == 1 and not ep.vehicle_status().connected
+        ep._handle_datagram(vehicle_heartbeat(vehicle, True, 1 << 16), ('127.0.0.1', 40020))
+        assert ep.vehicle_status().connected
+    finally:
+        ep.close()
+
+
+@pytest.mark.parametrize('profile, mode', [('px4', 'AUTO.LAND'), ('ardupilot', 'LAND')])
+def test_land_enters_the_autopilots_land_mode(profile, mode):
+    with link(profile) as (ep, veh, runner):
+        assert ep.arm().ok
+        res = ep.land()
+        assert res.ok and res.result == 'accepted', res
+        assert 'DO_SET_MODE' in res.detail
+        assert runner.read(lambda v: v.state.mode) == mode
+        assert runner.read(lambda v: v.state.landing)
+        # Our own acknowledged command: the next HEARTBEAT confirms it, no 3 s wait.
+        t0 = time.monotonic()
+        assert wait_for(lambda: ep.vehicle_status().landing, 2.0)
+        assert time.monotonic() - t0 < 1.5
+        assert ep.vehicle_status().mode == mode and not ep.vehicle_status().offboard
+
+
+def test_land_falls_back_to_nav_land_when_the_mode_command_is_lost():
+    with link('px4', ep={'command_timeout_s': 0.1, 'command_retries': 1}) as (ep, veh, runner):
+        parser = mavlink2.MAVLink(None)
+        dropped = []
+
+        def drop_set_mode(data, addr):
+            msg = parser.parse_char(data)
+            if (msg is not None and msg.get_type() == 'COMMAND_LONG'
+                    and msg.command == mavlink2.MAV_CMD_DO_SET_MODE):
+                dropped.append(msg)
+                return
+            veh.handle_datagram(data, addr)
+        runner.read(lambda v: setattr(v, 'receive_hook', drop_set_mode))
+        assert ep.arm().ok
+        res = ep.land()
+        assert res.ok and res.result == 'accepted', res
+        assert 'MAV_CMD_NAV_LAND: accepted' in res.detail and 'timeout' in res.detail
+        assert len(dropped) == 2
+        assert runner.read(lambda v: v.state.mode) == 'AUTO.LAND'
+        assert wait_for(lambda: ep.vehicle_status().landing, 2.0)
+
+
+def test_nav_land_denied_while_disarmed_and_generic_has_no_land_mode():
+    with link('px4') as (ep, veh, runner):
+        res = ep.send_command(mavlink2.MAV_CMD_NAV_LAND)
+        assert (res.ok, res.result) == (False, 'denied') and 'not armed' in res.detail
+        assert runner.read(lambda v: v.state.mode) == 'MANUAL'
+    with link('generic') as (ep, veh, runner):
+        assert ep.arm().ok
+        n0 = runner.read(lambda v: v.stats().commands_received)
+        res = ep.land()
+        assert (res.ok, res.result) == (False, 'unsupported')
+        assert runner.read(lambda v: v.stats().commands_received) == n0  # nothing was sent
+        res = ep.send_command(mavlink2.MAV_CMD_NAV_LAND)
+        assert (res.ok, res.result) == (False, 'unsupported')

@@ -14,7 +14,13 @@ Design choices:
 * The endpoint owns its UDP socket, so each datagram is parsed on its own: a frame cut off at
   the end of a datagram is counted and discarded instead of swallowing the next datagram, and
   the reply address is learnt only from messages that passed the signing and system/component
-  checks (pymavlink's ``udpin`` sends to every address that ever sent it anything).
+  checks (pymavlink's ``udpin`` sends to every address that ever sent it anything), and it is
+  then locked: accepted-looking messages from any other address are dropped
+  (``rx_wrong_endpoint``) until the locked peer has been silent for ``heartbeat_timeout_s``.
+* A change of the armed flag or the flight mode seen in HEARTBEATs is adopted only once
+  ``heartbeat_confirm`` consecutive HEARTBEATs agree (one with signing on), unless it is the
+  result of a command of ours that the vehicle just acknowledged: a single spoofed or corrupted
+  HEARTBEAT cannot flip the vehicle's state as the rest of the graph sees it.
 """
 
 from dataclasses import dataclass, field, fields, replace
@@ -43,6 +49,9 @@ __all__ = [
     'PX4_MAIN_MODE_OFFBOARD',
     'COPTER_MODES',
     'COPTER_MODE_GUIDED_NOGPS',
+    'COPTER_MODE_LAND',
+    'PX4_MAIN_MODE_AUTO',
+    'PX4_AUTO_SUB_MODE_LAND',
     'FORCE_DISARM_MAGIC',
     'SETPOINT_TYPE_MASK',
     'SetpointError',
@@ -60,6 +69,8 @@ __all__ = [
     'config_from_params',
     'load_signing_key',
     'offboard_mode',
+    'land_mode',
+    'parse_host_port',
     'mode_name',
     'parse_udp_url',
     'thrust_to_command',
@@ -78,6 +89,8 @@ PX4_MAIN_MODES = {1: 'MANUAL', 2: 'ALTCTL', 3: 'POSCTL', 4: 'AUTO', 5: 'ACRO', 6
 PX4_AUTO_SUB_MODES = {1: 'READY', 2: 'TAKEOFF', 3: 'LOITER', 4: 'MISSION', 5: 'RTL', 6: 'LAND',
                       8: 'FOLLOW_TARGET', 9: 'PRECLAND'}
 PX4_MAIN_MODE_OFFBOARD = 6
+PX4_MAIN_MODE_AUTO = 4
+PX4_AUTO_SUB_MODE_LAND = 6
 #: ArduCopter flight mode numbers (HEARTBEAT.custom_mode, MAV_CMD_DO_SET_MODE param2).
 COPTER_MODES = {0: 'STABILIZE', 1: 'ACRO', 2: 'ALT_HOLD', 3: 'AUTO', 4: 'GUIDED', 5: 'LOITER',
                 6: 'RTL', 7: 'CIRCLE', 9: 'LAND', 11: 'DRIFT', 13: 'SPORT', 14: 'FLIP',
@@ -85,6 +98,7 @@ COPTER_MODES = {0: 'STABILIZE', 1: 'ACRO', 2: 'ALT_HOLD', 3: 'AUTO', 4: 'GUIDED'
                 20: 'GUIDED_NOGPS', 21: 'SMART_RTL', 22: 'FLOWHOLD', 23: 'FOLLOW', 24: 'ZIGZAG',
                 25: 'SYSTEMID', 26: 'AUTOROTATE', 27: 'AUTO_RTL'}
 COPTER_MODE_GUIDED_NOGPS = 20
+COPTER_MODE_LAND = 9
 #: MAV_CMD_COMPONENT_ARM_DISARM param2 that forces a disarm in flight (motor kill).
 FORCE_DISARM_MAGIC = 21196
 #: SET_ATTITUDE_TARGET.type_mask: use the quaternion and the thrust, ignore the body rates.
@@ -124,6 +138,23 @@ def parse_udp_url(url: str, name: str = 'mavlink.url') -> Tuple[str, str, int]:
     if not 0 <= port <= 65535 or (mode == 'udpout' and port == 0):
         raise ParameterError(f'{name}: port {port} out of range for {mode}')
     return mode, parts[1], port
+
+
+def parse_host_port(value: str, name: str) -> Tuple[str, int]:
+    """Split 'HOST:PORT' (port 1..65535) into (host, port).
+
+    Raises:
+        ParameterError: Naming ``name`` if the value is malformed.
+    """
+    host, sep, port = str(value).rpartition(':')
+    try:
+        port_i = int(port)
+    except ValueError:
+        port_i = -1
+    if not sep or not host or ':' in host or not 1 <= port_i <= 65535:
+        raise ParameterError(f"{name}: expected 'HOST:PORT' with a port in 1..65535, "
+                             f'got {value!r}')
+    return host, port_i
 
 
 def load_signing_key(path: str, name: str = 'mavlink.signing_key_file') -> bytes:
@@ -232,7 +263,15 @@ class MavlinkConfig:
         offboard_warmup_s: Setpoint stream time [s] required before PX4 OFFBOARD is asked.
         setpoint_timeout_s: A setpoint older than this [s] is not streamed any more, so that a
             dead controller triggers the autopilot's own offboard-loss failsafe; 0 = never.
-        heartbeat_timeout_s: Vehicle counts as connected while its HEARTBEAT is younger [s].
+        heartbeat_timeout_s: Vehicle counts as connected while its HEARTBEAT is younger [s];
+            also how long the locked vehicle address must be silent before another address
+            may take its place.
+        vehicle_address: '' learns the vehicle's address from the first accepted message
+            (udpin) and locks it; 'HOST:PORT' pins it from the start and never re-learns.
+            In udpout mode the address sent to is pinned in any case.
+        heartbeat_confirm: Consecutive HEARTBEATs that must agree before an unexpected change
+            of the armed flag or of custom_mode is adopted (1..10); with signing on, 1 is used
+            (signed frames are authenticated and replay-checked).
     """
 
     _PREFIX = 'mavlink.'
@@ -256,6 +295,8 @@ class MavlinkConfig:
     offboard_warmup_s: float = 1.0
     setpoint_timeout_s: float = 0.5
     heartbeat_timeout_s: float = 3.0
+    vehicle_address: str = ''
+    heartbeat_confirm: int = 3
 
     def __post_init__(self):
         pre = self._PREFIX
@@ -284,6 +325,15 @@ class MavlinkConfig:
         if not 0 <= self.command_retries <= 10:
             raise ParameterError(f'{pre}command_retries: must be in [0, 10], '
                                  f'got {self.command_retries}')
+        if not 1 <= self.heartbeat_confirm <= 10:
+            raise ParameterError(f'{pre}heartbeat_confirm: must be in [1, 10], '
+                                 f'got {self.heartbeat_confirm}')
+        if self.vehicle_address:
+            parse_host_port(self.vehicle_address, pre + 'vehicle_address')
+            if parse_udp_url(self.url, pre + 'url')[0] != 'udpin':
+                raise ParameterError(f'{pre}vehicle_address: only for udpin URLs (udpout '
+                                     f'sends to, and accepts only, the URL address), got '
+                                     f'{self.vehicle_address!r} with {self.url!r}')
         if self.uses_climb_rate and not self.climb_rate_hover_thrust_n > 0.0:
             raise ParameterError(f'{pre}climb_rate_hover_thrust_n: must be > 0 N when '
                                  "ardupilot_thrust_mode is 'climb_rate', got "
@@ -355,6 +405,27 @@ def offboard_mode(profile: str, custom_mode: int) -> bool:
     if profile == 'ardupilot':
         return int(custom_mode) == COPTER_MODE_GUIDED_NOGPS
     return True
+
+
+def land_mode(profile: str, custom_mode: int) -> bool:
+    """Whether HEARTBEAT.custom_mode is the autopilot's own landing mode.
+
+    px4: AUTO.LAND (main mode 4, sub mode 6); ardupilot: LAND (copter mode 9). A generic
+    autopilot has no land mode we know of: always False.
+    """
+    if profile == 'px4':
+        cm = int(custom_mode)
+        return ((cm >> 16) & 0xFF == PX4_MAIN_MODE_AUTO
+                and (cm >> 24) & 0xFF == PX4_AUTO_SUB_MODE_LAND)
+    if profile == 'ardupilot':
+        return int(custom_mode) == COPTER_MODE_LAND
+    return False
+
+
+def _mode_key(profile: str, custom_mode: int) -> int:
+    # PX4 keeps main and sub mode in the upper 16 bits; the low 16 are reserved.
+    cm = int(custom_mode) & 0xFFFFFFFF
+    return cm & 0xFFFF0000 if profile == 'px4' else cm
 
 
 # --------------------------------------------------------------------------------------------
@@ -436,6 +507,8 @@ class VehicleStatus:
         stream_running_s: How long setpoints have been streamed without a gap [s].
         peer: Address the endpoint sends to, or None while unknown (udpin before the first
             accepted message).
+        signed: MAVLink 2 signing is on for this link.
+        landing: The vehicle reports its land mode (:func:`land_mode`).
     """
 
     connected: bool
@@ -452,6 +525,8 @@ class VehicleStatus:
     streaming: bool
     stream_running_s: float
     peer: Optional[Tuple[str, int]]
+    signed: bool = False
+    landing: bool = False
 
 
 @dataclass(frozen=True)
@@ -494,6 +569,8 @@ class RxCounters:
             unsupported type_mask); dropped.
         rx_not_for_us: Accepted messages addressed to another system/component.
         rx_handler_errors: Unexpected exceptions while handling a datagram (logged).
+        rx_wrong_endpoint: Messages with the right system/component (and signature) from an
+            address other than the locked peer; dropped (ground endpoint only).
     """
 
     rx_datagrams: int = 0
@@ -509,6 +586,7 @@ class RxCounters:
     rx_invalid: int = 0
     rx_not_for_us: int = 0
     rx_handler_errors: int = 0
+    rx_wrong_endpoint: int = 0
 
 
 @dataclass
@@ -526,6 +604,9 @@ class MavlinkStats(RxCounters):
             ``setpoint_timeout_s``.
         tx_no_peer: Sends skipped because no vehicle address is known yet.
         tx_errors: Socket send failures.
+        heartbeat_unconfirmed: HEARTBEAT state changes (armed flag, custom_mode) contradicted
+            before ``heartbeat_confirm`` HEARTBEATs agreed; discarded.
+        peer_relearned: Times another address took the place of a silent locked peer.
     """
 
     attitude_received: int = 0
@@ -542,6 +623,8 @@ class MavlinkStats(RxCounters):
     tx_commands: int = 0
     tx_no_peer: int = 0
     tx_errors: int = 0
+    heartbeat_unconfirmed: int = 0
+    peer_relearned: int = 0
 
 
 # --------------------------------------------------------------------------------------------
@@ -725,9 +808,10 @@ def _command_name(command: int) -> str:
 class _Pending:
     """A command waiting for its COMMAND_ACK."""
 
-    def __init__(self, command: int, sent_at: float):
+    def __init__(self, command: int, sent_at: float, params: Sequence[float] = ()):
         self.command = command
         self.sent_at = sent_at
+        self.params = tuple(params)
         self.final: Optional[CommandResult] = None
         self.progress_events = 0
 
@@ -774,6 +858,18 @@ class MavlinkEndpoint:
         except OSError as exc:
             self._sock.close()
             raise ParameterError(f'mavlink.url: cannot use {config.url!r}: {exc}') from None
+        # udpout talks to one address only; udpin learns it once (or has it pinned).
+        self._peer_pinned = mode == 'udpout'
+        if config.vehicle_address:
+            vhost, vport = parse_host_port(config.vehicle_address, 'mavlink.vehicle_address')
+            try:
+                self._peer = (socket.gethostbyname(vhost), vport)
+            except OSError as exc:
+                self._sock.close()
+                raise ParameterError(f'mavlink.vehicle_address: cannot resolve {vhost!r}: '
+                                     f'{exc}') from None
+            self._peer_pinned = True
+        self._peer_heard: Optional[float] = None  # last accepted message from the peer
         self._sock.setblocking(False)
         self._stats = MavlinkStats()
         self._stats_lock = threading.Lock()
@@ -791,7 +887,16 @@ class MavlinkEndpoint:
         self._stream_start: Optional[float] = None
         # Vehicle state, written by the reader thread only.
         self._hb_time: Optional[float] = None
-        self._hb = (0, 0, 0, 0)  # base_mode, custom_mode, system_status, autopilot
+        self._hb = (0, 0, 0, 0)  # base_mode, custom_mode, system_status, autopilot (adopted)
+        self._hb_adopted = False
+        self._hb_candidate: Optional[Tuple[int, int, int, int]] = None
+        self._hb_candidate_n = 0
+        # Signed frames are authenticated and replay-checked: one HEARTBEAT is proof enough.
+        self._confirm_n = 1 if key is not None else config.heartbeat_confirm
+        # What our own acknowledged commands changed: (value, deadline on the clock [s]).
+        self._expect_lock = threading.Lock()
+        self._expect_armed: Optional[Tuple[bool, float]] = None
+        self._expect_mode: Optional[Tuple[int, float]] = None
         self._battery: Optional[BatteryStatus] = None
         self._attitude: Optional[AttitudeSample] = None
         self._statustexts: List[Tuple[float, str]] = []
@@ -922,7 +1027,7 @@ class MavlinkEndpoint:
             return CommandResult(False, 'refused_locally',
                                  f'{name}: no vehicle address yet (nothing accepted from '
                                  f'system {cfg.target_system})')
-        slot = _Pending(command, self._clock())
+        slot = _Pending(command, self._clock(), p)
         with self._cmd_cond:
             old = self._pending.get(command)
             if old is not None and old.final is None:
@@ -1028,7 +1133,58 @@ class MavlinkEndpoint:
         return CommandResult(True, 'not_required',
                              'generic profile: the autopilot takes SET_ATTITUDE_TARGET as is')
 
+    def land(self) -> CommandResult:
+        """Ask the autopilot to land on its own (its land mode; no setpoints needed).
+
+        * px4: MAV_CMD_DO_SET_MODE(custom, main mode 4 AUTO, sub mode 6 LAND).
+        * ardupilot: MAV_CMD_DO_SET_MODE(custom, copter mode 9 LAND).
+        * Either: when the mode command is not accepted (rejected or no ACK), MAV_CMD_NAV_LAND
+          at the current position.
+        * generic: no land mode is known; nothing is sent, result 'unsupported'.
+
+        The caller should stop the setpoint stream first, so that the autopilot cannot fall
+        back into stale setpoints (and PX4's own offboard-loss failsafe lands if the command
+        is lost).
+        """
+        cfg = self.config
+        if cfg.profile == 'generic':
+            return CommandResult(False, 'unsupported',
+                                 'land: the generic profile knows no land mode; the '
+                                 "autopilot's own setpoint timeout decides")
+        flag = float(mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)
+        if cfg.profile == 'px4':
+            name = 'AUTO.LAND'
+            res = self.send_command(mavlink2.MAV_CMD_DO_SET_MODE,
+                                    (flag, float(PX4_MAIN_MODE_AUTO),
+                                     float(PX4_AUTO_SUB_MODE_LAND)))
+        else:
+            name = 'LAND'
+            res = self.send_command(mavlink2.MAV_CMD_DO_SET_MODE,
+                                    (flag, float(COPTER_MODE_LAND)))
+        if res.ok:
+            return CommandResult(True, res.result, f'{name} (MAV_CMD_DO_SET_MODE): accepted')
+        if res.result in ('refused_locally', 'closed'):
+            return res
+        # Yaw, latitude, longitude, altitude NaN: land here, keep the heading.
+        nan = math.nan
+        res2 = self.send_command(mavlink2.MAV_CMD_NAV_LAND, (0.0, 0.0, 0.0, nan, nan, nan, nan))
+        detail = (f'{name} (MAV_CMD_DO_SET_MODE): {res.result} ({res.detail}); '
+                  f'MAV_CMD_NAV_LAND: {res2.result}')
+        if not res2.ok and res2.detail:
+            detail += f' ({res2.detail})'
+        return CommandResult(res2.ok, res2.result, detail)
+
     # ---- status ------------------------------------------------------------------------
+
+    @property
+    def signed(self) -> bool:
+        """MAVLink 2 signing is on for this link."""
+        return self._codec.signing
+
+    @property
+    def heartbeat_confirmations(self) -> int:
+        """HEARTBEATs that must agree before an unexpected state change is adopted."""
+        return self._confirm_n
 
     def stats(self) -> MavlinkStats:
         """A copy of the counters."""
@@ -1051,7 +1207,8 @@ class MavlinkEndpoint:
             mode=mode_name(self.config.profile, custom_mode) if self._hb_time else 'UNKNOWN',
             offboard=self._hb_time is not None and offboard_mode(self.config.profile, custom_mode),
             battery=self._battery, attitude=self._attitude, streaming=streaming,
-            stream_running_s=self.stream_running_s(), peer=self._peer)
+            stream_running_s=self.stream_running_s(), peer=self._peer, signed=self.signed,
+            landing=self._hb_time is not None and land_mode(self.config.profile, custom_mode))
 
     def latest_attitude(self) -> Optional[AttitudeSample]:
         """The newest ATTITUDE sample, or None."""
@@ -1178,11 +1335,38 @@ class MavlinkEndpoint:
                 with self._stats_lock:
                     self._stats.rx_foreign += 1
                 continue
+            if not self._accept_from(addr):
+                with self._stats_lock:
+                    self._stats.rx_wrong_endpoint += 1
+                continue
             with self._stats_lock:
                 self._stats.rx_accepted += 1
-            if self._mode == 'udpin':
-                self._peer = addr
             self._dispatch(msg)
+
+    def _accept_from(self, addr: Tuple[str, int]) -> bool:
+        """Peer lock: learn the vehicle's address once, then accept only that address."""
+        now = self._clock()
+        peer = self._peer
+        if peer is None:
+            self._peer = addr
+            self._peer_heard = now
+            _log.info('mavlink: vehicle address %s:%d learnt and locked', addr[0], addr[1])
+            return True
+        if addr == peer:
+            self._peer_heard = now
+            return True
+        heard = self._peer_heard
+        silent = math.inf if heard is None else now - heard
+        if self._peer_pinned or silent < self.config.heartbeat_timeout_s:
+            return False
+        _log.warning('mavlink: vehicle address %s:%d silent for %.1f s (> heartbeat_timeout_s '
+                     '%.1f s); re-learnt as %s:%d', peer[0], peer[1], silent,
+                     self.config.heartbeat_timeout_s, addr[0], addr[1])
+        self._peer = addr
+        self._peer_heard = now
+        with self._stats_lock:
+            self._stats.peer_relearned += 1
+        return True
 
     def _dispatch(self, msg: Any) -> None:
         mtype = msg.get_type()
@@ -1190,11 +1374,7 @@ class MavlinkEndpoint:
         if mtype == 'ATTITUDE':
             self._on_attitude_msg(msg, now)
         elif mtype == 'HEARTBEAT':
-            self._hb = (int(msg.base_mode), int(msg.custom_mode), int(msg.system_status),
-                        int(msg.autopilot))
-            self._hb_time = now
-            with self._stats_lock:
-                self._stats.heartbeats_received += 1
+            self._on_heartbeat(msg, now)
         elif mtype == 'COMMAND_ACK':
             self._on_ack(msg, now)
         elif mtype == 'SYS_STATUS':
@@ -1214,6 +1394,97 @@ class MavlinkEndpoint:
             with self._stats_lock:
                 self._stats.statustext_received += 1
             _log.info('vehicle: %s', text)
+
+    def _hb_state(self, hb: Tuple[int, int, int, int]) -> Tuple[bool, int]:
+        return (bool(hb[0] & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED),
+                _mode_key(self.config.profile, hb[1]))
+
+    def _on_heartbeat(self, msg: Any, now: float) -> None:
+        hb = (int(msg.base_mode), int(msg.custom_mode), int(msg.system_status),
+              int(msg.autopilot))
+        # Freshness follows every accepted HEARTBEAT; the state it reports may not (yet).
+        self._hb_time = now
+        with self._stats_lock:
+            self._stats.heartbeats_received += 1
+        if not self._hb_adopted:
+            self._hb = hb
+            self._hb_adopted = True
+            return
+        new = self._hb_state(hb)
+        cur = self._hb_state(self._hb)
+        if new == cur:
+            self._drop_candidate()
+            self._hb = hb
+            return
+        if self._is_expected(new, cur, now):
+            self._drop_candidate(count=False)
+            self._adopt(hb, 'as commanded')
+            return
+        cand = self._hb_candidate
+        if cand is not None and self._hb_state(cand) == new:
+            self._hb_candidate_n += 1
+        else:
+            self._drop_candidate()
+            self._hb_candidate = hb
+            self._hb_candidate_n = 1
+        if self._hb_candidate_n >= self._confirm_n:
+            n = self._hb_candidate_n
+            self._drop_candidate(count=False)
+            self._adopt(hb, f'confirmed by {n} HEARTBEAT(s)')
+
+    def _drop_candidate(self, count: bool = True) -> None:
+        if self._hb_candidate is not None and count:
+            with self._stats_lock:
+                self._stats.heartbeat_unconfirmed += 1
+            _log.warning('mavlink: HEARTBEAT state change (armed/mode) contradicted after %d '
+                         'of %d HEARTBEAT(s); ignored', self._hb_candidate_n, self._confirm_n)
+        self._hb_candidate = None
+        self._hb_candidate_n = 0
+
+    def _adopt(self, hb: Tuple[int, int, int, int], why: str) -> None:
+        old = self._hb
+        self._hb = hb
+        profile = self.config.profile
+        armed = bool(hb[0] & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
+        was = bool(old[0] & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
+        _log.info('vehicle: %s %s -> %s %s (%s)', 'armed' if was else 'disarmed',
+                  mode_name(profile, old[1]), 'armed' if armed else 'disarmed',
+                  mode_name(profile, hb[1]), why)
+
+    def _is_expected(self, new: Tuple[bool, int], cur: Tuple[bool, int], now: float) -> bool:
+        """Every changed part of ``new`` is what an acknowledged command of ours asked for."""
+        with self._expect_lock:
+            ea, em = self._expect_armed, self._expect_mode
+            if new[0] != cur[0] and not (ea is not None and now <= ea[1] and ea[0] == new[0]):
+                return False
+            if new[1] != cur[1] and not (em is not None and now <= em[1] and em[0] == new[1]):
+                return False
+            if new[0] != cur[0]:
+                self._expect_armed = None
+            if new[1] != cur[1]:
+                self._expect_mode = None
+            return True
+
+    def _expect_from_ack(self, slot: _Pending, now: float) -> None:
+        """Record the state an accepted command leads to (reader thread, under _cmd_cond)."""
+        cmd, p = slot.command, slot.params
+        profile = self.config.profile
+        until = now + self.config.heartbeat_timeout_s
+        with self._expect_lock:
+            if cmd == mavlink2.MAV_CMD_COMPONENT_ARM_DISARM and p:
+                self._expect_armed = (p[0] == 1.0, until)
+            elif cmd == mavlink2.MAV_CMD_DO_SET_MODE and len(p) >= 3 and profile != 'generic':
+                if not all(math.isfinite(v) for v in p[:3]):
+                    return
+                if profile == 'px4':
+                    custom = (int(p[1]) & 0xFF) << 16 | (int(p[2]) & 0xFF) << 24
+                else:
+                    custom = int(p[1])
+                self._expect_mode = (_mode_key(profile, custom), until)
+            elif cmd == mavlink2.MAV_CMD_NAV_LAND and profile != 'generic':
+                custom = ((PX4_MAIN_MODE_AUTO << 16 | PX4_AUTO_SUB_MODE_LAND << 24)
+                          if profile == 'px4' else COPTER_MODE_LAND)
+                self._expect_mode = (_mode_key(profile, custom), until)
 
     def _on_attitude_msg(self, msg: Any, now: float) -> None:
         values = (msg.roll, msg.pitch, msg.yaw, msg.rollspeed, msg.pitchspeed, msg.yawspeed)
@@ -1266,4 +1537,6 @@ class MavlinkEndpoint:
                         detail += ': ' + '; '.join(texts)
                 slot.final = CommandResult(msg.result == mavlink2.MAV_RESULT_ACCEPTED,
                                            result, detail)
+                if msg.result == mavlink2.MAV_RESULT_ACCEPTED:
+                    self._expect_from_ack(slot, now)
             self._cmd_cond.notify_all()

@@ -27,11 +27,12 @@ from ..links.attitude_frames import (AttitudeError, enu_rpy_to_ned_rpy, flu_rate
                                      ned_quaternion_to_enu_rpy)
 from ..links.deadlines import next_deadline
 from ..links.rx_timestamps import enable_rx_timestamps, recv_stamped
-from ..links.mavlink_endpoint import (ARDUPILOT_THRUST_MODES, COPTER_MODES,
-                                      FORCE_DISARM_MAGIC, PROFILES, PX4_MAIN_MODE_OFFBOARD,
+from ..links.mavlink_endpoint import (ARDUPILOT_THRUST_MODES, COPTER_MODE_LAND, COPTER_MODES,
+                                      FORCE_DISARM_MAGIC, PROFILES, PX4_AUTO_SUB_MODE_LAND,
+                                      PX4_MAIN_MODE_AUTO, PX4_MAIN_MODE_OFFBOARD,
                                       PX4_MAIN_MODES, MavlinkCodec, RxCounters,
-                                      command_to_thrust, config_from_params, load_signing_key,
-                                      mode_name, offboard_mode)
+                                      command_to_thrust, config_from_params, land_mode,
+                                      load_signing_key, mode_name, offboard_mode)
 
 __all__ = ['MavlinkVehicleConfig', 'AttitudeState', 'VehicleSetpoint', 'VehicleLinkState',
            'VehicleStats', 'MavlinkVehicle']
@@ -191,6 +192,8 @@ class VehicleLinkState:
         custom_mode: HEARTBEAT.custom_mode (PX4: main mode << 16; ArduPilot: mode number).
         offboard: The vehicle follows SET_ATTITUDE_TARGET now (px4 OFFBOARD, ardupilot
             GUIDED_NOGPS, generic: always).
+        landing: The vehicle is in its land mode (px4 AUTO.LAND, ardupilot LAND; generic:
+            never), whoever put it there.
         setpoint: Latest setpoint, or None.
         setpoint_rate_hz: Setpoints received over the last second [Hz].
         peer: Address the vehicle sends to.
@@ -206,6 +209,7 @@ class VehicleLinkState:
     setpoint_rate_hz: float
     peer: Tuple[str, int]
     intervals_s: Dict[int, float]
+    landing: bool = False
 
 
 @dataclass
@@ -341,7 +345,8 @@ class MavlinkVehicle:
             mode=mode_name(self.config.profile, self._custom_mode),
             custom_mode=self._custom_mode, offboard=self._offboard_active(),
             setpoint=self._setpoint, setpoint_rate_hz=self._setpoint_rate(self._now),
-            peer=self._peer, intervals_s=dict(self._intervals))
+            peer=self._peer, intervals_s=dict(self._intervals),
+            landing=land_mode(self.config.profile, self._custom_mode))
 
     def setpoint_age(self, now_s: float) -> float:
         """Time since the latest setpoint arrived [s]; inf if none ever did."""
@@ -352,6 +357,32 @@ class MavlinkVehicle:
     def stats(self) -> VehicleStats:
         """A copy of the counters."""
         return replace(self._stats)
+
+    # ---- autopilot-initiated changes (the world's failsafe) ----------------------------
+
+    def enter_land_mode(self) -> bool:
+        """Switch to the profile's land mode on the autopilot's own initiative.
+
+        Returns:
+            False for the generic profile, which has no land mode (nothing changes).
+        """
+        custom = self._land_custom_mode()
+        if custom is None:
+            return False
+        self._custom_mode = custom
+        return True
+
+    def autopilot_disarm(self) -> None:
+        """Disarm on the autopilot's own initiative (e.g. after a landing); not a kill."""
+        self._armed = False
+
+    def _land_custom_mode(self) -> Optional[int]:
+        profile = self.config.profile
+        if profile == 'px4':
+            return (PX4_MAIN_MODE_AUTO << 16) | (PX4_AUTO_SUB_MODE_LAND << 24)
+        if profile == 'ardupilot':
+            return COPTER_MODE_LAND
+        return None
 
     # ---- the simulator's calls ---------------------------------------------------------
 
@@ -577,6 +608,8 @@ class MavlinkVehicle:
             result, reason = self._cmd_arm(params)
         elif command == mavlink2.MAV_CMD_DO_SET_MODE:
             result, reason = self._cmd_mode(params)
+        elif command == mavlink2.MAV_CMD_NAV_LAND:
+            result, reason = self._cmd_land()
         else:
             result, reason = mavlink2.MAV_RESULT_UNSUPPORTED, ''
         self._send_ack(command, result, msg, reason)
@@ -619,6 +652,14 @@ class MavlinkVehicle:
             self._armed = False
             return mavlink2.MAV_RESULT_ACCEPTED, ''
         return mavlink2.MAV_RESULT_DENIED, f'arm/disarm: bad param1 {arm}'
+
+    def _cmd_land(self) -> Tuple[int, str]:
+        if self._land_custom_mode() is None:
+            return mavlink2.MAV_RESULT_UNSUPPORTED, ''
+        if not self._armed:
+            return mavlink2.MAV_RESULT_DENIED, 'land denied: not armed'
+        self.enter_land_mode()
+        return mavlink2.MAV_RESULT_ACCEPTED, ''
 
     def _cmd_mode(self, params) -> Tuple[int, str]:
         profile = self.config.profile

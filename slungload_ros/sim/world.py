@@ -10,6 +10,8 @@
 2. take the newest setpoint: ENU roll/pitch references and thrust in N (the vehicle inverts the
    profile's thrust map); thrust is 0 unless armed and not killed, and the offboard-loss
    failsafe replaces the setpoint when it is older than ``sim.failsafe.setpoint_timeout_s``;
+   in the autopilot's land mode (commanded, or entered by the failsafe) the vehicle flies the
+   land controller (level, PI on the vertical speed, disarm after touchdown);
 3. send what is due for the state at ``t = k dt``: HEARTBEAT and ATTITUDE (at the interval the
    ground station asked for), a NatNet frame with the rigid bodies 'quad' and 'load' (load
    orientation identity) at the mocap rate, the ground-truth callback;
@@ -41,7 +43,6 @@ from ..core.errors import SlungLoadError
 from ..core.model import Disturbance
 from ..core.params import VehicleParams, default_config_files, load_param_files
 from ..links.faults import FaultStats, FaultyTransport
-from ..links.mavlink_endpoint import COPTER_MODES, PX4_AUTO_SUB_MODES
 from .battery import lipo_rest_cell_v
 from .mavlink_vehicle import AttitudeState, MavlinkVehicle, VehicleStats
 from .natnet_server import NatNetServer, NatNetServerStats
@@ -58,8 +59,6 @@ _log = logging.getLogger(__name__)
 _TIME_GUARD_S = 1e-7
 _MAVLINK_ATTITUDE_ID = 30
 _NAT_FRAMEOFDATA = 7
-_PX4_LAND = (4 << 16) | (next(k for k, v in PX4_AUTO_SUB_MODES.items() if v == 'LAND') << 24)
-_COPTER_LAND = next(k for k, v in COPTER_MODES.items() if v == 'LAND')
 _MASK32 = 0xFFFFFFFF
 #: How far back :meth:`SimWorld.new_latency_samples` looks for a setpoint's frame [s].
 LATENCY_HORIZON_S = 10.0
@@ -225,6 +224,9 @@ class WorldStats:
         setpoints_traced: Setpoints recorded for latency tracing.
         failsafe_activations: Offboard-loss failsafe engagements.
         failsafe_disarms: Disarms by the land failsafe after touchdown.
+        commanded_landings: Landings in the autopilot's land mode that a command
+            (MAV_CMD_DO_SET_MODE / MAV_CMD_NAV_LAND) asked for, not the failsafe.
+        commanded_land_disarms: Disarms after the touchdown of a commanded landing.
         ground_truth_calls, ground_truth_errors: Callback calls and exceptions raised by it.
         vehicle, natnet, plant: Their own counters.
         faults: Per link (:data:`~slungload_ros.sim.scenario.FAULT_LINKS`).
@@ -237,6 +239,8 @@ class WorldStats:
     setpoints_traced: int
     failsafe_activations: int
     failsafe_disarms: int
+    commanded_landings: int
+    commanded_land_disarms: int
     ground_truth_calls: int
     ground_truth_errors: int
     vehicle: VehicleStats
@@ -298,13 +302,19 @@ class _FrameRecord:
         self.send_wall: Optional[float] = None
 
 
-class _Failsafe:
-    """Offboard-loss failsafe state of the simulated autopilot."""
+class _Landing:
+    """State of one of the simulated autopilot's modes that fly the vehicle on their own: the
+    offboard-loss failsafe, or the land mode a command asked for."""
 
     def __init__(self):
         self.active = False
         self.integral = 0.0
         self.ground_since: Optional[float] = None
+
+    def begin(self) -> None:
+        self.active = True
+        self.integral = 0.0
+        self.ground_since = None
 
 
 class SimWorld:
@@ -365,9 +375,12 @@ class SimWorld:
         self._lat_used: set = set()
         self._sp_count = 0
         self._frames_published = 0
-        self._failsafe = _Failsafe()
+        self._failsafe = _Landing()
         self._failsafe_activations = 0
         self._failsafe_disarms = 0
+        self._land = _Landing()
+        self._commanded_landings = 0
+        self._commanded_land_disarms = 0
         # Remaining charge [%], drained while the motors run; None: not reported.
         self._battery = sc.battery_start_pct if sc.battery_start_pct >= 0.0 else None
         self._gt_calls = 0
@@ -559,11 +572,12 @@ class SimWorld:
             plant.step(u, self._dt, motors_on)
 
     def _command(self, vs, t: float) -> Tuple[List[float], bool]:
-        """The input of this step: setpoint, failsafe or idle."""
+        """The input of this step: setpoint, failsafe, land mode or idle."""
         fs = self._failsafe
         cfg = self.scenario.failsafe
         if not vs.armed or vs.killed:
             fs.active = False
+            self._land.active = False
             return [0.0, 0.0, 0.0], False
         age = self.vehicle.setpoint_age(t)
         fresh = age <= cfg.setpoint_timeout_s
@@ -578,25 +592,31 @@ class SimWorld:
         elif vs.offboard and not fresh and not self._held:
             self._engage_failsafe(t, age)
         if fs.active:
+            self._land.active = False
             return self._failsafe_command(t), True
+        if vs.landing:
+            # A land mode nobody's failsafe entered: a command asked the autopilot to land.
+            if not self._land.active:
+                self._land.begin()
+                self._commanded_landings += 1
+                _log.info('commanded landing (%s) at t=%.3f s', vs.mode, t)
+            u, landed = self._land_command(t, self._land)
+            if landed:
+                self._land.active = False
+                self._commanded_land_disarms += 1
+                _log.info('commanded landing: on the floor, disarmed at t=%.3f s', t)
+            return u, True
+        self._land.active = False
         if vs.offboard and vs.setpoint is not None:
             sp = vs.setpoint
             return [sp.thrust_n, sp.roll, sp.pitch], True
         return [0.0, 0.0, 0.0], True
 
     def _engage_failsafe(self, t: float, age: float) -> None:
-        fs = self._failsafe
-        fs.active = True
-        fs.integral = 0.0
-        fs.ground_since = None
+        self._failsafe.begin()
         self._failsafe_activations += 1
-        profile = self.scenario.mavlink.profile
-        # MavlinkVehicle has no public call for an autopilot-initiated mode change, so the
-        # land mode is written the way its own DO_SET_MODE handler stores it.
-        if profile == 'px4':
-            self.vehicle._custom_mode = _PX4_LAND
-        elif profile == 'ardupilot':
-            self.vehicle._custom_mode = _COPTER_LAND
+        # px4 and ardupilot report their land mode; generic has none and stays as it is.
+        self.vehicle.enter_land_mode()
         _log.warning('offboard setpoint lost (%.2f s old) at t=%.3f s: failsafe %s', age, t,
                      self.scenario.failsafe.action)
 
@@ -606,22 +626,34 @@ class SimWorld:
         hover = self.nominal.f_eq
         if cfg.action == 'level_descend':
             return [cfg.descend_thrust_fraction * hover, 0.0, 0.0]
+        u, landed = self._land_command(t, fs)
+        if landed:
+            fs.active = False
+            self._failsafe_disarms += 1
+            _log.info('failsafe: landed, disarmed at t=%.3f s', t)
+        return u
+
+    def _land_command(self, t: float, st: _Landing) -> Tuple[List[float], bool]:
+        """The autopilot's land controller: level attitude, PI on the vertical speed to
+        ``sim.failsafe.land_speed_mps``, disarm ``disarm_delay_s`` after touchdown.
+
+        A stand-in for PX4/ArduPilot landing on IMU and barometer: it does not hold the
+        horizontal position. Returns the input and whether it disarmed the vehicle now.
+        """
+        cfg = self.scenario.failsafe
         if self.plant.quad_on_ground:
-            if fs.ground_since is None:
-                fs.ground_since = t
-            if t - fs.ground_since >= cfg.disarm_delay_s:
-                # No public disarm for an autopilot-initiated disarm either (see above).
-                self.vehicle._armed = False
-                fs.active = False
-                self._failsafe_disarms += 1
-                _log.info('failsafe: landed, disarmed at t=%.3f s', t)
-            return [0.0, 0.0, 0.0]
-        fs.ground_since = None
+            if st.ground_since is None:
+                st.ground_since = t
+            if t - st.ground_since >= cfg.disarm_delay_s:
+                self.vehicle.autopilot_disarm()
+                return [0.0, 0.0, 0.0], True
+            return [0.0, 0.0, 0.0], False
+        st.ground_since = None
         _, v_q = self.plant.quad_kinematics()
         err = -cfg.land_speed_mps - v_q[2]
-        fs.integral = min(max(fs.integral + err * self._dt, -5.0), 5.0)
-        f = hover + cfg.land_kp * err + cfg.land_ki * fs.integral
-        return [min(max(f, 0.0), self.nominal.f_max), 0.0, 0.0]
+        st.integral = min(max(st.integral + err * self._dt, -5.0), 5.0)
+        f = self.nominal.f_eq + cfg.land_kp * err + cfg.land_ki * st.integral
+        return [min(max(f, 0.0), self.nominal.f_max), 0.0, 0.0], False
 
     def _report_battery(self) -> None:
         """Put the charge and the pack voltage it implies into the vehicle's SYS_STATUS."""
@@ -854,7 +886,10 @@ class SimWorld:
             steps=self._k, overruns=self._overruns_total, resyncs=self._resyncs,
             frames_published=self._frames_published, setpoints_traced=self._setpoints_traced,
             failsafe_activations=self._failsafe_activations,
-            failsafe_disarms=self._failsafe_disarms, ground_truth_calls=self._gt_calls,
+            failsafe_disarms=self._failsafe_disarms,
+            commanded_landings=self._commanded_landings,
+            commanded_land_disarms=self._commanded_land_disarms,
+            ground_truth_calls=self._gt_calls,
             ground_truth_errors=self._gt_errors, vehicle=self.vehicle.stats(),
             natnet=self.natnet.stats(), plant=self.plant.stats(),
             faults={k: v.stats() for k, v in self._ft.items()})
