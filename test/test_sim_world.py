@@ -163,10 +163,12 @@ def test_failsafe_lands_and_disarms_when_setpoints_stop():
             assert wait_for(lambda: world.ground_truth().failsafe, 3.0)
             t_fs = world.sim_time
             assert t_fs - t_stop >= world.scenario.failsafe.setpoint_timeout_s - 0.05
-            assert wait_for(lambda: endpoint.vehicle_status().mode == 'AUTO.LAND', 3.0)
-            assert not endpoint.vehicle_status().offboard  # what the mission goes Off on
+            # Recorded from here: the endpoint sees the mode seconds later (below).
             descent = []
             world.on_ground_truth = descent.append
+            # An unexpected mode change needs 3 HEARTBEATs (1 Hz) to be adopted.
+            assert wait_for(lambda: endpoint.vehicle_status().mode == 'AUTO.LAND', 5.0)
+            assert not endpoint.vehicle_status().offboard  # what the mission goes Off on
             assert wait_for(lambda: world.ground_truth().quad_pos[2] < -0.2, 6.0)
             world.on_ground_truth = None
             speeds = [g.quad_vel[2] for g in descent if -0.2 < g.quad_pos[2] < 0.3]
@@ -175,9 +177,48 @@ def test_failsafe_lands_and_disarms_when_setpoints_stop():
             assert wait_for(lambda: not world.ground_truth().armed, 8.0)
         gt = world.ground_truth()
         assert gt.quad_on_ground and gt.load_on_ground and gt.thrust_n == 0.0
-        assert wait_for(lambda: not endpoint.vehicle_status().armed, 4.0)
+        assert wait_for(lambda: not endpoint.vehicle_status().armed, 6.0)
         st = world.stats()
         assert st.failsafe_activations == 1 and st.failsafe_disarms == 1
+        assert st.commanded_landings == 0
+
+
+@pytest.mark.parametrize('profile', ['px4', 'ardupilot'])
+def test_commanded_land_descends_to_the_floor_and_disarms(profile):
+    overrides = {'sim.start_airborne': True, 'sim.start_position_m': [0.0, 0.0, 0.9],
+                 'sim.failsafe.disarm_delay_s': 0.3}
+    with world_and_endpoint(profile, **overrides) as (world, endpoint):
+        with Feeder(endpoint, world.nominal.f_eq) as feeder:
+            offboard_and_arm(endpoint)
+            assert wait_for(lambda: not world.ground_truth().held, 3.0)
+            time.sleep(0.2)
+            descent = []
+            world.on_ground_truth = descent.append
+            # As the drone bridge does: stop the stream, then ask the autopilot to land.
+            feeder.stop()
+            endpoint.set_streaming(False)
+            res = endpoint.land()
+            assert res.ok, res.detail
+            assert wait_for(lambda: world.ground_truth().mode in ('AUTO.LAND', 'LAND'), 1.0)
+            gt = world.ground_truth()
+            assert not gt.failsafe and gt.armed
+            assert wait_for(lambda: endpoint.vehicle_status().landing, 2.0)
+            assert wait_for(lambda: world.ground_truth().quad_on_ground, 8.0)
+            assert wait_for(lambda: not world.ground_truth().armed, 3.0)
+            world.on_ground_truth = None
+        gt = world.ground_truth()
+        assert gt.quad_on_ground and gt.thrust_n == 0.0 and not gt.failsafe
+        air = [g for g in descent if not g.quad_on_ground]
+        assert len(air) > 50
+        # The land controller flew it down at land_speed_mps, not a drop.
+        speeds = [g.quad_vel[2] for g in air if g.quad_pos[2] < 0.3]
+        assert np.mean(speeds) == pytest.approx(-world.scenario.failsafe.land_speed_mps,
+                                                abs=0.15)
+        touchdown = max(-g.quad_vel[2] for g in descent)
+        assert touchdown <= 1.0, touchdown
+        st = world.stats()
+        assert st.commanded_landings == 1 and st.commanded_land_disarms == 1
+        assert st.failsafe_activations == 0
 
 
 def test_battery_drains_only_while_the_motors_run():
