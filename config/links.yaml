@@ -24,12 +24,21 @@ drone_bridge:
       climb_rate_span_n: 2.0       # thrust error [N] mapping to full climb / descent
       offboard_warmup_s: 1.0       # stream this long before asking PX4 for OFFBOARD [s]
       setpoint_timeout_s: 0.5      # stop streaming a setpoint older than this [s]; 0 = never
-      heartbeat_timeout_s: 3.0     # vehicle counts as connected while its heartbeat is younger
+      heartbeat_timeout_s: 3.0     # vehicle counts as connected while its heartbeat is younger;
+                                   # a locked vehicle address silent this long may be replaced [s]
+      vehicle_address: ''          # '' = learn the vehicle's address from its first accepted
+                                   # message, then lock it; 'HOST:PORT' = pinned (udpin only)
+      heartbeat_confirm: 3         # consecutive HEARTBEATs before an unexpected armed/mode change
+                                   # is adopted (1..10); with signing on 1 is used
     bridge:
       arm_timeout_s: 3.0           # drone/arm gives up after the PX4 warm-up plus this [s]
       idle_hold_s: 2.0             # after arming, stream idle thrust until the first command [s]
       sys_status_rate_hz: 2.0      # SYS_STATUS (battery) rate asked from the vehicle [Hz]
       stream_request_period_s: 2.0 # retry period of the telemetry stream requests [s]
+      land_confirm_timeout_s: 5.0  # drone/land: wait this long after the ACK for a HEARTBEAT in
+                                   # the land mode before answering failure [s]
+      command_loss_s: 0.3          # armed in offboard, streaming, idle hold over, and no valid
+                                   # control/attitude_thrust this long: autopilot lands [s]
     status:
       attitude_timeout_s: 0.5      # drone/status WARN when ATTITUDE is older than this [s]
       battery_warn_pct: 20         # drone/status WARN below this remaining charge [%]

@@ -88,7 +88,7 @@ class Probe:
                                       LATCHED)
         self.cmd = self.node.create_publisher(JointState, 'control/attitude_thrust', STREAM)
         self.clients = {n: self.node.create_client(Trigger, f'drone/{n}')
-                        for n in ('arm', 'disarm', 'kill')}
+                        for n in ('arm', 'disarm', 'kill', 'land')}
 
     def status_values(self):
         return {kv.key: kv.value for kv in self.status[-1].values} if self.status else {}
@@ -185,6 +185,7 @@ def test_telemetry_at_500_hz_and_status(rig):
     assert values['offboard'] == 'false'
     for key in ('battery_v', 'battery_pct', 'heartbeat_age_s'):
         assert key in values
+    assert values['signed'] == 'false' and values['landing'] == 'false'
 
 
 def test_arm_px4_commands_reach_the_vehicle_and_kill(rig):
@@ -348,3 +349,156 @@ def test_parameters_integer_for_double_and_bad_choice(context):
         DroneBridge(context=context, parameter_overrides=[
             Parameter('mavlink.url', value='udpin:127.0.0.1:0'),
             Parameter('mavlink.profile', value='betaflight')])
+
+
+class RecordingLogger:
+    """Passes every call to the node's logger and records (severity, message).
+
+    One method per severity: rclpy binds a severity to each call site.
+    """
+
+    def __init__(self, real, records):
+        self._real = real
+        self._records = records
+
+    def info(self, msg, **kw):
+        self._records.append(('info', msg))
+        return self._real.info(msg, **kw)
+
+    def warning(self, msg, **kw):
+        self._records.append(('warning', msg))
+        return self._real.warning(msg, **kw)
+
+    def error(self, msg, **kw):
+        self._records.append(('error', msg))
+        return self._real.error(msg, **kw)
+
+    def __getattr__(self, name):
+        return getattr(self._real, name)
+
+
+@pytest.fixture
+def log_records(monkeypatch):
+    records = []
+    real = DroneBridge.get_logger
+    monkeypatch.setattr(DroneBridge, 'get_logger',
+                        lambda self: RecordingLogger(real(self), records))
+    return records
+
+
+def test_signing_off_is_warned_at_start_up(context, log_records):
+    bridge = DroneBridge(context=context, parameter_overrides=[
+        Parameter('mavlink.url', value='udpin:127.0.0.1:0')])
+    try:
+        port = bridge.endpoint.local_address[1]
+        warnings = [m for lvl, m in log_records if lvl == 'warning' and 'signing is off' in m]
+        assert len(warnings) == 1, log_records
+        assert f'udp 127.0.0.1:{port}' in warnings[0] and 'slungload mavlink-key' in warnings[0]
+        assert not [m for lvl, m in log_records if lvl == 'error']  # loopback: not loud
+    finally:
+        bridge.destroy_node()
+    log_records.clear()
+    bridge = DroneBridge(context=context, parameter_overrides=[
+        Parameter('mavlink.url', value='udpin:0.0.0.0:0')])
+    try:
+        errors = [m for lvl, m in log_records if lvl == 'error' and 'signing is off' in m]
+        assert len(errors) == 1 and 'not on loopback' in errors[0], log_records
+    finally:
+        bridge.destroy_node()
+
+
+def test_land_answers_after_heartbeat_confirmation_and_is_idempotent(rig):
+    bridge, vehicle, probe, ex = rig
+    assert _spin(ex, 8.0, lambda: probe.status_values().get('link') == 'up')
+    assert _call(ex, probe, 'arm').success
+    assert _spin(ex, 3.0, lambda: probe.status_values().get('offboard') == 'true')
+    res = _call(ex, probe, 'land')
+    assert res.success, res.message
+    assert 'autopilot landing (AUTO.LAND), confirmed by HEARTBEAT after' in res.message
+    st = vehicle.state()
+    assert st.mode == 'AUTO.LAND' and st.armed
+    assert not bridge.endpoint.vehicle_status().streaming
+    assert bridge.endpoint.vehicle_status().landing
+    assert _spin(ex, 2.0, lambda: probe.status_values().get('landing') == 'true')
+    assert probe.status_values()['streaming'] == 'false'
+    n_cmds = vehicle.vehicle.stats().commands_received
+    res = _call(ex, probe, 'land')
+    assert res.success and 'already landing' in res.message, res.message
+    assert vehicle.vehicle.stats().commands_received == n_cmds  # nothing sent again
+    assert _call(ex, probe, 'kill').success
+
+
+def test_land_refused_answers_failure_with_the_reason(rig):
+    bridge, vehicle, probe, ex = rig
+    from pymavlink.dialects.v20 import common as mavlink2
+    parser = mavlink2.MAVLink(None)
+    v = vehicle.vehicle
+
+    def lose_set_mode(data, addr):
+        msg = parser.parse_char(data)
+        if not (msg is not None and msg.get_type() == 'COMMAND_LONG'
+                and msg.command == mavlink2.MAV_CMD_DO_SET_MODE):
+            v.handle_datagram(data, addr)
+    assert _spin(ex, 8.0, lambda: probe.status_values().get('link') == 'up')
+    with vehicle.lock:
+        v.receive_hook = lose_set_mode
+    # DO_SET_MODE is lost (timeout after its retries), NAV_LAND is denied: disarmed.
+    res = _call(ex, probe, 'land', timeout=15.0)
+    assert not res.success, res.message
+    assert res.message.startswith('drone/land failed: denied')
+    assert 'timeout' in res.message and 'not armed' in res.message, res.message
+    assert vehicle.state().mode == 'MANUAL'
+    assert not bridge.endpoint.vehicle_status().streaming
+
+
+def test_command_loss_watchdog_hands_the_vehicle_to_the_autopilot(context, log_records):
+    bridge = DroneBridge(context=context, parameter_overrides=[
+        Parameter('mavlink.url', value='udpin:127.0.0.1:0'),
+        Parameter('bridge.idle_hold_s', value=0.3),
+        Parameter('bridge.command_loss_s', value=0.3),
+        Parameter('diagnostics.period_s', value=0.2)])
+    vehicle = VehicleLoop(bridge.endpoint.local_address[1])
+    running = Running(context, bridge)
+    probe = Probe(context)
+    ex = _probe_executor(context, probe)
+    diag = []
+    from diagnostic_msgs.msg import DiagnosticArray
+    from slungload_ros.nodes.qos import EVENTS
+    probe.node.create_subscription(DiagnosticArray, '/diagnostics', diag.append, EVENTS)
+    try:
+        assert _spin(ex, 8.0, lambda: probe.status_values().get('link') == 'up')
+        assert _call(ex, probe, 'arm').success
+        # The controller commands from the arm on, past the HEARTBEAT that shows OFFBOARD
+        # to the bridge: no trip.
+        t_end = time.monotonic() + 2.0
+        while time.monotonic() < t_end:
+            probe.command(4.0, 0.0, 0.0)
+            _spin(ex, 0.02)
+        assert probe.status_values().get('offboard') == 'true'
+        assert vehicle.state().mode == 'OFFBOARD'
+        assert bridge._command_loss_landings == 0
+        t_stop = time.monotonic()
+        assert _spin(ex, 5.0, lambda: vehicle.state().mode == 'AUTO.LAND')
+        assert time.monotonic() - t_stop >= 0.3
+        assert _spin(ex, 3.0, lambda: probe.status_values().get('landing') == 'true')
+        assert not bridge.endpoint.vehicle_status().streaming
+        errors = [m for lvl, m in log_records if lvl == 'error']
+        assert any(m.startswith('no control/attitude_thrust for ') and 'while armed in OFFBOARD'
+                   in m and 'asking the autopilot to land' in m for m in errors), errors
+
+        def counted():
+            for arr in diag:
+                for st in arr.status:
+                    kv = {k.key: k.value for k in st.values}
+                    if kv.get('command_loss_landings') == '1':
+                        return True
+            return False
+        assert _spin(ex, 3.0, counted)
+        _spin(ex, 1.0)
+        assert bridge._command_loss_landings == 1  # tripped once, not at every tick
+        assert _call(ex, probe, 'kill').success
+    finally:
+        ex.shutdown()
+        probe.node.destroy_node()
+        running.close()
+        vehicle.close()

@@ -14,6 +14,10 @@ services, which run in their own reentrant callback group on a multi-threaded ex
 * ``drone/attitude`` (Imu) is published from the endpoint's reader thread for every ATTITUDE
   (``Publisher.publish`` is thread-safe); ``drone/status`` (latched DiagnosticStatus) on change
   and at 1 Hz; ``/diagnostics`` at ``diagnostics.period_s``.
+* ``drone/land`` and the command-loss watchdog hand the vehicle to the autopilot's own landing
+  (:mod:`slungload_ros.links.mavlink_safety`): the stream stops, the autopilot is asked for its
+  land mode, and a HEARTBEAT must confirm it. The watchdog trips when the controller stops
+  commanding while the vehicle is armed in offboard, and runs the sequence in a worker thread.
 
 Details in msg_docs/bridges.md.
 """
@@ -37,6 +41,7 @@ from ..core.thrust_map import ThrustMap
 from ..links.mavlink_endpoint import (ARDUPILOT_THRUST_MODES, PROFILES, AttitudeSample,
                                       AttitudeSetpoint, CommandResult, MavlinkConfig,
                                       MavlinkEndpoint)
+from ..links.mavlink_safety import command_loss_reason, land_and_confirm, unsigned_link_warning
 from .params import ParamSpec, declare_flat
 from .executors import GraphExecutor, InlineCallbackGroup, run_node
 from .msg_layout import COMMAND_NAMES
@@ -67,8 +72,16 @@ _MAVLINK_DESCRIPTIONS = {
     'climb_rate_span_n': 'thrust error mapped to full climb/descent in climb_rate mode [N]',
     'offboard_warmup_s': 'stream this long before asking PX4 for OFFBOARD [s]',
     'setpoint_timeout_s': 'stop streaming a setpoint older than this; 0 = never [s]',
-    'heartbeat_timeout_s': 'vehicle counts as connected while its heartbeat is younger [s]',
+    'heartbeat_timeout_s': 'vehicle counts as connected while its heartbeat is younger, and '
+                           'the locked vehicle address must be silent this long before '
+                           'another may replace it [s]',
+    'vehicle_address': "'' learns the vehicle's address from the first accepted message and "
+                       "locks it; 'HOST:PORT' pins it (udpin only)",
+    'heartbeat_confirm': 'consecutive HEARTBEATs that must agree before an unexpected change '
+                         'of armed/mode is adopted; 1 is used with signing on',
 }
+#: Ranges of the numeric mavlink.* parameters that have a fixed one.
+_MAVLINK_RANGES = {'heartbeat_confirm': (1, 10), 'command_retries': (0, 10)}
 
 # key: (default, description, range, read_only)
 _OWN_PARAMS = {
@@ -94,6 +107,12 @@ _OWN_PARAMS = {
                                   (0.0, 100.0), True),
     'bridge.stream_request_period_s': (2.0, 'retry period of the telemetry stream requests [s]',
                                        (0.1, 60.0), True),
+    'bridge.land_confirm_timeout_s': (5.0, 'drone/land (and the command-loss watchdog) waits '
+                                      'this long after the ACK for a HEARTBEAT reporting the '
+                                      'land mode [s]', (0.1, 60.0), False),
+    'bridge.command_loss_s': (0.3, 'armed in offboard and streaming, no valid '
+                              'control/attitude_thrust for this long after the idle hold: '
+                              'ask the autopilot to land [s]', (0.05, 10.0), False),
     'status.attitude_timeout_s': (0.5, 'drone/status WARN when ATTITUDE is older [s]',
                                   (0.0, 60.0), False),
     'status.battery_warn_pct': (20, 'drone/status WARN below this remaining charge [%]',
@@ -253,6 +272,9 @@ class DroneBridge(Node):
         self._stop = threading.Event()
         self._abort = threading.Event()
         self._arm_lock = threading.Lock()
+        self._land_lock = threading.Lock()
+        self._land_worker: Optional[threading.Thread] = None
+        self._command_loss_landings = 0
         self._last_command_time = -math.inf
         self._idle_hold_until = 0.0
         self._attitude_count = 0
@@ -282,6 +304,7 @@ class DroneBridge(Node):
         self.create_service(Trigger, 'drone/disarm', self._on_disarm,
                             callback_group=self._srv_group)
         self.create_service(Trigger, 'drone/kill', self._on_kill, callback_group=self._srv_group)
+        self.create_service(Trigger, 'drone/land', self._on_land, callback_group=self._srv_group)
         self.create_timer(0.05, self._on_fast_timer, callback_group=self._timer_group)
         self.create_timer(float(p['diagnostics.period_s']), self._publish_diagnostics,
                           callback_group=self._timer_group)
@@ -294,6 +317,14 @@ class DroneBridge(Node):
             f'drone_bridge: {self._config.url} (profile {self._config.profile}, bound '
             f'{self._endpoint.local_address[0]}:{self._endpoint.local_address[1]}), target '
             f'{self._config.target_system}/{self._config.target_component}')
+        exposure = unsigned_link_warning(self._endpoint)
+        if exposure is not None:
+            loud, text = exposure
+            # rclpy loggers bind one severity to each call site, hence two calls.
+            if loud:
+                self.get_logger().error(text)
+            else:
+                self.get_logger().warning(text)
 
     # ---- parameters --------------------------------------------------------------------
 
@@ -308,8 +339,9 @@ class DroneBridge(Node):
         for f in fields(MavlinkConfig):
             key = 'mavlink.' + f.name
             defaults[key] = f.default
-            table[key] = ParamSpec(_MAVLINK_DESCRIPTIONS.get(f.name, f.name), read_only=True,
-                                   choices=choices.get(f.name, ()))
+            lo, hi = _MAVLINK_RANGES.get(f.name, (None, None))
+            table[key] = ParamSpec(_MAVLINK_DESCRIPTIONS.get(f.name, f.name), lo, hi,
+                                   read_only=True, choices=choices.get(f.name, ()))
         for key, (default, text, rng, read_only) in _OWN_PARAMS.items():
             defaults[key] = default
             table[key] = ParamSpec(text, rng[0] if rng else None, rng[1] if rng else None,
@@ -507,6 +539,45 @@ class DroneBridge(Node):
         return self._answer(response, False, f'drone/kill failed: {res.result}: {res.detail} '
                             '(setpoint stream stopped)')
 
+    def _on_land(self, request, response):
+        ok, message = self._land('drone/land')
+        return self._answer(response, ok, message)
+
+    def _land(self, who: str) -> Tuple[bool, str]:
+        """The land sequence (service thread or watchdog worker); one at a time."""
+        with self._land_lock:
+            self._abort.set()  # an arm in progress must not restart the stream
+            out = land_and_confirm(self._endpoint,
+                                   float(self._params['bridge.land_confirm_timeout_s']),
+                                   stop=self._stop)
+            with self._lock:
+                self._idle_hold_until = 0.0
+        self._publish_status(force=True)
+        if out.ok:
+            return True, f'{who}: {out.message}'
+        return False, f'{who} failed: {out.message}'
+
+    def _start_command_loss_landing(self, reason: str) -> None:
+        """Watchdog trip (timer thread): log, count, and land from a worker thread."""
+        self._command_loss_landings += 1
+        self.get_logger().error(reason)
+        if self._config.profile == 'generic':
+            self._stop_stream()
+            self.get_logger().error(
+                'command loss: setpoint stream stopped; the generic profile has no land mode, '
+                "so the autopilot's own setpoint timeout now decides")
+            return
+
+        def work():
+            ok, message = self._land('command-loss watchdog')
+            if ok:
+                self.get_logger().warning(message)
+            else:
+                self.get_logger().error(message)
+
+        self._land_worker = threading.Thread(target=work, name='drone-land', daemon=True)
+        self._land_worker.start()
+
     # ---- telemetry (endpoint reader thread) --------------------------------------------
 
     def _on_attitude(self, s: AttitudeSample) -> None:
@@ -558,11 +629,21 @@ class DroneBridge(Node):
     # ---- status and diagnostics (timer group) ------------------------------------------
 
     def _on_fast_timer(self) -> None:
+        now = time.monotonic()
         with self._lock:
-            hold = time.monotonic() < self._idle_hold_until
-        if hold and not self._command_fresh(0.1) and self._endpoint.vehicle_status().streaming:
+            hold_until = self._idle_hold_until
+            last_command = self._last_command_time
+        st = self._endpoint.vehicle_status()
+        if now < hold_until and not self._command_fresh(0.1) and st.streaming:
             self._set_idle()
             self._endpoint.send_now()
+        worker = self._land_worker
+        if (hold_until > 0.0 and (worker is None or not worker.is_alive())
+                and not self._land_lock.locked()):
+            reason = command_loss_reason(now, last_command, hold_until,
+                                         float(self._params['bridge.command_loss_s']), st)
+            if reason is not None:
+                self._start_command_loss_landing(reason)
         self._publish_status()
 
     def _status(self) -> Tuple[int, str, Dict[str, str]]:
@@ -597,12 +678,15 @@ class DroneBridge(Node):
             'profile': self._config.profile,
             'streaming': 'true' if st.streaming else 'false',
             'attitude_age_s': 'inf' if not math.isfinite(att_age) else f'{att_age:.3f}',
+            'signed': 'true' if st.signed else 'false',
+            'landing': 'true' if st.landing else 'false',
         }
         return level, '; '.join(why) or 'ok', values
 
     def _publish_status(self, force: bool = False) -> None:
         level, message, values = self._status()
-        key = (level, values['link'], values['armed'], values['mode'], values['streaming'])
+        key = (level, values['link'], values['armed'], values['mode'], values['streaming'],
+               values['landing'])
         now = time.monotonic()
         if (not force and key == self._status_key
                 and now - self._status_sent_at < float(self._params['status.period_s'])):
@@ -649,12 +733,14 @@ class DroneBridge(Node):
             'immediate_sends': str(self._endpoint.immediate_sends),
             'keepalive_sends': str(self._endpoint.keepalive_sends),
             'stream_requests_failed': str(self._stream_requests_failed),
+            'command_loss_landings': str(self._command_loss_landings),
         })
         values.update({f'commands_rejected_{k}': str(v) for k, v in rejected.items()})
         values.update({k: str(getattr(st, k)) for k in (
             'rx_datagrams', 'rx_accepted', 'rx_foreign', 'rx_bad', 'rx_invalid',
             'rx_unsigned_rejected', 'rx_bad_signature', 'tx_setpoints', 'tx_setpoints_stale',
-            'tx_no_peer', 'tx_errors', 'callback_errors')})
+            'tx_no_peer', 'tx_errors', 'callback_errors', 'rx_wrong_endpoint',
+            'heartbeat_unconfirmed', 'peer_relearned')})
         status = DiagnosticStatus()
         status.level = bytes([level])
         status.name = f'{self.get_fully_qualified_name()}: mavlink'
@@ -675,6 +761,9 @@ class DroneBridge(Node):
         if self._link_thread is not None:
             self._link_thread.join(timeout=10.0)
             self._link_thread = None
+        worker = self._land_worker
+        if worker is not None:
+            worker.join(timeout=10.0)
         self._endpoint.close()
         super().destroy_node()
 
