@@ -919,3 +919,82 @@ def test_nav_land_denied_while_disarmed_and_generic_has_no_land_mode():
         assert runner.read(lambda v: v.stats().commands_received) == n0  # nothing was sent
         res = ep.send_command(mavlink2.MAV_CMD_NAV_LAND)
         assert (res.ok, res.result) == (False, 'unsupported')
+
+
+# ---- the drone bridge's ROS-free land sequence and watchdog ------------------------------
+
+def _status(**kw):
+    from slungload_ros.links.mavlink_endpoint import VehicleStatus
+    base = dict(connected=True, heartbeat_age_s=0.1, armed=True, base_mode=ARMED,
+                custom_mode=OFFBOARD, system_status=4, autopilot=12, mode='OFFBOARD',
+                offboard=True, battery=None, attitude=None, streaming=True,
+                stream_running_s=5.0, peer=('127.0.0.1', 1))
+    base.update(kw)
+    return VehicleStatus(**base)
+
+
+def test_command_loss_reason():
+    from slungload_ros.links.mavlink_safety import command_loss_reason
+    st = _status()
+    assert command_loss_reason(10.0, 9.8, 5.0, 0.3, st) is None  # commands are fresh
+    reason = command_loss_reason(10.0, 9.69, 5.0, 0.3, st)
+    assert reason == ('no control/attitude_thrust for 0.31 s while armed in OFFBOARD: the '
+                      'controller is gone or stopped commanding; asking the autopilot to land')
+    assert command_loss_reason(10.0, 1.0, 10.5, 0.3, st) is None  # idle hold not over
+    assert 'since arming' in command_loss_reason(10.0, -math.inf, 9.0, 0.3, st)
+    for kw in ({'armed': False}, {'offboard': False}, {'streaming': False},
+               {'landing': True}):
+        assert command_loss_reason(10.0, 1.0, 5.0, 0.3, _status(**kw)) is None, kw
+
+
+def test_land_and_confirm_against_the_vehicle():
+    from slungload_ros.links.mavlink_safety import land_and_confirm
+    with link('px4') as (ep, veh, runner):
+        assert ep.arm().ok
+        ep.set_setpoint(AttitudeSetpoint(0.0, 0.0, 0.0, HOVER_N))
+        ep.set_streaming(True)
+        out = land_and_confirm(ep, 3.0)
+        assert out.ok and not out.already, out
+        assert out.message.startswith('autopilot landing (AUTO.LAND), confirmed by HEARTBEAT')
+        assert not ep.vehicle_status().streaming
+        assert out.elapsed_s < 1.5  # the next 1 Hz HEARTBEAT, no 3-HEARTBEAT wait
+        again = land_and_confirm(ep, 3.0)
+        assert again.ok and again.already and 'already landing' in again.message
+
+
+def test_land_and_confirm_fails_when_no_heartbeat_confirms():
+    from slungload_ros.links.mavlink_safety import land_and_confirm
+    with link('px4') as (ep, veh, runner):
+        assert ep.arm().ok
+        # The vehicle acknowledges but its HEARTBEATs never reach us any more.
+
+        def no_heartbeat(data, addr):
+            if data[7:10] != b'\x00\x00\x00':  # MAVLink 2 message id 0: HEARTBEAT
+                veh.sendto_raw(data, addr)
+        runner.read(lambda v: v.set_send_hook(no_heartbeat))
+        out = land_and_confirm(ep, 0.5)
+        assert not out.ok and 'no HEARTBEAT reported it within 0.5 s' in out.message, out
+        assert not ep.vehicle_status().streaming
+
+
+def test_unsigned_link_warning(tmp_path):
+    from slungload_ros.links.mavlink_safety import unsigned_link_warning
+    ep = MavlinkEndpoint(MavlinkConfig(url='udpin:127.0.0.1:0'), TM)
+    try:
+        loud, text = unsigned_link_warning(ep)
+        assert not loud and text.startswith('MAVLink signing is off: any process that can '
+                                            f'reach udp 127.0.0.1:{ep.local_address[1]} ')
+    finally:
+        ep.close()
+    ep = MavlinkEndpoint(MavlinkConfig(url='udpout:192.0.2.10:14550'), TM)
+    try:
+        loud, text = unsigned_link_warning(ep)
+        assert loud and '192.0.2.10:14550' in text
+    finally:
+        ep.close()
+    kf = write_key(tmp_path, os.urandom(32))
+    ep = MavlinkEndpoint(MavlinkConfig(url='udpin:0.0.0.0:0', signing_key_file=kf), TM)
+    try:
+        assert unsigned_link_warning(ep) is None
+    finally:
+        ep.close()
