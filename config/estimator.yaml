@@ -15,7 +15,7 @@ estimator:
       # What an estimate is built on (estimator/state mocap_age_s, health): 'measured' while
       # its newest motion-capture correction is at most measured_age_s old, 'predicting' up to
       # max_prediction_s, then 'lost' (mission and controller treat it as a lost link).
-      measured_age_s: 0.05       # [s] (2.5 frames at 50 Hz)
+      measured_age_s: 0.1        # [s] (5 frames at 50 Hz)
       max_prediction_s: 0.5      # [s] (as freshness.mocap_timeout_s)
       # Innovation gate on the measured quadrotor position (3 dof chi-square); 0 = off.
       # sigma(t) = hypot(gate_sigma_m, gate_accel_mps2 t^2 / 2), t since the last correction.

@@ -317,7 +317,7 @@ class EstimatorParams:
     gain: str = 'time_varying'
     max_age_s: float = 0.1
     mocap_every: int = 2
-    measured_age_s: float = 0.05
+    measured_age_s: float = 0.1
     max_prediction_s: float = 0.5
     gate_chi2: float = 16.27
     gate_sigma_m: float = 0.03
@@ -336,7 +336,7 @@ class EstimatorParams:
                    gain=gain,
                    max_age_s=_float(p, 'estimator.max_age_s', 0.1, lo=0.0, strict_lo=True),
                    mocap_every=max(1, int(round(rates(p)[0] / rates(p)[1]))),
-                   measured_age_s=_float(p, 'estimator.measured_age_s', 0.05, lo=0.0,
+                   measured_age_s=_float(p, 'estimator.measured_age_s', 0.1, lo=0.0,
                                          strict_lo=True),
                    max_prediction_s=_float(p, 'estimator.max_prediction_s', 0.5, lo=0.0,
                                            strict_lo=True),

@@ -36,7 +36,8 @@ from builtin_interfaces.msg import Time
 from sensor_msgs.msg import Imu, JointState
 
 from ..core.errors import ParameterError, SlungLoadError
-from ..core.estimator import ATTITUDE, HEALTH_CODES, MEASURED, MOCAP, DualRateKalman
+from ..core.estimator import (ATTITUDE, HEALTH_CODES, LOST, MEASURED, MOCAP, PREDICTING,
+                              DualRateKalman)
 from ..core.filter_clock import PhaseLockedClock
 from ..core.ground_contact import GroundContact
 from ..core.kinematics import swing_angles
@@ -112,6 +113,7 @@ class EstimatorNode(Node):
         self.rejected: Dict[str, Dict[str, int]] = {k: {} for k in _INPUTS}
         self.unpaired = 0
         self._health = 'none'
+        self.predicting_episodes = 0
         t0 = self._now_ns() * 1e-9
         self._meters = {k: RateMeter(t0) for k in ('pairs', 'attitude', 'command', 'steps')}
         self._win = {'rx': dict(self.received), 'rej': 0, 'nis': (0, 0.0, 0, 0.0)}
@@ -357,13 +359,18 @@ class EstimatorNode(Node):
             orientation = self._orientation
         self._meters['steps'].tick()
         if est.health != self._health:
-            text = (f'estimate {self._health} -> {est.health} (newest motion-capture '
-                    f'correction {est.mocap_age_s:.2f} s old)')
-            # rclpy binds one severity to each logging call site, hence two calls.
-            if est.health == MEASURED:
-                self.get_logger().info(text)
-            else:
-                self.get_logger().warning(text)
+            # Short gaps (predicting) are counted, not logged: only the loss and the return
+            # from it are news.
+            if LOST in (est.health, self._health):
+                text = (f'estimate {self._health} -> {est.health} (newest motion-capture '
+                        f'correction {est.mocap_age_s:.2f} s old)')
+                # rclpy binds one severity to each logging call site, hence two calls.
+                if est.health == LOST:
+                    self.get_logger().error(text)
+                else:
+                    self.get_logger().warning(text)
+            if est.health == PREDICTING:
+                self.predicting_episodes += 1
             self._health = est.health
         self._publish(stamp, est, var, rot, orientation)
 
@@ -485,7 +492,7 @@ class EstimatorNode(Node):
                  'rejected_stale': kf_rej[0], 'rejected_out_of_order': kf_rej[1],
                  'rejected_invalid': kf_rej[2], 'health': health,
                  'rejected_gate': gate[0], 'rejected_gate_window': d_gate,
-                 'reacquisitions': gate[1]}
+                 'reacquisitions': gate[1], 'predicting_episodes': self.predicting_episodes}
         for i, name in enumerate(('x', 'y', 'z', 'theta_l', 'phi_l')):
             fvals[f'innovation_rms_{name}'] = float(rms[MOCAP][i])
         for i, name in enumerate(('phi', 'theta')):
