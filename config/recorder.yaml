@@ -31,6 +31,7 @@ recorder:
       - mission/phase:std_msgs/msg/String:latched
       - mission/reference:geometry_msgs/msg/PointStamped:latched
       - mission/goal:geometry_msgs/msg/PointStamped:events
+      - mission/heartbeat:std_msgs/msg/String:stream
       - /diagnostics:diagnostic_msgs/msg/DiagnosticArray:events
       # simulator only (msg_docs/sim.md); never published on a real flight
       - sim/ground_truth:nav_msgs/msg/Odometry:stream
