@@ -374,8 +374,9 @@ class ControllerNode(Node):
                 self.set_point = _NO_SET_POINT
             return
         if self.stop_reason:
-            self.get_logger().warning(f'inputs back after "{self.stop_reason}": commanding '
-                                      'again')
+            if mode is not None:
+                self.get_logger().warning(f'inputs back after "{self.stop_reason}": '
+                                          'commanding again')
             self.stop_reason = ''
             self.mode = None
         if mode is None:

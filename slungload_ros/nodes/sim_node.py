@@ -268,6 +268,11 @@ class SimNode(Node):
             'frames_published': str(st.frames_published),
             'setpoints_received': str(st.vehicle.setpoints_received),
             'natnet_clients': str(st.natnet.clients),
+            # Where the frames go and in which layout: the fault harness (slungload fault)
+            # sends its stray datagrams to the same client the frames reach.
+            'natnet_client_addresses': ','.join(f'{h}:{port}' for h, port in w.natnet.clients),
+            'natnet_version': str(w.natnet.natnet_version),
+            'natnet_frame_number': str(w.natnet.frame_number),
             'failsafe_activations': str(st.failsafe_activations),
         }
         for link, f in st.faults.items():

@@ -23,6 +23,7 @@ SUBCOMMAND_MODULES = (
     'slungload_ros.tools.thrust_cmd',
     'slungload_ros.tools.sim_cmd',
     'slungload_ros.tools.fly_cmd',
+    'slungload_ros.tools.fault_cmd',
     'slungload_ros.tools.ros_cmds',
     'slungload_ros.tools.record_cmd',
     'slungload_ros.tools.plot_cmd',

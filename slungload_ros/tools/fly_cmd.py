@@ -82,6 +82,12 @@ def register(subparsers) -> None:
         'fly', help='fly one mission through the node graph against the simulator',
         description='Start the simulator and every node as separate processes, fly init, '
         'takeoff, automatic (the plan), land and kill, stop everything and print a summary.')
+    add_flight_arguments(p)
+    p.set_defaults(func=run)
+
+
+def add_flight_arguments(p) -> None:
+    """The options of a simulated flight (``fly``, and ``fault`` on top of them)."""
     p.add_argument('--sim', action='store_true', required=True,
                    help='fly against the simulator (required: real flights use '
                    'scripts/start_graph.sh --no-sim and scripts/mission.sh)')
@@ -129,7 +135,6 @@ def register(subparsers) -> None:
                    help='do not record the flight (every flight is recorded by default)')
     p.add_argument('--json', action='store_true',
                    help='print one JSON object on stdout and no progress lines')
-    p.set_defaults(func=run)
 
 
 # --------------------------------------------------------------------------------------------
@@ -382,13 +387,18 @@ def _step(graph, probe, progress, event, want_state, timeout_s, want_phase=None,
               f'mission/phase {want_phase} after {event}', (want_state,))
 
 
-def _fly(graph: Graph, probe: _Probe, progress: Progress, plan: dict, args) -> None:
+def _fly(graph: Graph, probe: _Probe, progress: Progress, plan: dict, args,
+         in_auto=None) -> None:
+    """The flight sequence; ``in_auto()`` runs once Auto began, and returns False to end the
+    flight there (a rehearsed fault that the graph, not the harness, must end)."""
     waypoints, tol, delivery = plan['waypoints'], plan['tolerance'], plan['delivery']
     t_end = time.monotonic() + args.timeout
     _step(graph, probe, progress, 'init', 'Idle', 15.0, retry_s=args.ready_timeout)
     _step(graph, probe, progress, 'takeoff', 'Hover', plan['takeoff_timeout'] + 15.0,
           'hovering')
     _step(graph, probe, progress, 'automatic', 'Auto', 15.0)
+    if in_auto is not None and not in_auto():
+        return
     progress.phase(f'flying the plan ({len(waypoints)} waypoints, delivery at waypoint '
                    f'{delivery + 1})')
     last_phase = None
@@ -449,14 +459,23 @@ def _plan_info(params: dict, args) -> dict:
             'takeoff_timeout': float(params.get('mission.takeoff_timeout_s', 30.0))}
 
 
-def run(args) -> int:
-    """Fly; returns 0 when the mission completed, 1 when it failed (reason on stderr)."""
+def run(args, fault=None) -> int:
+    """Fly; returns 0 when the mission completed, 1 when it failed (reason on stderr).
+
+    ``fault``: a :class:`~slungload_ros.tools.fault_cmd.FaultPlan` to apply in Auto (the
+    ``slungload fault`` command); the flight is then judged by how the graph handles it.
+    """
     t0 = time.monotonic()
+    name = 'fly' if fault is None else 'fault'
+    why = fault.check() if fault is not None else ''
+    if why:
+        print(f'slungload fault: {why}', file=sys.stderr)
+        return 2
     if not (math.isfinite(args.max_touchdown_speed) and args.max_touchdown_speed > 0.0):
-        print(f'slungload fly: --max-touchdown-speed must be > 0 m/s, got '
+        print(f'slungload {name}: --max-touchdown-speed must be > 0 m/s, got '
               f'{args.max_touchdown_speed:g}', file=sys.stderr)
         return 2
-    progress = Progress('fly', enabled=not args.json)
+    progress = Progress(name, enabled=not args.json)
     files = config_files()
     node_ov, sim_ov = port_offset_overrides(args.port_offset, files)
     if args.controller:
@@ -490,10 +509,10 @@ def run(args) -> int:
         specs = rec + specs
     graph = Graph(specs, log_dir, env={'ROS_DOMAIN_ID': str(domain)}, launcher=args.launcher)
     with _TerminationSignals():
-        return _run_graph(args, t0, progress, plan, domain, log_dir, bag, graph)
+        return _run_graph(args, t0, progress, plan, domain, log_dir, bag, graph, fault)
 
 
-def _run_graph(args, t0, progress, plan, domain, log_dir, bag, graph) -> int:
+def _run_graph(args, t0, progress, plan, domain, log_dir, bag, graph, fault=None) -> int:
     failure = None
     probe = None
     scheduling: Dict[str, str] = {}
@@ -518,7 +537,11 @@ def _run_graph(args, t0, progress, plan, domain, log_dir, bag, graph) -> int:
                            'mission/phase')
         # Each node sets its own policy once built (config/scheduling.yaml); by now all are.
         scheduling = {p.name: process_scheduling(p.popen.pid) for p in graph.procs}
-        _fly(graph, probe, progress, plan, args)
+        in_auto = None
+        if fault is not None:
+            from .fault_cmd import apply_fault
+            in_auto = lambda: apply_fault(fault, graph, probe, progress, args)  # noqa: E731
+        _fly(graph, probe, progress, plan, args, in_auto)
     except GraphError as exc:
         missing = probe.missing() if probe is not None else []
         failure = str(exc) + (f'; still missing: {", ".join(missing)}' if missing else '')
@@ -549,12 +572,19 @@ def _run_graph(args, t0, progress, plan, domain, log_dir, bag, graph) -> int:
                                args.residual_delay, failure is None, time.monotonic() - t0)
     summary['bag'] = None
     summary['scheduling'] = scheduling
+    if fault is not None:
+        from .fault_cmd import judge_fault
+        summary['fault'], why = judge_fault(fault, record, log_dir, args)
+        if why:
+            failure = failure or why
+            summary['success'] = False
     if bag is not None:
         summary['bag'] = bag if os.path.isfile(os.path.join(bag, 'metadata.yaml')) else None
         if summary['bag'] is None:
             failure = failure or f'the recorder did not close {bag}'
             summary['success'] = False
-    if failure is None and summary['states_visited'] != EXPECTED_STATES:
+    killed = fault is not None and fault.kind == 'kill'
+    if failure is None and summary['states_visited'] != EXPECTED_STATES and not killed:
         failure = f'states visited {summary["states_visited"]}, expected {EXPECTED_STATES}'
         summary['success'] = False
     speed = summary['touchdown_speed_mps']
@@ -568,7 +598,8 @@ def _run_graph(args, t0, progress, plan, domain, log_dir, bag, graph) -> int:
     else:
         _print_summary(summary, log_dir)
     if failure is not None:
-        print(f'slungload fly: mission failed: {failure}', file=sys.stderr)
+        name = 'fly' if fault is None else 'fault'
+        print(f'slungload {name}: mission failed: {failure}', file=sys.stderr)
         return 1
     return 0
 
@@ -609,6 +640,10 @@ def _print_summary(s: dict, log_dir: str) -> None:
         lines.append(f"  {d['level']:5s} {d['name']}: {d['message']} (x{d['count']})")
     if s.get('bag'):
         lines.append(f"bag:                     {s['bag']}  (slungload plot {s['bag']} -o DIR)")
+    if s.get('fault'):
+        lines.append('fault:')
+        lines.extend(f'  {k}: {v}' for k, v in s['fault'].items() if k != 'reasons')
+        lines.extend(f'  logged: {r}' for r in s['fault'].get('reasons', []))
     lines.extend(timing_notes(s))
     print('\n'.join(lines))
 

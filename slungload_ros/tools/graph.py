@@ -280,6 +280,7 @@ class Graph:
         self.launcher = launcher
         self.procs: List[NodeProcess] = []
         self.exit_codes: Dict[str, Optional[int]] = {}
+        self._expected_exits: set = set()
 
     def __enter__(self) -> 'Graph':
         return self
@@ -333,9 +334,14 @@ class Graph:
             for p in self.procs:
                 fh.write(f'{p.name} {p.popen.pid} {p.pgid}\n')
 
+    def expect_exit(self, name: str) -> None:
+        """Process ``name`` is about to be killed on purpose (a fault rehearsal): its exit
+        no longer fails :meth:`check`."""
+        self._expected_exits.add(name)
+
     def dead(self) -> List[NodeProcess]:
-        """Processes whose main process has exited."""
-        return [p for p in self.procs if not p.running()]
+        """Processes whose main process has exited, except those expected to."""
+        return [p for p in self.procs if not p.running() and p.name not in self._expected_exits]
 
     def check(self) -> None:
         """Raise if a process has exited.
