@@ -87,6 +87,7 @@ sim:
         client_timeout_s: 0.0       # drop silent unicast clients after this [s]; 0 = never
         stream_marker_sets: false
         multicast_ttl: 1
+        data_source_port: 0         # port frames leave from; 0 = ephemeral (clients learn it)
         body_names: [quad, load]
         body_ids: [1, 2]
       faults:                       # per link: loss, delay, jitter, duplicates, reordering

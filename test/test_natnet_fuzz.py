@@ -1,13 +1,14 @@
 """Fuzzing the NatNet client, server and parsers with seeded random, truncated and oversized input.
 
-The socket test sends, into the client's real unicast socket, valid frames with at least 5,000
-bad datagrams between them and checks that nothing escapes the receive thread, that every bad
-datagram lands in its drop counter (exact counts) and that every valid frame is delivered intact.
+The socket test sends, into the client's real unicast socket and through the server's own
+sockets (the only source the client parses), valid frames with at least 5,000 bad datagrams
+between them, plus frames from another host, from another local port and renumbered far ahead,
+and checks that nothing escapes the receive thread, that every bad datagram lands in its drop
+counter (exact counts) and that every valid frame is delivered intact.
 """
 
 import random
 import socket
-import struct
 import threading
 import time
 
@@ -15,16 +16,14 @@ import numpy as np
 import pytest
 
 from slungload_ros.links import natnet_protocol as nn
+from slungload_ros.links.fuzz_corpus import NatNetBadPackets, mutate as _mutate
+from slungload_ros.links.fuzz_corpus import valid_natnet_frame as _valid_frame
 from slungload_ros.links.natnet_client import NatNetClient, NatNetConfig
 from slungload_ros.sim.natnet_server import NatNetServer, NatNetServerConfig
 
 SEED = 20240611
 N_VALID = 260
 BAD_PER_VALID = 20
-
-
-def _f32(x):
-    return struct.unpack('<f', struct.pack('<f', float(x)))[0]
 
 
 def _wait(predicate, timeout=5.0):
@@ -37,7 +36,11 @@ def _wait(predicate, timeout=5.0):
 
 
 def _handshaken_client(version, frames):
-    """A client that completed the handshake with a server that then goes quiet."""
+    """A client that completed the handshake with a server that then goes quiet.
+
+    The client pins the server's data source port, so the test knows which datagrams the
+    source check passes: everything sent through ``server.raw_send``.
+    """
     server = NatNetServer(NatNetServerConfig(command_port=0, natnet_version=version))
     stop = threading.Event()
 
@@ -48,6 +51,7 @@ def _handshaken_client(version, frames):
     thread = threading.Thread(target=serve)
     thread.start()
     client = NatNetClient(NatNetConfig(command_port=server.command_address[1],
+                                       server_data_port=server.data_source_address[1],
                                        keepalive_period_s=3600.0, modeldef_refresh_s=3600.0),
                           on_frame=frames.append)
     try:
@@ -58,103 +62,16 @@ def _handshaken_client(version, frames):
     return server, client
 
 
-def _valid_frame(rng, number):
-    bodies = tuple(
-        nn.RigidBodySample(body_id, '', tuple(_f32(v) for v in rng.uniform(-3, 3, 3)),
-                           (0.0, 0.0, 0.0, 1.0), bool(rng.random() < 0.8), 0.001)
-        for body_id in (1, 2))
-    return nn.MocapFrame(number, number / 100.0, bodies, camera_mid_exposure_ticks=number * 10,
-                         camera_data_received_ticks=number * 10 + 1,
-                         transmit_ticks=number * 10 + 2)
-
-
-class BadPackets:
-    """Seeded generator of bad datagrams, each with the counter it must land in."""
-
-    def __init__(self, rng, version):
-        self.rng = rng
-        self.version = version
-        self.other = '3.1' if version == '4.1' else '4.1'
-        self.sized = nn.NatNetVersion.parse(version).has_data_sizes
-        server_info = nn.ServerInfo('Motive', nn.NatNetVersion(3, 1), nn.NatNetVersion(4, 1))
-        self.unsolicited = [nn.pack_server_info(server_info), nn.pack_response_code(0),
-                            nn.pack_response_text('Bitstream,3.1')]
-
-    def _bytes(self, n):
-        return self.rng.randbytes(n)
-
-    def random(self, template):
-        data = bytearray(self._bytes(self.rng.randrange(0, 700)))
-        if len(data) >= 4 and struct.unpack_from('<H', data, 2)[0] == len(data) - 4:
-            data[2] ^= 1  # keep the declared size wrong: a random datagram, not a valid header
-        return bytes(data), 'dropped_malformed', 'malformed'
-
-    def truncated(self, template):
-        return template[:self.rng.randrange(0, len(template))], 'dropped_malformed', 'malformed'
-
-    def oversized(self, template):
-        return (template + self._bytes(self.rng.randrange(1, 65)), 'dropped_malformed',
-                'malformed')
-
-    def bad_count(self, template):
-        data = bytearray(template)
-        # Rigid body count: after frame number and two (count[, size]) data sets.
-        offset = 4 + 4 + (8 if self.sized else 4) * 2
-        value = self.rng.choice([-1, -100000, 3, 7, 10 ** 6, 2 ** 31 - 1])
-        data[offset:offset + 4] = struct.pack('<i', value)
-        return bytes(data), 'dropped_malformed', 'malformed'
-
-    def bad_section_size(self, template):
-        if not self.sized:
-            return self.bad_count(template)
-        data = bytearray(template)
-        offset = 4 + 4 + 8 * 2 + 4  # size of the rigid body data set
-        declared = struct.unpack_from('<i', data, offset)[0]
-        data[offset:offset + 4] = struct.pack('<i', declared + self.rng.choice([-2, -1, 1, 38]))
-        return bytes(data), 'dropped_malformed', 'malformed'
-
-    def garbage_frame(self, template):
-        return (nn.pack_packet(nn.MessageId.NAT_FRAMEOFDATA,
-                               self._bytes(self.rng.randrange(0, 400))), 'dropped_malformed',
-                'malformed')
-
-    def wrong_layout(self, template):
-        number = struct.unpack_from('<i', template, 4)[0]
-        frame = nn.MocapFrame(number + 100, 0.0, (nn.RigidBodySample(
-            1, '', (1.0, 2.0, 3.0), (0.0, 0.0, 0.0, 1.0), True),) * 2)
-        return nn.pack_frame(frame, self.other), 'dropped_malformed', 'malformed'
-
-    def huge(self, template):
-        data = bytearray(self._bytes(self.rng.choice([20000, 60000, 65507])))
-        data[2:4] = struct.pack('<H', 7)  # declared size far below the datagram size
-        return bytes(data), 'dropped_malformed', 'malformed'
-
-    def unknown_id(self, template):
-        message_id = self.rng.choice([15, 42, 99, 101, 999, 30000, 65535])
-        return (nn.pack_packet(message_id, self._bytes(self.rng.randrange(0, 50))),
-                'dropped_unknown_message', 'unknown')
-
-    def unsolicited_reply(self, template):
-        return self.rng.choice(self.unsolicited), 'dropped_unsolicited', 'unsolicited'
-
-    KINDS = ('random', 'truncated', 'oversized', 'bad_count', 'bad_section_size',
-             'garbage_frame', 'wrong_layout', 'huge', 'unknown_id', 'unsolicited_reply')
-    WEIGHTS = (18, 22, 14, 8, 8, 10, 5, 1, 8, 6)
-
-    def draw(self, template):
-        kind = self.rng.choices(self.KINDS, self.WEIGHTS)[0]
-        return getattr(self, kind)(template)
-
-
 @pytest.mark.parametrize('version', ['3.1', '4.1'])
 def test_client_survives_and_counts_every_bad_datagram(version):
     rng = random.Random(SEED + int(version[0]))
     values = np.random.default_rng(SEED)
     delivered = []
     server, client = _handshaken_client(version, delivered)
-    bad = BadPackets(rng, version)
+    bad = NatNetBadPackets(rng, version)
     expected = {'dropped_malformed': 0, 'dropped_unknown_message': 0, 'dropped_unsolicited': 0,
-                'dropped_stale': 0, 'dropped_foreign': 0}
+                'dropped_stale': 0, 'dropped_foreign': 0, 'dropped_wrong_port': 0,
+                'dropped_unconfirmed': 0}
     sent_frames = []
     target = client.command_socket_address
     try:
@@ -168,21 +85,29 @@ def test_client_survives_and_counts_every_bad_datagram(version):
             for k in range(N_VALID):
                 frame = _valid_frame(values, first + k)
                 packet = nn.pack_frame(frame, version)
-                injector.sendto(packet, target)
+                assert server.raw_send(packet, target, 'data')
                 sent_frames.append(frame)
                 sent += 1
                 for _ in range(BAD_PER_VALID):
-                    datagram, counter, _ = bad.draw(packet)
-                    injector.sendto(datagram, target)
+                    datagram, counter, channel = bad.draw(packet)
+                    assert server.raw_send(datagram, target, channel)
                     expected[counter] += 1
                     sent += 1
                 if k % 10 == 3:
-                    injector.sendto(nn.pack_frame(sent_frames[-2], version), target)
+                    server.raw_send(nn.pack_frame(sent_frames[-2], version), target, 'data')
                     expected['dropped_stale'] += 1
                     foreigner.sendto(nn.pack_frame(_valid_frame(values, first + N_VALID + k),
                                                    version), target)
                     expected['dropped_foreign'] += 1
-                    sent += 2
+                    # The right host, another port: a local process injecting frames.
+                    injector.sendto(nn.pack_frame(_valid_frame(values, first + k + 1), version),
+                                    target)
+                    expected['dropped_wrong_port'] += 1
+                    # Renumbered far ahead, from the right socket: held back, not delivered.
+                    server.raw_send(nn.pack_frame(_valid_frame(values, first + k + 900),
+                                                  version), target, 'data')
+                    expected['dropped_unconfirmed'] += 1
+                    sent += 4
                 # Pace the burst so the receive buffer never overflows: counts must be exact.
                 if k % 4 == 3 or k == N_VALID - 1:
                     assert _wait(lambda: client.stats().packets - base == sent)
@@ -196,7 +121,7 @@ def test_client_survives_and_counts_every_bad_datagram(version):
             assert stats.callback_errors == 0 and stats.dropped_not_ready == 0
             assert stats.last_frame_number == first + N_VALID - 1
             # The receive thread is still alive and parsing.
-            injector.sendto(nn.pack_frame(_valid_frame(values, first + N_VALID), version), target)
+            server.raw_send(nn.pack_frame(_valid_frame(values, first + N_VALID), version), target)
             assert _wait(lambda: client.stats().frames == N_VALID + 1)
     finally:
         client.close()
@@ -211,26 +136,6 @@ def test_client_survives_and_counts_every_bad_datagram(version):
             assert g.tracking_valid == w.tracking_valid
     valid = sum(b.tracking_valid for f in sent_frames for b in f.bodies)
     assert stats.invalid_tracking == 2 * N_VALID - valid
-
-
-def _mutate(rng, data):
-    data = bytearray(data)
-    for _ in range(rng.randrange(1, 4)):
-        choice = rng.randrange(5)
-        if choice == 0 and data:
-            data[rng.randrange(len(data))] = rng.randrange(256)
-        elif choice == 1 and data:
-            i = rng.randrange(len(data))
-            del data[i:i + rng.randrange(1, 9)]
-        elif choice == 2:
-            i = rng.randrange(len(data) + 1)
-            data[i:i] = rng.randbytes(rng.randrange(1, 9))
-        elif choice == 3 and len(data) >= 4:
-            i = rng.randrange(len(data) - 3)
-            data[i:i + 4] = struct.pack('<i', rng.choice([-1, 0, 1, 255, 2 ** 31 - 1, -2 ** 31]))
-        else:
-            data = data[:rng.randrange(len(data) + 1)]
-    return bytes(data)
 
 
 @pytest.mark.parametrize('version', ['3.0', '3.1', '4.0', '4.1'])

@@ -452,16 +452,15 @@ def test_unknown_ids_and_model_change_flag_trigger_a_model_request():
         unknown = nn.MocapFrame(last + 1, 0.0, (nn.RigidBodySample(
             9, '', (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0), True),))
         changed = nn.MocapFrame(last + 2, 0.0, params=0x02)
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as injector:
-            injector.bind(('127.0.0.1', 0))
-            for frame in (unknown, changed):
-                injector.sendto(nn.pack_frame(frame, '4.1'), client.command_socket_address)
-                count = server.stats().requests
+        # From the server's data socket: the client parses frames from no other port.
+        for frame in (unknown, changed):
+            server.raw_send(nn.pack_frame(frame, '4.1'), client.command_socket_address, 'data')
+            count = server.stats().requests
 
-                def asked():
-                    server.poll(time.monotonic())
-                    return server.stats().requests > count
-                assert _wait(asked, 2.0)
+            def asked():
+                server.poll(time.monotonic())
+                return server.stats().requests > count
+            assert _wait(asked, 2.0)
         assert server.stats().requests >= base + 2
         assert client.stats().frames == frames + 2 and client.stats().last_frame_number == last + 2
 

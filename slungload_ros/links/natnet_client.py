@@ -12,9 +12,24 @@ streaming ids. A receive thread then parses every datagram:
 
 Each frame is delivered to ``on_frame(MocapFrame)`` with the selected bodies converted to ENU
 (see :func:`~slungload_ros.links.natnet_protocol.yup_to_enu_position`), names filled in and
-untracked bodies flagged ``tracking_valid=False``. Malformed, truncated, oversized, foreign,
-stale and unknown datagrams are dropped and counted in :meth:`NatNetClient.stats`; nothing is
-raised out of the thread.
+untracked bodies flagged ``tracking_valid=False``.
+
+Two checks stand between the socket and ``on_frame`` (msg_docs/natnet.md, Source check and
+frame-number consistency):
+
+- source: NAT_FRAMEOFDATA is taken only from (server address, the server's data source port),
+  command replies only from (server address, command port). The data source port is
+  ``server_data_port`` if configured, else learnt from the first frame after the handshake and
+  locked; another port of the server may take over only after the locked one has been silent
+  for ``source_timeout_s`` and only through the confirmation below.
+- sequence: a frame number in ``last + 1 .. last + max_frame_jump`` is delivered; any other
+  number starts (or extends) a candidate sequence that is held back until ``resync_frames``
+  consecutive, mutually consistent frames confirm it (a Motive restart), while a frame that
+  continues the accepted sequence discards the candidate. Numbers within the stale window
+  behind ``last`` are late duplicates.
+
+Malformed, truncated, oversized, foreign, wrong-port, stale, unconfirmed and unknown datagrams
+are dropped and counted in :meth:`NatNetClient.stats`; nothing is raised out of the thread.
 """
 
 import logging
@@ -43,10 +58,14 @@ _log = logging.getLogger(__name__)
 
 _CLIENT_NAME = 'slungload_ros'
 _CLIENT_NATNET = NatNetVersion(4, 1)
-# Frames older than the last one by fewer than this many numbers are late duplicates; a bigger
-# backwards jump means Motive restarted its frame counter (new take, restart).
+# Frames older than the last one by fewer than this many numbers are late duplicates (dropped
+# as stale); any other number outside the accepted continuation needs confirmation.
 _STALE_WINDOW = 1000
 _RECV_BATCH = 256
+# Replies the client handles; they must come from the command port.
+_CONTROL_MESSAGES = frozenset((
+    MessageId.NAT_SERVERINFO, MessageId.NAT_MODELDEF, MessageId.NAT_RESPONSE,
+    MessageId.NAT_MESSAGESTRING, MessageId.NAT_ECHORESPONSE, MessageId.NAT_UNRECOGNIZED_REQUEST))
 
 
 class NatNetConnectionError(SlungLoadError, ConnectionError):
@@ -77,6 +96,15 @@ class NatNetConfig:
             the 'tracked models changed' flag), in s.
         receive_poll_s: Receive wait granularity, in s; bounds the time close() takes.
         receive_buffer_bytes: Requested socket receive buffer, in bytes.
+        server_data_port: UDP source port the server's frames come from; 0 = learn it from the
+            first frame after the handshake and lock it. Motive does not document the source
+            port of its data socket, so 0 is the default; pin it once it is known.
+        max_frame_jump: Largest forward step of the frame number that still continues the
+            accepted sequence (frames lost in between), in frames.
+        resync_frames: Consecutive consistent frames that confirm a new sequence (a server
+            restart, or a new source port) before delivery resumes on it, in frames.
+        source_timeout_s: With a learnt data port: how long the locked source must be silent
+            before frames from another port of the server may start a confirmation, in s.
     """
 
     server_address: str = '127.0.0.1'
@@ -94,6 +122,10 @@ class NatNetConfig:
     modeldef_refresh_s: float = 1.0
     receive_poll_s: float = 0.05
     receive_buffer_bytes: int = 4 * 1024 * 1024
+    server_data_port: int = 0
+    max_frame_jump: int = 400
+    resync_frames: int = 5
+    source_timeout_s: float = 1.0
 
     def __post_init__(self):
         if self.up_axis not in ('y', 'z'):
@@ -106,7 +138,16 @@ class NatNetConfig:
         for name in ('command_port', 'data_port'):
             if not 0 < int(getattr(self, name)) <= 65535:
                 raise ParameterError(f'{name}: expected 1..65535, got {getattr(self, name)}')
-        for name in ('connect_timeout_s', 'keepalive_period_s', 'receive_poll_s'):
+        if not 0 <= int(self.server_data_port) <= 65535:
+            raise ParameterError(f'server_data_port: expected 0..65535, got '
+                                 f'{self.server_data_port}')
+        if not 1 <= int(self.max_frame_jump) < _STALE_WINDOW:
+            raise ParameterError(f'max_frame_jump: expected 1..{_STALE_WINDOW - 1}, got '
+                                 f'{self.max_frame_jump}')
+        if not 1 <= int(self.resync_frames) <= 1000:
+            raise ParameterError(f'resync_frames: expected 1..1000, got {self.resync_frames}')
+        for name in ('connect_timeout_s', 'keepalive_period_s', 'receive_poll_s',
+                     'source_timeout_s'):
             if not float(getattr(self, name)) > 0.0:
                 raise ParameterError(f'{name}: expected > 0, got {getattr(self, name)}')
         if not float(self.modeldef_refresh_s) >= 0.0:
@@ -164,13 +205,22 @@ class NatNetStats:
         dropped_malformed: Truncated, oversized or malformed datagrams.
         dropped_unknown_message: Datagrams with a message id the client does not handle.
         dropped_foreign: Datagrams from another host than the server.
-        dropped_stale: Frames not newer than the last one (duplicates, reordering).
+        dropped_wrong_port: Datagrams from the server's host but not from the port their kind
+            must come from (frames: the data source port; replies: the command port).
+        dropped_stale: Frames within the stale window behind the last delivered one
+            (duplicates, reordering).
+        dropped_unconfirmed: Frames of a candidate sequence held back (neither continuing the
+            accepted sequence nor stale) that did not complete a confirmation.
         dropped_not_ready: Frames that arrived before the handshake completed.
         dropped_unsolicited: NAT_SERVERINFO or NAT_RESPONSE nobody asked for.
         control_messages: Handshake answers and server messages handled.
         callback_errors: Exceptions raised by ``on_frame`` (logged, swallowed).
         last_frame_number: Number of the last frame delivered (None before the first).
-        gaps: Frame numbers skipped between consecutive delivered frames.
+        gaps: Frame numbers skipped between consecutive delivered frames (not across a
+            resync).
+        resyncs: Candidate sequences adopted after confirmation (the confirming frame is
+            delivered and counted in ``frames``).
+        data_source_port: The server's data source port in use (None while not learnt).
     """
 
     packets: int = 0
@@ -180,19 +230,41 @@ class NatNetStats:
     dropped_malformed: int = 0
     dropped_unknown_message: int = 0
     dropped_foreign: int = 0
+    dropped_wrong_port: int = 0
     dropped_stale: int = 0
+    dropped_unconfirmed: int = 0
     dropped_not_ready: int = 0
     dropped_unsolicited: int = 0
     control_messages: int = 0
     callback_errors: int = 0
     last_frame_number: Optional[int] = None
     gaps: int = 0
+    resyncs: int = 0
+    data_source_port: Optional[int] = None
 
     @property
     def dropped(self) -> int:
         """All dropped datagrams."""
         return (self.dropped_malformed + self.dropped_unknown_message + self.dropped_foreign
-                + self.dropped_stale + self.dropped_not_ready + self.dropped_unsolicited)
+                + self.dropped_wrong_port + self.dropped_stale + self.dropped_unconfirmed
+                + self.dropped_not_ready + self.dropped_unsolicited)
+
+    @property
+    def accounted(self) -> int:
+        """Datagrams with an outcome: delivered frames, handled control messages, drops.
+
+        Equals ``packets`` once the receive thread has handled everything it read.
+        """
+        return self.frames + self.control_messages + self.dropped
+
+
+@dataclass
+class _Candidate:
+    """A frame sequence waiting for confirmation."""
+
+    port: int
+    last: int
+    count: int
 
 
 def _finite(values) -> bool:
@@ -236,6 +308,12 @@ class NatNetClient:
         self._refresh_wanted = False
         self._last_refresh = 0.0
         self._closed = False
+        # Receive-thread state of the source and sequence checks (see the module docstring).
+        self._data_port: Optional[int] = (int(config.server_data_port)
+                                          if config.server_data_port else None)
+        self._data_heard = 0.0
+        self._candidate: Optional[_Candidate] = None
+        self._stats.data_source_port = self._data_port
 
     # -- properties ---------------------------------------------------------------------------
 
@@ -269,6 +347,11 @@ class NatNetClient:
     def data_socket_address(self) -> Optional[Tuple[str, int]]:
         """Local (host, port) of the multicast data socket (None in unicast)."""
         return self._data.getsockname()[:2] if self._data is not None else None
+
+    @property
+    def data_source_port(self) -> Optional[int]:
+        """The server's data source port frames are taken from (None while not learnt)."""
+        return self._data_port
 
     @property
     def latest_frame(self) -> Optional[MocapFrame]:
@@ -477,7 +560,7 @@ class NatNetClient:
             except OSError as exc:
                 _log.debug('NatNet receive error: %s', exc)
                 return
-            self._process(data, address[0], arrival)
+            self._process(data, address[0], address[1], arrival)
 
     def _housekeeping(self):
         if not self._ready:
@@ -496,22 +579,47 @@ class NatNetClient:
         with self._lock:
             setattr(self._stats, name, getattr(self._stats, name) + n)
 
-    def _process(self, data: bytes, host: str, received: float):
+    def _process(self, data: bytes, host: str, port: int, received: float):
         """Handle one datagram; every outcome is counted exactly once."""
         self._count('packets')
         if host != self._server_ip:
             self._count('dropped_foreign')
             return
+        from_data = port == self._data_port
+        from_command = port == self._server[1]
+        if from_data:
+            self._data_heard = time.monotonic()
+        # A port that is neither may still carry frames: before the data port is learnt, or,
+        # with a learnt port, once the locked source fell silent (a restarted server).
+        new_source = not from_data and (
+            self._data_port is None
+            or (not self._config.server_data_port
+                and time.monotonic() - self._data_heard >= float(self._config.source_timeout_s)))
+        if not (from_data or from_command or new_source):
+            self._count('dropped_wrong_port')
+            return
         try:
             message_id, payload = unpack_packet(data, strict=True)
             if message_id == MessageId.NAT_FRAMEOFDATA:
+                if not (from_data or new_source):
+                    self._count('dropped_wrong_port')
+                    return
                 if not self._ready:
                     self._count('dropped_not_ready')
                     return
                 frame = unpack_frame(payload, self._version, self._info.high_res_clock_frequency,
                                      received)
-                self._deliver(frame)
-            elif message_id == MessageId.NAT_SERVERINFO:
+                resync = self._sequence(frame.frame_number, port, from_data)
+                if resync is not None:
+                    self._deliver(frame, resync)
+                return
+            if message_id not in _CONTROL_MESSAGES:
+                self._count('dropped_unknown_message')
+                return
+            if not from_command:
+                self._count('dropped_wrong_port')
+                return
+            if message_id == MessageId.NAT_SERVERINFO:
                 if not self._awaiting_info or self._info is not None:
                     self._count('dropped_unsolicited')
                     return
@@ -539,27 +647,75 @@ class NatNetClient:
             elif message_id == MessageId.NAT_MESSAGESTRING:
                 _log.info('NatNet server message: %s', unpack_message_string(payload))
                 self._count('control_messages')
-            elif message_id in (MessageId.NAT_ECHORESPONSE, MessageId.NAT_UNRECOGNIZED_REQUEST):
+            else:  # NAT_ECHORESPONSE, NAT_UNRECOGNIZED_REQUEST
                 self._count('control_messages')
-            else:
-                self._count('dropped_unknown_message')
         except NatNetProtocolError as exc:
             self._count('dropped_malformed')
             _log.debug('NatNet dropped a malformed packet: %s', exc)
+
+    def _sequence(self, number: int, port: int, from_data: bool) -> Optional[bool]:
+        """Apply the frame-number rule to a parsed frame (receive thread only).
+
+        Args:
+            number: The frame's number.
+            port: Its UDP source port.
+            from_data: True if it came from the locked data source port.
+
+        Returns:
+            None if the frame is dropped (counted here), False to deliver it as a continuation
+            of the accepted sequence, True to deliver it as the frame that confirmed a resync.
+        """
+        with self._lock:
+            last = self._stats.last_frame_number
+        c = self._config
+        jump = int(c.max_frame_jump)
+        if last is None and (from_data or self._data_port is None):
+            # The first frame after the handshake starts the sequence (and locks a learnt port).
+            if self._data_port is None:
+                self._lock_data_port(port)
+            return False
+        if from_data and last < number <= last + jump:
+            self._candidate = None  # the accepted sequence goes on: a stray candidate was one
+            return False
+        cand = self._candidate
+        if cand is not None and cand.port == port and cand.last < number <= cand.last + jump:
+            cand.last = number
+            cand.count += 1
+        else:
+            cand = self._candidate = _Candidate(port, number, 1)
+        if cand.count >= int(c.resync_frames):
+            self._candidate = None
+            if port != self._data_port:
+                _log.warning('NatNet data source %s:%d silent; frames now from port %d',
+                             self._server_ip, self._data_port, port)
+                self._lock_data_port(port)
+            _log.warning('NatNet resync: frame numbers jump from %s to %d, confirmed by %d '
+                         'consecutive frames (server restart?)', last, number, cand.count)
+            with self._lock:
+                self._stats.resyncs += 1
+            return True
+        if from_data and last - _STALE_WINDOW < number <= last:
+            self._count('dropped_stale')
+        else:
+            self._count('dropped_unconfirmed')
+        return None
+
+    def _lock_data_port(self, port: int):
+        self._data_port = port
+        self._data_heard = time.monotonic()
+        with self._lock:
+            self._stats.data_source_port = port
 
     def _convert(self, p, q):
         if self._config.up_axis == 'y':
             return yup_to_enu_position(p), yup_to_enu_quaternion(q)
         return tuple(float(v) for v in p), tuple(float(v) for v in q)
 
-    def _deliver(self, frame: MocapFrame):
+    def _deliver(self, frame: MocapFrame, resync: bool):
         with self._lock:
             last = self._stats.last_frame_number
             number = frame.frame_number
-            if last is not None and last - _STALE_WINDOW < number <= last:
-                self._stats.dropped_stale += 1
-                return
-            if last is not None and number > last + 1:
+            if not resync and last is not None and number > last + 1:
                 self._stats.gaps += number - last - 1
             names, selected = self._names, self._selected_ids
         bodies, invalid, unknown = [], 0, False

@@ -8,6 +8,11 @@ Motive) and sends one NAT_FRAMEOFDATA either to the multicast group or, in unica
 address that sent NAT_CONNECT (as Motive does). Every send goes through an optional hook so the
 world can drop, delay, duplicate or corrupt packets.
 
+Sockets, as Motive's: command replies leave from the command socket (the command port), frames
+from a separate data socket in unicast and multicast alike. The data socket binds
+``data_source_port`` (0 = a port the OS picks, which is what a client cannot know up front and
+has to learn; a fixed value such as Motive's Data Port lets a client pin it).
+
 :class:`NatNetServerThread` runs a server in real time in a background thread.
 """
 
@@ -92,6 +97,7 @@ class NatNetServerConfig:
             after a few seconds); 0 keeps them until NAT_DISCONNECT.
         stream_marker_sets: Also stream one marker set per body (marker positions in world).
         multicast_ttl: IP TTL of multicast frames.
+        data_source_port: Local port of the data socket frames are sent from (0 = ephemeral).
         bodies: Rigid bodies described and streamed.
     """
 
@@ -113,6 +119,7 @@ class NatNetServerConfig:
     client_timeout_s: float = 0.0
     stream_marker_sets: bool = False
     multicast_ttl: int = 1
+    data_source_port: int = 0
     bodies: Tuple[ServerRigidBody, ...] = DEFAULT_BODIES
 
     def __post_init__(self):
@@ -129,7 +136,7 @@ class NatNetServerConfig:
                      'client_timeout_s'):
             if not float(getattr(self, name)) >= 0.0:
                 raise ParameterError(f'{name}: expected >= 0, got {getattr(self, name)}')
-        for name in ('command_port', 'data_port'):
+        for name in ('command_port', 'data_port', 'data_source_port'):
             if not 0 <= int(getattr(self, name)) <= 65535:
                 raise ParameterError(f'{name}: expected 0..65535, got {getattr(self, name)}')
         if int(self.clock_frequency_hz) <= 0:
@@ -241,7 +248,10 @@ class NatNetServer:
         try:
             self._command.bind((config.local_address, int(config.command_port)))
             self._command.setblocking(False)
-            self._data.bind((config.local_address, 0))
+            if config.use_multicast and int(config.data_source_port):
+                # Clients on this host bind the group's port too (SO_REUSEADDR); so may we.
+                self._data.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            self._data.bind((config.local_address, int(config.data_source_port)))
             if config.use_multicast:
                 self._data.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF,
                                       socket.inet_aton(config.local_address))
@@ -268,6 +278,11 @@ class NatNetServer:
     def command_address(self) -> Tuple[str, int]:
         """The bound command address (host, port); the port is real even if 0 was asked."""
         return self._command.getsockname()[:2]
+
+    @property
+    def data_source_address(self) -> Tuple[str, int]:
+        """(host, port) frames are sent from (the bound data socket)."""
+        return self._data.getsockname()[:2]
 
     @property
     def natnet_version(self) -> NatNetVersion:

@@ -178,9 +178,12 @@ _NATNET_DOC = {
     'client_timeout_s': ('drop silent unicast clients after this [s]; 0 = never', False),
     'stream_marker_sets': ('also stream one marker set per body', False),
     'multicast_ttl': ('multicast TTL', False),
+    'data_source_port': ('local port frames are sent from (0 = ephemeral, as a client that '
+                         'learns it sees)', True),
 }
 _NATNET_RANGE = {
-    'command_port': (0, 65535), 'data_port': (0, 65535), 'rate_hz': (1.0, MAX_MOCAP_HZ),
+    'command_port': (0, 65535), 'data_port': (0, 65535), 'data_source_port': (0, 65535),
+    'rate_hz': (1.0, MAX_MOCAP_HZ),
     'position_noise_std_m': (0.0, 1.0), 'seed': (0, 2 ** 31 - 1),
     'clock_frequency_hz': (1, 2 ** 62), 'camera_latency_s': (0.0, 1.0),
     'software_latency_s': (0.0, 1.0), 'client_timeout_s': (0.0, 3600.0),
