@@ -58,6 +58,15 @@ mocap_bridge:
       modeldef_refresh_s: 1.0
       receive_poll_s: 0.05
       receive_buffer_bytes: 4194304
+      server_data_port: 0          # UDP source port of Motive's frames; 0 = learn it from the
+                                   # first frame after the handshake and lock it (not documented
+                                   # by Motive; pin it once seen, e.g. in natnet_* diagnostics)
+      max_frame_jump: 400          # largest frame-number step that continues the stream [frames]
+                                   # (> 1 s of lost frames at 360 Hz, 8 s at 50 Hz)
+      resync_frames: 5             # consecutive consistent frames confirming a new sequence
+                                   # (Motive restart) before delivery resumes [frames]
+      source_timeout_s: 1.0        # learnt port only: locked source silent this long before
+                                   # another port of the server may be confirmed [s]
     relay:                         # source: relay (another driver publishes PoseStamped)
       quad_topic: /vrpn_mocap/quad/pose   # vrpn_mocap: /vrpn_mocap/<body>/pose
       load_topic: /vrpn_mocap/load/pose   # mocap4r2 / natnet_ros2: set their topic names

@@ -5,6 +5,7 @@ spun with spin_once until a deadline. The server runs in its own thread on an ep
 """
 
 import math
+import socket
 import threading
 import time
 
@@ -16,6 +17,7 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
+from slungload_ros.links import natnet_protocol as nn
 from slungload_ros.nodes.mocap_bridge import MocapBridge, convert_pose
 from slungload_ros.nodes.qos import EVENTS, STREAM
 from slungload_ros.sim.natnet_server import NatNetServer, NatNetServerConfig, NatNetServerThread
@@ -195,6 +197,45 @@ def test_reports_dropped_frames(context):
         assert int(values['gaps_total']) > 0
         assert status.level == bytes([2])  # 25 % > drop_error_ratio 0.2
         assert bridge.natnet_stats().gaps >= int(values['gaps_total'])
+    finally:
+        ex.shutdown()
+        bridge.destroy_node()
+        probe.node.destroy_node()
+        thread.stop()
+        server.close()
+
+
+def test_rejected_datagrams_warn_without_counting_as_frame_loss(context):
+    server = _server()
+    thread = NatNetServerThread(server, Poses()).start()
+    bridge = _bridge(context, server.command_address[1])
+    probe = Probe(context)
+    ex = SingleThreadedExecutor(context=context)
+    ex.add_node(bridge)
+    ex.add_node(probe.node)
+    try:
+        # A first report must be out: the window the injection lands in needs a start.
+        assert _spin(ex, 5.0, lambda: probe.mocap_statuses())
+        target = bridge._client.command_socket_address
+        n_status = len(probe.mocap_statuses())
+        frame = nn.MocapFrame(bridge.natnet_stats().last_frame_number + 1, 0.0)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as local:
+            local.bind(('127.0.0.1', 0))
+            for _ in range(40):
+                local.sendto(nn.pack_frame(frame, '4.1'), target)
+
+        def warned():
+            return any(s.level == bytes([1]) and 'wrong port' in s.message
+                       for s in probe.mocap_statuses()[n_status:])
+        assert _spin(ex, 4.0, warned)
+        status = next(s for s in probe.mocap_statuses()[n_status:] if s.level == bytes([1]))
+        values = _values(status)
+        assert values['natnet_dropped_wrong_port'] == '40'
+        assert values['rejected_window'] == '40' and values['rejected_total'] == '40'
+        # Not frame loss: the genuine stream went on untouched.
+        assert values['frames_lost_window'] == '0' and values['dropped_total'] == '0'
+        assert values['natnet_data_source_port'] == str(server.data_source_address[1])
+        assert '40 wrong port' in status.message
     finally:
         ex.shutdown()
         bridge.destroy_node()

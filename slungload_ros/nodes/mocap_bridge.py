@@ -15,7 +15,8 @@ Two sources (``mocap.source``), same output (msg_docs/bridges.md):
 
 Only tracking-valid bodies are published; everything else is counted. Rates, drops and the age
 of the newest frame go to ``/diagnostics`` once per ``diagnostics.period_s`` with levels from the
-YAML thresholds.
+YAML thresholds. Datagrams the client rejected as foreign, wrong port or unconfirmed are not
+frame loss; any of them in a window raises a WARN of its own (and a throttled log line).
 """
 
 from dataclasses import dataclass, field, fields, replace
@@ -65,7 +66,25 @@ _NATNET_DESCRIPTIONS = {
     'modeldef_refresh_s': 'minimum interval between model definition re-requests [s]',
     'receive_poll_s': 'receive wait granularity; bounds shutdown time [s]',
     'receive_buffer_bytes': 'requested SO_RCVBUF [bytes]',
+    'server_data_port': 'UDP source port of the server frames; 0 = learn from the first frame '
+                        'after the handshake and lock it',
+    'max_frame_jump': 'largest frame-number step that continues the accepted sequence [frames]',
+    'resync_frames': 'consecutive consistent frames that confirm a new sequence (server '
+                     'restart) [frames]',
+    'source_timeout_s': 'learnt data port: silence of the locked source before another port '
+                        'may start a confirmation [s]',
 }
+# Ranges of the natnet.* keys that are not ports 1..65535 (None: unbounded).
+_NATNET_RANGES = {
+    'server_data_port': (0, 65535),
+    'max_frame_jump': (1, 999),
+    'resync_frames': (1, 1000),
+    'source_timeout_s': (0.01, 600.0),
+}
+# Client drops that are not frames of the stream going missing but datagrams nobody should
+# have sent us (another host, another port, a frame number nothing confirmed): they do not
+# count as frame loss, they raise a WARN of their own.
+_INJECTED = ('dropped_foreign', 'dropped_wrong_port', 'dropped_unconfirmed')
 
 # (default, description, range) of the node's own keys; ranges are (lo, hi) floats or ints.
 _OWN_PARAMS = {
@@ -233,7 +252,8 @@ class MocapBridge(Node):
                       'load': self.create_publisher(PoseStamped, 'mocap/load/pose', STREAM)}
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', EVENTS)
         self._group = MutuallyExclusiveCallbackGroup()
-        self._prev_report: Optional[Tuple[float, BridgeCounters, int, int]] = None
+        self._prev_report: Optional[Tuple[float, BridgeCounters, int, int,
+                                          Dict[str, int]]] = None
         self._connect_thread: Optional[threading.Thread] = None
         if self._source == 'natnet':
             natnet_flat = {k: v for k, v in flat.items() if k.startswith('natnet.')}
@@ -288,9 +308,9 @@ class MocapBridge(Node):
                 continue  # derived from mocap.quad_body / mocap.load_body
             key = 'natnet.' + f.name
             defaults[key] = f.default
-            port = f.name.endswith('_port')
-            table[key] = ParamSpec(_NATNET_DESCRIPTIONS.get(f.name, f.name),
-                                   1 if port else None, 65535 if port else None,
+            lo, hi = _NATNET_RANGES.get(
+                f.name, (1, 65535) if f.name.endswith('_port') else (None, None))
+            table[key] = ParamSpec(_NATNET_DESCRIPTIONS.get(f.name, f.name), lo, hi,
                                    read_only=True,
                                    choices=('y', 'z') if f.name == 'up_axis' else ())
         for key, (default, text, rng) in _OWN_PARAMS.items():
@@ -462,9 +482,11 @@ class MocapBridge(Node):
             client = self._client
         st = client.stats() if client is not None else None
         gaps = st.gaps if st is not None else 0
-        dropped = st.dropped if st is not None else cur.out_of_order
+        injected = {k: getattr(st, k) if st is not None else 0 for k in _INJECTED}
+        dropped = (st.dropped - sum(injected.values()) if st is not None
+                   else cur.out_of_order)
         prev = self._prev_report
-        self._prev_report = (now, cur, gaps, dropped)
+        self._prev_report = (now, cur, gaps, dropped, injected)
         if prev is None or prev[1].connects != cur.connects:
             # First report, or the client (and its counters) changed: rates need a window.
             return
@@ -497,6 +519,14 @@ class MocapBridge(Node):
             raise_to(_ERROR, f'drops {drop_ratio * 100:.1f} %')
         elif drop_ratio > float(p['diagnostics.drop_warn_ratio']):
             raise_to(_WARN, f'drops {drop_ratio * 100:.1f} %')
+        d_injected = {k: max(injected[k] - prev[4][k], 0) for k in _INJECTED}
+        if any(d_injected.values()):
+            text = ', '.join(f'{n} {k[len("dropped_"):].replace("_", " ")}'
+                             for k, n in d_injected.items() if n)
+            raise_to(_WARN, f'rejected datagrams: {text}')
+            self.get_logger().warning(
+                f'NatNet rejected datagrams in the last {dt:.1f} s: {text} (another sender on '
+                'the mocap network, or a replay?)', throttle_duration_sec=5.0)
         lat = (cur.latency_sum_s - prev[1].latency_sum_s)
         n_lat = cur.latency_count - prev[1].latency_count
         values = {
@@ -509,9 +539,11 @@ class MocapBridge(Node):
             'load_age_s': f"{ages['load']:.3f}",
             'frames_total': str(cur.frames),
             'frames_lost_window': str(d_lost),
+            'rejected_window': str(sum(d_injected.values())),
             'drop_ratio_window': f'{drop_ratio:.4f}',
             'gaps_total': str(gaps),
             'dropped_total': str(dropped),
+            'rejected_total': str(sum(injected.values())),
             'quad_invalid_total': str(cur.invalid['quad']),
             'load_invalid_total': str(cur.invalid['load']),
             'quad_missing_total': str(cur.missing['quad']),
@@ -525,8 +557,13 @@ class MocapBridge(Node):
         }
         if st is not None:
             values.update({'natnet_' + k: str(getattr(st, k)) for k in
-                           ('packets', 'dropped_malformed', 'dropped_foreign', 'dropped_stale',
-                            'dropped_unknown_message', 'dropped_not_ready')})
+                           ('packets', 'dropped_malformed', 'dropped_foreign',
+                            'dropped_wrong_port', 'dropped_stale', 'dropped_unconfirmed',
+                            'dropped_unknown_message', 'dropped_not_ready',
+                            'dropped_unsolicited', 'resyncs')})
+            values['natnet_data_source_port'] = (str(st.data_source_port)
+                                                 if st.data_source_port is not None
+                                                 else 'unknown')
         status = DiagnosticStatus()
         status.level = bytes([level])
         status.name = f'{self.get_fully_qualified_name()}: mocap'
