@@ -122,9 +122,34 @@ class NatNetBadPackets:
     def unsolicited_reply(self, template):
         return self.rng.choice(self.unsolicited), 'dropped_unsolicited', 'command'
 
-    def draw(self, template: bytes) -> Tuple[bytes, str, str]:
-        """One bad datagram derived from the valid frame ``template``."""
-        kind = self.rng.choices(self.KINDS, self.WEIGHTS)[0]
+    def header_bitflip(self, template):
+        data = bytearray(template)
+        # A flipped bit in the declared size: the header no longer matches the datagram.
+        data[2 + self.rng.randrange(2)] ^= 1 << self.rng.randrange(8)
+        return bytes(data), 'dropped_malformed', 'data'
+
+    def control_on_data(self, template):
+        # A frame's bytes under a reply's id, from the data port: replies come from the
+        # command port only.
+        message_id = self.rng.choice([nn.MessageId.NAT_SERVERINFO, nn.MessageId.NAT_MODELDEF,
+                                      nn.MessageId.NAT_RESPONSE])
+        return (nn.pack_packet(message_id, nn.unpack_packet(template)[1]),
+                'dropped_wrong_port', 'data')
+
+    #: Every kind, with the weights ``slungload fuzz`` draws them with.
+    ALL_KINDS = KINDS + ('header_bitflip', 'control_on_data')
+    ALL_WEIGHTS = WEIGHTS + (8, 4)
+
+    def draw(self, template: bytes, every_kind: bool = False) -> Tuple[bytes, str, str]:
+        """One bad datagram derived from the valid frame ``template``.
+
+        Args:
+            template: A valid NAT_FRAMEOFDATA datagram in ``version``.
+            every_kind: Also draw :attr:`ALL_KINDS` beyond the original :attr:`KINDS`.
+        """
+        kinds, weights = ((self.ALL_KINDS, self.ALL_WEIGHTS) if every_kind
+                          else (self.KINDS, self.WEIGHTS))
+        kind = self.rng.choices(kinds, weights)[0]
         return getattr(self, kind)(template)
 
 

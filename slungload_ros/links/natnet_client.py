@@ -349,6 +349,11 @@ class NatNetClient:
         return self._data.getsockname()[:2] if self._data is not None else None
 
     @property
+    def receive_thread_alive(self) -> bool:
+        """True while the receive thread runs."""
+        return self._thread is not None and self._thread.is_alive()
+
+    @property
     def data_source_port(self) -> Optional[int]:
         """The server's data source port frames are taken from (None while not learnt)."""
         return self._data_port

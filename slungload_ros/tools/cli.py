@@ -25,6 +25,7 @@ SUBCOMMAND_MODULES = (
     'slungload_ros.tools.ros_cmds',
     'slungload_ros.tools.record_cmd',
     'slungload_ros.tools.plot_cmd',
+    'slungload_ros.tools.fuzz_cmd',
 )
 
 
