@@ -249,10 +249,10 @@ class MavlinkTraffic:
             return r.randbytes(r.randint(1, 280))
         if kind == 1:  # truncated frame
             return frame[:r.randint(1, len(frame) - 1)]
-        if kind == 2:  # bit flips
+        if kind == 2:  # bit flips, at distinct bits (a bit flipped twice would be intact)
             b = bytearray(frame)
-            for _ in range(r.randint(1, 4)):
-                b[r.randrange(len(b))] ^= 1 << r.randrange(8)
+            for bit in r.sample(range(len(b) * 8), r.randint(1, 4)):
+                b[bit // 8] ^= 1 << (bit % 8)
             return bytes(b)
         if kind == 3:  # oversized random, log-uniform 281 B .. 64 KiB
             return r.randbytes(int(281 * (MAX_UDP / 281) ** r.random()))
