@@ -138,7 +138,7 @@ def _matched(node, topic: str, qos: str) -> bool:
 def publish_main() -> None:
     """Publish PLAN, print 'COUNTS {json}' and exit (run with ``--publish``)."""
     import rclpy
-    from slungload_ros.tools.rosutil import import_type, named_qos
+    from slungload_ros.nodes.rosutil import import_type, named_qos
     rclpy.init()
     node = rclpy.create_node('roundtrip_publisher')
 
@@ -255,7 +255,7 @@ def recorded(tmp_path_factory):
 
 
 def test_every_topic_recorded_with_exact_counts_and_types(recorded):
-    from slungload_ros.tools.bag import read_bag
+    from slungload_ros.io.bag import read_bag
     bag, counts, log = recorded
     data = read_bag(bag)
     for topic, (msgtype, _q, _n) in PLAN.items():
@@ -269,7 +269,7 @@ def test_every_topic_recorded_with_exact_counts_and_types(recorded):
 
 
 def test_contents_round_trip_field_by_field(recorded):
-    from slungload_ros.tools.bag import read_bag
+    from slungload_ros.io.bag import read_bag
     bag, counts, _log = recorded
     data = read_bag(bag)
     for topic in PLAN:
@@ -281,7 +281,7 @@ def test_contents_round_trip_field_by_field(recorded):
 
 
 def test_receive_times_follow_the_publish_rate(recorded):
-    from slungload_ros.tools.bag import read_bag
+    from slungload_ros.io.bag import read_bag
     bag, _counts, _log = recorded
     t = np.array([t for t, _ in read_bag(bag, ['/drone/attitude'])['/drone/attitude']]) * 1e-9
     rate = (t.size - 1) / (t[-1] - t[0])
@@ -293,7 +293,7 @@ def test_metadata_is_what_jazzy_rosbag2_writes(recorded):
     from rosbags.highlevel import AnyReader
     from rosbags.interfaces import MessageDefinitionFormat
     from pathlib import Path
-    from slungload_ros.tools.bag import jazzy_typestore
+    from slungload_ros.io.bag import jazzy_typestore
     bag, counts, _log = recorded
     with open(os.path.join(bag, 'metadata.yaml')) as fh:
         meta = yaml.safe_load(fh)['rosbag2_bagfile_information']

@@ -19,8 +19,8 @@ from sensor_msgs.msg import Imu, JointState
 from std_srvs.srv import Trigger
 
 from slungload_ros.core.thrust_map import ThrustMap
-from slungload_ros.nodes.drone_bridge import (COMMAND_NAMES, DroneBridge, rpy_to_quaternion,
-                                              stamp_to_ms)
+from slungload_ros.io.stamps import stamp_ms32
+from slungload_ros.nodes.drone_bridge import COMMAND_NAMES, DroneBridge, rpy_to_quaternion
 from slungload_ros.nodes.qos import LATCHED, STREAM
 from slungload_ros.sim.mavlink_vehicle import AttitudeState, MavlinkVehicle, MavlinkVehicleConfig
 
@@ -212,7 +212,7 @@ def test_arm_px4_commands_reach_the_vehicle_and_kill(rig):
     with vehicle.lock:
         sp = [s for s in vehicle.setpoints if abs(s.thrust_n - 5.0) < 1e-3][0]
     assert abs(sp.roll - 0.03) < 1e-5 and abs(sp.pitch + 0.02) < 1e-5 and abs(sp.yaw) < 1e-5
-    assert sp.time_boot_ms == stamp_to_ms(stamp)
+    assert sp.time_boot_ms == stamp_ms32(stamp)
     assert bridge.endpoint.immediate_sends >= 1
 
     # Out-of-bounds thrust and angles are clamped (and counted), not passed on.

@@ -19,7 +19,7 @@ import pytest
 
 from slungload_ros.core.params import VehicleParams, default_config_files, load_param_files
 from slungload_ros.sim.offline import run_closed_loop, step_scenario
-from slungload_ros.tools.bag import BagWriter, QosSpec, jazzy_typestore, read_bag
+from slungload_ros.io.bag import BagWriter, QosSpec, jazzy_typestore, read_bag
 from slungload_ros.tools.flight_report import flight_from_messages, flight_metrics
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -332,7 +332,7 @@ def test_plot_of_a_folder_without_positions_fails_with_a_message(tmp_path):
 
 def test_plotting_modules_do_not_import_rclpy():
     code = ('import sys\n'
-            'import slungload_ros.tools.bag, slungload_ros.tools.flight_report\n'
+            'import slungload_ros.io.bag, slungload_ros.tools.flight_report\n'
             'import slungload_ros.tools.plot_cmd\n'
             'print(sorted(m for m in sys.modules if m.split(".")[0] == "rclpy"))\n')
     res = subprocess.run([sys.executable, '-c', code], cwd=ROOT,

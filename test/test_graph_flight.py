@@ -15,7 +15,7 @@ import time
 import pytest
 
 from slungload_ros.core.params import default_config_dir, load_param_files
-from slungload_ros.nodes.scheduling import SchedulingRequest
+from slungload_ros.io.scheduling import SchedulingRequest
 from slungload_ros.tools.fly_cmd import EXPECTED_STATES, SUMMARY_KEYS
 from slungload_ros.tools.graph import config_files, free_port_offset, group_alive, node_parameters
 

@@ -24,7 +24,7 @@ import yaml
 from slungload_ros.core.errors import ParameterError
 from slungload_ros.nodes.qos import EVENTS, STREAM
 from slungload_ros.nodes.recorder_node import Recorder, default_topics
-from slungload_ros.tools.bag import BagError, bag_info, read_bag
+from slungload_ros.io.bag import BagError, bag_info, read_bag
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DOMAIN_ID = 93

@@ -1,4 +1,4 @@
-"""Scheduling of node processes (nodes/scheduling.py): every thread, inherited, refusals reported.
+"""Scheduling of node processes (io/scheduling.py): every thread, inherited, refusals reported.
 
 Each case runs in a child process, since a niceness or policy once given to the pytest
 process could not always be taken back.
@@ -14,7 +14,7 @@ import pytest
 
 from slungload_ros.core.errors import ParameterError, SlungLoadError
 from slungload_ros.core.params import default_config_dir, load_param_files
-from slungload_ros.nodes.scheduling import SchedulingRequest, apply_scheduling
+from slungload_ros.io.scheduling import SchedulingRequest, apply_scheduling
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith('linux'),
                                 reason='per-thread scheduling via /proc is Linux only')
@@ -25,7 +25,7 @@ _ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 # prints the result and the policy of every thread as the kernel reports it.
 _CHILD = textwrap.dedent('''
     import json, os, sys, threading
-    from slungload_ros.nodes.scheduling import (SchedulingRequest, apply_scheduling,
+    from slungload_ros.io.scheduling import (SchedulingRequest, apply_scheduling,
                                                 describe_thread, thread_ids)
     {prelude}
     stop = threading.Event()

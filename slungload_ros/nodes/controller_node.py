@@ -44,12 +44,12 @@ from ..core.params import ControllerParams, VehicleParams
 from ..core.integral_hold import IntegralHold, IntegralHoldParams
 from ..core.reference_shaping import ReferenceShaper, ShapingParams
 from ..core.upstream_watch import UpstreamWatch, WatchLimits
-from .estimator_node import ns_to_time, stamp_ns
+from ..io.msg_layout import COMMAND_NAMES, SOLVER_NAMES, STATE_FIELDS
+from ..io.stamps import stamp_ns, time_from_ns
 from .graph_diagnostics import (ERROR, OK, WARN, DiagnosticThresholds, RateMeter, above_level,
                                 make_array, make_status, rate_level, ratio_level, worst)
 from .params import declare_flat, load_defaults, reject_runtime_changes
 from .executors import run_node
-from .msg_layout import COMMAND_NAMES, SOLVER_NAMES, STATE_FIELDS
 from .qos import EVENTS, LATCHED, STREAM
 
 __all__ = ['ControllerNode', 'SOLVER_NAMES', 'PHASES', 'PENDING', 'mode_for', 'main']
@@ -405,7 +405,7 @@ class ControllerNode(Node):
         else:
             return
         self.set_point = _NO_SET_POINT
-        self._publish(cmd, law, ns_to_time(now))
+        self._publish(cmd, law, time_from_ns(now))
 
     def _publish(self, cmd: Command, law: int, stamp) -> None:
         self.u_last = cmd.u
@@ -490,7 +490,7 @@ class ControllerNode(Node):
         for k, n in sorted(self.tracker.stats.fallback_reasons.items()):
             svals[f'fallback_{k}'] = n
         s_solver = make_status(f'{hw}: solver', hw, lv_s, msg_s, svals)
-        self.pub_diag.publish(make_array(ns_to_time(now), [s_loop, s_solver]))
+        self.pub_diag.publish(make_array(time_from_ns(now), [s_loop, s_solver]))
 
 
 def main(args=None) -> None:

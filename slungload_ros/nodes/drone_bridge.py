@@ -28,7 +28,6 @@ import threading
 import time
 from typing import Dict, Optional, Tuple
 
-from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
@@ -42,13 +41,14 @@ from ..links.mavlink_endpoint import (ARDUPILOT_THRUST_MODES, PROFILES, Attitude
                                       AttitudeSetpoint, CommandResult, MavlinkConfig,
                                       MavlinkEndpoint)
 from ..links.mavlink_safety import command_loss_reason, land_and_confirm, unsigned_link_warning
+from ..io.msg_layout import COMMAND_NAMES
+from ..io.stamps import stamp_ms32, stamp_seconds, time_from_ns
 from .params import ParamSpec, declare_flat
 from .executors import GraphExecutor, InlineCallbackGroup, run_node
-from .msg_layout import COMMAND_NAMES
 from .qos import EVENTS, LATCHED, STREAM
 
 __all__ = ['DroneBridge', 'StampedEndpoint', 'CommandCounters', 'COMMAND_NAMES',
-           'validate_command', 'stamp_to_ms', 'rpy_to_quaternion', 'main']
+           'validate_command', 'rpy_to_quaternion', 'main']
 
 
 _OK, _WARN, _ERROR = 0, 1, 2
@@ -124,15 +124,6 @@ _OWN_PARAMS = {
     'diagnostics.rate_warn_ratio': (0.8, 'WARN when the ATTITUDE rate < ratio * '
                                     'rates.attitude_hz', (0.0, 1.0), False),
 }
-
-
-def stamp_to_ms(stamp: TimeMsg) -> int:
-    """Low 32 bits of a header stamp in epoch milliseconds (the time_boot_ms trace)."""
-    return (int(stamp.sec) * 1000 + int(stamp.nanosec) // 1_000_000) & 0xFFFFFFFF
-
-
-def _stamp_from_ns(ns: int) -> TimeMsg:
-    return TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
 def rpy_to_quaternion(roll: float, pitch: float, yaw: float) -> Tuple[float, float, float, float]:
@@ -406,8 +397,8 @@ class DroneBridge(Node):
         if stamp.sec == 0 and stamp.nanosec == 0:
             stamp = self.get_clock().now().to_msg()
         sp = AttitudeSetpoint(c_phi, c_theta, psi, c_thrust,
-                              stamp=stamp.sec + stamp.nanosec * 1e-9)
-        self._endpoint.set_setpoint(sp, stamp_to_ms(stamp))
+                              stamp=stamp_seconds(stamp))
+        self._endpoint.set_setpoint(sp, stamp_ms32(stamp))
         streaming = self._endpoint.vehicle_status().streaming
         with self._lock:
             self._counters.accepted += 1
@@ -426,7 +417,7 @@ class DroneBridge(Node):
         now_ns = time.time_ns()
         sp = AttitudeSetpoint(0.0, 0.0, float(p['vehicle.yaw_rad']),
                               float(p['bounds.thrust_min_n']), stamp=now_ns * 1e-9)
-        self._endpoint.set_setpoint(sp, stamp_to_ms(_stamp_from_ns(now_ns)))
+        self._endpoint.set_setpoint(sp, stamp_ms32(time_from_ns(now_ns)))
 
     def _command_fresh(self, within_s: float = 0.2) -> bool:
         with self._lock:
@@ -582,7 +573,7 @@ class DroneBridge(Node):
 
     def _on_attitude(self, s: AttitudeSample) -> None:
         msg = Imu()
-        msg.header.stamp = _stamp_from_ns(time.time_ns())
+        msg.header.stamp = time_from_ns(time.time_ns())
         msg.header.frame_id = 'base_link'
         q = rpy_to_quaternion(s.roll, s.pitch, s.yaw)
         msg.orientation.x, msg.orientation.y, msg.orientation.z, msg.orientation.w = q

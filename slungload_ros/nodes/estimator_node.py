@@ -32,7 +32,6 @@ import numpy as np
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from builtin_interfaces.msg import Time
 from sensor_msgs.msg import Imu, JointState
 
 from ..core.errors import ParameterError, SlungLoadError
@@ -48,7 +47,8 @@ from .graph_diagnostics import (ERROR, OK, WARN, DiagnosticThresholds, RateMeter
                                 make_array, make_status, rate_level, ratio_level, worst)
 from .params import declare_flat, load_defaults, reject_runtime_changes
 from .executors import run_node
-from .msg_layout import COMMAND_NAMES, STATE_FIELDS
+from ..io.msg_layout import COMMAND_NAMES, STATE_FIELDS
+from ..io.stamps import stamp_ns, time_from_ns
 from .polled import POLLED, PolledGroup, receive_time_s, take_queued
 from .qos import EVENTS, STREAM
 
@@ -63,15 +63,6 @@ PREFIXES = ('vehicle.', 'attitude.', 'bounds.', 'rates.', 'thrust_map.', 'estima
             'diagnostics.period_s', 'diagnostics.rate_', 'diagnostics.rejected_',
             'diagnostics.nis_')
 _INPUTS = ('quad_pose', 'load_pose', 'attitude', 'command')
-
-
-def stamp_ns(stamp) -> int:
-    """builtin_interfaces/Time to integer nanoseconds."""
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-
-
-def ns_to_time(ns: int) -> Time:
-    return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
 
 
 class EstimatorNode(Node):
@@ -375,7 +366,7 @@ class EstimatorNode(Node):
         self._publish(stamp, est, var, rot, orientation)
 
     def _publish(self, stamp: int, est, var, rot, orientation) -> None:
-        t = ns_to_time(stamp)
+        t = time_from_ns(stamp)
         xi = est.xi
         u_hat = est.u_hat if est.u_hat is not None else np.full(3, math.nan)
         st = JointState()
@@ -498,7 +489,7 @@ class EstimatorNode(Node):
         for i, name in enumerate(('phi', 'theta')):
             fvals[f'innovation_rms_{name}'] = float(rms[ATTITUDE][i])
         s_f = make_status(f'{hw}: filter', hw, lv_f, msg_f, fvals)
-        self.pub_diag.publish(make_array(ns_to_time(now), [s_in, s_f]))
+        self.pub_diag.publish(make_array(time_from_ns(now), [s_in, s_f]))
 
 
 def main(args=None) -> None:

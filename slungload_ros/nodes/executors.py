@@ -29,8 +29,8 @@ from rclpy.executors import (ConditionReachedException, Executor, ExternalShutdo
 
 from ..core.errors import SlungLoadError
 from ..core.params import default_config_dir
+from ..io.scheduling import POLICIES, SchedulingRequest, SchedulingResult, apply_scheduling
 from .params import ParamSpec, declare_flat, load_defaults
-from .scheduling import POLICIES, SchedulingRequest, SchedulingResult, apply_scheduling
 
 __all__ = ['GraphExecutor', 'InlineCallbackGroup', 'run_node', 'tune_interpreter',
            'configure_scheduling', 'SCHEDULING_PARAMETERS']

@@ -43,7 +43,7 @@ from ..core.mission import (AUTOPILOT_LAND, FLYING, Event, Mission, MissionConfi
                             VehicleSnapshot)
 from ..core.model import STATE_NAMES
 from ..core.params import rates
-from .estimator_node import ns_to_time, stamp_ns
+from ..io.stamps import stamp_ns, time_from_ns
 from .executors import GraphExecutor, run_node
 from .graph_diagnostics import (ERROR, OK, WARN, DiagnosticThresholds, RateMeter, make_array,
                                 make_status, rate_level, worst)
@@ -428,7 +428,7 @@ class MissionNode(Node):
         for k, n in sorted(rejected.items()):
             vals[f'rejected_{k}'] = n
         s_links = make_status(f'{hw}: links', hw, lv, msg, vals)
-        self.pub_diag.publish(make_array(ns_to_time(int(now * 1e9)), [s_state, s_links]))
+        self.pub_diag.publish(make_array(time_from_ns(int(now * 1e9)), [s_state, s_links]))
 
 
 def _flag(values: dict, key: str, yes: str = 'true', no: str = 'false') -> Optional[bool]:

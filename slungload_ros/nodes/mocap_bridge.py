@@ -25,7 +25,6 @@ import threading
 import time
 from typing import Dict, Optional, Tuple
 
-from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
@@ -37,12 +36,13 @@ from scipy.spatial.transform import Rotation
 from ..core.errors import ParameterError
 from ..links.natnet_client import NatNetClient, NatNetConfig, NatNetConnectionError
 from ..links.natnet_protocol import (MocapFrame, yup_to_enu_position, yup_to_enu_quaternion)
+from ..io.stamps import stamp_seconds, time_from_seconds
 from .params import ParamSpec, declare_flat
 from .executors import run_node
 from .qos import EVENTS, STREAM
 
 __all__ = ['MocapBridge', 'BridgeCounters', 'SOURCES', 'FRAME_CONVERSIONS', 'main',
-           'convert_pose', 'stamp_from_seconds']
+           'convert_pose']
 
 SOURCES = ('natnet', 'relay')
 #: Relay input frames: ``none`` (already ENU/FLU), ``yup_to_enu`` (raw Motive Y-up),
@@ -123,16 +123,6 @@ _CHOICES = {'mocap.source': SOURCES, 'relay.frame_conversion': FRAME_CONVERSIONS
             'relay.stamp': ('source', 'receive')}
 _RUNTIME_KEYS = tuple(k for k in _OWN_PARAMS if k.startswith('diagnostics.')
                       or k == 'rates.mocap_hz')
-
-
-def stamp_from_seconds(t: float) -> TimeMsg:
-    """A builtin_interfaces/Time from seconds since the epoch."""
-    ns = int(round(float(t) * 1e9))
-    return TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-
-
-def _seconds(stamp: TimeMsg) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
 
 
 _ENU_FROM_NED = Rotation.from_matrix([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
@@ -384,7 +374,7 @@ class MocapBridge(Node):
     def _on_frame(self, frame: MocapFrame) -> None:
         received = frame.received_time if frame.received_time is not None else time.time()
         latency = frame.server_latency_s
-        stamp = stamp_from_seconds(received - (latency or 0.0))
+        stamp = time_from_seconds(received - (latency or 0.0))
         now = time.monotonic()
         seen = set()
         out = []
@@ -439,12 +429,12 @@ class MocapBridge(Node):
             with self._lock:
                 self._counters.invalid[body] += 1
             return
-        src = _seconds(msg.header.stamp)
+        src = stamp_seconds(msg.header.stamp)
         if str(p['relay.stamp']) == 'receive' or src <= 0.0:
             stamp = self.get_clock().now().to_msg()
         else:
             stamp = msg.header.stamp
-        t = _seconds(stamp)
+        t = stamp_seconds(stamp)
         if t < self._relay_last_stamp[body]:
             with self._lock:
                 self._counters.out_of_order += 1

@@ -3,7 +3,7 @@
 * Subscriptions are raw (``raw=True``): the serialized CDR bytes go into a queue with their
   receive time (the middleware's ``received_timestamp``; the node clock under sim time) and
   are never decoded. A writer thread, not the executor, writes them with rosbags
-  (:class:`~slungload_ros.tools.bag.BagWriter`), so a slow disk never delays a callback.
+  (:class:`~slungload_ros.io.bag.BagWriter`), so a slow disk never delays a callback.
 * Samples are taken in batches: after a wake the executor's callback takes every sample
   queued on every subscription, and the next wait starts ``batch_period_s`` later. One wake
   per sample costs rclpy's executor about 0.2 ms, which at the graph's 1,500 msg/s was a
@@ -50,8 +50,8 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 
 from ..core.errors import ParameterError, SlungLoadError
-from ..tools.bag import STORAGES, BagError, BagWriter, TopicSpec, known_type, parse_topic_spec
-from ..tools.rosutil import adapt_qos, import_type, named_qos, qos_spec
+from ..io.bag import STORAGES, BagError, BagWriter, TopicSpec, known_type, parse_topic_spec
+from .rosutil import adapt_qos, import_type, named_qos, qos_spec
 from .executors import configure_scheduling
 from .graph_diagnostics import ERROR, OK, WARN, make_array, make_status
 from .polled import take_queued

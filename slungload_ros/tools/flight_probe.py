@@ -14,6 +14,7 @@ import threading
 import time
 from typing import Dict, List, Optional, Tuple
 
+from ..io.stamps import header_ns
 from ..links.attitude_frames import quaternion_to_matrix
 
 __all__ = ['FlightRecord', 'FlightProbe', 'cable_angle']
@@ -22,10 +23,6 @@ __all__ = ['FlightRecord', 'FlightProbe', 'cable_angle']
 def cable_angle(theta_l: float, phi_l: float) -> float:
     """Cable angle from vertical [rad]: acos(cos(theta_L) cos(phi_L))."""
     return math.acos(min(max(math.cos(theta_l) * math.cos(phi_l), -1.0), 1.0))
-
-
-def _stamp_ns(msg) -> int:
-    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
 
 @dataclass
@@ -237,11 +234,11 @@ class FlightProbe:
         armed = msg.position[names.index('armed')] > 0.5
         ground = msg.position[names.index('quad_on_ground')] > 0.5
         with self.lock:
-            self.rec.vehicle.append((_stamp_ns(msg) * 1e-9, armed, ground))
+            self.rec.vehicle.append((header_ns(msg) * 1e-9, armed, ground))
 
     def _on_mocap(self, msg, _t_ns: int, _src_ns: int) -> None:
         self.seen['mocap'] = True
-        ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        ns = header_ns(msg)
         with self.lock:
             self._mocap_stamps[ns] = False
             if len(self._mocap_stamps) > self._keep:
@@ -250,7 +247,7 @@ class FlightProbe:
                     del self._mocap_stamps[key]
 
     def _on_command(self, msg, now_ns: int, src_ns: int) -> None:
-        ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        ns = header_ns(msg)
         with self.lock:
             # The period is the controller's: when it published, not when this non-real-time
             # probe happened to receive (the latency figure covers the delivery).
@@ -282,8 +279,8 @@ class FlightProbe:
         # The twist is in the body frame (nav_msgs/Odometry): world vz = row 3 of R(q) . v.
         vz = float(quaternion_to_matrix((q.w, q.x, q.y, q.z))[2] @ (v.x, v.y, v.z))
         with self.lock:
-            self.rec.vertical_speed.append((_stamp_ns(msg) * 1e-9, vz))
-        self._quad_truth[_stamp_ns(msg)] = (p.x, p.y, p.z)
+            self.rec.vertical_speed.append((header_ns(msg) * 1e-9, vz))
+        self._quad_truth[header_ns(msg)] = (p.x, p.y, p.z)
         if len(self._quad_truth) > self._keep:
             for key in list(self._quad_truth)[:self._keep // 2]:
                 del self._quad_truth[key]
@@ -291,7 +288,7 @@ class FlightProbe:
     def _on_truth_swing(self, msg, _t_ns: int, _src_ns: int) -> None:
         # sim/ground_truth and .../swing of one world sample carry the same stamp.
         names = list(msg.name)
-        quad = self._quad_truth.pop(_stamp_ns(msg), None)
+        quad = self._quad_truth.pop(header_ns(msg), None)
         if quad is None or 'theta_l' not in names or 'phi_l' not in names:
             return
         theta = msg.position[names.index('theta_l')]
@@ -301,7 +298,7 @@ class FlightProbe:
         # time: this time-shared probe takes samples late and in bursts, which would make
         # speeds from position differences jitter (a 0.5 m/s touchdown read as 0.8).
         with self.lock:
-            self.rec.truth.append((_stamp_ns(msg) * 1e-9, quad, cable_angle(theta, phi)))
+            self.rec.truth.append((header_ns(msg) * 1e-9, quad, cable_angle(theta, phi)))
 
     # ---- used by the flight sequence (main thread) -------------------------------------
 

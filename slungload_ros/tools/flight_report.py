@@ -42,8 +42,9 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from ..core.metrics import cable_angle, percentiles, step_metrics
-from ..nodes.msg_layout import COMMAND_NAMES, SOLVER_NAMES
-from .bag import BagError, Messages, read_bag
+from ..io.msg_layout import COMMAND_NAMES, SOLVER_NAMES
+from ..io.bag import BagError, Messages, read_bag
+from ..io.stamps import header_ns
 
 __all__ = ['Series', 'FlightData', 'Leg', 'FlightMetrics', 'load_flight', 'flight_from_messages',
            'flight_metrics', 'plot_flight', 'write_report', 'make_report',
@@ -198,10 +199,6 @@ def _topic(messages: Messages, name: str, ns: str) -> Optional[str]:
     return hits[0] if len(hits) == 1 else None
 
 
-def _stamp_ns(msg) -> int:
-    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
-
-
 def _times(items, t0_ns: int) -> np.ndarray:
     return np.array([(t - t0_ns) * 1e-9 for t, _ in items], dtype=float)
 
@@ -224,11 +221,11 @@ def _joint(items, t0_ns: int, names: Sequence[str]) -> Series:
 
 
 def _latency_ms(items) -> np.ndarray:
-    return np.array([(t - _stamp_ns(m)) * 1e-6 for t, m in items if _stamp_ns(m) > 0])
+    return np.array([(t - header_ns(m)) * 1e-6 for t, m in items if header_ns(m) > 0])
 
 
 def flight_from_messages(messages: Messages, ns: str = '') -> FlightData:
-    """Build :class:`FlightData` from :func:`~slungload_ros.tools.bag.read_bag` output.
+    """Build :class:`FlightData` from :func:`~slungload_ros.io.bag.read_bag` output.
 
     Raises:
         BagError: The bag has no quadrotor position (neither ground truth nor mocap).
@@ -302,9 +299,9 @@ def flight_from_messages(messages: Messages, ns: str = '') -> FlightData:
 
     cmd_items = items('control/attitude_thrust')
     command = _joint(cmd_items, t0, COMMAND_NAMES)
-    cmd_stamps = np.array([_stamp_ns(m) for _, m in cmd_items], dtype=np.int64)
+    cmd_stamps = np.array([header_ns(m) for _, m in cmd_items], dtype=np.int64)
     cmd_recv = np.array([t for t, _ in cmd_items], dtype=np.int64)
-    mocap_stamps = {_stamp_ns(m) for _, m in items('mocap/quad/pose')}
+    mocap_stamps = {header_ns(m) for _, m in items('mocap/quad/pose')}
     valid = cmd_stamps > 0
     command_lat = (cmd_recv[valid] - cmd_stamps[valid]) * 1e-6
     traced = np.array([s in mocap_stamps for s in cmd_stamps[valid]], dtype=bool)

@@ -58,7 +58,7 @@ import yaml
 
 from ..core.errors import ParameterError, SlungLoadError
 from .common import emit_json, parse_set
-from ..nodes.scheduling import process_scheduling
+from ..io.scheduling import process_scheduling
 from .graph import (Graph, GraphError, config_files, graph_specs, node_parameters,
                     port_offset_overrides)
 from .flight_probe import FlightProbe as _Probe

@@ -132,14 +132,14 @@ class HostFloor:
             raise ParameterError(f'--seconds: {self.seconds} s must be > 0')
         if not self.warmup_s >= 0.0:
             raise ParameterError(f'warm-up: {self.warmup_s} s must be >= 0')
-        from ..nodes.scheduling import SchedulingRequest
+        from ..io.scheduling import SchedulingRequest
         SchedulingRequest(policy=self.chain_policy, priority=self.chain_priority)
         SchedulingRequest(policy=self.sim_policy, priority=self.sim_priority)
 
 
 def _schedule(policy: str, priority: int) -> str:
     """Apply a scheduling request to this process; return the line the nodes log."""
-    from ..nodes.scheduling import SchedulingRequest, apply_scheduling
+    from ..io.scheduling import SchedulingRequest, apply_scheduling
     return apply_scheduling(SchedulingRequest(policy=policy, priority=priority)).summary()
 
 
@@ -368,7 +368,7 @@ def measure_floor(floor: HostFloor, progress=None) -> Tuple[Dict[str, object], T
 
 def floor_from_config(files: Sequence[str], rate_hz: float, seconds: float) -> HostFloor:
     """A measurement at the scheduling config/scheduling.yaml gives the controller and sim."""
-    from ..nodes.scheduling import SchedulingRequest
+    from ..io.scheduling import SchedulingRequest
     from .graph import node_parameters
     chain = SchedulingRequest.from_params(node_parameters('controller', files))
     sim = SchedulingRequest.from_params(node_parameters('sim', files))

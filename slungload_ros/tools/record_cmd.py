@@ -44,7 +44,7 @@ def register(sub) -> None:
 def recorder_overrides(args) -> dict:
     """Recorder parameters from the YAML and the command line (name -> value)."""
     from ..core.params import default_config_dir, load_param_files
-    from .bag import BagError, parse_topic_spec
+    from ..io.bag import BagError, parse_topic_spec
     path = args.config or os.path.join(default_config_dir(), 'recorder.yaml')
     if not os.path.isfile(path):
         raise ParameterError(f'--config {path}: no such file')
@@ -83,7 +83,7 @@ def run_record(args) -> int:
     from rclpy.signals import SignalHandlerOptions
 
     from ..nodes.recorder_node import Recorder, StopSignals, spin_until_stopped
-    from .bag import bag_info
+    from ..io.bag import bag_info
 
     values = recorder_overrides(args)
     params = []
@@ -121,7 +121,7 @@ def run_record(args) -> int:
 
 def _print_info(info, as_json: bool) -> None:
     import dataclasses
-    from .bag import format_bag_info
+    from ..io.bag import format_bag_info
     from .common import emit_json
     if as_json:
         emit_json(dataclasses.asdict(info))
@@ -130,6 +130,6 @@ def _print_info(info, as_json: bool) -> None:
 
 
 def run_bag_info(args) -> int:
-    from .bag import bag_info
+    from ..io.bag import bag_info
     _print_info(bag_info(args.bag), args.json)
     return 0

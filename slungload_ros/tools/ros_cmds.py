@@ -175,8 +175,8 @@ def _wait_publishers(s: CliSession, topic: str, timeout: Optional[float]) -> lis
 
 def run_echo(args) -> int:
     import json
-    from .rosutil import (RateMeter, adapt_qos, format_rate, import_type, message_to_dict,
-                          message_to_yaml, named_qos)
+    from ..nodes.rosutil import (RateMeter, adapt_qos, format_rate, import_type, message_to_dict,
+                                 message_to_yaml, named_qos)
     limit = 1 if args.once else max(0, args.count)
     with CliSession('echo', args.ns) as s:
         topic = s.node.resolve_topic_name(args.topic)
@@ -245,7 +245,7 @@ def _discover(s: CliSession, wait: float) -> dict:
 
 def run_topics(args) -> int:
     from .common import emit_json
-    from .rosutil import RateMeter, adapt_qos, import_type
+    from ..nodes.rosutil import RateMeter, adapt_qos, import_type
     with CliSession('topics', '') as s:
         topics = _discover(s, args.wait)
         if args.ns:
