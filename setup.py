@@ -1,31 +1,26 @@
 import os
 from glob import glob
+import runpy
 
 from setuptools import find_packages, setup
 
 package_name = 'slungload_ros'
 
 # One console_script per node (what `ros2 run slungload_ros <node>` starts), plus the
-# `slungload` tool that stands in for the ros2 CLI on a pip-only machine.
-NODES = {
-    'sim': 'slungload_ros.nodes.sim_node:main',
-    'mocap_bridge': 'slungload_ros.nodes.mocap_bridge:main',
-    'drone_bridge': 'slungload_ros.nodes.drone_bridge:main',
-    'estimator': 'slungload_ros.nodes.estimator_node:main',
-    'controller': 'slungload_ros.nodes.controller_node:main',
-    'mission': 'slungload_ros.nodes.mission_node:main',
-    'recorder': 'slungload_ros.nodes.recorder_node:main',
-    'teleop': 'slungload_ros.nodes.teleop:main',
-}
+# `slungload` tool that stands in for the ros2 CLI on a pip-only machine. The node list is
+# slungload_ros/core/registry.py, read as a file: a colcon build runs this before the
+# package's dependencies can be imported.
+HERE = os.path.dirname(os.path.abspath(__file__))
+NODES = {name: spec['entry'] for name, spec in runpy.run_path(
+    os.path.join(HERE, package_name, 'core', 'registry.py'))['NODES'].items()}
 
 
 def _existing_nodes():
     # A node is only exported once its module exists, so a partial checkout still installs.
-    here = os.path.dirname(os.path.abspath(__file__))
     out = []
     for exe, target in NODES.items():
         module = target.split(':')[0].replace('.', os.sep) + '.py'
-        if os.path.exists(os.path.join(here, module)):
+        if os.path.exists(os.path.join(HERE, module)):
             out.append(f'{exe} = {target}')
     return out
 

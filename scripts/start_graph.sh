@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Start the simulator and every node of one vehicle as separate processes (msg_docs/bridges.md).
 #
-#   scripts/start_graph.sh [--ns NAME] [--controller lqi|mpc_i|mpc_du] [--log-dir DIR]
+#   scripts/start_graph.sh [--ns NAME] [--controller KIND] [--log-dir DIR]
 #                          [--port-offset N] [--no-sim] [--set KEY=VALUE]... [--sim-set KEY=VALUE]...
 #
 # Each node runs in its own session/process group (setsid), so scripts/stop_graph.sh can stop
@@ -10,6 +10,8 @@
 # else (a source checkout) with this Python importing the node module. Parameter files are
 # generated into DIR/params from the installed share/slungload_ros/config (one file per node,
 # under `/**`, so they apply in any namespace). PIDs go to DIR/graph.pids ("name pid pgid").
+# The nodes, their start order and the controller kinds (lqi, mpc_i, mpc_du) come from the
+# package (slungload_ros/core/registry.py, through `python -m slungload_ros.tools.graph`).
 set -euo pipefail
 
 NS=''
@@ -19,11 +21,11 @@ PORT_OFFSET=0
 WITH_SIM=1
 SETS=()
 SIM_SETS=()
-usage() { sed -n '2,12p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,14p' "$0" | sed 's/^# \{0,1\}//'; }
 while [ $# -gt 0 ]; do
   case "$1" in
     --ns) NS="${2:?--ns needs a name}"; shift 2 ;;
-    --controller) CONTROLLER="${2:?--controller needs lqi, mpc_i or mpc_du}"; shift 2 ;;
+    --controller) CONTROLLER="${2:?--controller needs a controller kind}"; shift 2 ;;
     --log-dir) LOG_DIR="${2:?--log-dir needs a directory}"; shift 2 ;;
     --port-offset) PORT_OFFSET="${2:?--port-offset needs a number}"; shift 2 ;;
     --no-sim) WITH_SIM=0; shift ;;
@@ -33,17 +35,20 @@ while [ $# -gt 0 ]; do
     *) echo "start_graph.sh: unknown argument $1" >&2; usage >&2; exit 2 ;;
   esac
 done
-case "$CONTROLLER" in
-  ''|lqi|mpc_i|mpc_du) ;;
-  *) echo "start_graph.sh: --controller must be lqi, mpc_i or mpc_du" >&2; exit 2 ;;
-esac
-[ -n "$CONTROLLER" ] && SETS+=(--set "controller.type=$CONTROLLER")
 
 HERE="$(cd "$(dirname "$0")" && pwd)"
 PYTHON="${PYTHON:-$(command -v python3 || command -v python)}"
 # A source checkout (scripts/ next to slungload_ros/) imports the package from the tree.
 if [ -d "$HERE/../slungload_ros" ]; then
   export PYTHONPATH="$(cd "$HERE/.." && pwd)${PYTHONPATH:+:$PYTHONPATH}"
+fi
+if [ -n "$CONTROLLER" ]; then
+  KINDS="$("$PYTHON" -m slungload_ros.tools.graph controllers)"
+  if ! grep -qxF -- "$CONTROLLER" <<< "$KINDS"; then
+    echo "start_graph.sh: --controller must be one of: $(echo $KINDS)" >&2
+    exit 2
+  fi
+  SETS+=(--set "controller.type=$CONTROLLER")
 fi
 CONFIG_DIR="$("$PYTHON" -c 'from slungload_ros.core.params import default_config_dir; print(default_config_dir())')"
 PREFIX="$(cd "$CONFIG_DIR/../../.." && pwd)"
@@ -63,10 +68,15 @@ fi
 "$PYTHON" -m slungload_ros.tools.graph write-params "$LOG_DIR/params" --config-dir "$CONFIG_DIR" \
   --port-offset "$PORT_OFFSET" ${SETS[@]+"${SETS[@]}"} ${SIM_SETS[@]+"${SIM_SETS[@]}"} > /dev/null
 
-declare -A MODULE=([sim]=sim_node [mocap_bridge]=mocap_bridge [drone_bridge]=drone_bridge
-                   [estimator]=estimator_node [controller]=controller_node [mission]=mission_node)
-NODES=(mocap_bridge drone_bridge estimator controller mission)
-[ "$WITH_SIM" = 1 ] && NODES=(sim "${NODES[@]}")
+declare -A MODULE=()
+NODES=()
+NO_SIM=()
+[ "$WITH_SIM" = 1 ] || NO_SIM=(--no-sim)
+while read -r name module; do
+  NODES+=("$name")
+  MODULE[$name]=$module
+done < <("$PYTHON" -m slungload_ros.tools.graph nodes ${NO_SIM[@]+"${NO_SIM[@]}"})
+[ "${#NODES[@]}" -gt 0 ] || { echo "start_graph.sh: the package lists no nodes" >&2; exit 1; }
 
 if command -v ros2 > /dev/null 2>&1 && ros2 pkg prefix slungload_ros > /dev/null 2>&1; then
   LAUNCH=ros2
@@ -83,7 +93,7 @@ for node in "${NODES[@]}"; do
   case "$LAUNCH" in
     ros2) cmd=(ros2 run slungload_ros "$node") ;;
     scripts) cmd=("$PREFIX/lib/slungload_ros/$node") ;;
-    python) cmd=("$PYTHON" -c "import sys; from slungload_ros.nodes.${MODULE[$node]} import main; sys.exit(main())") ;;
+    python) cmd=("$PYTHON" -c "import sys; from ${MODULE[$node]} import main; sys.exit(main())") ;;
   esac
   cmd+=(--ros-args --params-file "$params" ${ROS_ARGS_NS[@]+"${ROS_ARGS_NS[@]}"})
   echo "\$ ${cmd[*]}" > "$LOG_DIR/$node.log"

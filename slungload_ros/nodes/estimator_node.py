@@ -34,9 +34,10 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
 
-from ..core.errors import ParameterError, SlungLoadError
+from ..core.errors import SlungLoadError
 from ..core.estimator import (ATTITUDE, HEALTH_CODES, LOST, MEASURED, MOCAP, PREDICTING,
                               DualRateKalman)
+from ..core.factory import needs_disturbance_states
 from ..core.filter_clock import PhaseLockedClock
 from ..core.ground_contact import GroundContact
 from ..core.kinematics import swing_angles
@@ -73,15 +74,15 @@ class EstimatorNode(Node):
         self.params = declare_flat(self, load_defaults(SOURCES, PREFIXES))
         p = self.params
         kind = str(p['controller.type'])
-        if kind not in ('lqi', 'mpc_i', 'mpc_du'):
-            raise ParameterError(f'controller.type: expected lqi, mpc_i or mpc_du, got {kind!r}')
+        # Raises ParameterError on an unknown kind before anything is built.
+        disturbance_states = needs_disturbance_states(kind)
         self.vehicle = VehicleParams.from_params(p)
         control_hz, self.mocap_hz, self.attitude_hz = rates(p)
         self.control_hz = control_hz
         self.ts = 1.0 / control_hz
         model = discretise(linearise(self.vehicle), self.ts, str(p['controller.discretisation']))
         self.kf = DualRateKalman(model, EstimatorParams.from_params(p),
-                                 disturbance_states=kind == 'mpc_du')
+                                 disturbance_states=disturbance_states)
         self.world = str(p['frames.world'])
         self.base = str(p['frames.base'])
         self.child = str(p['frames.child'])

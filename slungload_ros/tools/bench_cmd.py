@@ -16,6 +16,7 @@ from ..core.errors import ParameterError
 from ..core.metrics import percentiles
 from ..core.mpc import CondensedQP
 from ..core.params import SolverParams, VehicleParams
+from ..core.registry import controller_kinds
 from ..sim.offline import run_closed_loop, step_scenario
 from .common import add_config_args, emit_json, load_config
 from .progress import Progress
@@ -31,7 +32,7 @@ def register(sub) -> None:
                        'host: the timing floor of this machine (the graph\'s hops, no work).')
     p.add_argument('what', choices=('solver', 'host'))
     p.add_argument('--horizons', default='10,20,40,80')
-    p.add_argument('--controller', choices=('mpc_i', 'mpc_du'), default=None)
+    p.add_argument('--controller', choices=controller_kinds(predictive=True), default=None)
     p.add_argument('--seconds', type=float, default=None,
                    help='solver: closed-loop run per horizon (10); host: measurement (30)')
     p.add_argument('--rate', type=float, default=100.0, help='host: send rate [Hz]')
@@ -133,7 +134,7 @@ def run(args) -> int:
         args.seconds = 10.0
     p = load_config(args)
     kind = args.controller or p.get('controller.type', 'mpc_du')
-    if kind not in ('mpc_i', 'mpc_du'):
+    if kind not in controller_kinds(predictive=True):
         raise ParameterError(f'controller.type: bench needs an MPC, got {kind!r}')
     try:
         horizons = [int(h) for h in args.horizons.split(',')]

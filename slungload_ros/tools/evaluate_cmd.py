@@ -6,6 +6,7 @@ from ..core.errors import ParameterError
 from ..core.integral_hold import IntegralHoldParams
 from ..core.params import VehicleParams
 from ..core.reference_shaping import ShapingParams
+from ..core.registry import controller_kinds
 from ..sim.offline import disturbance_scenario, run_closed_loop, step_scenario, summarise
 from .common import add_config_args, emit_json, load_config
 from .progress import Progress
@@ -25,7 +26,7 @@ TABLE_3_1 = [
 def register(sub) -> None:
     p = sub.add_parser('evaluate', help='closed-loop run of one controller, faster than real '
                        'time, no ROS')
-    p.add_argument('--controller', choices=('lqi', 'mpc_i', 'mpc_du'), default=None)
+    p.add_argument('--controller', choices=controller_kinds(), default=None)
     p.add_argument('--feedback', choices=('error', 'position'), default=None)
     p.add_argument('--scenario', choices=('step', 'disturbance'), default='step')
     p.add_argument('--mass-mismatch', type=float, default=None, metavar='F',

@@ -57,6 +57,7 @@ import numpy as np
 import yaml
 
 from ..core.errors import ParameterError, SlungLoadError
+from ..core.registry import controller_kinds
 from .common import emit_json, parse_set
 from ..io.scheduling import process_scheduling
 from .graph import (Graph, GraphError, config_files, graph_specs, node_parameters,
@@ -91,7 +92,7 @@ def add_flight_arguments(p) -> None:
     p.add_argument('--sim', action='store_true', required=True,
                    help='fly against the simulator (required: real flights use '
                    'scripts/start_graph.sh --no-sim and scripts/mission.sh)')
-    p.add_argument('--controller', choices=('lqi', 'mpc_i', 'mpc_du'), default=None,
+    p.add_argument('--controller', choices=controller_kinds(), default=None,
                    help='controller.type (default: config/controller.yaml)')
     p.add_argument('--feedback', choices=('error', 'position'), default=None,
                    help='controller.feedback (default: config/controller.yaml)')

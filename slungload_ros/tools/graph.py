@@ -29,23 +29,14 @@ import yaml
 
 from ..core.errors import SlungLoadError
 from ..core.params import default_config_dir, load_param_files
+from ..core.registry import CONTROLLER_KINDS, GRAPH_ORDER, NODES
 
 __all__ = ['GraphError', 'NodeSpec', 'NodeProcess', 'Graph', 'NODE_MODULES', 'GRAPH_ORDER',
            'config_files', 'node_parameters', 'write_node_params', 'node_command',
            'group_alive', 'graph_specs', 'port_offset_overrides', 'free_port_offset']
 
-#: Executable (= node name = parameter section) -> module with ``main()``; as in setup.py.
-NODE_MODULES = {
-    'sim': 'slungload_ros.nodes.sim_node',
-    'mocap_bridge': 'slungload_ros.nodes.mocap_bridge',
-    'drone_bridge': 'slungload_ros.nodes.drone_bridge',
-    'estimator': 'slungload_ros.nodes.estimator_node',
-    'controller': 'slungload_ros.nodes.controller_node',
-    'mission': 'slungload_ros.nodes.mission_node',
-    'recorder': 'slungload_ros.nodes.recorder_node',
-}
-#: Start order: the world first, so that the bridges find their peers.
-GRAPH_ORDER = ('sim', 'mocap_bridge', 'drone_bridge', 'estimator', 'controller', 'mission')
+#: Executable (= node name = parameter section) -> module with ``main()`` (core/registry.py).
+NODE_MODULES = {name: spec['entry'].split(':')[0] for name, spec in NODES.items()}
 _PACKAGE = 'slungload_ros'
 
 
@@ -438,9 +429,12 @@ def graph_specs(log_dir: str, namespace: str = '',
 
 
 def _main(argv=None) -> int:
-    """``python -m slungload_ros.tools.graph write-params DIR [--ns NS] [--set K=V]...``.
+    """``python -m slungload_ros.tools.graph write-params DIR [--set K=V]...`` or ``nodes``.
 
-    Writes ``DIR/<node>.yaml`` for every node (used by scripts/start_graph.sh).
+    ``write-params`` writes ``DIR/<node>.yaml`` for every node of the graph; ``nodes`` prints
+    ``<name> <module>`` per node of the graph in start order (``--no-sim``: without the
+    simulator); ``controllers`` prints the ``controller.type`` names. scripts/start_graph.sh
+    uses them, so it keeps no list of its own.
     """
     import argparse
     from .common import parse_set
@@ -452,7 +446,18 @@ def _main(argv=None) -> int:
     wp.add_argument('--set', action='append', default=[], metavar='KEY=VALUE')
     wp.add_argument('--sim-set', action='append', default=[], metavar='KEY=VALUE')
     wp.add_argument('--port-offset', type=int, default=0)
+    nodes = sub.add_parser('nodes', help='the graph\'s nodes in start order: <name> <module>')
+    nodes.add_argument('--no-sim', action='store_true')
+    sub.add_parser('controllers', help='the controller.type names, one a line')
     args = parser.parse_args(argv)
+    if args.cmd == 'controllers':
+        print('\n'.join(CONTROLLER_KINDS))
+        return 0
+    if args.cmd == 'nodes':
+        for name in GRAPH_ORDER:
+            if not (args.no_sim and name == 'sim'):
+                print(name, NODE_MODULES[name])
+        return 0
     files = config_files(args.config_dir)
     node_ov, sim_ov = port_offset_overrides(args.port_offset, files)
     node_ov.update(parse_set(args.set))
