@@ -6,10 +6,11 @@ import math
 import numpy as np
 import pytest
 
+from slungload_ros.core.rotation import rot_x, rot_y, rot_z, rpy_to_quaternion, thesis_rotation
 from slungload_ros.links.attitude_frames import (
     AttitudeError, ENU_FROM_NED, FLU_FROM_FRD, enu_rpy_to_ned_quaternion, enu_rpy_to_ned_rpy,
-    frd_rates_to_flu, ned_quaternion_to_enu_rpy, ned_rpy_to_enu_rpy, ned_rpy_to_quaternion,
-    quaternion_to_matrix, quaternion_to_ned_rpy, rot_x, rot_y, rot_z, thesis_rotation, wrap_pi)
+    frd_rates_to_flu, ned_quaternion_to_enu_rpy, ned_rpy_to_enu_rpy, quaternion_to_matrix,
+    quaternion_to_ned_rpy, wrap_pi)
 
 E3 = np.array([0.0, 0.0, 1.0])
 # Roll and pitch stay inside +-80 deg so the ZYX decomposition is unique; yaw covers the circle.
@@ -90,7 +91,7 @@ def test_known_attitudes():
 
 def test_quaternion_is_unit_and_canonical():
     for phi, theta, psi in GRID:
-        q = np.array(ned_rpy_to_quaternion(phi, theta, psi))
+        q = np.array(rpy_to_quaternion(phi, theta, psi))
         assert np.linalg.norm(q) == pytest.approx(1.0)
         assert q[0] >= 0.0
         r, p, y = quaternion_to_ned_rpy(tuple(q))

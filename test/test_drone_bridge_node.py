@@ -20,7 +20,8 @@ from std_srvs.srv import Trigger
 
 from slungload_ros.core.thrust_map import ThrustMap
 from slungload_ros.io.stamps import stamp_ms32
-from slungload_ros.nodes.drone_bridge import COMMAND_NAMES, DroneBridge, rpy_to_quaternion
+from slungload_ros.core.rotation import rpy_to_quaternion
+from slungload_ros.nodes.drone_bridge import COMMAND_NAMES, DroneBridge
 from slungload_ros.nodes.qos import LATCHED, STREAM
 from slungload_ros.sim.mavlink_vehicle import AttitudeState, MavlinkVehicle, MavlinkVehicleConfig
 
@@ -169,7 +170,7 @@ def test_telemetry_at_500_hz_and_status(rig):
     msg = probe.imu[-1][0]
     assert msg.header.frame_id == 'base_link'
     q = rpy_to_quaternion(ATTITUDE.roll, ATTITUDE.pitch, ATTITUDE.yaw)
-    got = (msg.orientation.x, msg.orientation.y, msg.orientation.z, msg.orientation.w)
+    got = (msg.orientation.w, msg.orientation.x, msg.orientation.y, msg.orientation.z)
     assert all(abs(a - b) < 1e-5 for a, b in zip(got, q)), (got, q)
     assert abs(msg.angular_velocity.x - ATTITUDE.roll_rate) < 1e-5
     assert abs(msg.angular_velocity.y - ATTITUDE.pitch_rate) < 1e-5

@@ -10,8 +10,8 @@ from slungload_ros.core.commands import Reference
 from slungload_ros.core.errors import ParameterError
 from slungload_ros.core.estimator import StateEstimate
 from slungload_ros.core.factory import build_controller
-from slungload_ros.core.flight_plan import (ArrivalTest, FlightPlan, Geofence, PlanProgress,
-                                            swing_magnitude)
+from slungload_ros.core.flight_plan import ArrivalTest, FlightPlan, Geofence, PlanProgress
+from slungload_ros.core.metrics import cable_angle
 from slungload_ros.core.model import SlungLoadModel, hover_state
 from slungload_ros.core.params import ControllerParams, VehicleParams, load_param_files
 
@@ -169,20 +169,20 @@ def test_closed_loop_carry_arrives_only_with_the_swing_damped(params):
     assert done_at is not None, 'the carry never settled'
     dwell = plan.waypoints[1].dwell_s
     window = [s for t, s in log if t >= done_at - dwell + 1e-9]
-    assert all(swing_magnitude(s[3], s[4]) <= plan.swing_threshold_rad for s in window)
+    assert all(cable_angle(s[3], s[4]) <= plan.swing_threshold_rad for s in window)
     assert all(np.linalg.norm(s[0:3] - plan.waypoints[1].position) <= plan.position_tolerance_m
                for s in window)
     # The vehicle was in place before it counted as arrived, with the load still swinging.
     target = plan.waypoints[1].position
     t_in = next(t for t, s in log if np.linalg.norm(s[0:3] - target) <= plan.position_tolerance_m)
     assert done_at - t_in > dwell
-    assert any(swing_magnitude(s[3], s[4]) > plan.swing_threshold_rad and
+    assert any(cable_angle(s[3], s[4]) > plan.swing_threshold_rad and
                np.linalg.norm(s[0:3] - target) <= plan.position_tolerance_m for t, s in log)
     assert prog.phase == 'waypoint 3/3'
 
 
-def test_swing_magnitude():
-    assert swing_magnitude(0.0, 0.0) == 0.0
-    assert swing_magnitude(0.1, 0.0) == pytest.approx(0.1)
-    assert swing_magnitude(0.0, -0.2) == pytest.approx(0.2)
-    assert swing_magnitude(0.1, 0.1) == pytest.approx(math.acos(math.cos(0.1) ** 2))
+def test_cable_angle():
+    assert cable_angle(0.0, 0.0) == 0.0
+    assert cable_angle(0.1, 0.0) == pytest.approx(0.1)
+    assert cable_angle(0.0, -0.2) == pytest.approx(0.2)
+    assert cable_angle(0.1, 0.1) == pytest.approx(math.acos(math.cos(0.1) ** 2))

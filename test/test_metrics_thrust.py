@@ -40,7 +40,10 @@ def test_cable_angle_windup_percentiles():
     e = np.array([0, 0.1, 0.2, 0.2, 0, -0.05, -0.1, 0, 0, 0])
     assert windup_overshoot(t, e, 4.0, +1) == pytest.approx(0.1)
     assert percentiles([1, 2, 3])['max'] == 3
-    assert percentiles([]) == {'p50': 0.0, 'p99': 0.0, 'max': 0.0}
+    assert percentiles([]) == {'p50': None, 'p99': None, 'max': None}
+    assert percentiles([1.0, 2.0], (99.9,)) == {'p99.9': pytest.approx(1.999), 'max': 2.0}
+    assert isinstance(cable_angle(0.1, 0.2), float)
+    assert cable_angle(0.1, 0.2) == pytest.approx(float(cable_angle(np.array(0.1), 0.2)))
 
 
 def test_thesis_map_round_trip_and_bounds():

@@ -24,7 +24,8 @@ from slungload_ros.links.natnet_client import NatNetClient, NatNetConfig
 from slungload_ros.sim.battery import lipo_rest_cell_v
 from slungload_ros.sim.scenario import (SIM_PARAMETERS, GustConfig, GustModel, SimScenario,
                                         sim_parameter_defaults)
-from slungload_ros.sim.world import SimWorld, load_sim_params, quaternion_from_rpy
+from slungload_ros.core.rotation import rpy_to_quaternion
+from slungload_ros.sim.world import SimWorld, load_sim_params
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 EPHEMERAL = {'sim.mavlink.bind': '127.0.0.1:0', 'sim.natnet.command_port': 0}
@@ -339,7 +340,7 @@ def test_natnet_loss_20_percent_drops_a_fifth_of_the_frames():
 def test_quaternion_matches_the_thesis_rotation():
     from slungload_ros.core.kinematics import thrust_direction
     for roll, pitch, yaw in ((0.1, -0.2, 0.3), (-0.3, 0.05, 0.0)):
-        x, y, z, w = quaternion_from_rpy(roll, pitch, yaw)
+        w, x, y, z = rpy_to_quaternion(roll, pitch, yaw)
         r = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
                       [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
                       [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])

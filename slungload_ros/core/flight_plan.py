@@ -12,14 +12,9 @@ from typing import List, Optional, Sequence, Tuple
 import numpy as np
 
 from .errors import ParameterError
+from .metrics import cable_angle
 
-__all__ = ['Waypoint', 'FlightPlan', 'ArrivalTest', 'PlanProgress', 'Geofence', 'swing_magnitude']
-
-
-def swing_magnitude(theta_l: float, phi_l: float) -> float:
-    """Angle between the cable and the vertical [rad]: acos(cos(theta_L) cos(phi_L))."""
-    c = min(max(math.cos(theta_l) * math.cos(phi_l), -1.0), 1.0)
-    return math.acos(c)
+__all__ = ['Waypoint', 'FlightPlan', 'ArrivalTest', 'PlanProgress', 'Geofence']
 
 
 def _finite_vector(p: dict, key: str, default, n: Optional[int] = None) -> np.ndarray:
@@ -123,7 +118,7 @@ class ArrivalTest:
                 phi_l: float) -> bool:
         """Whether the vehicle is inside the tolerance with the cable settled right now."""
         d = float(np.linalg.norm(np.asarray(position, dtype=float) - target))
-        return d <= self.tol and swing_magnitude(theta_l, phi_l) <= self.swing
+        return d <= self.tol and cable_angle(theta_l, phi_l) <= self.swing
 
     def update(self, now: float, target: np.ndarray, position: Sequence[float],
                theta_l: float, phi_l: float, dwell_s: float) -> bool:

@@ -2,7 +2,7 @@
 
 from dataclasses import dataclass
 import math
-from typing import Dict, Sequence
+from typing import Dict, Optional, Sequence
 
 import numpy as np
 
@@ -69,7 +69,18 @@ def step_metrics(t: Sequence[float], y: Sequence[float], y0: float, target: floa
 
 
 def cable_angle(theta_l, phi_l):
-    """Angle between the cable and the vertical [rad]: acos(cos(theta_L) cos(phi_L))."""
+    """Angle between the cable and the vertical [rad]: acos(cos(theta_L) cos(phi_L)).
+
+    Args:
+        theta_l: Swing angle about y [rad], a float or an array.
+        phi_l: Swing angle about x [rad], same shape as ``theta_l``.
+
+    Returns:
+        A float for float inputs, else an array of the broadcast shape.
+    """
+    if isinstance(theta_l, (float, int)) and isinstance(phi_l, (float, int)):
+        # math is ten times faster than numpy on one sample (the mission checks every one).
+        return math.acos(min(max(math.cos(theta_l) * math.cos(phi_l), -1.0), 1.0))
     c = np.clip(np.cos(theta_l) * np.cos(phi_l), -1.0, 1.0)
     return np.arccos(c)
 
@@ -88,11 +99,21 @@ def windup_overshoot(t, e, t_end: float, drift_sign: float) -> float:
     return float(max(0.0, np.max(-np.sign(drift_sign) * after)))
 
 
-def percentiles(samples: Sequence[float], ps=(50, 99)) -> Dict[str, float]:
-    """{'p50': ..., 'p99': ..., 'max': ...} of the samples (zeros if empty)."""
-    s = np.asarray(samples, dtype=float)
+def percentiles(samples: Sequence[float], ps=(50, 99)) -> Dict[str, Optional[float]]:
+    """Percentiles and maximum of samples, in their unit.
+
+    Args:
+        samples: 1-D samples (any unit; the results keep it).
+        ps: Percentiles in [0, 100]; key ``f'p{p:g}'`` each (99.9 -> 'p99.9').
+
+    Returns:
+        ``{'p50': ..., 'p99': ..., 'max': ...}`` (numpy's linear interpolation). Without
+        samples every value is None: nothing was measured, which a zero would hide as a
+        perfect figure and a NaN would not survive JSON.
+    """
+    s = np.asarray(samples, dtype=float).ravel()
     if s.size == 0:
-        return {**{f'p{p}': 0.0 for p in ps}, 'max': 0.0}
-    out = {f'p{p}': float(np.percentile(s, p)) for p in ps}
+        return {**{f'p{p:g}': None for p in ps}, 'max': None}
+    out: Dict[str, Optional[float]] = {f'p{p:g}': float(np.percentile(s, p)) for p in ps}
     out['max'] = float(s.max())
     return out

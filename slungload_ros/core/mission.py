@@ -37,7 +37,8 @@ import numpy as np
 from .errors import ParameterError
 from .estimator import LOST, MEASURED
 from .flight_laws import LandingParams, TouchdownDetector
-from .flight_plan import FlightPlan, Geofence, PlanProgress, swing_magnitude
+from .flight_plan import FlightPlan, Geofence, PlanProgress
+from .metrics import cable_angle
 from .station_clock import StationClock
 
 __all__ = ['MissionState', 'Event', 'Phase', 'TRANSITIONS', 'MissionConfig', 'VehicleSnapshot',
@@ -831,7 +832,7 @@ class Mission:
         cfg = self.cfg
         dist = self.cable_distance()
         free = (abs(snap.position[2] - self.hover_altitude()) <= cfg.altitude_tolerance_m
-                and swing_magnitude(snap.theta_l, snap.phi_l) <= cfg.free_swing_rad
+                and cable_angle(snap.theta_l, snap.phi_l) <= cfg.free_swing_rad
                 and dist is not None and dist >= cfg.cable_taut_ratio * cfg.cable_length_m)
         if free:
             if self._free_since is None:
@@ -847,7 +848,7 @@ class Mission:
             return [self._auto_land(now, f'take-off not complete after '
                                          f'{cfg.takeoff_timeout_s:.0f} s (z '
                                          f'{snap.position[2]:.2f} m, cable distance {d}, swing '
-                                         f'{swing_magnitude(snap.theta_l, snap.phi_l):.3f} rad)')]
+                                         f'{cable_angle(snap.theta_l, snap.phi_l):.3f} rad)')]
         return []
 
     def _update_plan(self, now: float) -> List[Notice]:

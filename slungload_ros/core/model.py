@@ -26,6 +26,7 @@ import numpy as np
 
 from .errors import check_shape
 from .params import VehicleParams
+from .rotation import rotation_factors
 
 __all__ = ['N_STATES', 'N_INPUTS', 'N_OUTPUTS', 'STATE_NAMES', 'INPUT_NAMES', 'OUTPUT_NAMES',
            'Disturbance', 'SlungLoadModel', 'hover_state']
@@ -57,21 +58,6 @@ class Disturbance:
     input_offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
     attitude_bias: np.ndarray = field(default_factory=lambda: np.zeros(2))
     pivot_offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
-
-
-def _rot(phi, theta, psi):
-    """R = Rz(psi) Ry(theta) Rx(phi) and its first and second partials in phi and theta."""
-    cph, sph = math.cos(phi), math.sin(phi)
-    cth, sth = math.cos(theta), math.sin(theta)
-    cps, sps = math.cos(psi), math.sin(psi)
-    rz = np.array([[cps, -sps, 0.0], [sps, cps, 0.0], [0.0, 0.0, 1.0]])
-    ry = np.array([[cth, 0.0, sth], [0.0, 1.0, 0.0], [-sth, 0.0, cth]])
-    ry1 = np.array([[-sth, 0.0, cth], [0.0, 0.0, 0.0], [-cth, 0.0, -sth]])
-    ry2 = np.array([[-cth, 0.0, -sth], [0.0, 0.0, 0.0], [sth, 0.0, -cth]])
-    rx = np.array([[1.0, 0.0, 0.0], [0.0, cph, -sph], [0.0, sph, cph]])
-    rx1 = np.array([[0.0, 0.0, 0.0], [0.0, -sph, -cph], [0.0, cph, -sph]])
-    rx2 = np.array([[0.0, 0.0, 0.0], [0.0, -cph, sph], [0.0, -sph, -cph]])
-    return rz, ry, ry1, ry2, rx, rx1, rx2
 
 
 class SlungLoadModel:
@@ -107,7 +93,7 @@ class SlungLoadModel:
     def load_position(self, x: Sequence[float]) -> np.ndarray:
         """Load position, ENU [m], including the suspension-point offset."""
         phi, theta = self.attitude(x)
-        rz, ry, _, _, rx, _, _ = _rot(phi, theta, self.p.yaw)
+        rz, ry, _, _, rx, _, _ = rotation_factors(phi, theta, self.p.yaw)
         pivot = np.asarray(x[0:3], dtype=float) + rz @ ry @ rx @ self.d.pivot_offset
         ct = math.cos(x[3])
         l = self.p.l
@@ -166,7 +152,7 @@ class SlungLoadModel:
                      + c2 * (a1[1][0] * dxp1 + a1[1][1] * dxp2))
             ddth = (e1 * (a2[0][0] * dxt1 + a2[0][1] * dxt2)
                     + e2 * (a2[1][0] * dxt1 + a2[1][1] * dxt2))
-            rz, ry, ry1, ry2, rx, rx1, rx2 = _rot(phi, theta, psi)
+            rz, ry, ry1, ry2, rx, rx1, rx2 = rotation_factors(phi, theta, psi)
             r = d.pivot_offset
             acc = rz @ (ry @ rx2 @ r * dphi * dphi + 2.0 * ry1 @ rx1 @ r * dphi * dth
                         + ry2 @ rx @ r * dth * dth + ry @ rx1 @ r * ddphi + ry1 @ rx @ r * ddth)

@@ -28,19 +28,15 @@ from typing import Tuple
 import numpy as np
 
 from ..core.errors import SlungLoadError
+from ..core.rotation import rpy_to_quaternion
 
 __all__ = [
     'AttitudeError',
     'ENU_FROM_NED',
     'FLU_FROM_FRD',
     'wrap_pi',
-    'rot_x',
-    'rot_y',
-    'rot_z',
-    'thesis_rotation',
     'enu_rpy_to_ned_rpy',
     'ned_rpy_to_enu_rpy',
-    'ned_rpy_to_quaternion',
     'quaternion_to_ned_rpy',
     'quaternion_to_matrix',
     'enu_rpy_to_ned_quaternion',
@@ -67,29 +63,6 @@ def wrap_pi(angle: float) -> float:
     return (float(angle) + math.pi) % (2.0 * math.pi) - math.pi
 
 
-def rot_x(a: float) -> np.ndarray:
-    """Elementary rotation about x by ``a`` [rad] (3x3)."""
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
-def rot_y(a: float) -> np.ndarray:
-    """Elementary rotation about y by ``a`` [rad] (3x3)."""
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
-def rot_z(a: float) -> np.ndarray:
-    """Elementary rotation about z by ``a`` [rad] (3x3)."""
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def thesis_rotation(phi: float, theta: float, psi: float) -> np.ndarray:
-    """Thesis attitude matrix ``R = Rz(psi) Ry(theta) Rx(phi)`` (Eq. 2-1), body FLU -> ENU."""
-    return rot_z(psi) @ rot_y(theta) @ rot_x(phi)
-
-
 def enu_rpy_to_ned_rpy(roll: float, pitch: float, yaw: float) -> Euler:
     """Thesis (phi, theta, psi) in ENU/FLU [rad] to MAVLink (roll, pitch, yaw) in NED/FRD [rad].
 
@@ -105,21 +78,6 @@ def ned_rpy_to_enu_rpy(roll: float, pitch: float, yaw: float) -> Euler:
     The map is its own inverse: ``(roll, -pitch, wrap(pi/2 - yaw))``.
     """
     return float(roll), -float(pitch), wrap_pi(math.pi / 2.0 - yaw)
-
-
-def ned_rpy_to_quaternion(roll: float, pitch: float, yaw: float) -> Quaternion:
-    """ZYX Euler angles [rad] to the Hamilton quaternion (w, x, y, z) of Rz Ry Rx, w >= 0."""
-    cr, sr = math.cos(roll / 2.0), math.sin(roll / 2.0)
-    cp, sp = math.cos(pitch / 2.0), math.sin(pitch / 2.0)
-    cy, sy = math.cos(yaw / 2.0), math.sin(yaw / 2.0)
-    w = cr * cp * cy + sr * sp * sy
-    x = sr * cp * cy - cr * sp * sy
-    y = cr * sp * cy + sr * cp * sy
-    z = cr * cp * sy - sr * sp * cy
-    if w < 0.0:
-        # q and -q are the same rotation; a fixed sign keeps streamed setpoints comparable.
-        w, x, y, z = -w, -x, -y, -z
-    return w, x, y, z
 
 
 def quaternion_to_matrix(q: Quaternion) -> np.ndarray:
@@ -160,7 +118,7 @@ def enu_rpy_to_ned_quaternion(roll: float, pitch: float, yaw: float) -> Quaterni
     Returns:
         (w, x, y, z) of ``R_ned = Rz(pi/2 - psi) Ry(-theta) Rx(phi)``, w >= 0.
     """
-    return ned_rpy_to_quaternion(*enu_rpy_to_ned_rpy(roll, pitch, yaw))
+    return rpy_to_quaternion(*enu_rpy_to_ned_rpy(roll, pitch, yaw))
 
 
 def ned_quaternion_to_enu_rpy(q: Quaternion) -> Euler:

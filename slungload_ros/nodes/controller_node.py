@@ -45,8 +45,9 @@ from ..core.integral_hold import IntegralHold, IntegralHoldParams
 from ..core.reference_shaping import ReferenceShaper, ShapingParams
 from ..core.upstream_watch import UpstreamWatch, WatchLimits
 from ..io.msg_layout import COMMAND_NAMES, SOLVER_NAMES, STATE_FIELDS
+from ..io.rate import RateMeter
 from ..io.stamps import stamp_ns, time_from_ns
-from .graph_diagnostics import (ERROR, OK, WARN, DiagnosticThresholds, RateMeter, above_level,
+from .graph_diagnostics import (ERROR, OK, WARN, DiagnosticThresholds, above_level,
                                 make_array, make_status, rate_level, ratio_level, worst)
 from .params import declare_flat, load_defaults, reject_runtime_changes
 from .executors import run_node
@@ -468,15 +469,17 @@ class ControllerNode(Node):
         for k, n in sorted(rejected.items()):
             vals[f'rejected_{k}'] = n
         s_loop = make_status(f'{hw}: loop', hw, lv, msg, vals)
-        pc = percentiles(solves, (50, 99))
-        lv_s = worst([above_level(pc['p99'], th.solver_warn_ms, th.solver_error_ms),
+        # No solves in the window (LQI, or not tracking) report 0 ms, which is level OK.
+        pc = {k: 0.0 if v is None else v for k, v in percentiles(solves, (50, 99)).items()}
+        p99 = pc['p99']
+        lv_s = worst([above_level(p99, th.solver_warn_ms, th.solver_error_ms),
                       ratio_level(d_fb, d_solves, th.fallback_warn_ratio,
                                   th.fallback_error_ratio)])
         if self.mode == 'track_fallback' or d_over:
             lv_s = worst([lv_s, WARN])
         msg_s = ('solver idle' if not d_solves and mode != 'track' else
                  'solver nominal' if lv_s == OK else
-                 f'p99 {pc["p99"]:.2f} ms, {d_fb} fallbacks and {d_over} over budget in '
+                 f'p99 {p99:.2f} ms, {d_fb} fallbacks and {d_over} over budget in '
                  f'{d_solves} solves')
         svals = {'type': self.cp.kind, 'feedback': self.cp.feedback,
                  'horizon': self.cp.horizon, 'solves': d_solves,

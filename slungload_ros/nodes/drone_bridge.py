@@ -28,7 +28,7 @@ import threading
 import time
 from typing import Dict, Optional, Tuple
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
 from rcl_interfaces.msg import SetParametersResult
@@ -36,6 +36,7 @@ from sensor_msgs.msg import Imu, JointState
 from std_srvs.srv import Trigger
 
 from ..core.errors import ParameterError
+from ..core.rotation import rpy_to_quaternion
 from ..core.thrust_map import ThrustMap
 from ..links.mavlink_endpoint import (ARDUPILOT_THRUST_MODES, PROFILES, AttitudeSample,
                                       AttitudeSetpoint, CommandResult, MavlinkConfig,
@@ -45,10 +46,11 @@ from ..io.msg_layout import COMMAND_NAMES
 from ..io.stamps import stamp_ms32, stamp_seconds, time_from_ns
 from .params import ParamSpec, declare_flat
 from .executors import GraphExecutor, InlineCallbackGroup, run_node
+from .graph_diagnostics import make_array, make_status
 from .qos import EVENTS, LATCHED, STREAM
 
 __all__ = ['DroneBridge', 'StampedEndpoint', 'CommandCounters', 'COMMAND_NAMES',
-           'validate_command', 'rpy_to_quaternion', 'main']
+           'validate_command', 'main']
 
 
 _OK, _WARN, _ERROR = 0, 1, 2
@@ -124,18 +126,6 @@ _OWN_PARAMS = {
     'diagnostics.rate_warn_ratio': (0.8, 'WARN when the ATTITUDE rate < ratio * '
                                     'rates.attitude_hz', (0.0, 1.0), False),
 }
-
-
-def rpy_to_quaternion(roll: float, pitch: float, yaw: float) -> Tuple[float, float, float, float]:
-    """(x, y, z, w) of R = Rz(yaw) Ry(pitch) Rx(roll) (thesis Eq. 2-1, ENU/FLU), w >= 0."""
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    q = (sr * cp * cy - cr * sp * sy,
-         cr * sp * cy + sr * cp * sy,
-         cr * cp * sy - sr * sp * cy,
-         cr * cp * cy + sr * sp * sy)
-    return q if q[3] >= 0.0 else tuple(-v for v in q)
 
 
 def validate_command(msg: JointState) -> Tuple[Optional[Tuple[float, float, float, float]], str]:
@@ -575,8 +565,8 @@ class DroneBridge(Node):
         msg = Imu()
         msg.header.stamp = time_from_ns(time.time_ns())
         msg.header.frame_id = 'base_link'
-        q = rpy_to_quaternion(s.roll, s.pitch, s.yaw)
-        msg.orientation.x, msg.orientation.y, msg.orientation.z, msg.orientation.w = q
+        o = msg.orientation
+        o.w, o.x, o.y, o.z = rpy_to_quaternion(s.roll, s.pitch, s.yaw)
         msg.angular_velocity.x = s.roll_rate
         msg.angular_velocity.y = s.pitch_rate
         msg.angular_velocity.z = s.yaw_rate
@@ -684,13 +674,8 @@ class DroneBridge(Node):
             return
         self._status_key = key
         self._status_sent_at = now
-        msg = DiagnosticStatus()
-        msg.level = bytes([level])
-        msg.name = 'drone'
-        msg.message = message
-        msg.hardware_id = self._config.url
-        msg.values = [KeyValue(key=k, value=v) for k, v in values.items()]
-        self._status_pub.publish(msg)
+        self._status_pub.publish(make_status('drone', self._config.url, bytes([level]), message,
+                                             values))
 
     def _publish_diagnostics(self) -> None:
         p = self._params
@@ -732,16 +717,9 @@ class DroneBridge(Node):
             'rx_unsigned_rejected', 'rx_bad_signature', 'tx_setpoints', 'tx_setpoints_stale',
             'tx_no_peer', 'tx_errors', 'callback_errors', 'rx_wrong_endpoint',
             'heartbeat_unconfirmed', 'peer_relearned')})
-        status = DiagnosticStatus()
-        status.level = bytes([level])
-        status.name = f'{self.get_fully_qualified_name()}: mavlink'
-        status.message = '; '.join(reasons) or 'ok'
-        status.hardware_id = self._config.url
-        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
-        arr = DiagnosticArray()
-        arr.header.stamp = self.get_clock().now().to_msg()
-        arr.status = [status]
-        self._diag_pub.publish(arr)
+        status = make_status(f'{self.get_fully_qualified_name()}: mavlink', self._config.url,
+                             bytes([level]), '; '.join(reasons) or 'ok', values)
+        self._diag_pub.publish(make_array(self.get_clock().now().to_msg(), [status]))
 
     # ---- lifecycle ---------------------------------------------------------------------
 

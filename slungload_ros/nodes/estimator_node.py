@@ -44,11 +44,12 @@ from ..core.kinematics import swing_angles
 from ..core.linear import discretise, linearise
 from ..core.params import EstimatorParams, VehicleParams, default_config_dir, rates
 from ..links.attitude_frames import AttitudeError, quaternion_to_matrix
-from .graph_diagnostics import (ERROR, OK, WARN, DiagnosticThresholds, RateMeter, above_level,
+from .graph_diagnostics import (ERROR, OK, WARN, DiagnosticThresholds, above_level,
                                 make_array, make_status, rate_level, ratio_level, worst)
 from .params import declare_flat, load_defaults, reject_runtime_changes
 from .executors import run_node
 from ..io.msg_layout import COMMAND_NAMES, STATE_FIELDS
+from ..io.rate import RateMeter
 from ..io.stamps import stamp_ns, time_from_ns
 from .polled import POLLED, PolledGroup, receive_time_s, take_queued
 from .qos import EVENTS, STREAM

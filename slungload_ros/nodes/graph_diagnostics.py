@@ -6,12 +6,11 @@ thresholds (config/mission.yaml), never from constants in code.
 """
 
 from dataclasses import dataclass
-import threading
-from typing import Dict, Iterable, Optional, Tuple
+from typing import Dict, Iterable
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
-__all__ = ['OK', 'WARN', 'ERROR', 'DiagnosticThresholds', 'RateMeter', 'rate_level',
+__all__ = ['OK', 'WARN', 'ERROR', 'DiagnosticThresholds', 'rate_level',
            'ratio_level', 'above_level', 'worst', 'make_status', 'make_array', 'level_name']
 
 OK = DiagnosticStatus.OK
@@ -49,36 +48,6 @@ class DiagnosticThresholds:
             if key in p:
                 kw[f] = float(p[key])
         return cls(**kw)
-
-
-class RateMeter:
-    """Counts events and reports the rate over the time since the last :meth:`sample`.
-
-    Thread-safe: events are counted in one callback group and sampled in another.
-    """
-
-    def __init__(self, start: Optional[float] = None):
-        self.total = 0
-        self._count = 0
-        self._t0: Optional[float] = start
-        self._lock = threading.Lock()
-
-    def tick(self, n: int = 1) -> None:
-        with self._lock:
-            self.total += n
-            self._count += n
-
-    def sample(self, now: float) -> Tuple[float, int]:
-        """(rate [Hz], events) since the previous sample, and start a new window.
-
-        The first sample only starts the window (rate 0).
-        """
-        with self._lock:
-            n, self._count = self._count, 0
-            t0, self._t0 = self._t0, now
-        if t0 is None or now <= t0:
-            return 0.0, n
-        return n / (now - t0), n
 
 
 def rate_level(measured: float, expected: float, th: DiagnosticThresholds):
@@ -130,11 +99,21 @@ def _fmt(v) -> str:
 
 def make_status(name: str, hardware_id: str, level, message: str,
                 values: Dict[str, object]) -> DiagnosticStatus:
+    """The one way the graph builds a ``diagnostic_msgs/DiagnosticStatus``.
+
+    Args:
+        name: '<node fully qualified name>: <part>' (or a short name on a status topic).
+        hardware_id: What the part talks to (a URL, 'sim', the node name).
+        level: OK, WARN or ERROR (``bytes`` of one byte, as the message stores it).
+        message: One line for a human.
+        values: Key -> value; floats print with 6 significant digits, the rest with str().
+    """
     return DiagnosticStatus(level=level, name=name, message=message, hardware_id=hardware_id,
                             values=[KeyValue(key=k, value=_fmt(v)) for k, v in values.items()])
 
 
 def make_array(stamp, statuses) -> DiagnosticArray:
+    """A ``DiagnosticArray`` of the statuses, stamped ``stamp`` (builtin_interfaces/Time)."""
     msg = DiagnosticArray()
     msg.header.stamp = stamp
     msg.status = list(statuses)

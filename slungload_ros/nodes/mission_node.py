@@ -43,9 +43,10 @@ from ..core.mission import (AUTOPILOT_LAND, FLYING, Event, Mission, MissionConfi
                             VehicleSnapshot)
 from ..core.model import STATE_NAMES
 from ..core.params import rates
+from ..io.rate import RateMeter
 from ..io.stamps import stamp_ns, time_from_ns
 from .executors import GraphExecutor, run_node
-from .graph_diagnostics import (ERROR, OK, WARN, DiagnosticThresholds, RateMeter, make_array,
+from .graph_diagnostics import (ERROR, OK, WARN, DiagnosticThresholds, make_array,
                                 make_status, rate_level, worst)
 from .params import declare_flat, load_defaults, reject_runtime_changes
 from .polled import POLLED, PolledGroup, receive_time_s, take_queued

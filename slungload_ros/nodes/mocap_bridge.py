@@ -25,7 +25,7 @@ import threading
 import time
 from typing import Dict, Optional, Tuple
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import SingleThreadedExecutor
@@ -39,6 +39,7 @@ from ..links.natnet_protocol import (MocapFrame, yup_to_enu_position, yup_to_enu
 from ..io.stamps import stamp_seconds, time_from_seconds
 from .params import ParamSpec, declare_flat
 from .executors import run_node
+from .graph_diagnostics import make_array, make_status
 from .qos import EVENTS, STREAM
 
 __all__ = ['MocapBridge', 'BridgeCounters', 'SOURCES', 'FRAME_CONVERSIONS', 'main',
@@ -554,18 +555,12 @@ class MocapBridge(Node):
             values['natnet_data_source_port'] = (str(st.data_source_port)
                                                  if st.data_source_port is not None
                                                  else 'unknown')
-        status = DiagnosticStatus()
-        status.level = bytes([level])
-        status.name = f'{self.get_fully_qualified_name()}: mocap'
-        status.message = 'ok' if not reasons else '; '.join(reasons)
-        status.hardware_id = (f'natnet://{self._natnet_config.server_address}:'
-                              f'{self._natnet_config.command_port}'
-                              if self._source == 'natnet' else 'relay')
-        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
-        arr = DiagnosticArray()
-        arr.header.stamp = self.get_clock().now().to_msg()
-        arr.status = [status]
-        self._diag_pub.publish(arr)
+        hardware_id = (f'natnet://{self._natnet_config.server_address}:'
+                       f'{self._natnet_config.command_port}'
+                       if self._source == 'natnet' else 'relay')
+        status = make_status(f'{self.get_fully_qualified_name()}: mocap', hardware_id,
+                             bytes([level]), 'ok' if not reasons else '; '.join(reasons), values)
+        self._diag_pub.publish(make_array(self.get_clock().now().to_msg(), [status]))
 
     # ---- lifecycle ---------------------------------------------------------------------
 

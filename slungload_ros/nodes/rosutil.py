@@ -9,21 +9,19 @@
   every publisher is; :func:`qos_spec` converts a profile for metadata.yaml.
 * Output: :func:`message_to_yaml` prints a message the way ``ros2 topic echo`` does (block
   YAML, fields in definition order, arrays and strings longer than 128 truncated with
-  '...'); :class:`RateMeter` and :func:`format_rate` do what ``ros2 topic hz`` prints.
+  '...'). io/rate.py does what ``ros2 topic hz`` prints.
 """
 
-from collections import deque
 import importlib
-import math
 import sys
 import time
-from typing import Deque, Dict, List, Optional, Sequence
+from typing import Dict, List, Optional, Sequence
 
 from ..io.bag import BagError, QosSpec, normalize_type
 
 __all__ = ['import_type', 'type_name', 'named_qos', 'adapt_qos', 'qos_spec',
            'wait_for_publishers', 'topic_types', 'message_to_dict', 'message_to_yaml',
-           'RateMeter', 'format_rate', 'TRUNCATE_LENGTH']
+           'TRUNCATE_LENGTH']
 
 #: ros2 topic echo's default --truncate-length.
 TRUNCATE_LENGTH = 128
@@ -162,39 +160,3 @@ def message_to_yaml(msg, truncate: Optional[int] = TRUNCATE_LENGTH) -> str:
     import yaml
     return yaml.dump(message_to_dict(msg, truncate), default_flow_style=False,
                      sort_keys=False, allow_unicode=True, width=sys.maxsize)
-
-
-class RateMeter:
-    """Arrival statistics over a sliding window, as ``ros2 topic hz`` computes them.
-
-    Args:
-        window: Number of intervals kept (ros2 topic hz: 10000).
-    """
-
-    def __init__(self, window: int = 10000):
-        self._stamps: Deque[float] = deque(maxlen=window + 1)
-        self.count = 0
-
-    def tick(self, t: Optional[float] = None) -> None:
-        """One message arrived at ``t`` [s] (default: now, monotonic)."""
-        self._stamps.append(time.monotonic() if t is None else t)
-        self.count += 1
-
-    def stats(self) -> Optional[Dict[str, float]]:
-        """{'rate', 'min', 'max', 'std' (intervals [s]), 'window' (messages)}; None below 2."""
-        if len(self._stamps) < 2:
-            return None
-        s = list(self._stamps)
-        d = [b - a for a, b in zip(s, s[1:])]
-        mean = sum(d) / len(d)
-        std = math.sqrt(sum((x - mean) ** 2 for x in d) / len(d))
-        return {'rate': 1.0 / mean if mean > 0 else math.inf, 'min': min(d), 'max': max(d),
-                'std': std, 'window': len(d) + 1}
-
-
-def format_rate(stats: Optional[Dict[str, float]]) -> str:
-    """The two lines ``ros2 topic hz`` prints for one report."""
-    if stats is None:
-        return 'no new messages'
-    return (f'average rate: {stats["rate"]:.3f}\n\tmin: {stats["min"]:.3f}s max: '
-            f'{stats["max"]:.3f}s std dev: {stats["std"]:.5f}s window: {stats["window"]}')

@@ -20,7 +20,7 @@ read at start and a change is refused with the reason.
 import math
 from typing import Any, Dict, List
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
                               ParameterUninitializedException)
@@ -34,8 +34,10 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from ..core.errors import ParameterError
 from ..sim.scenario import SIM_PARAMETERS, VEHICLE_PARAMETERS, ParamSpec, SimScenario
-from ..sim.world import GroundTruth, SimWorld, quaternion_from_rpy
+from ..core.rotation import rpy_to_quaternion
+from ..sim.world import GroundTruth, SimWorld
 from .executors import run_node
+from .graph_diagnostics import ERROR, OK, WARN, make_array, make_status
 from .qos import EVENTS, STREAM
 
 __all__ = ['SimNode', 'main', 'STATUS_NAMES', 'WORLD_FRAME']
@@ -187,7 +189,7 @@ class SimNode(Node):
         pos = quad.pose.pose.position
         pos.x, pos.y, pos.z = gt.quad_pos
         o = quad.pose.pose.orientation
-        o.x, o.y, o.z, o.w = quaternion_from_rpy(gt.roll, gt.pitch, gt.yaw)
+        o.w, o.x, o.y, o.z = rpy_to_quaternion(gt.roll, gt.pitch, gt.yaw)
         # nav_msgs/Odometry: the twist is in the child frame (body FLU).
         v_body = _world_to_body(gt.quad_vel, gt.roll, gt.pitch, gt.yaw)
         lin = quad.twist.twist.linear
@@ -248,13 +250,9 @@ class SimNode(Node):
         st = w.stats()
         gt = w.ground_truth()
         ok = w.running and rep.integration.p99_ms < 1.0
-        status = DiagnosticStatus(
-            level=DiagnosticStatus.OK if ok else (
-                DiagnosticStatus.WARN if w.running else DiagnosticStatus.ERROR),
-            name=f'{self.get_fully_qualified_name()}: sim',
-            message='running in real time' if ok else (
-                'steps late (p99 >= 1 ms)' if w.running else 'world loop stopped'),
-            hardware_id='sim')
+        level = OK if ok else (WARN if w.running else ERROR)
+        message = 'running in real time' if ok else (
+            'steps late (p99 >= 1 ms)' if w.running else 'world loop stopped')
         values = {
             'mode': gt.mode if gt else '', 'armed': str(bool(gt and gt.armed)),
             'failsafe': str(bool(gt and gt.failsafe)),
@@ -277,12 +275,10 @@ class SimNode(Node):
         }
         for link, f in st.faults.items():
             values[f'faults_{link}_dropped'] = str(f.dropped_loss + f.dropped_overflow)
-        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         w.reset_realtime_stats()
-        arr = DiagnosticArray()
-        arr.header.stamp = self.get_clock().now().to_msg()
-        arr.status = [status]
-        self._pub_diag.publish(arr)
+        status = make_status(f'{self.get_fully_qualified_name()}: sim', 'sim', level, message,
+                             values)
+        self._pub_diag.publish(make_array(self.get_clock().now().to_msg(), [status]))
 
     def destroy_node(self) -> None:
         """Stop the world (joins its thread, frees the ports), then destroy the node."""

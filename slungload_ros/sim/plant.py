@@ -46,6 +46,7 @@ from ..core.errors import ParameterError, check_shape
 from ..core.kinematics import swing_angles
 from ..core.model import Disturbance, N_STATES, SlungLoadModel
 from ..core.params import VehicleParams
+from ..core.rotation import rotation_factors
 
 __all__ = ['PlantConfig', 'PlantState', 'PlantStats', 'HybridPlant', 'TAUT', 'SLACK']
 
@@ -163,15 +164,8 @@ class PlantStats:
 
 
 def _rot_cols(phi: float, theta: float, psi: float):
-    """R = Rz Ry Rx (Eq. 2-1) and its partials dR/dphi, dR/dtheta, as nested lists."""
-    cph, sph = math.cos(phi), math.sin(phi)
-    cth, sth = math.cos(theta), math.sin(theta)
-    cps, sps = math.cos(psi), math.sin(psi)
-    rz = np.array([[cps, -sps, 0.0], [sps, cps, 0.0], [0.0, 0.0, 1.0]])
-    ry = np.array([[cth, 0.0, sth], [0.0, 1.0, 0.0], [-sth, 0.0, cth]])
-    ry1 = np.array([[-sth, 0.0, cth], [0.0, 0.0, 0.0], [-cth, 0.0, -sth]])
-    rx = np.array([[1.0, 0.0, 0.0], [0.0, cph, -sph], [0.0, sph, cph]])
-    rx1 = np.array([[0.0, 0.0, 0.0], [0.0, -sph, -cph], [0.0, cph, -sph]])
+    """R = Rz Ry Rx (Eq. 2-1) and its partials dR/dphi, dR/dtheta."""
+    rz, ry, ry1, _, rx, rx1, _ = rotation_factors(phi, theta, psi)
     return rz @ ry @ rx, rz @ ry @ rx1, rz @ ry1 @ rx
 
 

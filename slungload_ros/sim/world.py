@@ -42,6 +42,7 @@ import numpy as np
 from ..core.errors import SlungLoadError
 from ..core.model import Disturbance
 from ..core.params import VehicleParams, default_config_files, load_param_files
+from ..core.rotation import rpy_to_quaternion
 from ..links.faults import FaultStats, FaultyTransport
 from .battery import lipo_rest_cell_v
 from .mavlink_vehicle import AttitudeState, MavlinkVehicle, VehicleStats
@@ -50,7 +51,7 @@ from .plant import HybridPlant, PlantStats
 from .scenario import GustModel, SimScenario
 
 __all__ = ['GroundTruth', 'LatenessSummary', 'RealtimeReport', 'LatencySample', 'WorldStats',
-           'LatenessHistogram', 'SimWorld', 'load_sim_params', 'quaternion_from_rpy']
+           'LatenessHistogram', 'SimWorld', 'load_sim_params']
 
 _log = logging.getLogger(__name__)
 
@@ -78,16 +79,6 @@ def load_sim_params(paths: Optional[Sequence[str]] = None,
     params = load_param_files(files, node='sim')
     params.update(dict(overrides or {}))
     return params
-
-
-def quaternion_from_rpy(roll: float, pitch: float, yaw: float) -> Tuple[float, float, float,
-                                                                        float]:
-    """(x, y, z, w) of R = Rz(yaw) Ry(pitch) Rx(roll) (Eq. 2-1), body FLU to world ENU."""
-    cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
-    cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
-    cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
-    return (sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
-            cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy)
 
 
 @dataclass(frozen=True)
@@ -675,7 +666,8 @@ class SimWorld:
                 self._frame_index.pop(old.number, None)
             self._frames.append(rec)
             self._frame_index[number] = rec
-        self.natnet.publish(t, {'quad': (p_q, quaternion_from_rpy(roll, pitch, yaw), True),
+        w, x, y, z = rpy_to_quaternion(roll, pitch, yaw)
+        self.natnet.publish(t, {'quad': (p_q, (x, y, z, w), True),
                                 'load': (p_l, (0.0, 0.0, 0.0, 1.0), True)})
         self._frames_published += 1
 

@@ -14,15 +14,11 @@ import threading
 import time
 from typing import Dict, List, Optional, Tuple
 
+from ..core.metrics import cable_angle
 from ..io.stamps import header_ns
 from ..links.attitude_frames import quaternion_to_matrix
 
-__all__ = ['FlightRecord', 'FlightProbe', 'cable_angle']
-
-
-def cable_angle(theta_l: float, phi_l: float) -> float:
-    """Cable angle from vertical [rad]: acos(cos(theta_L) cos(phi_L))."""
-    return math.acos(min(max(math.cos(theta_l) * math.cos(phi_l), -1.0), 1.0))
+__all__ = ['FlightRecord', 'FlightProbe']
 
 
 @dataclass

@@ -40,6 +40,7 @@ import os
 from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from ..core.metrics import cable_angle, percentiles, step_metrics
 from ..io.msg_layout import COMMAND_NAMES, SOLVER_NAMES
@@ -166,12 +167,23 @@ class FlightMetrics:
 
 
 def rpy_from_quaternion(x, y, z, w) -> np.ndarray:
-    """(roll, pitch, yaw) of R = Rz(yaw) Ry(pitch) Rx(roll) (Eq. 2-1), arrays allowed."""
-    x, y, z, w = (np.asarray(a, dtype=float) for a in (x, y, z, w))
-    roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    pitch = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
-    yaw = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return np.stack([roll, pitch, yaw], axis=-1)
+    """(roll, pitch, yaw) [rad] of R = Rz(yaw) Ry(pitch) Rx(roll) (Eq. 2-1).
+
+    Args:
+        x, y, z, w: Quaternion components, floats or arrays of one shape (need not be unit).
+
+    Returns:
+        Shape ``(..., 3)``; NaN where a quaternion is zero or not finite (an unset message),
+        which has no rotation. scipy converts whole bags at once, so it is fast enough here.
+    """
+    q = np.stack(np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (x, y, z, w))), -1)
+    flat = q.reshape(-1, 4)
+    norm = np.linalg.norm(flat, axis=1)
+    ok = np.isfinite(norm) & (norm > 1e-9)
+    out = np.full((flat.shape[0], 3), np.nan)
+    if ok.any():
+        out[ok] = Rotation.from_quat(flat[ok]).as_euler('ZYX')[:, ::-1]
+    return out.reshape(q.shape[:-1] + (3,))
 
 
 def swing_from_positions(quad: np.ndarray, load: np.ndarray) -> np.ndarray:
@@ -356,10 +368,8 @@ def _legs(data: FlightData, min_step_m: float, lead_s: float) -> List[Tuple[floa
     return out
 
 
-def _pct(samples) -> Dict[str, float]:
+def _pct(samples) -> Dict[str, Optional[float]]:
     s = np.asarray(samples, dtype=float)
-    if s.size == 0:
-        return {'p50': math.nan, 'p99': math.nan, 'max': math.nan, 'n': 0}
     return {**percentiles(s), 'n': int(s.size)}
 
 

@@ -57,17 +57,18 @@ import numpy as np
 import yaml
 
 from ..core.errors import ParameterError, SlungLoadError
+from ..core.metrics import percentiles
 from ..core.registry import controller_kinds
 from .common import emit_json, parse_set
 from ..io.scheduling import process_scheduling
 from .graph import (Graph, GraphError, config_files, graph_specs, node_parameters,
                     port_offset_overrides)
 from .flight_probe import FlightProbe as _Probe
-from .flight_probe import FlightRecord, cable_angle
+from .flight_probe import FlightRecord
 from .progress import Progress
 
 __all__ = ['register', 'run', 'SUMMARY_KEYS', 'FlightRecord', 'summarise_flight',
-           'load_plan_file', 'delivery_index', 'cable_angle', 'diagnostics_seen']
+           'load_plan_file', 'delivery_index', 'diagnostics_seen']
 
 SUMMARY_KEYS = ('success', 'states_visited', 'delivery_error_m', 'max_swing_transport_deg',
                 'residual_swing_deg', 'latency_ms', 'control_period_ms', 'mocap_period_ms',
@@ -196,11 +197,9 @@ def mocap_periods(frames: Sequence[Tuple[int, float]], lo: float = -math.inf,
 
 
 def _percentiles_ms(values_s: Sequence[float]) -> Dict[str, Optional[float]]:
-    if len(values_s) == 0:
-        return {'p50': None, 'p99': None}
-    a = np.asarray(values_s, dtype=float) * 1e3
-    return {'p50': round(float(np.percentile(a, 50)), 3),
-            'p99': round(float(np.percentile(a, 99)), 3)}
+    """p50, p99 and max of durations [s] in ms, to the microsecond (None without samples)."""
+    pc = percentiles(np.asarray(values_s, dtype=float) * 1e3)
+    return {k: None if v is None else round(v, 3) for k, v in pc.items()}
 
 
 def _first_after(items, t0, pred=lambda v: True):

@@ -41,6 +41,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from ..core.errors import ParameterError, SlungLoadError
+from ..core.metrics import percentiles
 from ..links.deadlines import next_deadline
 from ..links.rx_timestamps import enable_rx_timestamps, recv_stamped
 
@@ -65,9 +66,8 @@ def summarize(samples_s: Sequence[float], limit_ms: Optional[float] = None) -> D
     if s.ndim != 1:
         raise ParameterError(f'summarize: expected a 1-D sequence, got shape {s.shape}')
     out: Dict[str, Optional[float]] = {'n': int(s.size)}
-    for p in _PERCENTILES:
-        out[f'p{p:g}'] = round(float(np.percentile(s, p)), 3) if s.size else None
-    out['max'] = round(float(s.max()), 3) if s.size else None
+    out.update((k, None if v is None else round(v, 3))
+               for k, v in percentiles(s, _PERCENTILES).items())
     if limit_ms is not None:
         out['over_limit'] = round(float(np.mean(s > limit_ms)), 5) if s.size else None
     return out

@@ -175,8 +175,9 @@ def _wait_publishers(s: CliSession, topic: str, timeout: Optional[float]) -> lis
 
 def run_echo(args) -> int:
     import json
-    from ..nodes.rosutil import (RateMeter, adapt_qos, format_rate, import_type, message_to_dict,
-                                 message_to_yaml, named_qos)
+    from ..io.rate import RateMeter, format_rate
+    from ..nodes.rosutil import (adapt_qos, import_type, message_to_dict, message_to_yaml,
+                                 named_qos)
     limit = 1 if args.once else max(0, args.count)
     with CliSession('echo', args.ns) as s:
         topic = s.node.resolve_topic_name(args.topic)
@@ -190,7 +191,7 @@ def run_echo(args) -> int:
         cls = import_type(args.type or pubs[0].topic_type)
         qos = named_qos(args.qos) if args.qos else adapt_qos(pubs, 100 if args.rate else 10)
         state = {'n': 0, 'first': None}
-        meter = RateMeter()
+        meter = RateMeter(window=10000)
 
         def on_msg(msg):
             state['n'] += 1
@@ -245,7 +246,8 @@ def _discover(s: CliSession, wait: float) -> dict:
 
 def run_topics(args) -> int:
     from .common import emit_json
-    from ..nodes.rosutil import RateMeter, adapt_qos, import_type
+    from ..io.rate import RateMeter
+    from ..nodes.rosutil import adapt_qos, import_type
     with CliSession('topics', '') as s:
         topics = _discover(s, args.wait)
         if args.ns:
@@ -258,7 +260,7 @@ def run_topics(args) -> int:
                     cls = import_type(types[0])
                 except Exception:  # noqa: BLE001 - a type we cannot load is listed, unmeasured
                     continue
-                meter = meters[name] = RateMeter()
+                meter = meters[name] = RateMeter(window=10000)
                 pubs = s.node.get_publishers_info_by_topic(name)
                 s.node.create_subscription(cls, name, lambda _m, m=meter: m.tick(),
                                            adapt_qos(pubs, depth=100), raw=True)
@@ -268,7 +270,7 @@ def run_topics(args) -> int:
             st = meters[name].stats() if name in meters else None
             rows.append({'topic': name, 'types': list(topics[name]),
                          'publishers': s.node.count_publishers(name),
-                         'messages': meters[name].count if name in meters else None,
+                         'messages': meters[name].total if name in meters else None,
                          'rate_hz': None if st is None else round(st['rate'], 3)})
     if args.json:
         emit_json(rows)
