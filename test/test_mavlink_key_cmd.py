@@ -7,7 +7,7 @@ import sys
 
 from conftest import ROOT
 
-from slungload_ros.links.mavlink_endpoint import MavlinkCodec, load_signing_key
+from slungload_ros.links.mavlink_codec import MavlinkCodec, load_signing_key
 from slungload_ros.tools.cli import SUBCOMMAND_MODULES
 
 

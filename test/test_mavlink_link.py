@@ -16,9 +16,11 @@ from pymavlink.dialects.v20 import common as mavlink2
 from slungload_ros.core.errors import ParameterError
 from slungload_ros.core.thrust_map import ThrustMap
 from slungload_ros.links.faults import FaultConfig, FaultyTransport
-from slungload_ros.links.mavlink_endpoint import (
-    AttitudeSetpoint, MavlinkCodec, MavlinkConfig, MavlinkEndpoint, SetpointError,
-    land_mode, load_signing_key, mode_name, offboard_mode, thrust_to_command)
+from slungload_ros.links.mavlink_endpoint import MavlinkConfig, MavlinkEndpoint
+from slungload_ros.links.mavlink_codec import MavlinkCodec, load_signing_key
+from slungload_ros.links.mavlink_messages import AttitudeSetpoint, SetpointError
+from slungload_ros.links.mavlink_profiles import (land_mode, mode_name, offboard_mode,
+                                                  thrust_to_command)
 from slungload_ros.sim.mavlink_vehicle import (AttitudeState, MavlinkVehicle,
                                                MavlinkVehicleConfig)
 
@@ -924,7 +926,7 @@ def test_nav_land_denied_while_disarmed_and_generic_has_no_land_mode():
 # ---- the drone bridge's ROS-free land sequence and watchdog ------------------------------
 
 def _status(**kw):
-    from slungload_ros.links.mavlink_endpoint import VehicleStatus
+    from slungload_ros.links.mavlink_messages import VehicleStatus
     base = dict(connected=True, heartbeat_age_s=0.1, armed=True, base_mode=ARMED,
                 custom_mode=OFFBOARD, system_status=4, autopilot=12, mode='OFFBOARD',
                 offboard=True, battery=None, attitude=None, streaming=True,

@@ -18,8 +18,10 @@ import pytest
 from slungload_ros.core.errors import ParameterError
 from slungload_ros.core.params import VehicleParams, load_param_files
 from slungload_ros.links.faults import FaultConfig, FaultyTransport
-from slungload_ros.links.mavlink_endpoint import (AttitudeSetpoint, MavlinkCodec, MavlinkConfig,
-                                                  MavlinkEndpoint, SETPOINT_TYPE_MASK)
+from slungload_ros.links.mavlink_endpoint import MavlinkConfig, MavlinkEndpoint
+from slungload_ros.links.mavlink_codec import MavlinkCodec
+from slungload_ros.links.mavlink_messages import AttitudeSetpoint
+from slungload_ros.links.mavlink_profiles import SETPOINT_TYPE_MASK
 from slungload_ros.links.natnet_client import NatNetClient, NatNetConfig
 from slungload_ros.sim.battery import lipo_rest_cell_v
 from slungload_ros.sim.scenario import (SIM_PARAMETERS, GustConfig, GustModel, SimScenario,

@@ -6,13 +6,13 @@ from .attitude_frames import ned_rpy_to_enu_rpy  # noqa: F401
 from .faults import FaultConfig  # noqa: F401
 from .faults import FaultStats  # noqa: F401
 from .faults import FaultyTransport  # noqa: F401
-from .mavlink_endpoint import AttitudeSample  # noqa: F401
-from .mavlink_endpoint import AttitudeSetpoint  # noqa: F401
-from .mavlink_endpoint import CommandResult  # noqa: F401
+from .mavlink_messages import AttitudeSample
+from .mavlink_messages import AttitudeSetpoint
+from .mavlink_messages import CommandResult
 from .mavlink_endpoint import MavlinkConfig  # noqa: F401
 from .mavlink_endpoint import MavlinkEndpoint  # noqa: F401
-from .mavlink_endpoint import MavlinkStats  # noqa: F401
-from .mavlink_endpoint import VehicleStatus  # noqa: F401
+from .mavlink_messages import MavlinkStats
+from .mavlink_messages import VehicleStatus
 from .natnet_client import NatNetClient  # noqa: F401
 from .natnet_client import NatNetConfig  # noqa: F401
 from .natnet_client import NatNetConnectionError  # noqa: F401

@@ -20,7 +20,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
 from slungload_ros.links import natnet_protocol as nn
-from slungload_ros.links.mavlink_endpoint import MavlinkCodec
+from slungload_ros.links.mavlink_codec import MavlinkCodec
 
 __all__ = ['MAX_UDP', 'f32', 'valid_natnet_frame', 'NatNetBadPackets', 'mutate',
            'mavlink_reference_parse', 'MavlinkTraffic', 'MavlinkExpected',

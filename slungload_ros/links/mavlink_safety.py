@@ -13,7 +13,8 @@ import threading
 import time
 from typing import Callable, Optional, Tuple
 
-from .mavlink_endpoint import MavlinkEndpoint, VehicleStatus
+from .mavlink_endpoint import MavlinkEndpoint
+from .mavlink_messages import VehicleStatus
 
 __all__ = ['LandOutcome', 'land_and_confirm', 'command_loss_reason', 'unsigned_link_warning',
            'is_loopback']

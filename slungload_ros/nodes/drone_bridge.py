@@ -38,9 +38,9 @@ from std_srvs.srv import Trigger
 from ..core.errors import ParameterError
 from ..core.rotation import rpy_to_quaternion
 from ..core.thrust_map import ThrustMap
-from ..links.mavlink_endpoint import (ARDUPILOT_THRUST_MODES, PROFILES, AttitudeSample,
-                                      AttitudeSetpoint, CommandResult, MavlinkConfig,
-                                      MavlinkEndpoint)
+from ..links.mavlink_endpoint import MavlinkConfig, MavlinkEndpoint
+from ..links.mavlink_messages import AttitudeSample, AttitudeSetpoint, CommandResult
+from ..links.mavlink_profiles import ARDUPILOT_THRUST_MODES, PROFILES
 from ..links.mavlink_safety import command_loss_reason, land_and_confirm, unsigned_link_warning
 from ..io.msg_layout import COMMAND_NAMES
 from ..io.stamps import stamp_ms32, stamp_seconds, time_from_ns

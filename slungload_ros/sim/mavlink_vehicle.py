@@ -27,12 +27,14 @@ from ..links.attitude_frames import (AttitudeError, enu_rpy_to_ned_rpy, flu_rate
                                      ned_quaternion_to_enu_rpy)
 from ..links.deadlines import next_deadline
 from ..links.rx_timestamps import enable_rx_timestamps, recv_stamped
-from ..links.mavlink_endpoint import (ARDUPILOT_THRUST_MODES, COPTER_MODE_LAND, COPTER_MODES,
-                                      FORCE_DISARM_MAGIC, PROFILES, PX4_AUTO_SUB_MODE_LAND,
-                                      PX4_MAIN_MODE_AUTO, PX4_MAIN_MODE_OFFBOARD,
-                                      PX4_MAIN_MODES, MavlinkCodec, RxCounters,
-                                      command_to_thrust, config_from_params, land_mode,
-                                      load_signing_key, mode_name, offboard_mode)
+from ..links.mavlink_endpoint import config_from_params
+from ..links.mavlink_codec import MavlinkCodec
+from ..links.mavlink_messages import RxCounters
+from ..links.mavlink_profiles import (COPTER_MODES, COPTER_MODE_LAND, FORCE_DISARM_MAGIC,
+                                      PX4_AUTO_SUB_MODE_LAND, PX4_MAIN_MODES, PX4_MAIN_MODE_AUTO,
+                                      PX4_MAIN_MODE_OFFBOARD, command_to_thrust, land_mode,
+                                      mode_name, offboard_mode)
+from ..links.mavlink_profiles import check_profile, uses_climb_rate
 
 __all__ = ['MavlinkVehicleConfig', 'AttitudeState', 'VehicleSetpoint', 'VehicleLinkState',
            'VehicleStats', 'MavlinkVehicle']
@@ -108,12 +110,8 @@ class MavlinkVehicleConfig:
             value = getattr(self, name)
             if not lo <= value <= 255:
                 raise ParameterError(f'{pre}{name}: must be in [{lo}, 255], got {value}')
-        if self.profile not in PROFILES:
-            raise ParameterError(f'{pre}profile: expected one of {PROFILES}, '
-                                 f'got {self.profile!r}')
-        if self.ardupilot_thrust_mode not in ARDUPILOT_THRUST_MODES:
-            raise ParameterError(f'{pre}ardupilot_thrust_mode: expected one of '
-                                 f'{ARDUPILOT_THRUST_MODES}, got {self.ardupilot_thrust_mode!r}')
+        check_profile(pre, self.profile, self.ardupilot_thrust_mode,
+                      self.climb_rate_hover_thrust_n)
         for name in ('heartbeat_rate_hz', 'offboard_min_rate_hz', 'max_stream_rate_hz',
                      'climb_rate_span_n'):
             value = getattr(self, name)
@@ -122,14 +120,11 @@ class MavlinkVehicleConfig:
         if not (math.isfinite(self.offboard_warmup_s) and self.offboard_warmup_s >= 0.0):
             raise ParameterError(f'{pre}offboard_warmup_s: must be >= 0, '
                                  f'got {self.offboard_warmup_s}')
-        if self.uses_climb_rate and not self.climb_rate_hover_thrust_n > 0.0:
-            raise ParameterError(f'{pre}climb_rate_hover_thrust_n: must be > 0 N in '
-                                 f'climb_rate mode, got {self.climb_rate_hover_thrust_n}')
 
     @property
     def uses_climb_rate(self) -> bool:
         """True when the thrust field is read as an ArduPilot climb-rate command."""
-        return self.profile == 'ardupilot' and self.ardupilot_thrust_mode == 'climb_rate'
+        return uses_climb_rate(self.profile, self.ardupilot_thrust_mode)
 
     @classmethod
     def from_params(cls, p: dict, prefix: str = 'sim.mavlink.') -> 'MavlinkVehicleConfig':
@@ -266,10 +261,9 @@ class MavlinkVehicle:
         self.thrust_map = thrust_map
         self._send_hook = send_hook
         self.receive_hook = receive_hook
-        key = load_signing_key(config.signing_key_file,
-                               'sim.mavlink.signing_key_file') if config.signing_key_file else None
-        self._codec = MavlinkCodec(config.system_id, config.component_id, key,
-                                   config.signing_link_id)
+        self._codec = MavlinkCodec.for_link(config.system_id, config.component_id,
+                                            config.signing_key_file, config.signing_link_id,
+                                            'sim.mavlink.signing_key_file')
         self._mav = self._codec.mav
         host, port = _split_host_port('sim.mavlink.bind', config.bind)
         rhost, rport = _split_host_port('sim.mavlink.remote', config.remote)

@@ -4,7 +4,7 @@ import os
 import secrets
 import sys
 
-from ..links.mavlink_endpoint import load_signing_key
+from ..links.mavlink_codec import load_signing_key
 
 __all__ = ['register', 'write_key']
 
