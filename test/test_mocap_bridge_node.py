@@ -17,7 +17,7 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
-from slungload_ros.links import natnet_protocol as nn
+from slungload_ros.links import natnet_frames as nf
 from slungload_ros.nodes.mocap_bridge import MocapBridge, convert_pose
 from slungload_ros.nodes.qos import EVENTS, STREAM
 from slungload_ros.sim.natnet_server import NatNetServer, NatNetServerConfig, NatNetServerThread
@@ -218,11 +218,11 @@ def test_rejected_datagrams_warn_without_counting_as_frame_loss(context):
         assert _spin(ex, 5.0, lambda: probe.mocap_statuses())
         target = bridge._client.command_socket_address
         n_status = len(probe.mocap_statuses())
-        frame = nn.MocapFrame(bridge.natnet_stats().last_frame_number + 1, 0.0)
+        frame = nf.MocapFrame(bridge.natnet_stats().last_frame_number + 1, 0.0)
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as local:
             local.bind(('127.0.0.1', 0))
             for _ in range(40):
-                local.sendto(nn.pack_frame(frame, '4.1'), target)
+                local.sendto(nf.pack_frame(frame, '4.1'), target)
 
         def warned():
             return any(s.level == bytes([1]) and 'wrong port' in s.message

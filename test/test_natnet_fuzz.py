@@ -16,6 +16,8 @@ import numpy as np
 import pytest
 
 from slungload_ros.links import natnet_protocol as nn
+from slungload_ros.links import natnet_frames as nf
+from slungload_ros.links import natnet_models as nm
 from slungload_ros.links.fuzz_corpus import NatNetBadPackets, mutate as _mutate
 from slungload_ros.links.fuzz_corpus import valid_natnet_frame as _valid_frame
 from slungload_ros.links.natnet_client import NatNetClient, NatNetConfig
@@ -84,7 +86,7 @@ def test_client_survives_and_counts_every_bad_datagram(version):
             first = 1000
             for k in range(N_VALID):
                 frame = _valid_frame(values, first + k)
-                packet = nn.pack_frame(frame, version)
+                packet = nf.pack_frame(frame, version)
                 assert server.raw_send(packet, target, 'data')
                 sent_frames.append(frame)
                 sent += 1
@@ -94,17 +96,17 @@ def test_client_survives_and_counts_every_bad_datagram(version):
                     expected[counter] += 1
                     sent += 1
                 if k % 10 == 3:
-                    server.raw_send(nn.pack_frame(sent_frames[-2], version), target, 'data')
+                    server.raw_send(nf.pack_frame(sent_frames[-2], version), target, 'data')
                     expected['dropped_stale'] += 1
-                    foreigner.sendto(nn.pack_frame(_valid_frame(values, first + N_VALID + k),
+                    foreigner.sendto(nf.pack_frame(_valid_frame(values, first + N_VALID + k),
                                                    version), target)
                     expected['dropped_foreign'] += 1
                     # The right host, another port: a local process injecting frames.
-                    injector.sendto(nn.pack_frame(_valid_frame(values, first + k + 1), version),
+                    injector.sendto(nf.pack_frame(_valid_frame(values, first + k + 1), version),
                                     target)
                     expected['dropped_wrong_port'] += 1
                     # Renumbered far ahead, from the right socket: held back, not delivered.
-                    server.raw_send(nn.pack_frame(_valid_frame(values, first + k + 900),
+                    server.raw_send(nf.pack_frame(_valid_frame(values, first + k + 900),
                                                   version), target, 'data')
                     expected['dropped_unconfirmed'] += 1
                     sent += 4
@@ -121,7 +123,7 @@ def test_client_survives_and_counts_every_bad_datagram(version):
             assert stats.callback_errors == 0 and stats.dropped_not_ready == 0
             assert stats.last_frame_number == first + N_VALID - 1
             # The receive thread is still alive and parsing.
-            server.raw_send(nn.pack_frame(_valid_frame(values, first + N_VALID), version), target)
+            server.raw_send(nf.pack_frame(_valid_frame(values, first + N_VALID), version), target)
             assert _wait(lambda: client.stats().frames == N_VALID + 1)
     finally:
         client.close()
@@ -143,18 +145,18 @@ def test_parsers_raise_only_protocol_errors(version):
     rng = random.Random(SEED)
     values = np.random.default_rng(SEED)
     frame = _valid_frame(values, 5)
-    frame = nn.MocapFrame(**{**vars(frame), 'marker_sets': (
-        nn.MarkerSetSample('quad', ((1.0, 2.0, 3.0), (4.0, 5.0, 6.0))),)})
-    defs = nn.ModelDefinitions(
-        (nn.MarkerSetDescription('quad', ('a', 'b')),),
-        (nn.RigidBodyDescription('quad', 1, -1, (0.0, 0.0, 0.0), (
-            nn.RigidBodyMarkerDescription((0.1, 0.0, 0.0), 0, 'a'),)),))
+    frame = nf.MocapFrame(**{**vars(frame), 'marker_sets': (
+        nf.MarkerSetSample('quad', ((1.0, 2.0, 3.0), (4.0, 5.0, 6.0))),)})
+    defs = nm.ModelDefinitions(
+        (nm.MarkerSetDescription('quad', ('a', 'b')),),
+        (nm.RigidBodyDescription('quad', 1, -1, (0.0, 0.0, 0.0), (
+            nm.RigidBodyMarkerDescription((0.1, 0.0, 0.0), 0, 'a'),)),))
     info = nn.ServerInfo('Motive', nn.NatNetVersion(3, 1), nn.NatNetVersion(4, 1), 1000)
     cases = [
-        (nn.unpack_packet(nn.pack_frame(frame, version))[1],
-         lambda p: nn.unpack_frame(p, version)),
-        (nn.unpack_packet(nn.pack_model_definitions(defs, version))[1],
-         lambda p: nn.unpack_model_definitions(p, version)),
+        (nn.unpack_packet(nf.pack_frame(frame, version))[1],
+         lambda p: nf.unpack_frame(p, version)),
+        (nn.unpack_packet(nm.pack_model_definitions(defs, version))[1],
+         lambda p: nm.unpack_model_definitions(p, version)),
         (nn.unpack_packet(nn.pack_server_info(info))[1], nn.unpack_server_info),
         (nn.unpack_packet(nn.pack_connect(nn.ConnectRequest('x')))[1], nn.unpack_connect),
         (nn.unpack_packet(nn.pack_echo_response(1, 2))[1], nn.unpack_echo_response),

@@ -11,6 +11,8 @@ import pytest
 
 from slungload_ros.core.errors import ParameterError
 from slungload_ros.links import natnet_protocol as nn
+from slungload_ros.links import natnet_frames as nf
+from slungload_ros.links import natnet_models as nm
 from slungload_ros.links.natnet_client import NatNetClient, NatNetConfig, NatNetConnectionError
 from slungload_ros.sim.natnet_server import (
     NatNetServer, NatNetServerConfig, NatNetServerThread, ServerRigidBody)
@@ -200,7 +202,7 @@ def _capture_frame(server_kw, poses):
         returned = server.publish(1.0, poses)
         version = server.natnet_version
     assert len(sent) == 1
-    return nn.unpack_frame(nn.unpack_packet(sent[0])[1], version), returned
+    return nf.unpack_frame(nn.unpack_packet(sent[0])[1], version), returned
 
 
 def test_server_streams_y_up_like_motive_and_z_up_on_request():
@@ -395,14 +397,14 @@ def test_server_command_port_requests():
         assert (mid, nn.unpack_echo_response(payload)) == (nn.MessageId.NAT_ECHORESPONSE,
                                                            (777, 2500))
         mid, payload = _ask(server, sock, nn.pack_request_modeldef())
-        defs = nn.unpack_model_definitions(payload, '4.1')
+        defs = nm.unpack_model_definitions(payload, '4.1')
         assert [(b.name, b.id) for b in defs.rigid_bodies] == [('quad', 1), ('load', 2)]
         assert [m.name for m in defs.rigid_bodies[0].markers] == ['quad_1', 'quad_2', 'quad_3',
                                                                   'quad_4']
         # Marker offsets are described in the streamed (Y-up) axes.
         assert np.allclose(defs.rigid_bodies[0].markers[2].position, (0.0, 0.02, -0.12))
         assert [m.name for m in defs.marker_sets] == ['quad', 'load']
-        defs = nn.unpack_model_definitions(
+        defs = nm.unpack_model_definitions(
             _ask(server, sock, nn.pack_request_modeldef(nn.MODELDEF_RIGID_BODIES))[1], '4.1')
         assert defs.marker_sets == () and len(defs.rigid_bodies) == 2
         assert _ask(server, sock, nn.pack_request('Bitstream'))[1].startswith(b'Bitstream,4.1')
@@ -415,7 +417,7 @@ def test_server_command_port_requests():
         assert mid == nn.MessageId.NAT_FRAMEOFDATA
         mid, again = _ask(server, sock, nn.pack_request_frame())
         assert mid == nn.MessageId.NAT_FRAMEOFDATA and again == payload
-        frame = nn.unpack_frame(payload, '4.1')
+        frame = nf.unpack_frame(payload, '4.1')
         assert frame.transmit_ticks == 3000 and len(frame.marker_sets) == 2
         sock.sendto(b'\x00', server.command_address)
         sock.sendto(nn.pack_packet(0, b'short'), server.command_address)
@@ -449,12 +451,12 @@ def test_unknown_ids_and_model_change_flag_trigger_a_model_request():
         base = server.stats().requests
         last = server.frame_number + 10
         frames = client.stats().frames
-        unknown = nn.MocapFrame(last + 1, 0.0, (nn.RigidBodySample(
+        unknown = nf.MocapFrame(last + 1, 0.0, (nf.RigidBodySample(
             9, '', (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0), True),))
-        changed = nn.MocapFrame(last + 2, 0.0, params=0x02)
+        changed = nf.MocapFrame(last + 2, 0.0, params=0x02)
         # From the server's data socket: the client parses frames from no other port.
         for frame in (unknown, changed):
-            server.raw_send(nn.pack_frame(frame, '4.1'), client.command_socket_address, 'data')
+            server.raw_send(nf.pack_frame(frame, '4.1'), client.command_socket_address, 'data')
             count = server.stats().requests
 
             def asked():

@@ -23,6 +23,8 @@ import pytest
 
 from natnetsdk.NatNetClient import NatNetClient as SdkClient
 from slungload_ros.links import natnet_protocol as nn
+from slungload_ros.links import natnet_frames as nf
+from slungload_ros.links import natnet_models as nm
 from slungload_ros.sim.natnet_server import NatNetServer, NatNetServerConfig, NatNetServerThread
 
 QUAD = ((0.4, -1.2, 1.5), (0.0, 0.0, 0.0, 1.0), True)
@@ -122,14 +124,14 @@ def test_natnetsdk_parser_reads_our_frames(version):
     """NatNet 4.0 is left out: natnetsdk reads the precision timestamp from 4.0 on, while
     OptiTrack's C++ PacketClient (which we follow) reads it from 4.1 on."""
     major, minor = (int(p) for p in version.split('.'))
-    frame = nn.MocapFrame(
+    frame = nf.MocapFrame(
         77, 12.5,
-        (nn.RigidBodySample(1, '', (1.0, 2.0, 3.0), (0.0, 0.0, 0.0, 1.0), True, 0.5),
-         nn.RigidBodySample(2, '', (-1.0, 0.5, 0.25), (0.5, 0.5, 0.5, 0.5), False, 0.25)),
-        (nn.MarkerSetSample('quad', ((0.5, 0.25, 0.125),)),),
+        (nf.RigidBodySample(1, '', (1.0, 2.0, 3.0), (0.0, 0.0, 0.0, 1.0), True, 0.5),
+         nf.RigidBodySample(2, '', (-1.0, 0.5, 0.25), (0.5, 0.5, 0.5, 0.5), False, 0.25)),
+        (nf.MarkerSetSample('quad', ((0.5, 0.25, 0.125),)),),
         camera_mid_exposure_ticks=100, camera_data_received_ticks=200, transmit_ticks=300,
         precision_timestamp_s=5 if major == 4 else 0, params=0x01)
-    payload = nn.unpack_packet(nn.pack_frame(frame, version))[1]
+    payload = nn.unpack_packet(nf.pack_frame(frame, version))[1]
     with contextlib.redirect_stdout(io.StringIO()):
         used, mocap = SdkClient()._NatNetClient__unpack_mocap_data(payload, len(payload), major,
                                                                    minor)
@@ -152,13 +154,13 @@ def test_natnetsdk_parser_reads_our_frames(version):
 @pytest.mark.parametrize('version', ['3.0', '3.1', '4.0', '4.1'])
 def test_natnetsdk_parser_reads_our_model_definitions(version):
     major, minor = (int(p) for p in version.split('.'))
-    markers = (nn.RigidBodyMarkerDescription((0.125, 0.0, 0.5), 0, 'quad_1'),
-               nn.RigidBodyMarkerDescription((-0.25, 0.0, 0.5), 0, 'quad_2'))
-    defs = nn.ModelDefinitions(
-        (nn.MarkerSetDescription('quad', ('quad_1', 'quad_2')),),
-        (nn.RigidBodyDescription('quad', 1, -1, (0.0, 0.0, 0.0), markers),
-         nn.RigidBodyDescription('load', 2, -1, (0.0, 0.0, 0.0), ())))
-    payload = nn.unpack_packet(nn.pack_model_definitions(defs, version))[1]
+    markers = (nm.RigidBodyMarkerDescription((0.125, 0.0, 0.5), 0, 'quad_1'),
+               nm.RigidBodyMarkerDescription((-0.25, 0.0, 0.5), 0, 'quad_2'))
+    defs = nm.ModelDefinitions(
+        (nm.MarkerSetDescription('quad', ('quad_1', 'quad_2')),),
+        (nm.RigidBodyDescription('quad', 1, -1, (0.0, 0.0, 0.0), markers),
+         nm.RigidBodyDescription('load', 2, -1, (0.0, 0.0, 0.0), ())))
+    payload = nn.unpack_packet(nm.pack_model_definitions(defs, version))[1]
     with contextlib.redirect_stdout(io.StringIO()):
         used, descs = SdkClient()._NatNetClient__unpack_data_descriptions(
             payload, len(payload), major, minor)

@@ -8,10 +8,13 @@ import pytest
 
 from slungload_ros.core.errors import SlungLoadError
 from slungload_ros.links import natnet_protocol as nn
-from slungload_ros.links.natnet_protocol import (
-    ConnectRequest, MarkerSetDescription, MarkerSetSample, MessageId, MocapFrame,
-    ModelDefinitions, NatNetProtocolError, NatNetVersion, RigidBodyDescription,
-    RigidBodyMarkerDescription, RigidBodySample, ServerInfo)
+from slungload_ros.links import natnet_frames as nf
+from slungload_ros.links import natnet_models as nm
+from slungload_ros.links.natnet_protocol import (ConnectRequest, MessageId, NatNetProtocolError,
+                                                 NatNetVersion, ServerInfo)
+from slungload_ros.links.natnet_frames import MarkerSetSample, MocapFrame, RigidBodySample
+from slungload_ros.links.natnet_models import (MarkerSetDescription, ModelDefinitions,
+                                               RigidBodyDescription, RigidBodyMarkerDescription)
 
 VERSIONS = ['3.0', '3.1', '4.0', '4.1']
 
@@ -46,11 +49,11 @@ def _as_float32(frame):
 def test_frame_round_trip(version):
     v = NatNetVersion.parse(version)
     frame = _frame(precision=v.has_precision_timestamp)
-    packet = nn.pack_frame(frame, version)
+    packet = nf.pack_frame(frame, version)
     message_id, payload = nn.unpack_packet(packet)
     assert message_id == MessageId.NAT_FRAMEOFDATA
     assert struct.unpack_from('<H', packet, 2)[0] == len(packet) - 4
-    back = nn.unpack_frame(payload, version, clock_frequency_hz=10_000_000)
+    back = nf.unpack_frame(payload, version, clock_frequency_hz=10_000_000)
     assert back == _as_float32(frame)
     assert back.bodies[0].tracking_valid and not back.bodies[1].tracking_valid
     assert back.tracked_models_changed and not back.is_recording
@@ -59,9 +62,9 @@ def test_frame_round_trip(version):
 def test_precision_timestamp_only_in_4_1():
     frame = _frame(precision=True)
     for version in ('3.1', '4.0'):
-        back = nn.unpack_frame(nn.unpack_packet(nn.pack_frame(frame, version))[1], version)
+        back = nf.unpack_frame(nn.unpack_packet(nf.pack_frame(frame, version))[1], version)
         assert back.precision_timestamp_s == 0 and back.precision_timestamp_frac == 0
-    back = nn.unpack_frame(nn.unpack_packet(nn.pack_frame(frame, '4.1'))[1], '4.1')
+    back = nf.unpack_frame(nn.unpack_packet(nf.pack_frame(frame, '4.1'))[1], '4.1')
     assert back.precision_timestamp_s == 1_700_000_000
 
 
@@ -69,7 +72,7 @@ def test_frame_layout_3_1_byte_by_byte():
     body = RigidBodySample(7, '', (1.0, 2.0, 3.0), (0.0, 0.0, 0.0, 1.0), True, 0.5)
     frame = MocapFrame(42, 1.5, (body,), camera_mid_exposure_ticks=1, camera_data_received_ticks=2,
                        transmit_ticks=3, params=1)
-    payload = nn.unpack_packet(nn.pack_frame(frame, '3.1'))[1]
+    payload = nn.unpack_packet(nf.pack_frame(frame, '3.1'))[1]
     expected = (struct.pack('<i', 42) + struct.pack('<i', 0) + struct.pack('<i', 0)
                 + struct.pack('<i', 1) + struct.pack('<i3f4ffh', 7, 1, 2, 3, 0, 0, 0, 1, 0.5, 1)
                 + struct.pack('<i', 0)  # skeletons
@@ -82,7 +85,7 @@ def test_frame_layout_3_1_byte_by_byte():
 def test_frame_layout_4_1_has_counts_and_byte_sizes():
     body = RigidBodySample(7, '', (1.0, 2.0, 3.0), (0.0, 0.0, 0.0, 1.0), True, 0.5)
     frame = MocapFrame(42, 1.5, (body, body))
-    payload = nn.unpack_packet(nn.pack_frame(frame, '4.1'))[1]
+    payload = nn.unpack_packet(nf.pack_frame(frame, '4.1'))[1]
     rb = struct.pack('<i3f4ffh', 7, 1, 2, 3, 0, 0, 0, 1, 0.5, 1)
     expected = (struct.pack('<i', 42)
                 + struct.pack('<ii', 0, 0)            # marker sets: count, bytes
@@ -99,9 +102,9 @@ def test_frame_layout_4_1_has_counts_and_byte_sizes():
 def test_layouts_are_not_interchangeable():
     frame = _frame()
     with pytest.raises(NatNetProtocolError):
-        nn.unpack_frame(nn.unpack_packet(nn.pack_frame(frame, '3.1'))[1], '4.1')
+        nf.unpack_frame(nn.unpack_packet(nf.pack_frame(frame, '3.1'))[1], '4.1')
     with pytest.raises(NatNetProtocolError):
-        nn.unpack_frame(nn.unpack_packet(nn.pack_frame(frame, '4.1'))[1], '3.1')
+        nf.unpack_frame(nn.unpack_packet(nf.pack_frame(frame, '4.1'))[1], '3.1')
 
 
 def test_frame_without_end_tag_and_with_other_data_sets_3_1():
@@ -118,7 +121,7 @@ def test_frame_without_end_tag_and_with_other_data_sets_3_1():
                + struct.pack('<i2f', 2, 1, 2) + struct.pack('<i', 0)
                + struct.pack('<i', 1) + struct.pack('<ii', 4, 1) + struct.pack('<if', 1, 5.0)
                + struct.pack('<IIdQQQh', 0, 0, 2.0, 5, 6, 7, 0))
-    frame = nn.unpack_frame(payload, '3.1')
+    frame = nf.unpack_frame(payload, '3.1')
     assert frame.frame_number == 9 and [b.id for b in frame.bodies] == [3]
     assert frame.marker_sets == (MarkerSetSample('set', ((1.0, 2.0, 3.0),)),)
     assert frame.transmit_ticks == 7
@@ -131,10 +134,10 @@ def test_4_1_skips_unknown_sections_by_size_and_checks_declared_sizes():
             + struct.pack('<ii', 2, 5) + b'y' * 5          # assets
             + struct.pack('<ii', 0, 0) + struct.pack('<ii', 0, 0) + struct.pack('<ii', 0, 0)
             + struct.pack('<IIdQQQIIh', 0, 0, 2.0, 5, 6, 7, 8, 9, 0))
-    frame = nn.unpack_frame(head + struct.pack('<ii', 1, 38) + rb + tail, '4.1')
+    frame = nf.unpack_frame(head + struct.pack('<ii', 1, 38) + rb + tail, '4.1')
     assert frame.bodies[0].id == 3 and frame.precision_timestamp_frac == 9
     with pytest.raises(NatNetProtocolError, match='declared 39 bytes but holds 38'):
-        nn.unpack_frame(head + struct.pack('<ii', 1, 39) + rb + b'\0' + tail, '4.1')
+        nf.unpack_frame(head + struct.pack('<ii', 1, 39) + rb + b'\0' + tail, '4.1')
 
 
 def _defs(with_names):
@@ -150,10 +153,10 @@ def _defs(with_names):
 @pytest.mark.parametrize('version', VERSIONS)
 def test_model_definitions_round_trip(version):
     v = NatNetVersion.parse(version)
-    packet = nn.pack_model_definitions(_defs(with_names=True), version)
+    packet = nm.pack_model_definitions(_defs(with_names=True), version)
     message_id, payload = nn.unpack_packet(packet)
     assert message_id == MessageId.NAT_MODELDEF
-    back = nn.unpack_model_definitions(payload, version)
+    back = nm.unpack_model_definitions(payload, version)
     assert back == _defs(with_names=v.has_marker_names)
     assert back.rigid_body_by_name('load').id == 2 and back.rigid_body_by_id(1).name == 'quad'
     assert back.rigid_body_by_name('nope') is None
@@ -161,10 +164,10 @@ def test_model_definitions_round_trip(version):
 
 def test_model_definitions_4_1_layout_has_type_and_size():
     defs = ModelDefinitions(rigid_bodies=(RigidBodyDescription('b', 5),))
-    payload = nn.unpack_packet(nn.pack_model_definitions(defs, '4.1'))[1]
+    payload = nn.unpack_packet(nm.pack_model_definitions(defs, '4.1'))[1]
     body = b'b\0' + struct.pack('<ii3fi', 5, -1, 0, 0, 0, 0)
     assert payload == struct.pack('<iii', 1, 1, len(body)) + body
-    payload = nn.unpack_packet(nn.pack_model_definitions(defs, '3.1'))[1]
+    payload = nn.unpack_packet(nm.pack_model_definitions(defs, '3.1'))[1]
     assert payload == struct.pack('<ii', 1, 1) + body
 
 
@@ -180,14 +183,14 @@ def test_model_definitions_skip_other_types():
     payload = (struct.pack('<i', 5) + struct.pack('<i', 2) + skeleton + struct.pack('<i', 5)
                + camera + struct.pack('<i', 4) + device + struct.pack('<i', 3) + force_plate
                + struct.pack('<i', 1) + body)
-    defs = nn.unpack_model_definitions(payload, '3.1')
+    defs = nm.unpack_model_definitions(payload, '3.1')
     assert defs.skipped == 4 and [b.name for b in defs.rigid_bodies] == ['quad']
     with pytest.raises(NatNetProtocolError, match='unknown description type 6'):
-        nn.unpack_model_definitions(struct.pack('<ii', 1, 6) + b'\0' * 8, '3.1')
+        nm.unpack_model_definitions(struct.pack('<ii', 1, 6) + b'\0' * 8, '3.1')
     # 4.1: any type, known or not, can be skipped by its size.
     payload = (struct.pack('<i', 2) + struct.pack('<ii', 6, 3) + b'abc'
                + struct.pack('<ii', 1, len(body)) + body)
-    defs = nn.unpack_model_definitions(payload, '4.1')
+    defs = nm.unpack_model_definitions(payload, '4.1')
     assert defs.skipped == 1 and defs.rigid_bodies[0].name == 'quad'
 
 
@@ -241,7 +244,7 @@ def test_small_messages():
 
 
 def test_header_errors():
-    packet = nn.pack_frame(_frame(), '4.1')
+    packet = nf.pack_frame(_frame(), '4.1')
     with pytest.raises(NatNetProtocolError, match='truncated header.*at byte 0'):
         nn.unpack_packet(packet[:3])
     with pytest.raises(NatNetProtocolError, match='truncated payload'):
@@ -256,46 +259,46 @@ def test_header_errors():
 
 @pytest.mark.parametrize('version', ['3.1', '4.1'])
 def test_every_truncation_of_a_frame_raises_with_an_offset(version):
-    payload = nn.unpack_packet(nn.pack_frame(_frame(), version))[1]
+    payload = nn.unpack_packet(nf.pack_frame(_frame(), version))[1]
     # The last 4 bytes are the optional end-of-data tag; any cut before them must fail.
     for n in range(len(payload) - 4):
         with pytest.raises(NatNetProtocolError, match=r'at byte \d+'):
-            nn.unpack_frame(payload[:n], version)
-    nn.unpack_frame(payload[:-4], version)
+            nf.unpack_frame(payload[:n], version)
+    nf.unpack_frame(payload[:-4], version)
 
 
 @pytest.mark.parametrize('version', ['3.1', '4.1'])
 def test_every_truncation_of_model_definitions_raises(version):
-    payload = nn.unpack_packet(nn.pack_model_definitions(_defs(True), version))[1]
+    payload = nn.unpack_packet(nm.pack_model_definitions(_defs(True), version))[1]
     for n in range(len(payload)):
         with pytest.raises(NatNetProtocolError, match=r'at byte \d+'):
-            nn.unpack_model_definitions(payload[:n], version)
+            nm.unpack_model_definitions(payload[:n], version)
 
 
 def test_malformed_counts_names_and_trailing_bytes():
-    good = bytearray(nn.unpack_packet(nn.pack_frame(_frame(), '3.1'))[1])
+    good = bytearray(nn.unpack_packet(nf.pack_frame(_frame(), '3.1'))[1])
     bad = bytearray(good)
     bad[4:8] = struct.pack('<i', -1)
     with pytest.raises(NatNetProtocolError, match='negative marker set count -1 at byte 8'):
-        nn.unpack_frame(bytes(bad), '3.1')
+        nf.unpack_frame(bytes(bad), '3.1')
     bad[4:8] = struct.pack('<i', 10 ** 8)
     with pytest.raises(NatNetProtocolError, match='marker set count 100000000 needs'):
-        nn.unpack_frame(bytes(bad), '3.1')
+        nf.unpack_frame(bytes(bad), '3.1')
     bad = bytearray(good)
     bad[8:12] = b'q\xffa\xfe'
     with pytest.raises(NatNetProtocolError, match='not UTF-8'):
-        nn.unpack_frame(bytes(bad), '3.1')
+        nf.unpack_frame(bytes(bad), '3.1')
     with pytest.raises(NatNetProtocolError, match='trailing bytes'):
-        nn.unpack_frame(bytes(good) + b'\0', '3.1')
+        nf.unpack_frame(bytes(good) + b'\0', '3.1')
     bad = bytearray(good)
     # Timestamp is 8 bytes after the two timecode words; make it NaN.
     tail = 8 * 3 + 2 + 4
     bad[-tail - 8:-tail] = struct.pack('<d', math.nan)
     with pytest.raises(NatNetProtocolError, match='non-finite timestamp'):
-        nn.unpack_frame(bytes(bad), '3.1')
-    defs = nn.unpack_packet(nn.pack_model_definitions(_defs(True), '4.1'))[1]
+        nf.unpack_frame(bytes(bad), '3.1')
+    defs = nn.unpack_packet(nm.pack_model_definitions(_defs(True), '4.1'))[1]
     with pytest.raises(NatNetProtocolError, match='trailing bytes'):
-        nn.unpack_model_definitions(defs + b'\0', '4.1')
+        nm.unpack_model_definitions(defs + b'\0', '4.1')
 
 
 def test_versions():
@@ -309,9 +312,9 @@ def test_versions():
             NatNetVersion.parse(bad)
     for unsupported in ('2.10', '5.0'):
         with pytest.raises(NatNetProtocolError, match='only the 3.x and 4.x'):
-            nn.pack_frame(_frame(), unsupported)
+            nf.pack_frame(_frame(), unsupported)
         with pytest.raises(NatNetProtocolError, match='only the 3.x and 4.x'):
-            nn.unpack_frame(b'', unsupported)
+            nf.unpack_frame(b'', unsupported)
 
 
 def test_latency_properties():

@@ -13,7 +13,7 @@ from contextlib import contextmanager
 
 import pytest
 
-from slungload_ros.links import natnet_protocol as nn
+from slungload_ros.links import natnet_frames as nf
 from slungload_ros.links.natnet_client import NatNetClient, NatNetConfig
 from slungload_ros.sim.natnet_server import NatNetServer, NatNetServerConfig, NatNetServerThread
 
@@ -77,16 +77,16 @@ def test_injected_frames_are_never_delivered_and_no_genuine_frame_is_lost():
             target = client.command_socket_address
             last = client.stats().last_frame_number
             template = rec.frames[-1]
-            replayed = nn.MocapFrame(**{**vars(template), 'frame_number': last - 1500})
-            renumbered = nn.MocapFrame(**{**vars(template), 'frame_number': last + 900})
-            server.raw_send(nn.pack_frame(replayed, '4.1'), target, 'data')
+            replayed = nf.MocapFrame(**{**vars(template), 'frame_number': last - 1500})
+            renumbered = nf.MocapFrame(**{**vars(template), 'frame_number': last + 900})
+            server.raw_send(nf.pack_frame(replayed, '4.1'), target, 'data')
             time.sleep(0.05)
-            server.raw_send(nn.pack_frame(renumbered, '4.1'), target, 'data')
+            server.raw_send(nf.pack_frame(renumbered, '4.1'), target, 'data')
             with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as local:
                 local.bind(('127.0.0.1', 0))
                 for k in range(100):
-                    forged = nn.MocapFrame(**{**vars(template), 'frame_number': last + 2 + k})
-                    local.sendto(nn.pack_frame(forged, '4.1'), target)
+                    forged = nf.MocapFrame(**{**vars(template), 'frame_number': last + 2 + k})
+                    local.sendto(nf.pack_frame(forged, '4.1'), target)
             n_before = len(rec.numbers())
             assert _wait(lambda: len(rec.numbers()) >= n_before + 30)
             stats = client.stats()

@@ -17,10 +17,10 @@ from .natnet_client import NatNetClient  # noqa: F401
 from .natnet_client import NatNetConfig  # noqa: F401
 from .natnet_client import NatNetConnectionError  # noqa: F401
 from .natnet_client import NatNetStats  # noqa: F401
-from .natnet_protocol import MocapFrame  # noqa: F401
+from .natnet_frames import MocapFrame
 from .natnet_protocol import NatNetProtocolError  # noqa: F401
 from .natnet_protocol import NatNetVersion  # noqa: F401
-from .natnet_protocol import RigidBodySample  # noqa: F401
+from .natnet_frames import RigidBodySample
 from .natnet_protocol import ServerInfo  # noqa: F401
 
 __all__ = [

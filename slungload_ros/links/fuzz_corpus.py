@@ -20,6 +20,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
 from slungload_ros.links import natnet_protocol as nn
+from slungload_ros.links import natnet_frames as nf
 from slungload_ros.links.mavlink_codec import MavlinkCodec
 
 __all__ = ['MAX_UDP', 'f32', 'valid_natnet_frame', 'NatNetBadPackets', 'mutate',
@@ -35,13 +36,13 @@ def f32(x: float) -> float:
     return struct.unpack('<f', struct.pack('<f', float(x)))[0]
 
 
-def valid_natnet_frame(rng: np.random.Generator, number: int) -> nn.MocapFrame:
+def valid_natnet_frame(rng: np.random.Generator, number: int) -> nf.MocapFrame:
     """A frame with bodies 1 and 2 at random float32 positions, 80 % of them tracked."""
     bodies = tuple(
-        nn.RigidBodySample(body_id, '', tuple(f32(v) for v in rng.uniform(-3, 3, 3)),
+        nf.RigidBodySample(body_id, '', tuple(f32(v) for v in rng.uniform(-3, 3, 3)),
                            (0.0, 0.0, 0.0, 1.0), bool(rng.random() < 0.8), 0.001)
         for body_id in (1, 2))
-    return nn.MocapFrame(number, number / 100.0, bodies, camera_mid_exposure_ticks=number * 10,
+    return nf.MocapFrame(number, number / 100.0, bodies, camera_mid_exposure_ticks=number * 10,
                          camera_data_received_ticks=number * 10 + 1,
                          transmit_ticks=number * 10 + 2)
 
@@ -105,9 +106,9 @@ class NatNetBadPackets:
 
     def wrong_layout(self, template):
         number = struct.unpack_from('<i', template, 4)[0]
-        frame = nn.MocapFrame(number + 100, 0.0, (nn.RigidBodySample(
+        frame = nf.MocapFrame(number + 100, 0.0, (nf.RigidBodySample(
             1, '', (1.0, 2.0, 3.0), (0.0, 0.0, 0.0, 1.0), True),) * 2)
-        return nn.pack_frame(frame, self.other), 'dropped_malformed', 'data'
+        return nf.pack_frame(frame, self.other), 'dropped_malformed', 'data'
 
     def huge(self, template):
         data = bytearray(self._bytes(self.rng.choice([20000, 60000, MAX_UDP])))

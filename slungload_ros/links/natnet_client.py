@@ -44,13 +44,19 @@ from typing import Callable, Dict, Mapping, Optional, Tuple, Union
 from slungload_ros.core.errors import ParameterError, SlungLoadError
 from slungload_ros.core.params import coerce_value
 from slungload_ros.links.rx_timestamps import enable_rx_timestamps, recv_stamped
-from slungload_ros.links.natnet_protocol import (
-    DEFAULT_COMMAND_PORT, DEFAULT_DATA_PORT, DEFAULT_MULTICAST_GROUP, MODELDEF_MARKER_SETS,
-    MODELDEF_RIGID_BODIES, ConnectRequest, MarkerSetSample, MessageId, MocapFrame,
-    ModelDefinitions, NatNetProtocolError, NatNetVersion, RigidBodySample, ServerInfo,
-    pack_connect, pack_disconnect, pack_keepalive, pack_request, pack_request_modeldef,
-    unpack_frame, unpack_message_string, unpack_model_definitions, unpack_packet,
-    unpack_response, unpack_server_info, yup_to_enu_position, yup_to_enu_quaternion)
+from slungload_ros.links.natnet_protocol import (ConnectRequest, DEFAULT_COMMAND_PORT,
+                                                 DEFAULT_DATA_PORT, DEFAULT_MULTICAST_GROUP,
+                                                 MODELDEF_MARKER_SETS, MODELDEF_RIGID_BODIES,
+                                                 MessageId, NatNetProtocolError, NatNetVersion,
+                                                 ServerInfo, pack_connect, pack_disconnect,
+                                                 pack_keepalive, pack_request,
+                                                 pack_request_modeldef, unpack_message_string,
+                                                 unpack_packet, unpack_response,
+                                                 unpack_server_info, yup_to_enu_position,
+                                                 yup_to_enu_quaternion)
+from slungload_ros.links.natnet_frames import (MarkerSetSample, MocapFrame, RigidBodySample,
+                                               unpack_frame)
+from slungload_ros.links.natnet_models import ModelDefinitions, unpack_model_definitions
 
 __all__ = ['NatNetConfig', 'NatNetStats', 'NatNetClient', 'NatNetConnectionError']
 

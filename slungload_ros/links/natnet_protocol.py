@@ -13,8 +13,12 @@ NatNet *bitstream* version the server announced in NAT_SERVERINFO:
   frames carry an assets section and a precision (PTP) timestamp, and every model description is
   prefixed by its type and its byte size.
 
-Only the 3.x and 4.x families are accepted. Layouts were checked against OptiTrack's PacketClient
-sample and the ``natnetsdk`` Python client; this module is an independent implementation.
+Frames are in :mod:`.natnet_frames`, model definitions in :mod:`.natnet_models`; this
+module holds the header, the versions, the bounds-checked :class:`ByteReader` and the
+encoders they share (with the ``struct`` layouts ``I32``, ``VEC3``, ...), the handshake and
+the small command packets. Only the 3.x and 4.x families are accepted. Layouts were checked
+against OptiTrack's PacketClient sample and the ``natnetsdk`` Python client; this is an
+independent implementation.
 
 Unpack functions raise :class:`NatNetProtocolError` (a :class:`SlungLoadError`) on truncated or
 malformed input; the message names the field and its byte offset from the start of the packet.
@@ -23,9 +27,8 @@ Axes: Motive streams Y-up by default. :func:`yup_to_enu_position` and
 :func:`yup_to_enu_quaternion` map a Y-up stream into the world ENU frame (see msg_docs/natnet.md).
 """
 
-import math
 import struct
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from enum import IntEnum
 from typing import Optional, Sequence, Tuple
 
@@ -34,12 +37,10 @@ from slungload_ros.core.errors import SlungLoadError
 __all__ = [
     'MessageId', 'DEFAULT_COMMAND_PORT', 'DEFAULT_DATA_PORT', 'DEFAULT_MULTICAST_GROUP',
     'MAX_PAYLOAD_BYTES', 'MODELDEF_MARKER_SETS', 'MODELDEF_RIGID_BODIES',
-    'NatNetProtocolError', 'NatNetVersion', 'ConnectRequest', 'ServerInfo',
-    'RigidBodyMarkerDescription', 'RigidBodyDescription', 'MarkerSetDescription',
-    'ModelDefinitions', 'RigidBodySample', 'MarkerSetSample', 'MocapFrame', 'Response',
+    'NatNetProtocolError', 'NatNetVersion', 'ConnectRequest', 'ServerInfo', 'Response',
+    'ByteReader', 'cstring', 'fixed_string', 'version_bytes',
     'pack_packet', 'unpack_packet', 'pack_connect', 'unpack_connect', 'pack_server_info',
     'unpack_server_info', 'pack_request_modeldef', 'unpack_request_modeldef',
-    'pack_model_definitions', 'unpack_model_definitions', 'pack_frame', 'unpack_frame',
     'pack_keepalive', 'pack_disconnect', 'pack_request_frame', 'pack_echo_request',
     'unpack_echo_request', 'pack_echo_response', 'unpack_echo_response', 'pack_request',
     'unpack_request', 'pack_response_code', 'pack_response_text', 'unpack_response',
@@ -63,9 +64,9 @@ _NAME_FIELD = 256            # fixed-size, NUL-padded name of sSender
 _SENDER_BYTES = _NAME_FIELD + 4 + 4
 _SERVER_INFO_BYTES = _SENDER_BYTES + 8 + 2 + 1 + 4
 _CONNECT_OPTIONS_BYTES = _SENDER_BYTES + 1 + 4
-_RIGID_BODY_BYTES = 4 + 12 + 16 + 4 + 2
-_LABELED_MARKER_BYTES = 4 + 12 + 4 + 2 + 4
-_TRACKING_VALID = 0x01
+RIGID_BODY_BYTES = 4 + 12 + 16 + 4 + 2
+LABELED_MARKER_BYTES = 4 + 12 + 4 + 2 + 4
+TRACKING_VALID = 0x01
 
 
 class MessageId(IntEnum):
@@ -176,20 +177,20 @@ class NatNetVersion:
 # Byte reader with bounds checks
 # ---------------------------------------------------------------------------------------------
 
-_I16 = struct.Struct('<h')
-_U16 = struct.Struct('<H')
-_I32 = struct.Struct('<i')
-_U32 = struct.Struct('<I')
-_U64 = struct.Struct('<Q')
-_F32 = struct.Struct('<f')
-_F64 = struct.Struct('<d')
-_VEC3 = struct.Struct('<3f')
-_VEC4 = struct.Struct('<4f')
+I16 = struct.Struct('<h')
+U16 = struct.Struct('<H')
+I32 = struct.Struct('<i')
+U32 = struct.Struct('<I')
+U64 = struct.Struct('<Q')
+F32 = struct.Struct('<f')
+F64 = struct.Struct('<d')
+VEC3 = struct.Struct('<3f')
+VEC4 = struct.Struct('<4f')
 _HEADER = struct.Struct('<HH')
-_RB_DATA = struct.Struct('<i3f4ffh')
+RB_DATA = struct.Struct('<i3f4ffh')
 
 
-class _Reader:
+class ByteReader:
     """Sequential little-endian reader; every overrun raises with the packet offset."""
 
     def __init__(self, data: bytes, base: int = 4, what: str = 'packet'):
@@ -222,28 +223,28 @@ class _Reader:
         return values
 
     def i16(self, name):
-        return self.unpack(_I16, name)[0]
+        return self.unpack(I16, name)[0]
 
     def i32(self, name):
-        return self.unpack(_I32, name)[0]
+        return self.unpack(I32, name)[0]
 
     def u32(self, name):
-        return self.unpack(_U32, name)[0]
+        return self.unpack(U32, name)[0]
 
     def u64(self, name):
-        return self.unpack(_U64, name)[0]
+        return self.unpack(U64, name)[0]
 
     def f32(self, name):
-        return self.unpack(_F32, name)[0]
+        return self.unpack(F32, name)[0]
 
     def f64(self, name):
-        return self.unpack(_F64, name)[0]
+        return self.unpack(F64, name)[0]
 
     def vec3(self, name):
-        return self.unpack(_VEC3, name)
+        return self.unpack(VEC3, name)
 
     def vec4(self, name):
-        return self.unpack(_VEC4, name)
+        return self.unpack(VEC4, name)
 
     def raw(self, n: int, name: str) -> bytes:
         self.need(n, name)
@@ -303,19 +304,19 @@ class _Reader:
             self.fail(f'{name} declared {declared} bytes but holds {used}', start)
 
 
-def _cstring(text: str) -> bytes:
+def cstring(text: str) -> bytes:
     raw = text.encode('utf-8')
     if b'\0' in raw:
         raise NatNetProtocolError(f'name {text!r} contains a NUL byte')
     return raw + b'\0'
 
 
-def _fixed_string(text: str, n: int) -> bytes:
+def fixed_string(text: str, n: int) -> bytes:
     raw = text.encode('utf-8')[:n - 1]
     return raw + b'\0' * (n - len(raw))
 
 
-def _version_bytes(version) -> bytes:
+def version_bytes(version) -> bytes:
     return NatNetVersion.parse(version).as_bytes()
 
 
@@ -387,11 +388,11 @@ class ConnectRequest:
 
 def pack_connect(request: ConnectRequest = ConnectRequest()) -> bytes:
     """NAT_CONNECT packet with sender block and connection options (269-byte payload)."""
-    payload = (_fixed_string(request.client_name, _NAME_FIELD)
-               + _version_bytes(request.client_version)
-               + _version_bytes(request.natnet_version)
+    payload = (fixed_string(request.client_name, _NAME_FIELD)
+               + version_bytes(request.client_version)
+               + version_bytes(request.natnet_version)
                + bytes((1 if request.subscribed_data_only else 0,))
-               + _version_bytes(request.requested_version))
+               + version_bytes(request.requested_version))
     return pack_packet(MessageId.NAT_CONNECT, payload)
 
 
@@ -403,7 +404,7 @@ def unpack_connect(payload: bytes) -> ConnectRequest:
     """
     if len(payload) == 0:
         return ConnectRequest()
-    r = _Reader(payload, what='NAT_CONNECT')
+    r = ByteReader(payload, what='NAT_CONNECT')
     name = r.fixed_string(_NAME_FIELD, 'client name')
     client_version = NatNetVersion(*r.raw(4, 'client version'))
     natnet_version = NatNetVersion(*r.raw(4, 'client NatNet version'))
@@ -446,24 +447,24 @@ def pack_server_info(info: ServerInfo) -> bytes:
         group = b''
     if len(group) != 4:
         raise NatNetProtocolError(f'multicast group {info.multicast_group!r} is not IPv4')
-    payload = (_fixed_string(info.app_name, _NAME_FIELD)
-               + _version_bytes(info.app_version) + _version_bytes(info.natnet_version)
-               + _U64.pack(int(info.high_res_clock_frequency))
-               + _U16.pack(int(info.data_port))
+    payload = (fixed_string(info.app_name, _NAME_FIELD)
+               + version_bytes(info.app_version) + version_bytes(info.natnet_version)
+               + U64.pack(int(info.high_res_clock_frequency))
+               + U16.pack(int(info.data_port))
                + bytes((1 if info.is_multicast else 0,)) + group)
     return pack_packet(MessageId.NAT_SERVERINFO, payload)
 
 
 def unpack_server_info(payload: bytes) -> ServerInfo:
     """Parse a NAT_SERVERINFO payload (the extended fields are optional)."""
-    r = _Reader(payload, what='NAT_SERVERINFO')
+    r = ByteReader(payload, what='NAT_SERVERINFO')
     name = r.fixed_string(_NAME_FIELD, 'server name')
     app_version = NatNetVersion(*r.raw(4, 'server version'))
     natnet_version = NatNetVersion(*r.raw(4, 'NatNet version'))
     if r.remaining < _SERVER_INFO_BYTES - _SENDER_BYTES:
         return ServerInfo(name, app_version, natnet_version)
     frequency = r.u64('high resolution clock frequency')
-    data_port = r.unpack(_U16, 'data port')[0]
+    data_port = r.unpack(U16, 'data port')[0]
     is_multicast = r.raw(1, 'multicast flag')[0] != 0
     group = '.'.join(str(b) for b in r.raw(4, 'multicast group'))
     return ServerInfo(name, app_version, natnet_version, frequency, data_port, is_multicast,
@@ -497,7 +498,7 @@ def pack_request_modeldef(types_mask: Optional[int] = None) -> bytes:
             e.g. ``MODELDEF_MARKER_SETS | MODELDEF_RIGID_BODIES``). Some Motive 3.x releases
             were reported to answer only the masked form, so clients send both.
     """
-    payload = b'' if types_mask is None else _I32.pack(int(types_mask))
+    payload = b'' if types_mask is None else I32.pack(int(types_mask))
     return pack_packet(MessageId.NAT_REQUEST_MODELDEF, payload)
 
 
@@ -505,34 +506,34 @@ def unpack_request_modeldef(payload: bytes) -> Optional[int]:
     """The type mask of a NAT_REQUEST_MODELDEF, or None if absent (all types)."""
     if len(payload) < 4:
         return None
-    return _I32.unpack_from(payload, 0)[0]
+    return I32.unpack_from(payload, 0)[0]
 
 
 def pack_echo_request(token: int) -> bytes:
     """NAT_ECHOREQUEST carrying an opaque 64-bit client token (e.g. a send time in ns)."""
-    return pack_packet(MessageId.NAT_ECHOREQUEST, _U64.pack(int(token) & (2 ** 64 - 1)))
+    return pack_packet(MessageId.NAT_ECHOREQUEST, U64.pack(int(token) & (2 ** 64 - 1)))
 
 
 def unpack_echo_request(payload: bytes) -> int:
     """The client token of a NAT_ECHOREQUEST."""
-    return _Reader(payload, what='NAT_ECHOREQUEST').u64('echo token')
+    return ByteReader(payload, what='NAT_ECHOREQUEST').u64('echo token')
 
 
 def pack_echo_response(token: int, server_ticks: int) -> bytes:
     """NAT_ECHORESPONSE: the echoed token and the server clock (ticks) at reception."""
     return pack_packet(MessageId.NAT_ECHORESPONSE,
-                       _U64.pack(int(token) & (2 ** 64 - 1)) + _U64.pack(int(server_ticks)))
+                       U64.pack(int(token) & (2 ** 64 - 1)) + U64.pack(int(server_ticks)))
 
 
 def unpack_echo_response(payload: bytes) -> Tuple[int, int]:
     """``(token, server_ticks)`` of a NAT_ECHORESPONSE."""
-    r = _Reader(payload, what='NAT_ECHORESPONSE')
+    r = ByteReader(payload, what='NAT_ECHORESPONSE')
     return r.u64('echo token'), r.u64('server receive ticks')
 
 
 def pack_request(command: str) -> bytes:
     """NAT_REQUEST carrying a text command (e.g. ``'Bitstream,3.1'``)."""
-    return pack_packet(MessageId.NAT_REQUEST, _cstring(command))
+    return pack_packet(MessageId.NAT_REQUEST, cstring(command))
 
 
 def _text(payload: bytes, what: str) -> str:
@@ -558,12 +559,12 @@ class Response:
 
 def pack_response_code(code: int) -> bytes:
     """NAT_RESPONSE with an int32 result (0 = success)."""
-    return pack_packet(MessageId.NAT_RESPONSE, _I32.pack(int(code)))
+    return pack_packet(MessageId.NAT_RESPONSE, I32.pack(int(code)))
 
 
 def pack_response_text(text: str) -> bytes:
     """NAT_RESPONSE with a text result."""
-    raw = _cstring(text)
+    raw = cstring(text)
     if len(raw) == 4:
         # A 4-byte payload means an int code on the wire; pad so it stays a text.
         raw += b'\0'
@@ -573,13 +574,13 @@ def pack_response_text(text: str) -> bytes:
 def unpack_response(payload: bytes) -> Response:
     """Parse a NAT_RESPONSE: 4 bytes are an int code, anything else a text."""
     if len(payload) == 4:
-        return Response(code=_I32.unpack_from(payload, 0)[0])
+        return Response(code=I32.unpack_from(payload, 0)[0])
     return Response(text=_text(payload, 'NAT_RESPONSE'))
 
 
 def pack_message_string(text: str) -> bytes:
     """NAT_MESSAGESTRING: free text from the server."""
-    return pack_packet(MessageId.NAT_MESSAGESTRING, _cstring(text))
+    return pack_packet(MessageId.NAT_MESSAGESTRING, cstring(text))
 
 
 def unpack_message_string(payload: bytes) -> str:
@@ -590,466 +591,6 @@ def unpack_message_string(payload: bytes) -> str:
 def pack_unrecognized_request() -> bytes:
     """NAT_UNRECOGNIZED_REQUEST: the server's answer to a request it does not handle."""
     return pack_packet(MessageId.NAT_UNRECOGNIZED_REQUEST)
-
-
-# ---------------------------------------------------------------------------------------------
-# Model definitions
-# ---------------------------------------------------------------------------------------------
-
-_DESC_MARKER_SET = 0
-_DESC_RIGID_BODY = 1
-_DESC_SKELETON = 2
-_DESC_FORCE_PLATE = 3
-_DESC_DEVICE = 4
-_DESC_CAMERA = 5
-_DESC_ASSET = 6
-
-
-@dataclass(frozen=True)
-class RigidBodyMarkerDescription:
-    """One marker of a rigid body description.
-
-    Attributes:
-        position: Marker offset from the rigid body pivot, in m, in the streamed axes.
-        active_label: Required active label (0 for passive markers).
-        name: Marker name (NatNet 4.0+; empty before).
-    """
-
-    position: Tuple[float, float, float]
-    active_label: int = 0
-    name: str = ''
-
-
-@dataclass(frozen=True)
-class RigidBodyDescription:
-    """A rigid body of NAT_MODELDEF.
-
-    Attributes:
-        name: Asset name in Motive.
-        id: Streaming id (the id frames carry).
-        parent_id: Parent id (-1 for none).
-        offset: Pivot offset from the parent, in m.
-        markers: Marker descriptions (NatNet 3.0+).
-    """
-
-    name: str
-    id: int
-    parent_id: int = -1
-    offset: Tuple[float, float, float] = (0.0, 0.0, 0.0)
-    markers: Tuple[RigidBodyMarkerDescription, ...] = ()
-
-
-@dataclass(frozen=True)
-class MarkerSetDescription:
-    """A marker set of NAT_MODELDEF: its name and its marker names."""
-
-    name: str
-    marker_names: Tuple[str, ...] = ()
-
-
-@dataclass(frozen=True)
-class ModelDefinitions:
-    """The parts of NAT_MODELDEF this package uses.
-
-    Attributes:
-        marker_sets: Marker set descriptions.
-        rigid_bodies: Rigid body descriptions.
-        skipped: Number of other descriptions (skeletons, force plates, devices, cameras,
-            assets) that were parsed over and left out.
-    """
-
-    marker_sets: Tuple[MarkerSetDescription, ...] = ()
-    rigid_bodies: Tuple[RigidBodyDescription, ...] = ()
-    skipped: int = 0
-
-    def rigid_body_by_name(self, name: str) -> Optional[RigidBodyDescription]:
-        """The rigid body called ``name``, or None."""
-        for body in self.rigid_bodies:
-            if body.name == name:
-                return body
-        return None
-
-    def rigid_body_by_id(self, body_id: int) -> Optional[RigidBodyDescription]:
-        """The rigid body with streaming id ``body_id``, or None."""
-        for body in self.rigid_bodies:
-            if body.id == body_id:
-                return body
-        return None
-
-
-def _pack_marker_set_description(desc: MarkerSetDescription) -> bytes:
-    out = _cstring(desc.name) + _I32.pack(len(desc.marker_names))
-    for name in desc.marker_names:
-        out += _cstring(name)
-    return out
-
-
-def _pack_rigid_body_description(desc: RigidBodyDescription, version: NatNetVersion) -> bytes:
-    out = (_cstring(desc.name) + _I32.pack(int(desc.id)) + _I32.pack(int(desc.parent_id))
-           + _VEC3.pack(*desc.offset))
-    out += _I32.pack(len(desc.markers))
-    for marker in desc.markers:
-        out += _VEC3.pack(*marker.position)
-    for marker in desc.markers:
-        out += _I32.pack(int(marker.active_label))
-    if version.has_marker_names:
-        for marker in desc.markers:
-            out += _cstring(marker.name)
-    return out
-
-
-def pack_model_definitions(defs: ModelDefinitions, version) -> bytes:
-    """NAT_MODELDEF packet with the marker sets and rigid bodies of ``defs``."""
-    version = NatNetVersion.parse(version).check_supported()
-    entries = [(_DESC_MARKER_SET, _pack_marker_set_description(m)) for m in defs.marker_sets]
-    entries += [(_DESC_RIGID_BODY, _pack_rigid_body_description(b, version))
-                for b in defs.rigid_bodies]
-    payload = _I32.pack(len(entries))
-    for kind, body in entries:
-        payload += _I32.pack(kind)
-        if version.has_data_sizes:
-            payload += _I32.pack(len(body))
-        payload += body
-    return pack_packet(MessageId.NAT_MODELDEF, payload)
-
-
-def _read_marker_set_description(r: _Reader) -> MarkerSetDescription:
-    name = r.cstring('marker set name')
-    n = r.count('marker set marker count', 1)
-    return MarkerSetDescription(name, tuple(r.cstring('marker name') for _ in range(n)))
-
-
-def _read_rigid_body_description(r: _Reader, version: NatNetVersion) -> RigidBodyDescription:
-    name = r.cstring('rigid body name')
-    body_id = r.i32('rigid body id')
-    parent = r.i32('rigid body parent id')
-    offset = r.vec3('rigid body offset')
-    n = r.count('rigid body marker count', 16)
-    positions = [r.vec3('marker offset') for _ in range(n)]
-    labels = [r.i32('marker active label') for _ in range(n)]
-    names = [r.cstring('marker name') for _ in range(n)] if version.has_marker_names \
-        else [''] * n
-    markers = tuple(RigidBodyMarkerDescription(p, a, m)
-                    for p, a, m in zip(positions, labels, names))
-    return RigidBodyDescription(name, body_id, parent, offset, markers)
-
-
-def _skip_description(r: _Reader, kind: int, version: NatNetVersion):
-    """Parse over a description this package does not use (NatNet 3.x/4.0: no sizes)."""
-    if kind == _DESC_SKELETON:
-        r.cstring('skeleton name')
-        r.i32('skeleton id')
-        for _ in range(r.count('skeleton bone count', 28)):
-            _read_rigid_body_description(r, version)
-    elif kind == _DESC_FORCE_PLATE:
-        r.i32('force plate id')
-        r.cstring('force plate serial')
-        r.skip(4 * (2 + 3 + 144 + 12), 'force plate geometry')
-        r.skip(8, 'force plate types')
-        for _ in range(r.count('force plate channel count', 1)):
-            r.cstring('force plate channel name')
-    elif kind == _DESC_DEVICE:
-        r.i32('device id')
-        r.cstring('device name')
-        r.cstring('device serial')
-        r.skip(8, 'device types')
-        for _ in range(r.count('device channel count', 1)):
-            r.cstring('device channel name')
-    elif kind == _DESC_CAMERA:
-        r.cstring('camera name')
-        r.skip(28, 'camera pose')
-    else:
-        r.fail(f'unknown description type {kind}', r.pos - 4)
-
-
-def unpack_model_definitions(payload: bytes, version) -> ModelDefinitions:
-    """Parse a NAT_MODELDEF payload with the layout of ``version``.
-
-    Marker sets and rigid bodies are returned; other description types are parsed over
-    (3.x/4.0) or skipped by their byte size (4.1+) and counted in ``skipped``.
-    """
-    version = NatNetVersion.parse(version).check_supported()
-    r = _Reader(payload, what='NAT_MODELDEF')
-    n = r.count('description count', 4 + (4 if version.has_data_sizes else 0))
-    marker_sets, rigid_bodies, skipped = [], [], 0
-    for _ in range(n):
-        kind = r.i32('description type')
-        if version.has_data_sizes:
-            size = r.size('description size')
-            start = r.pos
-            if kind == _DESC_MARKER_SET:
-                marker_sets.append(_read_marker_set_description(r))
-            elif kind == _DESC_RIGID_BODY:
-                rigid_bodies.append(_read_rigid_body_description(r, version))
-            else:
-                r.skip(size, f'description type {kind}')
-                skipped += 1
-            r.end_section(f'description type {kind}', start, size)
-        elif kind == _DESC_MARKER_SET:
-            marker_sets.append(_read_marker_set_description(r))
-        elif kind == _DESC_RIGID_BODY:
-            rigid_bodies.append(_read_rigid_body_description(r, version))
-        else:
-            _skip_description(r, kind, version)
-            skipped += 1
-    if r.remaining:
-        r.fail(f'{r.remaining} trailing bytes after {n} descriptions')
-    return ModelDefinitions(tuple(marker_sets), tuple(rigid_bodies), skipped)
-
-
-# ---------------------------------------------------------------------------------------------
-# Frames
-# ---------------------------------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class RigidBodySample:
-    """One rigid body in one frame.
-
-    Attributes:
-        id: Streaming id.
-        name: Asset name, from the model definitions ('' where unknown).
-        position: Pivot position in m (axes: as streamed, or ENU after client conversion).
-        quaternion_xyzw: Orientation, body to world, as (x, y, z, w).
-        tracking_valid: Params bit 0x01: Motive tracked the body in this frame. When False the
-            pose is not a measurement and must not be used as one.
-        mean_error: Mean marker error, in m.
-    """
-
-    id: int
-    name: str
-    position: Tuple[float, float, float]
-    quaternion_xyzw: Tuple[float, float, float, float]
-    tracking_valid: bool
-    mean_error: float = 0.0
-
-
-@dataclass(frozen=True)
-class MarkerSetSample:
-    """One marker set in one frame: its name and marker positions (m)."""
-
-    name: str
-    positions: Tuple[Tuple[float, float, float], ...] = ()
-
-
-@dataclass(frozen=True)
-class MocapFrame:
-    """One NAT_FRAMEOFDATA.
-
-    Attributes:
-        frame_number: Motive frame counter.
-        timestamp_s: Motive frame timestamp, in s (double since NatNet 2.7).
-        bodies: Rigid bodies.
-        marker_sets: Marker sets (may be empty).
-        timecode: SMPTE timecode (packed), 0 when none.
-        timecode_sub: Timecode subframe.
-        camera_mid_exposure_ticks: Server clock at camera mid-exposure, ticks.
-        camera_data_received_ticks: Server clock when camera data reached Motive, ticks.
-        transmit_ticks: Server clock when the frame was sent, ticks.
-        precision_timestamp_s: Precision (PTP) timestamp, whole s (4.1+, 0 when none).
-        precision_timestamp_frac: Precision timestamp fraction (4.1+).
-        params: Frame flags (0x01 recording, 0x02 tracked models changed).
-        clock_frequency_hz: Server clock frequency from NAT_SERVERINFO (0 = unknown).
-        received_time: Receiver wall clock (the ``time.time()`` clock) when the datagram
-            arrived, in s: the kernel's receive timestamp on Linux (``SO_TIMESTAMPNS``), else
-            the time it was read; None for frames not received from a socket.
-    """
-
-    frame_number: int
-    timestamp_s: float
-    bodies: Tuple[RigidBodySample, ...] = ()
-    marker_sets: Tuple[MarkerSetSample, ...] = ()
-    timecode: int = 0
-    timecode_sub: int = 0
-    camera_mid_exposure_ticks: int = 0
-    camera_data_received_ticks: int = 0
-    transmit_ticks: int = 0
-    precision_timestamp_s: int = 0
-    precision_timestamp_frac: int = 0
-    params: int = 0
-    clock_frequency_hz: int = 0
-    received_time: Optional[float] = field(default=None, compare=False)
-
-    @property
-    def is_recording(self) -> bool:
-        """Motive is recording this frame."""
-        return bool(self.params & 0x01)
-
-    @property
-    def tracked_models_changed(self) -> bool:
-        """The list of tracked assets changed: model definitions should be requested again."""
-        return bool(self.params & 0x02)
-
-    def _ticks_to_s(self, later: int, earlier: int) -> Optional[float]:
-        if self.clock_frequency_hz <= 0 or earlier == 0 or later < earlier:
-            return None
-        return (later - earlier) / self.clock_frequency_hz
-
-    @property
-    def camera_latency_s(self) -> Optional[float]:
-        """Mid-exposure to data received by Motive, in s (None if unknown)."""
-        return self._ticks_to_s(self.camera_data_received_ticks, self.camera_mid_exposure_ticks)
-
-    @property
-    def software_latency_s(self) -> Optional[float]:
-        """Data received to transmit (Motive processing), in s (None if unknown)."""
-        return self._ticks_to_s(self.transmit_ticks, self.camera_data_received_ticks)
-
-    @property
-    def server_latency_s(self) -> Optional[float]:
-        """Mid-exposure to transmit: the latency the server adds, in s (None if unknown)."""
-        return self._ticks_to_s(self.transmit_ticks, self.camera_mid_exposure_ticks)
-
-    def body(self, key) -> Optional[RigidBodySample]:
-        """The body with this name (str) or id (int), or None."""
-        for sample in self.bodies:
-            if (isinstance(key, str) and sample.name == key) or sample.id == key:
-                return sample
-        return None
-
-
-def _section(version: NatNetVersion, count: int, body: bytes) -> bytes:
-    out = _I32.pack(count)
-    if version.has_data_sizes:
-        out += _I32.pack(len(body))
-    return out + body
-
-
-def pack_frame(frame: MocapFrame, version) -> bytes:
-    """NAT_FRAMEOFDATA packet in the layout of ``version``.
-
-    Marker sets and rigid bodies come from ``frame``; legacy markers, skeletons, assets,
-    labelled markers, force plates and devices are sent as empty data sets.
-    """
-    version = NatNetVersion.parse(version).check_supported()
-    out = bytearray(_I32.pack(int(frame.frame_number)))
-    marker_sets = b''.join(
-        _cstring(m.name) + _I32.pack(len(m.positions))
-        + b''.join(_VEC3.pack(*p) for p in m.positions) for m in frame.marker_sets)
-    out += _section(version, len(frame.marker_sets), marker_sets)
-    out += _section(version, 0, b'')  # legacy unlabelled markers
-    bodies = b''.join(
-        _RB_DATA.pack(int(b.id), *b.position, *b.quaternion_xyzw, float(b.mean_error),
-                      _TRACKING_VALID if b.tracking_valid else 0) for b in frame.bodies)
-    out += _section(version, len(frame.bodies), bodies)
-    out += _section(version, 0, b'')  # skeletons
-    if version.has_assets:
-        out += _section(version, 0, b'')
-    out += _section(version, 0, b'')  # labelled markers
-    out += _section(version, 0, b'')  # force plates
-    out += _section(version, 0, b'')  # devices
-    out += _U32.pack(int(frame.timecode)) + _U32.pack(int(frame.timecode_sub))
-    out += _F64.pack(float(frame.timestamp_s))
-    out += _U64.pack(int(frame.camera_mid_exposure_ticks))
-    out += _U64.pack(int(frame.camera_data_received_ticks))
-    out += _U64.pack(int(frame.transmit_ticks))
-    if version.has_precision_timestamp:
-        out += _U32.pack(int(frame.precision_timestamp_s))
-        out += _U32.pack(int(frame.precision_timestamp_frac))
-    out += _I16.pack(int(frame.params))
-    out += _I32.pack(0)  # end-of-data tag
-    return pack_packet(MessageId.NAT_FRAMEOFDATA, bytes(out))
-
-
-def _skip_channels(r: _Reader, what: str):
-    """Force plate / device data: id, channel count, per channel a frame count and floats."""
-    r.i32(f'{what} id')
-    for _ in range(r.count(f'{what} channel count', 4)):
-        r.skip(4 * r.count(f'{what} channel frame count', 4), f'{what} channel data')
-
-
-def unpack_frame(payload: bytes, version, clock_frequency_hz: int = 0,
-                 received_time: Optional[float] = None) -> MocapFrame:
-    """Parse a NAT_FRAMEOFDATA payload with the layout of ``version``.
-
-    Args:
-        payload: The payload (after the 4-byte header).
-        version: The bitstream version the server announced.
-        clock_frequency_hz: Server clock frequency, copied into the frame.
-        received_time: Receive time, copied into the frame.
-
-    Raises:
-        NatNetProtocolError: On truncation, impossible counts, a 4.1 data set whose size does
-            not match its content, or bytes left after the end-of-data tag.
-    """
-    version = NatNetVersion.parse(version).check_supported()
-    sized = version.has_data_sizes
-    r = _Reader(payload, what='NAT_FRAMEOFDATA')
-    frame_number = r.i32('frame number')
-
-    n = r.count('marker set count', 5)
-    size = r.size('marker set bytes') if sized else 0
-    start = r.pos
-    marker_sets = []
-    for _ in range(n):
-        name = r.cstring('marker set name')
-        m = r.count('marker count', 12)
-        marker_sets.append(MarkerSetSample(name, tuple(r.vec3('marker') for _ in range(m))))
-    if sized:
-        r.end_section('marker sets', start, size)
-
-    n = r.count('legacy marker count', 12)
-    size = r.size('legacy marker bytes') if sized else 0
-    start = r.pos
-    r.skip(12 * n, 'legacy markers')
-    if sized:
-        r.end_section('legacy markers', start, size)
-
-    n = r.count('rigid body count', _RIGID_BODY_BYTES)
-    size = r.size('rigid body bytes') if sized else 0
-    start = r.pos
-    bodies = []
-    for _ in range(n):
-        body_id, px, py, pz, qx, qy, qz, qw, error, params = r.unpack(_RB_DATA, 'rigid body')
-        bodies.append(RigidBodySample(body_id, '', (px, py, pz), (qx, qy, qz, qw),
-                                      bool(params & _TRACKING_VALID), error))
-    if sized:
-        r.end_section('rigid bodies', start, size)
-
-    n = r.count('skeleton count', 8)
-    if sized:
-        r.skip(r.size('skeleton bytes'), 'skeletons')
-    else:
-        for _ in range(n):
-            r.i32('skeleton id')
-            r.skip(_RIGID_BODY_BYTES * r.count('skeleton bone count', _RIGID_BODY_BYTES),
-                   'skeleton bones')
-
-    if version.has_assets:
-        r.count('asset count', 0)
-        r.skip(r.size('asset bytes'), 'assets')
-
-    n = r.count('labeled marker count', _LABELED_MARKER_BYTES)
-    if sized:
-        r.skip(r.size('labeled marker bytes'), 'labeled markers')
-    else:
-        r.skip(_LABELED_MARKER_BYTES * n, 'labeled markers')
-
-    for what in ('force plate', 'device'):
-        n = r.count(f'{what} count', 8)
-        if sized:
-            r.skip(r.size(f'{what} bytes'), f'{what}s')
-        else:
-            for _ in range(n):
-                _skip_channels(r, what)
-
-    timecode = r.u32('timecode')
-    timecode_sub = r.u32('timecode subframe')
-    timestamp = r.f64('timestamp')
-    mid_exposure = r.u64('camera mid-exposure timestamp')
-    data_received = r.u64('camera data received timestamp')
-    transmit = r.u64('transmit timestamp')
-    precision_s = precision_frac = 0
-    if version.has_precision_timestamp:
-        precision_s = r.u32('precision timestamp seconds')
-        precision_frac = r.u32('precision timestamp fraction')
-    params = r.i16('frame params')
-    if r.remaining not in (0, 4):
-        r.fail(f'{r.remaining} trailing bytes after the frame params (end tag is 4)')
-    if not math.isfinite(timestamp):
-        r.fail(f'non-finite timestamp {timestamp}')
-    return MocapFrame(frame_number, timestamp, tuple(bodies), tuple(marker_sets), timecode,
-                      timecode_sub, mid_exposure, data_received, transmit, precision_s,
-                      precision_frac, params, int(clock_frequency_hz), received_time)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -35,7 +35,8 @@ from scipy.spatial.transform import Rotation
 
 from ..core.errors import ParameterError
 from ..links.natnet_client import NatNetClient, NatNetConfig, NatNetConnectionError
-from ..links.natnet_protocol import (MocapFrame, yup_to_enu_position, yup_to_enu_quaternion)
+from ..links.natnet_protocol import yup_to_enu_position, yup_to_enu_quaternion
+from ..links.natnet_frames import MocapFrame
 from ..io.stamps import stamp_seconds, time_from_seconds
 from .params import ParamSpec, declare_flat
 from .executors import run_node

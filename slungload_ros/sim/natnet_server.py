@@ -27,14 +27,21 @@ import numpy as np
 
 from slungload_ros.core.errors import ParameterError
 from slungload_ros.core.params import coerce_value
-from slungload_ros.links.natnet_protocol import (
-    DEFAULT_COMMAND_PORT, DEFAULT_DATA_PORT, DEFAULT_MULTICAST_GROUP, MODELDEF_MARKER_SETS,
-    MODELDEF_RIGID_BODIES, MarkerSetDescription, MarkerSetSample, MessageId, MocapFrame,
-    ModelDefinitions, NatNetProtocolError, NatNetVersion, RigidBodyDescription,
-    RigidBodyMarkerDescription, RigidBodySample, ServerInfo, enu_to_yup_position,
-    enu_to_yup_quaternion, pack_echo_response, pack_frame, pack_model_definitions,
-    pack_response_code, pack_response_text, pack_server_info, pack_unrecognized_request,
-    unpack_connect, unpack_echo_request, unpack_packet, unpack_request, unpack_request_modeldef)
+from slungload_ros.links.natnet_protocol import (DEFAULT_COMMAND_PORT, DEFAULT_DATA_PORT,
+                                                 DEFAULT_MULTICAST_GROUP, MODELDEF_MARKER_SETS,
+                                                 MODELDEF_RIGID_BODIES, MessageId,
+                                                 NatNetProtocolError, NatNetVersion, ServerInfo,
+                                                 enu_to_yup_position, enu_to_yup_quaternion,
+                                                 pack_echo_response, pack_response_code,
+                                                 pack_response_text, pack_server_info,
+                                                 pack_unrecognized_request, unpack_connect,
+                                                 unpack_echo_request, unpack_packet,
+                                                 unpack_request, unpack_request_modeldef)
+from slungload_ros.links.natnet_frames import (MarkerSetSample, MocapFrame, RigidBodySample,
+                                               pack_frame)
+from slungload_ros.links.natnet_models import (MarkerSetDescription, ModelDefinitions,
+                                               RigidBodyDescription, RigidBodyMarkerDescription,
+                                               pack_model_definitions)
 
 __all__ = ['ServerRigidBody', 'NatNetServerConfig', 'NatNetServerStats', 'NatNetServer',
            'NatNetServerThread', 'SendHook', 'BodyPoses']

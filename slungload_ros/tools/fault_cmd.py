@@ -184,16 +184,17 @@ def natnet_strays(version: str, frame_number: int, stale_window: int, pose_now,
         foreign: How many frames come from another port.
     """
     from ..links import natnet_protocol as nn
+    from ..links import natnet_frames as nf
 
     def frame(number, quad, load):
         def body(i, p):
             # ENU -> Motive's Y-up: (x, y, z) -> (x, z, -y).
             y_up = (float(p[0]), float(p[2]), -float(p[1]))
-            return nn.RigidBodySample(i, '', y_up, (0.0, 0.0, 0.0, 1.0), True, 0.0)
-        mocap = nn.MocapFrame(frame_number=int(number),
+            return nf.RigidBodySample(i, '', y_up, (0.0, 0.0, 0.0, 1.0), True, 0.0)
+        mocap = nf.MocapFrame(frame_number=int(number),
                               bodies=(body(1, quad), body(2, load)))
         return nn.pack_packet(nn.MessageId.NAT_FRAMEOFDATA,
-                              nn.pack_frame(mocap, nn.NatNetVersion.parse(version)))
+                              nf.pack_frame(mocap, nn.NatNetVersion.parse(version)))
 
     def lower(p):
         return (p[0], p[1], p[2] - 0.5)

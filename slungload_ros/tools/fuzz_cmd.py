@@ -32,7 +32,7 @@ from typing import Callable, Dict, List, Optional, Tuple
 import numpy as np
 
 from ..core.thrust_map import ThrustMap
-from ..links import natnet_protocol as nn
+from ..links import natnet_frames as nf
 from ..links.fuzz_corpus import (MavlinkTraffic, NatNetBadPackets, mavlink_expected_counts,
                                  valid_natnet_frame)
 from ..links.mavlink_endpoint import MavlinkConfig, MavlinkEndpoint
@@ -155,7 +155,7 @@ def fuzz_natnet(count: int, seed: int, progress: Callable[[float], None]) -> dic
             last_packet = None
             while pacer.sent < count:
                 frame = valid_natnet_frame(values, number)
-                packet = nn.pack_frame(frame, version)
+                packet = nf.pack_frame(frame, version)
                 send(packet, 'data', None)
                 valid_sent += 1
                 extra = rng.randrange(4)
@@ -167,12 +167,12 @@ def fuzz_natnet(count: int, seed: int, progress: Callable[[float], None]) -> dic
                     elif k == 0 and extra == 1:
                         # The next frame's number, from a process on this host or another.
                         sender = rng.choice(['local', 'foreign'])
-                        send(nn.pack_frame(valid_natnet_frame(values, number + 1), version),
+                        send(nf.pack_frame(valid_natnet_frame(values, number + 1), version),
                              sender,
                              'dropped_wrong_port' if sender == 'local' else 'dropped_foreign')
                     elif k == 0 and extra == 2:
                         jump = rng.choice([900, 5000, -1500, -90000])
-                        send(nn.pack_frame(valid_natnet_frame(values, number + jump), version),
+                        send(nf.pack_frame(valid_natnet_frame(values, number + jump), version),
                              'data', 'dropped_unconfirmed')
                     else:
                         datagram, counter, channel = bad.draw(packet, every_kind=True)
