@@ -60,6 +60,9 @@ def register(subparsers) -> None:
                    help='--inject heartbeat: how many forged HEARTBEATs (default 10)')
     p.add_argument('--settle-timeout', type=float, default=40.0, metavar='S',
                    help='--kill: the vehicle must be disarmed on the floor within this [s]')
+    p.add_argument('--max-dip', type=float, default=0.02, metavar='M',
+                   help='--inject: fail when the true altitude dips more than this below '
+                   'where it was before the injection [m]')
     p.set_defaults(func=lambda args: fly_cmd.run(args, FaultPlan.from_args(args)))
 
 
@@ -190,10 +193,9 @@ def natnet_strays(version: str, frame_number: int, stale_window: int, pose_now,
             # ENU -> Motive's Y-up: (x, y, z) -> (x, z, -y).
             y_up = (float(p[0]), float(p[2]), -float(p[1]))
             return nn.RigidBodySample(i, '', y_up, (0.0, 0.0, 0.0, 1.0), True, 0.0)
-        mocap = nn.MocapFrame(frame_number=int(number),
+        mocap = nn.MocapFrame(frame_number=int(number), timestamp_s=number / 50.0,
                               bodies=(body(1, quad), body(2, load)))
-        return nn.pack_packet(nn.MessageId.NAT_FRAMEOFDATA,
-                              nn.pack_frame(mocap, nn.NatNetVersion.parse(version)))
+        return nn.pack_frame(mocap, nn.NatNetVersion.parse(version))
 
     def lower(p):
         return (p[0], p[1], p[2] - 0.5)
@@ -300,8 +302,69 @@ def _inject_heartbeats(fault: FaultPlan, args) -> None:
                     f'{src[0]}:{src[1]} to {host}:{port}')
 
 
+def send_spoofed(packets: Sequence[bytes], source: Tuple[str, int],
+                 target: Tuple[str, int]) -> None:
+    """Send UDP datagrams that carry ``source`` as their sender (a raw IPv4 socket).
+
+    This is what a stranger on the network can do to a NatNet client: on loopback no other
+    process can bind the server's port, so only a forged source address reaches the
+    client's frame-number rules at all. Needs CAP_NET_RAW (root).
+
+    Raises:
+        FaultError: Without the privilege.
+    """
+    import struct
+    try:
+        sock = socket.socket(socket.AF_INET, socket.SOCK_RAW, socket.IPPROTO_RAW)
+    except PermissionError as exc:
+        raise FaultError(f'--inject natnet forges the server\'s address with a raw socket, '
+                         f'which needs CAP_NET_RAW (root): {exc}') from None
+    src_ip, dst_ip = socket.inet_aton(source[0]), socket.inet_aton(target[0])
+    with sock:
+        for data in packets:
+            udp = struct.pack('!HHHH', source[1], target[1], 8 + len(data), 0) + data
+            # IPv4 header: the kernel fills in the checksum and the id; UDP's checksum 0 is
+            # "none" on IPv4.
+            ip = struct.pack('!BBHHHBBH4s4s', 0x45, 0, 20 + len(udp), 0, 0, 64,
+                             socket.IPPROTO_UDP, 0, src_ip, dst_ip)
+            sock.sendto(ip + udp, (target[0], 0))
+
+
+def _diag(rec: FlightRecord, suffix: str) -> Dict[str, str]:
+    return next((v for name, v in rec.diagnostic_values.items() if name.endswith(suffix)), {})
+
+
 def _inject_natnet(fault: FaultPlan, probe, args) -> None:
-    raise FaultError('--inject natnet is not available in this build')
+    from ..links.natnet_client import _STALE_WINDOW
+    rec = probe.snapshot()
+    sim, bridge = _diag(rec, ': sim'), _diag(rec, ': mocap')
+    clients = [a for a in sim.get('natnet_client_addresses', '').split(',') if a]
+    if not clients or not sim.get('natnet_frame_number'):
+        raise FaultError('--inject natnet: the simulator reports no unicast NatNet client '
+                         'yet (its /diagnostics natnet_client_addresses)')
+    host, port = clients[0].rsplit(':', 1)
+    target = (host, int(port))
+    src_port = bridge.get('natnet_data_source_port', '')
+    if not src_port.isdigit():
+        raise FaultError('--inject natnet: the mocap bridge reports no data source port '
+                         'yet (its /diagnostics natnet_data_source_port)')
+    if not rec.truth:
+        raise FaultError('--inject natnet: no ground truth received yet')
+    quad_now = rec.truth[-1][1]
+    cable = 1.12
+    load_now = (quad_now[0], quad_now[1], quad_now[2] - cable)
+    quad_old = rec.truth[0][1]
+    load_old = (quad_old[0] + 0.3, quad_old[1], quad_old[2] - 0.05)
+    packets = natnet_strays(sim['natnet_version'], int(sim['natnet_frame_number']),
+                            _STALE_WINDOW, (quad_now, load_now), (quad_old, load_old))
+    spoofed = [p for label, p in packets if label != 'foreign']
+    foreign = [p for label, p in packets if label == 'foreign']
+    server = (host, int(src_port))
+    send_spoofed(spoofed, server, target)
+    src = send_from_new_port(foreign, target, gap_s=0.002)
+    fault.detail = (f'to {host}:{port}: a replayed frame ({_STALE_WINDOW + 500} frames old, '
+                    f'the take-off pose) and a frame renumbered +900, both forged from the '
+                    f'server\'s {host}:{src_port}; {len(foreign)} frames from {src[0]}:{src[1]}')
 
 
 def judge_fault(fault: FaultPlan, rec: FlightRecord, log_dir: str,
@@ -331,4 +394,22 @@ def judge_fault(fault: FaultPlan, rec: FlightRecord, log_dir: str,
         return out, ''
     out['altitude_dip_m'] = altitude_dip(rec, fault.applied_at)
     out['reasons'] = reasons
+    # What each defence counted: the NatNet client's drops, the estimator's gate, the
+    # MAVLink endpoint's foreign and unconfirmed HEARTBEATs.
+    bridge, est, mav = _diag(rec, ': mocap'), _diag(rec, ': filter'), _diag(rec, ': mavlink')
+    out['counted'] = {k: v for k, v in {
+        'natnet_dropped_wrong_port': bridge.get('natnet_dropped_wrong_port'),
+        'natnet_dropped_unconfirmed': bridge.get('natnet_dropped_unconfirmed'),
+        'natnet_dropped_stale': bridge.get('natnet_dropped_stale'),
+        'natnet_dropped_foreign': bridge.get('natnet_dropped_foreign'),
+        'natnet_dropped_malformed': bridge.get('natnet_dropped_malformed'),
+        'estimator_rejected_gate': est.get('rejected_gate'),
+        'mavlink_rx_wrong_endpoint': mav.get('rx_wrong_endpoint'),
+        'mavlink_rx_unsigned_rejected': mav.get('rx_unsigned_rejected'),
+        'mavlink_heartbeat_unconfirmed': mav.get('heartbeat_unconfirmed'),
+    }.items() if v is not None}
+    dip = out['altitude_dip_m']
+    if dip is not None and dip > args.max_dip:
+        return out, (f'the true altitude dipped {dip * 100:.1f} cm after the injection '
+                     f'(limit --max-dip {args.max_dip:g} m)')
     return out, ''
