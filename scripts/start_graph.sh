@@ -39,6 +39,11 @@ case "$CONTROLLER" in
 esac
 [ -n "$CONTROLLER" ] && SETS+=(--set "controller.type=$CONTROLLER")
 
+# Every node of the graph runs on this machine (the wire links to Motive and the vehicle are
+# UDP, not DDS), so DDS discovery stays on the loopback unless the caller opens it, e.g. for
+# RViz on another computer (msg_docs/topics.md, "DDS on a lab network").
+export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+
 HERE="$(cd "$(dirname "$0")" && pwd)"
 PYTHON="${PYTHON:-$(command -v python3 || command -v python)}"
 # A source checkout (scripts/ next to slungload_ros/) imports the package from the tree.
@@ -94,3 +99,4 @@ for node in "${NODES[@]}"; do
   echo "started $node (pid $pid, log $LOG_DIR/$node.log)"
 done
 echo "graph${NS:+ /$NS} started ($LAUNCH); PIDs in $PID_FILE; stop with: $HERE/stop_graph.sh --log-dir $LOG_DIR"
+echo "DDS discovery: ROS_AUTOMATIC_DISCOVERY_RANGE=$ROS_AUTOMATIC_DISCOVERY_RANGE (clients on this machine find the graph either way)"

@@ -507,6 +507,9 @@ def run(args, fault=None) -> int:
         rec = graph_specs(log_dir, args.ns, {'output': bag, **rec_ov}, None,
                           nodes=('recorder',), files=files)
         specs = rec + specs
+    # The simulated flight runs every participant on this machine: discovery stays on the
+    # loopback unless the caller chose otherwise (the probe, in this process, reads it too).
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     graph = Graph(specs, log_dir, env={'ROS_DOMAIN_ID': str(domain)}, launcher=args.launcher)
     with _TerminationSignals():
         return _run_graph(args, t0, progress, plan, domain, log_dir, bag, graph, fault)
