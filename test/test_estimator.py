@@ -198,3 +198,22 @@ def test_health_limits_are_checked(params):
     bad = dict(params, **{'estimator.measured_age_s': 0.6, 'estimator.max_prediction_s': 0.5})
     with pytest.raises(ParameterError, match='measured_age_s'):
         EstimatorParams.from_params(bad)
+
+
+def test_a_stall_of_the_filter_itself_is_not_a_lost_motion_capture(vehicle, setup):
+    _, ep = setup
+    kf = _hover_filter(vehicle, ep)
+    _hover_steps(kf, vehicle, 0.0, 2.0)
+    # The estimator's process did not run for 0.6 s (longer than max_prediction_s): the
+    # first step after it has no correction, but the frames of the stall may be queued.
+    kf.add_measurement(ATTITUDE, 2.6, [0.0, 0.0])
+    est = kf.step(2.6, vehicle.u_eq)
+    assert est.health == 'predicting' and est.mocap_age_s > ep.max_prediction_s
+    # Motion capture really gone: lost one max_prediction_s after the resume.
+    for k in range(1, 60):
+        t = 2.6 + k * 0.01
+        kf.add_measurement(ATTITUDE, t, [0.0, 0.0])
+        est = kf.step(t, vehicle.u_eq)
+        if est.health == 'lost':
+            break
+    assert est.health == 'lost' and t - 2.6 == pytest.approx(ep.max_prediction_s, abs=0.011)

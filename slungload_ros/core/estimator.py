@@ -156,6 +156,7 @@ class DualRateKalman:
         # Measurement time of the newest motion-capture pose used in a correction.
         self._mocap_used_stamp = stamp if xi0 is not None else -np.inf
         self._pending_mocap_stamp = -np.inf
+        self._resumed_at = -np.inf
         self._nis = {MOCAP: [0, 0.0], ATTITUDE: [0, 0.0]}
         self._sq = {MOCAP: np.zeros(5), ATTITUDE: np.zeros(2)}
         self.initialised = xi0 is not None
@@ -238,11 +239,17 @@ class DualRateKalman:
             else float('inf')
 
     def health(self, now: Optional[float] = None) -> str:
-        """MEASURED, PREDICTING or LOST at filter time ``now`` (default: the last step)."""
-        age = self.mocap_age(now)
-        if age <= self.params.measured_age_s:
+        """MEASURED, PREDICTING or LOST at filter time ``now`` (default: the last step).
+
+        After a stall of the filter itself (no step for longer than ``measured_age_s``: the
+        estimator's process did not run, and the frames of that time may still be queued),
+        the age counts from the resume, as the mission and controller count theirs: a paused
+        estimator is not a lost motion capture.
+        """
+        t = self.stamp if now is None else now
+        if self.mocap_age(t) <= self.params.measured_age_s:
             return MEASURED
-        if age <= self.params.max_prediction_s:
+        if t - max(self._mocap_used_stamp, self._resumed_at) <= self.params.max_prediction_s:
             return PREDICTING
         return LOST
 
@@ -325,6 +332,8 @@ class DualRateKalman:
 
     def step(self, stamp: float, u_applied) -> StateEstimate:
         """Predict with the input applied since the last step, then correct with what is new."""
+        if self.initialised and stamp - self.stamp > self.params.measured_age_s:
+            self._resumed_at = stamp
         self.stamp = stamp
         self.predict(u_applied)
         m, a = self.correct()
