@@ -41,7 +41,7 @@ setup(
         ('share/' + package_name + '/msg_docs', glob('msg_docs/*.md')),
         ('share/' + package_name + '/scripts', glob('scripts/*.sh')),
     ],
-    package_data={package_name: ['data/*.csv', 'data/*.yaml']},
+    package_data={package_name: ['data/*.csv', 'data/*.yaml', 'params/schema/*.yaml']},
     install_requires=[
         'setuptools',
         'numpy',

@@ -1,0 +1,169 @@
+# Parameter schema, group 'controller' (generate_parameter_library layout; slungload_ros/params/schema.py).
+controller:
+  controller:
+    type:
+      type: string
+      default_value: mpc_du
+      description: 'Formulation: lqi, mpc_i or mpc_du (the estimator adds disturbance states for mpc_du)'
+      validation:
+        one_of<>: [[lqi, mpc_i, mpc_du]]
+    feedback:
+      type: string
+      default_value: error
+      description: error (xi - xi_ref, Eq. 3-9) or position (xi)
+      validation:
+        one_of<>: [[error, position]]
+    horizon:
+      type: int
+      default_value: 20
+      description: MPC horizon N [steps]
+      validation:
+        bounds<>: [1, 200]
+    discretisation:
+      type: string
+      default_value: zoh
+      description: zoh (exact) or euler (the thesis's I + Ts Ac)
+      validation:
+        one_of<>: [[zoh, euler]]
+    q_diag:
+      type: double_array
+      default_value: [50.0, 50.0, 10.0, 100.0, 100.0, 1.0, 1.0, 1.0, 10.0, 10.0, 0.001, 0.001, 0.001,
+        0.001]
+      description: State weight Q diagonal (14) or matrix (196)
+    r_diag:
+      type: double_array
+      default_value: [1.0, 10000.0, 10000.0]
+      description: Input weight R diagonal (3) or matrix (9)
+    qi_diag:
+      type: double_array
+      default_value: [0.001, 0.001, 0.001]
+      description: Integral weight Qi diagonal (3) or matrix (9)
+    qu_diag:
+      type: double_array
+      default_value: [0.0, 1000.0, 1000.0]
+      description: MPC-du weight on the input states (3) or matrix (9)
+    du_constraint:
+      type: string
+      default_value: soft
+      description: 'MPC-du bounds: soft (exact penalty) or first_step (thesis)'
+      validation:
+        one_of<>: [[soft, first_step]]
+    slack_weight:
+      type: double
+      default_value: 10000.0
+      description: Exact-penalty weight rho of the soft MPC-du slack
+      validation:
+        bounds<>: [1.0e-09, 1000000000000.0]
+    du_max:
+      type: double_array
+      default_value: [0.0, 0.0, 0.0]
+      description: Slew bound on |du| per step (3 values, 0 = none)
+    shaping:
+      max_speed_mps:
+        type: double
+        default_value: 1.0
+        description: Peak speed of the minimum-jerk set-point path to each new target (0 = no limit)
+          [m/s]
+        validation:
+          bounds<>: [0.0, 100.0]
+      max_accel_mps2:
+        type: double
+        default_value: 1.2
+        description: 'Peak acceleration of the minimum-jerk set-point path (0 = no limit; both 0: steps)
+          [m/s^2]'
+        validation:
+          bounds<>: [0.0, 100.0]
+    integral_hold:
+      zone_m:
+        type: double
+        default_value: 0.05
+        description: 'LQI/MPC-I: an axis whose set point moved integrates again once within this of it
+          (0 = off, the thesis) [m]'
+        validation:
+          bounds<>: [0.0, 10.0]
+      max_hold_s:
+        type: double
+        default_value: 3.0
+        description: 'LQI/MPC-I: integration resumes at the latest this long after the set point stopped
+          [s]'
+        validation:
+          bounds<>: [0.001, 60.0]
+  solver:
+    eps_abs:
+      type: double
+      default_value: 1.0e-06
+      description: ProxSuite absolute tolerance
+      validation:
+        bounds<>: [1.0e-15, 1.0]
+    max_iter:
+      type: int
+      default_value: 200
+      description: ProxSuite iteration limit
+      validation:
+        bounds<>: [1, 100000]
+    time_budget_ms:
+      type: double
+      default_value: 8.0
+      description: A solve using more CPU time is counted as an overrun (solver diagnostics WARN); its
+        solution is still used [ms]
+      validation:
+        bounds<>: [0.001, 1000.0]
+    warm_start:
+      type: bool
+      default_value: true
+      description: Warm-start each solve from the shifted previous solution
+  hover_law:
+    kp_z:
+      type: double
+      default_value: 4.0
+      description: Hover law altitude gain [N/m]
+      validation:
+        bounds<>: [1.0e-06, 1000.0]
+    ki_z:
+      type: double
+      default_value: 1.0
+      description: Hover law altitude integral gain [N/(m s)]
+      validation:
+        bounds<>: [0.0, 1000.0]
+    kd_z:
+      type: double
+      default_value: 3.0
+      description: Hover law vertical velocity damping [N s/m]
+      validation:
+        bounds<>: [1.0e-06, 1000.0]
+    i_limit_n:
+      type: double
+      default_value: 1.0
+      description: Hover law |integral contribution| bound (anti-windup) [N]
+      validation:
+        bounds<>: [0.0, 100.0]
+    kp_xy:
+      type: double
+      default_value: 0.1
+      description: Hover law tilt per metre of position error [rad/m]
+      validation:
+        bounds<>: [0.0, 10.0]
+    kd_xy:
+      type: double
+      default_value: 0.15
+      description: Hover law tilt per m/s of velocity [rad s/m]
+      validation:
+        bounds<>: [0.0, 10.0]
+    k_swing_rate:
+      type: double
+      default_value: 0.05
+      description: Hover law swing-rate damping [rad per rad/s]
+      validation:
+        bounds<>: [-10.0, 10.0]
+    k_swing_angle:
+      type: double
+      default_value: 0.2
+      description: Hover law swing-angle phase lead [rad per rad]
+      validation:
+        bounds<>: [-10.0, 10.0]
+    max_angle_rad:
+      type: double
+      default_value: 0.0872664626
+      description: Hover law tilt bound (bounds.angle_max_rad also applies) [rad]
+      validation:
+        bounds<>: [0.0001, 1.5708]

@@ -1,0 +1,107 @@
+# Parameter schema, group 'evaluate' (generate_parameter_library layout; slungload_ros/params/schema.py).
+evaluate:
+  evaluate:
+    plant_hz:
+      type: double
+      default_value: 1000.0
+      description: RK4 integration rate of the nonlinear plant [Hz]
+      validation:
+        bounds<>: [1.0, 1000000.0]
+    mocap_noise_m:
+      type: double
+      default_value: 0.001
+      description: std of each mocap marker position [m]
+      validation:
+        bounds<>: [0.0, 1.0]
+    attitude_noise_rad:
+      type: double
+      default_value: 0.001
+      description: std of roll/pitch telemetry [rad]
+      validation:
+        bounds<>: [0.0, 1.0]
+    seed:
+      type: int
+      default_value: 1
+      description: noise random seed
+      validation:
+        bounds<>: [0, 2147483647]
+    mass_mismatch:
+      type: double
+      default_value: 0.1
+      description: plant quadrotor mass = (1 + this) * model mass
+      validation:
+        bounds<>: [-0.9, 10.0]
+    step:
+      start_m:
+        type: double_array
+        default_value: [0.0, 0.0, 1.0]
+        description: 'step scenario: start position of the quadrotor, world [m]'
+        validation:
+          fixed_size<>: [3]
+      step_m:
+        type: double_array
+        default_value: [1.0, 1.0, 0.0]
+        description: 'step scenario: reference step added to the start [m]'
+        validation:
+          fixed_size<>: [3]
+      theta_l0_rad:
+        type: double
+        default_value: 0.3141592654
+        description: 'step scenario: initial swing theta_L [rad]'
+        validation:
+          bounds<>: [-1.5708, 1.5708]
+      phi_l0_rad:
+        type: double
+        default_value: -0.3141592654
+        description: 'step scenario: initial swing phi_L [rad]'
+        validation:
+          bounds<>: [-1.5708, 1.5708]
+      t_step_s:
+        type: double
+        default_value: 0.0
+        description: 'step scenario: time of the step [s]'
+        validation:
+          bounds<>: [0.0, 10000.0]
+      duration_s:
+        type: double
+        default_value: 30.0
+        description: 'step scenario: simulated time [s]'
+        validation:
+          bounds<>: [0.01, 100000.0]
+    disturbance:
+      start_m:
+        type: double_array
+        default_value: [0.0, 0.0, 1.0]
+        description: 'disturbance scenario: start and held position [m]'
+        validation:
+          fixed_size<>: [3]
+      ramp_start_s:
+        type: double
+        default_value: 5.0
+        description: 'disturbance scenario: ramp on phi_ref begins [s]'
+        validation:
+          bounds<>: [0.0, 10000.0]
+      ramp_end_s:
+        type: double
+        default_value: 15.0
+        description: '... reaches its amplitude [s]'
+        validation:
+          bounds<>: [0.0, 10000.0]
+      off_s:
+        type: double
+        default_value: 20.0
+        description: '... and is removed [s]'
+        validation:
+          bounds<>: [0.0, 10000.0]
+      amplitude_rad:
+        type: double
+        default_value: 0.0349066
+        description: ramp amplitude on phi_ref [rad]
+        validation:
+          bounds<>: [-1.0, 1.0]
+      duration_s:
+        type: double
+        default_value: 40.0
+        description: 'disturbance scenario: simulated time [s]'
+        validation:
+          bounds<>: [0.01, 100000.0]
