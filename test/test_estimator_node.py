@@ -332,9 +332,8 @@ def test_a_vehicle_standing_at_idle_thrust_is_estimated_at_rest(rig):
 def test_parameter_helpers_convert_values_and_describe_every_key(ros):
     from array import array
     from rclpy.parameter import Parameter
-    from slungload_ros.nodes import controller_node, estimator_node, mission_node
-    from slungload_ros.nodes.params import (PARAMETERS, load_defaults,
-                                            parameter_value_to_python, to_python)
+    from slungload_ros.nodes.params import parameter_value_to_python, to_python
+    from slungload_ros.params import load_schema
     cases = [1.5, 3, True, 'map', [1.0, 2.5], [1, 2], [True, False], ['a', 'b']]
     for v in cases:
         pv = Parameter('x', value=v).get_parameter_value()
@@ -344,11 +343,10 @@ def test_parameter_helpers_convert_values_and_describe_every_key(ros):
             assert all(type(a) is type(b) for a, b in zip(out, v))
     assert to_python(array('d', [1.0, 2.0])) == [1.0, 2.0]
     assert to_python(np.array([1.0, 2.0])) == [1.0, 2.0]
-    for mod in (estimator_node, controller_node, mission_node):
-        keys = load_defaults(mod.SOURCES, mod.PREFIXES)
-        missing = sorted(k for k in keys if k not in PARAMETERS)
-        assert not missing, f'{mod.__name__}: no description for {missing}'
-        assert all(PARAMETERS[k].description for k in keys)
+    schema = load_schema()
+    for node in ('estimator', 'controller', 'mission'):
+        keys = schema.node(node).keys
+        assert not [k for k in keys if not schema.defs[k].description], node
 
 
 def test_diagnostic_thresholds_change_at_run_time_the_rest_does_not(rig):

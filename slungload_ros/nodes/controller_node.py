@@ -47,20 +47,13 @@ from ..core.upstream_watch import UpstreamWatch, WatchLimits
 from .estimator_node import ns_to_time, stamp_ns
 from .graph_diagnostics import (ERROR, OK, WARN, DiagnosticThresholds, RateMeter, above_level,
                                 make_array, make_status, rate_level, ratio_level, worst)
-from .params import declare_flat, load_defaults, reject_runtime_changes
+from .params import declare_from_schema, reject_runtime_changes, static_keys
 from .executors import run_node
 from .msg_layout import COMMAND_NAMES, SOLVER_NAMES, STATE_FIELDS
 from .qos import EVENTS, LATCHED, STREAM
 
 __all__ = ['ControllerNode', 'SOLVER_NAMES', 'PHASES', 'PENDING', 'mode_for', 'main']
 
-SOURCES = (('vehicle.yaml', 'controller'), ('controller.yaml', 'controller'),
-           ('mission.yaml', 'controller'))
-PREFIXES = ('vehicle.', 'attitude.', 'bounds.', 'rates.control_hz', 'thrust_map.',
-            'controller.', 'solver.', 'frames.world', 'freshness.estimate_timeout_s',
-            'freshness.mission_timeout_s', 'flight.',
-            'landing.', 'hover_law.', 'diagnostics.period_s', 'diagnostics.rate_',
-            'diagnostics.rejected_', 'diagnostics.solver_', 'diagnostics.fallback_')
 #: control/solver's set point under every law but tracking (read only, never modified).
 _NO_SET_POINT = np.full(3, np.nan)
 _LAW_CODE = {'idle': LAW_IDLE, 'hover': LAW_HOVER, 'land': LAW_LAND, 'open_loop': LAW_LAND,
@@ -94,8 +87,10 @@ class ControllerNode(Node):
     """Flight-law node. Keyword arguments go to :class:`rclpy.node.Node`."""
 
     def __init__(self, **kwargs):
-        super().__init__('controller', **kwargs)
-        self.params = declare_flat(self, load_defaults(SOURCES, PREFIXES))
+        super().__init__('controller', automatically_declare_parameters_from_overrides=True,
+                         **kwargs)
+        self._cli_args = kwargs.get('cli_args')
+        self.params = declare_from_schema(self, 'controller', cli_args=self._cli_args)
         p = self.params
         self.vehicle = VehicleParams.from_params(p)
         self.cp = ControllerParams.from_params(p)
@@ -163,8 +158,7 @@ class ControllerNode(Node):
         self.create_timer(self.ts, self._on_watchdog, callback_group=self._ctrl_group)
         th = DiagnosticThresholds.from_params(p)
         self.create_timer(th.period_s, self._on_diagnostics, callback_group=self._diag_group)
-        reject_runtime_changes(self, self.params, dynamic_prefixes=('diagnostics.',),
-                               static=('diagnostics.period_s',))
+        reject_runtime_changes(self, static_keys('controller'))
         self.get_logger().info(f'controller: {self.cp.kind} ({self.cp.feedback} feedback), '
                                f'N {self.cp.horizon}, Ts {self.ts * 1e3:.1f} ms')
 

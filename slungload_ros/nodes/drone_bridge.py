@@ -22,7 +22,7 @@ services, which run in their own reentrant callback group on a multi-threaded ex
 Details in msg_docs/bridges.md.
 """
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 import math
 import threading
 import time
@@ -38,11 +38,10 @@ from std_srvs.srv import Trigger
 
 from ..core.errors import ParameterError
 from ..core.thrust_map import ThrustMap
-from ..links.mavlink_endpoint import (ARDUPILOT_THRUST_MODES, PROFILES, AttitudeSample,
-                                      AttitudeSetpoint, CommandResult, MavlinkConfig,
-                                      MavlinkEndpoint)
+from ..links.mavlink_endpoint import (AttitudeSample, AttitudeSetpoint, CommandResult,
+                                      MavlinkConfig, MavlinkEndpoint)
 from ..links.mavlink_safety import command_loss_reason, land_and_confirm, unsigned_link_warning
-from .params import ParamSpec, declare_flat
+from .params import declare_from_schema, reject_runtime_changes, static_keys
 from .executors import GraphExecutor, InlineCallbackGroup, run_node
 from .msg_layout import COMMAND_NAMES
 from .qos import EVENTS, LATCHED, STREAM
@@ -52,78 +51,6 @@ __all__ = ['DroneBridge', 'StampedEndpoint', 'CommandCounters', 'COMMAND_NAMES',
 
 
 _OK, _WARN, _ERROR = 0, 1, 2
-
-_MAVLINK_DESCRIPTIONS = {
-    'url': 'udpin:HOST:PORT binds and replies to the vehicle; udpout:HOST:PORT sends there',
-    'source_system': 'own MAVLink system id (ground station)',
-    'source_component': 'own MAVLink component id',
-    'target_system': "the vehicle's system id; other systems are dropped and counted",
-    'target_component': "the autopilot's component id; 0 accepts every component",
-    'profile': 'px4 | ardupilot | generic: offboard mode entry and thrust meaning',
-    'attitude_rate_hz': 'ATTITUDE rate requested from the vehicle [Hz]',
-    'setpoint_rate_hz': 'SET_ATTITUDE_TARGET keep-alive stream rate [Hz]',
-    'heartbeat_rate_hz': 'own HEARTBEAT rate [Hz]',
-    'command_timeout_s': 'wait for COMMAND_ACK per attempt [s]',
-    'command_retries': 'command re-sends after a timeout',
-    'signing_key_file': "MAVLink 2 signing key file (32 raw bytes or 64 hex digits); '' = off",
-    'signing_link_id': 'link id of own signatures',
-    'ardupilot_thrust_mode': 'thrust (GUID_OPTIONS bit 3) | climb_rate (0.5 = hold)',
-    'climb_rate_hover_thrust_n': 'hover thrust mapped to 0.5 in climb_rate mode [N]',
-    'climb_rate_span_n': 'thrust error mapped to full climb/descent in climb_rate mode [N]',
-    'offboard_warmup_s': 'stream this long before asking PX4 for OFFBOARD [s]',
-    'setpoint_timeout_s': 'stop streaming a setpoint older than this; 0 = never [s]',
-    'heartbeat_timeout_s': 'vehicle counts as connected while its heartbeat is younger, and '
-                           'the locked vehicle address must be silent this long before '
-                           'another may replace it [s]',
-    'vehicle_address': "'' learns the vehicle's address from the first accepted message and "
-                       "locks it; 'HOST:PORT' pins it (udpin only)",
-    'heartbeat_confirm': 'consecutive HEARTBEATs that must agree before an unexpected change '
-                         'of armed/mode is adopted; 1 is used with signing on',
-}
-#: Ranges of the numeric mavlink.* parameters that have a fixed one.
-_MAVLINK_RANGES = {'heartbeat_confirm': (1, 10), 'command_retries': (0, 10)}
-
-# key: (default, description, range, read_only)
-_OWN_PARAMS = {
-    'thrust_map.coefficients': ([-71.2, 1751.0, -497.5],
-                                'Eq. 4-1 polynomial N -> autopilot units, highest power first',
-                                None, True),
-    'thrust_map.scale_max': (9600.0, 'autopilot units at full thrust', (1e-9, 1e9), True),
-    'thrust_map.f_range_n': ([0.4, 8.0], 'thrust range [N] where the map is valid', None, True),
-    'bounds.thrust_min_n': (0.4, 'commands are clamped to >= this; idle thrust [N]',
-                            (0.0, 100.0), False),
-    'bounds.thrust_max_n': (8.0, 'commands are clamped to <= this [N]', (0.0, 100.0), False),
-    'bounds.angle_max_rad': (0.0872664626, '|phi_ref|, |theta_ref| are clamped to this [rad]',
-                             (0.0, 1.5707963268), False),
-    'vehicle.yaw_rad': (0.0, 'held heading of the idle setpoint, ENU [rad]',
-                        (-math.pi, math.pi), True),
-    'rates.attitude_hz': (500.0, 'expected drone/attitude rate for /diagnostics [Hz]',
-                          (0.1, 2000.0), False),
-    'bridge.arm_timeout_s': (3.0, 'drone/arm gives up after the warm-up plus this [s]',
-                             (0.1, 60.0), False),
-    'bridge.idle_hold_s': (2.0, 'after arming, hold idle thrust until the first command, for at '
-                           'most this long [s]', (0.0, 60.0), False),
-    'bridge.sys_status_rate_hz': (2.0, 'SYS_STATUS rate requested (battery) [Hz]',
-                                  (0.0, 100.0), True),
-    'bridge.stream_request_period_s': (2.0, 'retry period of the telemetry stream requests [s]',
-                                       (0.1, 60.0), True),
-    'bridge.land_confirm_timeout_s': (5.0, 'drone/land (and the command-loss watchdog) waits '
-                                      'this long after the ACK for a HEARTBEAT reporting the '
-                                      'land mode [s]', (0.1, 60.0), False),
-    'bridge.command_loss_s': (0.3, 'armed in offboard and streaming, no valid '
-                              'control/attitude_thrust for this long after the idle hold: '
-                              'ask the autopilot to land [s]', (0.05, 10.0), False),
-    'status.attitude_timeout_s': (0.5, 'drone/status WARN when ATTITUDE is older [s]',
-                                  (0.0, 60.0), False),
-    'status.battery_warn_pct': (20, 'drone/status WARN below this remaining charge [%]',
-                                (0, 100), False),
-    'status.period_s': (0.1, 'drone/status is republished at least this often, with '
-                        'attitude_age_s, so the mission can watch telemetry without the '
-                        '500 Hz stream [s]', (0.02, 10.0), True),
-    'diagnostics.period_s': (1.0, '/diagnostics period [s]', (0.05, 60.0), True),
-    'diagnostics.rate_warn_ratio': (0.8, 'WARN when the ATTITUDE rate < ratio * '
-                                    'rates.attitude_hz', (0.0, 1.0), False),
-}
 
 
 def stamp_to_ms(stamp: TimeMsg) -> int:
@@ -260,7 +187,9 @@ class DroneBridge(Node):
     """
 
     def __init__(self, node_name: str = 'drone_bridge', **kwargs):
-        super().__init__(node_name, **kwargs)
+        super().__init__(node_name, automatically_declare_parameters_from_overrides=True,
+                         **kwargs)
+        self._cli_args = kwargs.get('cli_args')
         p = self._declare()
         self._check_bounds(p)
         self._params = p
@@ -329,24 +258,11 @@ class DroneBridge(Node):
     # ---- parameters --------------------------------------------------------------------
 
     def _declare(self) -> dict:
-        """Declare every parameter (descriptions, ranges, read-only) and return the values.
-
-        Through :func:`~slungload_ros.nodes.params.declare_flat`, so an integer given for a
-        double parameter is taken as a double, as in the other nodes.
-        """
-        defaults, table = {}, {}
-        choices = {'profile': PROFILES, 'ardupilot_thrust_mode': ARDUPILOT_THRUST_MODES}
-        for f in fields(MavlinkConfig):
-            key = 'mavlink.' + f.name
-            defaults[key] = f.default
-            lo, hi = _MAVLINK_RANGES.get(f.name, (None, None))
-            table[key] = ParamSpec(_MAVLINK_DESCRIPTIONS.get(f.name, f.name), lo, hi,
-                                   read_only=True, choices=choices.get(f.name, ()))
-        for key, (default, text, rng, read_only) in _OWN_PARAMS.items():
-            defaults[key] = default
-            table[key] = ParamSpec(text, rng[0] if rng else None, rng[1] if rng else None,
-                                   read_only=read_only)
-        return declare_flat(self, defaults, table)
+        """Declare every parameter from the schema (descriptions, ranges, read-only) and
+        return the values; an integer given for a double is taken as a double."""
+        p = declare_from_schema(self, 'drone_bridge', cli_args=self._cli_args)
+        reject_runtime_changes(self, static_keys('drone_bridge'))
+        return p
 
     @staticmethod
     def _check_bounds(p: dict) -> None:

@@ -46,7 +46,7 @@ from ..core.params import EstimatorParams, VehicleParams, default_config_dir, ra
 from ..links.attitude_frames import AttitudeError, quaternion_to_matrix
 from .graph_diagnostics import (ERROR, OK, WARN, DiagnosticThresholds, RateMeter, above_level,
                                 make_array, make_status, rate_level, ratio_level, worst)
-from .params import declare_flat, load_defaults, reject_runtime_changes
+from .params import declare_from_schema, reject_runtime_changes, static_keys
 from .executors import run_node
 from .msg_layout import COMMAND_NAMES, STATE_FIELDS
 from .polled import POLLED, PolledGroup, receive_time_s, take_queued
@@ -55,13 +55,6 @@ from .qos import EVENTS, STREAM
 __all__ = ['EstimatorNode', 'STATE_FIELDS', 'COMMAND_NAMES', 'main']
 
 
-SOURCES = (('vehicle.yaml', 'estimator'), ('estimator.yaml', 'estimator'),
-           ('controller.yaml', 'controller'), ('mission.yaml', 'estimator'))
-PREFIXES = ('vehicle.', 'attitude.', 'bounds.', 'rates.', 'thrust_map.', 'estimator.',
-            'controller.type', 'controller.discretisation', 'frames.', 'estimator_node.',
-            'flight.ground_z_m',
-            'diagnostics.period_s', 'diagnostics.rate_', 'diagnostics.rejected_',
-            'diagnostics.nis_')
 _INPUTS = ('quad_pose', 'load_pose', 'attitude', 'command')
 
 
@@ -78,8 +71,10 @@ class EstimatorNode(Node):
     """Dual-rate KF node. Keyword arguments go to :class:`rclpy.node.Node`."""
 
     def __init__(self, **kwargs):
-        super().__init__('estimator', **kwargs)
-        self.params = declare_flat(self, load_defaults(SOURCES, PREFIXES))
+        super().__init__('estimator', automatically_declare_parameters_from_overrides=True,
+                         **kwargs)
+        self._cli_args = kwargs.get('cli_args')
+        self.params = declare_from_schema(self, 'estimator', cli_args=self._cli_args)
         p = self.params
         kind = str(p['controller.type'])
         if kind not in ('lqi', 'mpc_i', 'mpc_du'):
@@ -148,8 +143,7 @@ class EstimatorNode(Node):
         self._clock_thread.start()
         th = DiagnosticThresholds.from_params(p)
         self.create_timer(th.period_s, self._on_diagnostics, callback_group=self._slow)
-        reject_runtime_changes(self, self.params, dynamic_prefixes=('diagnostics.',),
-                               static=('diagnostics.period_s',))
+        reject_runtime_changes(self, static_keys('estimator'))
         self.get_logger().info(
             f'estimator: Ts {self.ts * 1e3:.1f} ms, controller.type {kind} '
             f'({"with" if self.kf.with_disturbance else "without"} disturbance states), '

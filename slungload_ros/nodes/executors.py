@@ -14,7 +14,6 @@ a slow callback in one group still runs in parallel with the others. Callbacks o
 without the two thread hand-offs of the pool.
 """
 
-import os
 import sys
 import threading
 import time
@@ -28,12 +27,12 @@ from rclpy.executors import (ConditionReachedException, Executor, ExternalShutdo
                              MultiThreadedExecutor, ShutdownException, TimeoutException)
 
 from ..core.errors import SlungLoadError
-from ..core.params import default_config_dir
-from .params import ParamSpec, declare_flat, load_defaults
-from .scheduling import POLICIES, SchedulingRequest, SchedulingResult, apply_scheduling
+from ..params.schema import load_schema
+from .params import descriptor, set_command_line
+from .scheduling import SchedulingRequest, SchedulingResult, apply_scheduling
 
 __all__ = ['GraphExecutor', 'InlineCallbackGroup', 'run_node', 'tune_interpreter',
-           'configure_scheduling', 'SCHEDULING_PARAMETERS']
+           'configure_scheduling']
 
 #: GIL switch interval of the graph's processes [s] (CPython's default is 5 ms).
 SWITCH_INTERVAL_S = 0.0005
@@ -49,40 +48,26 @@ def tune_interpreter() -> None:
     sys.setswitchinterval(SWITCH_INTERVAL_S)
 
 
-#: The ``scheduling.*`` parameters every node process declares (see :mod:`.scheduling`).
-SCHEDULING_PARAMETERS = {
-    'scheduling.policy': ParamSpec('Linux scheduling policy of every thread of the process: '
-                                   'other (time sharing), fifo or rr (real time, needs '
-                                   'CAP_SYS_NICE or an rtprio limit)', read_only=True,
-                                   choices=tuple(POLICIES)),
-    'scheduling.priority': ParamSpec('Real-time priority for fifo / rr, 1 (lowest) to 99; 0 '
-                                     'for other', 0, 99, kind='integer', read_only=True),
-    'scheduling.nice': ParamSpec('Niceness, -20 (most favoured) to 19; negative needs '
-                                 'CAP_SYS_NICE', -20, 19, kind='integer', read_only=True),
-}
-_SCHEDULING_DEFAULTS = {'scheduling.policy': 'other', 'scheduling.priority': 0,
-                        'scheduling.nice': 0}
+def configure_scheduling(node, section: str) -> SchedulingResult:
+    """Apply the node's ``scheduling.*`` parameters to its process.
 
-
-def configure_scheduling(node, section: str,
-                         config_dir: Optional[str] = None) -> SchedulingResult:
-    """Declare the node's ``scheduling.*`` parameters and apply them to its process.
-
-    The defaults are the node's section (``section:``) of the package's config files; the
-    node's parameter overrides (``--params-file``, ``-p``) win. A refusal by the kernel (no
-    privilege) is logged as a warning with the reason, and the node runs on at normal
-    priority: a bench test without privileges still works, but the log says why its timing
-    is worse.
+    The node has declared them from the schema (its defaults are those of ``section`` in
+    ``params/schema/nodes.yaml``, overrides from ``--params-file`` / ``-p`` win); a node that
+    has not is given them here. A refusal by the kernel (no privilege) is logged as a warning
+    with the reason, and the node runs on at normal priority: a bench test without privileges
+    still works, but the log says why its timing is worse.
 
     Raises:
         ParameterError: A value is invalid (unknown policy, priority outside 1..99 for a
             real-time policy or not 0 for other, niceness outside -20..19).
     """
-    d = config_dir or default_config_dir()
-    files = sorted(n for n in os.listdir(d) if n.endswith('.yaml'))
-    defaults = dict(_SCHEDULING_DEFAULTS)
-    defaults.update(load_defaults([(f, section) for f in files], ['scheduling.'], d))
-    params = declare_flat(node, defaults, SCHEDULING_PARAMETERS)
+    schema = load_schema()
+    keys = [k for k in schema.node(section).keys if k.startswith('scheduling.')]
+    for key in keys:
+        if not node.has_parameter(key):
+            node.declare_parameter(key, schema.default(key, section),
+                                   descriptor(schema.defs[key], False))
+    params = {k: schema.defs[k].check(node.get_parameter(k).value) for k in keys}
     result = apply_scheduling(SchedulingRequest.from_params(params))
     if result.ok:
         if not result.request.default:
@@ -213,6 +198,7 @@ def run_node(name: str, make_node: Callable[[], 'rclpy.node.Node'],
         args: Command-line arguments for ``rclpy.init`` (None: ``sys.argv``).
     """
     tune_interpreter()
+    set_command_line(args)
     rclpy.init(args=args)
     node = None
     executor = None

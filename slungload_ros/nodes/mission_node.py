@@ -47,26 +47,21 @@ from .estimator_node import ns_to_time, stamp_ns
 from .executors import GraphExecutor, run_node
 from .graph_diagnostics import (ERROR, OK, WARN, DiagnosticThresholds, RateMeter, make_array,
                                 make_status, rate_level, worst)
-from .params import declare_flat, load_defaults, reject_runtime_changes
+from .params import declare_from_schema, reject_runtime_changes, static_keys
 from .polled import POLLED, PolledGroup, receive_time_s, take_queued
 from .qos import EVENTS, LATCHED, STREAM
 
 __all__ = ['MissionNode', 'main']
-
-SOURCES = (('vehicle.yaml', 'mission'), ('mission.yaml', 'mission'))
-PREFIXES = ('vehicle.cable_length_m', 'rates.', 'frames.world', 'frames.base', 'freshness.',
-            'flight.landing_rate_mps', 'flight.ground_z_m', 'landing.touchdown_',
-            'landing.stall_error_m', 'landing.open_loop_max_s', 'landing.ground_check_m',
-            'diagnostics.period_s',
-            'diagnostics.rate_', 'mission.', 'plan.', 'geofence.')
 
 
 class MissionNode(Node):
     """Mission state-machine node. Keyword arguments go to :class:`rclpy.node.Node`."""
 
     def __init__(self, **kwargs):
-        super().__init__('mission', **kwargs)
-        self.params = declare_flat(self, load_defaults(SOURCES, PREFIXES))
+        super().__init__('mission', automatically_declare_parameters_from_overrides=True,
+                         **kwargs)
+        self._cli_args = kwargs.get('cli_args')
+        self.params = declare_from_schema(self, 'mission', cli_args=self._cli_args)
         p = self.params
         self.world = str(p['frames.world'])
         self.base = str(p['frames.base'])
@@ -123,8 +118,7 @@ class MissionNode(Node):
                           callback_group=g)
         th = DiagnosticThresholds.from_params(p)
         self.create_timer(th.period_s, self._on_diagnostics, callback_group=self._diag_group)
-        reject_runtime_changes(self, self.params, dynamic_prefixes=('diagnostics.',),
-                               static=('diagnostics.period_s',))
+        reject_runtime_changes(self, static_keys('mission'))
         self._publish()
         self.get_logger().info(f'mission: {len(self.core.plan)} waypoints, hover at z '
                                f'{self.core.hover_altitude():.2f} m')

@@ -19,7 +19,7 @@ YAML thresholds. Datagrams the client rejected as foreign, wrong port or unconfi
 frame loss; any of them in a window raises a WARN of its own (and a throttled log line).
 """
 
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 import math
 import threading
 import time
@@ -37,7 +37,7 @@ from scipy.spatial.transform import Rotation
 from ..core.errors import ParameterError
 from ..links.natnet_client import NatNetClient, NatNetConfig, NatNetConnectionError
 from ..links.natnet_protocol import (MocapFrame, yup_to_enu_position, yup_to_enu_quaternion)
-from .params import ParamSpec, declare_flat
+from .params import declare_from_schema, reject_runtime_changes, static_keys
 from .executors import run_node
 from .qos import EVENTS, STREAM
 
@@ -51,78 +51,10 @@ FRAME_CONVERSIONS = ('none', 'yup_to_enu', 'ned_to_enu')
 BODIES = ('quad', 'load')
 _OK, _WARN, _ERROR = 0, 1, 2  # DiagnosticStatus levels as ints (the message wants bytes)
 
-_NATNET_DESCRIPTIONS = {
-    'server_address': 'Motive IPv4 address (its Local Interface)',
-    'local_address': 'own IPv4: command socket bind address and multicast join interface',
-    'command_port': 'NatNet command port of the server',
-    'data_port': 'NatNet multicast data port (unused in unicast)',
-    'multicast_group': 'NatNet multicast group',
-    'use_multicast': 'true: join the multicast group; false: unicast on the command socket',
-    'natnet_version': "'' = the server's bitstream; e.g. '3.1' requests that version",
-    'up_axis': "'y': Motive Y-up converted to ENU; 'z': Motive already ENU",
-    'connect_timeout_s': 'wait per handshake attempt [s]',
-    'connect_attempts': 'attempts per handshake step',
-    'keepalive_period_s': 'unicast keep-alive period [s]',
-    'modeldef_refresh_s': 'minimum interval between model definition re-requests [s]',
-    'receive_poll_s': 'receive wait granularity; bounds shutdown time [s]',
-    'receive_buffer_bytes': 'requested SO_RCVBUF [bytes]',
-    'server_data_port': 'UDP source port of the server frames; 0 = learn from the first frame '
-                        'after the handshake and lock it',
-    'max_frame_jump': 'largest frame-number step that continues the accepted sequence [frames]',
-    'resync_frames': 'consecutive consistent frames that confirm a new sequence (server '
-                     'restart) [frames]',
-    'source_timeout_s': 'learnt data port: silence of the locked source before another port '
-                        'may start a confirmation [s]',
-}
-# Ranges of the natnet.* keys that are not ports 1..65535 (None: unbounded).
-_NATNET_RANGES = {
-    'server_data_port': (0, 65535),
-    'max_frame_jump': (1, 999),
-    'resync_frames': (1, 1000),
-    'source_timeout_s': (0.01, 600.0),
-}
 # Client drops that are not frames of the stream going missing but datagrams nobody should
 # have sent us (another host, another port, a frame number nothing confirmed): they do not
 # count as frame loss, they raise a WARN of their own.
 _INJECTED = ('dropped_foreign', 'dropped_wrong_port', 'dropped_unconfirmed')
-
-# (default, description, range) of the node's own keys; ranges are (lo, hi) floats or ints.
-_OWN_PARAMS = {
-    'mocap.source': ('natnet', "'natnet' (NatNet client) or 'relay' (republish PoseStamped)",
-                     None),
-    'mocap.quad_body': ('quad', 'NatNet rigid body name (or streaming id) of the quadrotor',
-                        None),
-    'mocap.load_body': ('load', 'NatNet rigid body name (or streaming id) of the load', None),
-    'mocap.reconnect_period_s': (1.0, 'wait between NatNet connection attempts [s]',
-                                 (0.05, 60.0)),
-    'mocap.reconnect_after_s': (3.0, 'no frame for this long while connected: reconnect [s]',
-                                (0.1, 600.0)),
-    'relay.quad_topic': ('/vrpn_mocap/quad/pose', 'input PoseStamped topic of the quadrotor',
-                         None),
-    'relay.load_topic': ('/vrpn_mocap/load/pose', 'input PoseStamped topic of the load', None),
-    'relay.frame_conversion': ('none', "input frame: 'none' (ENU), 'yup_to_enu', 'ned_to_enu'",
-                               None),
-    'relay.stamp': ('source', "'source' keeps the input stamp (receive time if it is zero); "
-                    "'receive' restamps with the receive time", None),
-    'rates.mocap_hz': (50.0, 'expected motion capture rate [Hz] (diagnostic thresholds)',
-                       (1.0, 2000.0)),
-    'diagnostics.period_s': (1.0, '/diagnostics period [s]', (0.05, 60.0)),
-    'diagnostics.rate_warn_ratio': (0.8, 'WARN when a body rate < ratio * rates.mocap_hz',
-                                    (0.0, 1.0)),
-    'diagnostics.rate_error_ratio': (0.5, 'ERROR when a body rate < ratio * rates.mocap_hz',
-                                     (0.0, 1.0)),
-    'diagnostics.drop_warn_ratio': (0.02, 'WARN when dropped / received frames > ratio',
-                                    (0.0, 1.0)),
-    'diagnostics.drop_error_ratio': (0.2, 'ERROR when dropped / received frames > ratio',
-                                     (0.0, 1.0)),
-    'diagnostics.stale_error_s': (0.5, 'ERROR when the newest pose is older than this [s]',
-                                  (0.0, 60.0)),
-}
-
-_CHOICES = {'mocap.source': SOURCES, 'relay.frame_conversion': FRAME_CONVERSIONS,
-            'relay.stamp': ('source', 'receive')}
-_RUNTIME_KEYS = tuple(k for k in _OWN_PARAMS if k.startswith('diagnostics.')
-                      or k == 'rates.mocap_hz')
 
 
 def stamp_from_seconds(t: float) -> TimeMsg:
@@ -234,7 +166,9 @@ class MocapBridge(Node):
     """
 
     def __init__(self, node_name: str = 'mocap_bridge', **kwargs):
-        super().__init__(node_name, **kwargs)
+        super().__init__(node_name, automatically_declare_parameters_from_overrides=True,
+                         **kwargs)
+        self._cli_args = kwargs.get('cli_args')
         self._lock = threading.Lock()
         self._counters = BridgeCounters()
         self._stop = threading.Event()
@@ -297,28 +231,11 @@ class MocapBridge(Node):
     # ---- parameters --------------------------------------------------------------------
 
     def _declare(self) -> dict:
-        """Declare every parameter (descriptions, ranges, read-only) and return the values.
-
-        Through :func:`~slungload_ros.nodes.params.declare_flat`, so an integer given for a
-        double parameter is taken as a double, as in the other nodes.
-        """
-        defaults, table = {}, {}
-        for f in fields(NatNetConfig):
-            if f.name == 'bodies':
-                continue  # derived from mocap.quad_body / mocap.load_body
-            key = 'natnet.' + f.name
-            defaults[key] = f.default
-            lo, hi = _NATNET_RANGES.get(
-                f.name, (1, 65535) if f.name.endswith('_port') else (None, None))
-            table[key] = ParamSpec(_NATNET_DESCRIPTIONS.get(f.name, f.name), lo, hi,
-                                   read_only=True,
-                                   choices=('y', 'z') if f.name == 'up_axis' else ())
-        for key, (default, text, rng) in _OWN_PARAMS.items():
-            defaults[key] = default
-            table[key] = ParamSpec(text, rng[0] if rng else None, rng[1] if rng else None,
-                                   read_only=key not in _RUNTIME_KEYS,
-                                   choices=_CHOICES.get(key, ()))
-        return declare_flat(self, defaults, table)
+        """Declare every parameter from the schema (descriptions, ranges, read-only) and
+        return the values; an integer given for a double is taken as a double."""
+        p = declare_from_schema(self, 'mocap_bridge', cli_args=self._cli_args)
+        reject_runtime_changes(self, static_keys('mocap_bridge'))
+        return p
 
     @staticmethod
     def _check_thresholds(p: dict) -> None:
