@@ -1,11 +1,16 @@
 # Controllers (thesis Sec. 3-3, 3-4, 3-6). Weights are the thesis's.
-controller:
+# The formulation and the discretisation are read by the estimator too (disturbance states for
+# mpc_du, the same discrete model): one `/**` block, so both nodes take them from one place.
+/**:
   ros__parameters:
     controller:
       type: mpc_du               # lqi | mpc_i | mpc_du
+      discretisation: zoh        # zoh (exact) | euler (the thesis's I + Ts Ac)
+controller:
+  ros__parameters:
+    controller:
       feedback: error            # error (xi - xi_ref, Eq. 3-9) | position (xi)
       horizon: 20                # N (0.2 s at 100 Hz)
-      discretisation: zoh        # zoh (exact) | euler (the thesis's I + Ts Ac)
       q_diag: [50.0, 50.0, 10.0, 100.0, 100.0, 1.0, 1.0, 1.0, 10.0, 10.0, 1.0e-3, 1.0e-3, 1.0e-3, 1.0e-3]
       r_diag: [1.0, 1.0e4, 1.0e4]
       qi_diag: [1.0e-3, 1.0e-3, 1.0e-3]

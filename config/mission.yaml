@@ -1,13 +1,13 @@
 # Mission, flight laws, freshness and diagnostics of the estimator, controller and mission
 # nodes (msg_docs/topics.md). ROS 2 parameter file; each node takes `/**` plus its own section.
 # Pass it to all three nodes (with vehicle.yaml and their own file):
-#   estimator:  vehicle.yaml estimator.yaml mission.yaml   (+ controller.type, see below)
+#   estimator:  vehicle.yaml estimator.yaml controller.yaml mission.yaml
 #   controller: vehicle.yaml controller.yaml mission.yaml
 #   mission:    vehicle.yaml mission.yaml
 # The estimator needs controller.type (disturbance states for mpc_du) and
-# controller.discretisation (same model as the controller). With no parameter file it reads
-# them from controller.yaml; to switch formulation give both nodes the same value, e.g.
-# `-p controller.type:=lqi` on each, or a file with a `/**: ros__parameters: controller:` block.
+# controller.discretisation (same model as the controller): both are in the `/**` block of
+# controller.yaml, so pass controller.yaml to the estimator as well (the schema's defaults,
+# slungload_ros/params/schema/controller.yaml, are the same values).
 #
 # World z: the thesis's runs hover at z = 1 m (evaluate.yaml). The load hangs
 # vehicle.cable_length_m (1.12 m) below the quadrotor, so the floor must be well below the

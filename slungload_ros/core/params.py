@@ -13,6 +13,7 @@ from typing import Dict, Iterable, Optional, Sequence, Tuple
 import numpy as np
 import yaml
 
+from ..params.schema import default_of
 from .errors import ParameterError
 from .thrust_map import ThrustMap
 
@@ -120,8 +121,13 @@ def coerce_value(key: str, value, kind: type):
 
 
 def _get(p: dict, key: str, default=None):
+    # The schema holds every default once; ``default`` is only for keys it does not know.
     if key in p:
         return p[key]
+    from ..params.schema import load_schema
+    defs = load_schema().defs
+    if key in defs:
+        return defs[key].default
     if default is None:
         raise ParameterError(f'{key}: missing parameter')
     return default
@@ -218,16 +224,16 @@ class VehicleParams:
         thrust_map: Newton-to-autopilot map (Eq. 4-1).
     """
 
-    m_q: float = 0.451
-    m_l: float = 0.045
-    l: float = 1.12
-    g: float = 9.81
-    yaw: float = 0.0
+    m_q: float = default_of('vehicle.mass_quad_kg')
+    m_l: float = default_of('vehicle.mass_load_kg')
+    l: float = default_of('vehicle.cable_length_m')
+    g: float = default_of('vehicle.gravity_mps2')
+    yaw: float = default_of('vehicle.yaw_rad')
     roll: AttitudeModel = None
     pitch: AttitudeModel = None
-    f_min: float = 0.4
-    f_max: float = 8.0
-    angle_max: float = np.deg2rad(5.0)
+    f_min: float = default_of('bounds.thrust_min_n')
+    f_max: float = default_of('bounds.thrust_max_n')
+    angle_max: float = default_of('bounds.angle_max_rad')
     thrust_map: ThrustMap = field(default_factory=ThrustMap)
 
     @property
@@ -266,7 +272,7 @@ class VehicleParams:
         m_q = _float(p, 'vehicle.mass_quad_kg', lo=0.0, strict_lo=True)
         m_l = _float(p, 'vehicle.mass_load_kg', lo=0.0, strict_lo=True)
         length = _float(p, 'vehicle.cable_length_m', lo=0.0, strict_lo=True)
-        g = _float(p, 'vehicle.gravity_mps2', 9.81, lo=0.0, strict_lo=True)
+        g = _float(p, 'vehicle.gravity_mps2', lo=0.0, strict_lo=True)
         f_min = _float(p, 'bounds.thrust_min_n', lo=0.0)
         f_max = _float(p, 'bounds.thrust_max_n', lo=0.0)
         if not f_max > f_min:
@@ -277,7 +283,7 @@ class VehicleParams:
                                  f'is outside [{f_min}, {f_max}]')
         angle = _float(p, 'bounds.angle_max_rad', lo=0.0, hi=np.pi / 2, strict_lo=True)
         return cls(m_q=m_q, m_l=m_l, l=length, g=g,
-                   yaw=_float(p, 'vehicle.yaw_rad', 0.0),
+                   yaw=_float(p, 'vehicle.yaw_rad'),
                    roll=AttitudeModel.from_params(p, 'attitude.roll.'),
                    pitch=AttitudeModel.from_params(p, 'attitude.pitch.'),
                    f_min=f_min, f_max=f_max, angle_max=angle,
@@ -312,38 +318,38 @@ class EstimatorParams:
 
     Q: np.ndarray
     R: np.ndarray
-    P0: float = 1.0
+    P0: float = default_of('estimator.p0')
     Qd: np.ndarray = None
-    gain: str = 'time_varying'
-    max_age_s: float = 0.1
+    gain: str = default_of('estimator.gain')
+    max_age_s: float = default_of('estimator.max_age_s')
     mocap_every: int = 2
-    measured_age_s: float = 0.1
-    max_prediction_s: float = 0.5
-    gate_chi2: float = 16.27
-    gate_sigma_m: float = 0.03
-    gate_accel_mps2: float = 1.0
+    measured_age_s: float = default_of('estimator.measured_age_s')
+    max_prediction_s: float = default_of('estimator.max_prediction_s')
+    gate_chi2: float = default_of('estimator.gate_chi2')
+    gate_sigma_m: float = default_of('estimator.gate_sigma_m')
+    gate_accel_mps2: float = default_of('estimator.gate_accel_mps2')
 
     @classmethod
     def from_params(cls, p: dict) -> 'EstimatorParams':
-        gain = str(_get(p, 'estimator.gain', 'time_varying'))
+        gain = str(_get(p, 'estimator.gain'))
         if gain not in ('time_varying', 'steady_state'):
             raise ParameterError(f'estimator.gain: expected time_varying or steady_state, '
                                  f'got {gain!r}')
         return cls(Q=_weights(p, 'estimator.q_diag', 14),
                    R=_weights(p, 'estimator.r_diag', 7, positive=True),
-                   P0=_float(p, 'estimator.p0', 1.0, lo=0.0, strict_lo=True),
-                   Qd=_weights(p, 'estimator.qd_diag', 3, default=[1e-4, 1e-6, 1e-6]),
+                   P0=_float(p, 'estimator.p0', lo=0.0, strict_lo=True),
+                   Qd=_weights(p, 'estimator.qd_diag', 3),
                    gain=gain,
-                   max_age_s=_float(p, 'estimator.max_age_s', 0.1, lo=0.0, strict_lo=True),
+                   max_age_s=_float(p, 'estimator.max_age_s', lo=0.0, strict_lo=True),
                    mocap_every=max(1, int(round(rates(p)[0] / rates(p)[1]))),
-                   measured_age_s=_float(p, 'estimator.measured_age_s', 0.1, lo=0.0,
+                   measured_age_s=_float(p, 'estimator.measured_age_s', lo=0.0,
                                          strict_lo=True),
-                   max_prediction_s=_float(p, 'estimator.max_prediction_s', 0.5, lo=0.0,
+                   max_prediction_s=_float(p, 'estimator.max_prediction_s', lo=0.0,
                                            strict_lo=True),
-                   gate_chi2=_float(p, 'estimator.gate_chi2', 16.27, lo=0.0),
-                   gate_sigma_m=_float(p, 'estimator.gate_sigma_m', 0.03, lo=0.0,
+                   gate_chi2=_float(p, 'estimator.gate_chi2', lo=0.0),
+                   gate_sigma_m=_float(p, 'estimator.gate_sigma_m', lo=0.0,
                                        strict_lo=True),
-                   gate_accel_mps2=_float(p, 'estimator.gate_accel_mps2', 1.0, lo=0.0))
+                   gate_accel_mps2=_float(p, 'estimator.gate_accel_mps2', lo=0.0))
 
     def __post_init__(self):
         if self.measured_age_s > self.max_prediction_s:
@@ -355,18 +361,18 @@ class EstimatorParams:
 class SolverParams:
     """ProxSuite settings and the real-time budget of one solve."""
 
-    eps_abs: float = 1e-6
-    max_iter: int = 200
-    time_budget_ms: float = 8.0
-    warm_start: bool = True
+    eps_abs: float = default_of('solver.eps_abs')
+    max_iter: int = default_of('solver.max_iter')
+    time_budget_ms: float = default_of('solver.time_budget_ms')
+    warm_start: bool = default_of('solver.warm_start')
 
     @classmethod
     def from_params(cls, p: dict) -> 'SolverParams':
-        return cls(eps_abs=_float(p, 'solver.eps_abs', 1e-6, lo=0.0, strict_lo=True),
-                   max_iter=int(_float(p, 'solver.max_iter', 200, lo=1)),
-                   time_budget_ms=_float(p, 'solver.time_budget_ms', 8.0, lo=0.0,
+        return cls(eps_abs=_float(p, 'solver.eps_abs', lo=0.0, strict_lo=True),
+                   max_iter=int(_float(p, 'solver.max_iter', lo=1)),
+                   time_budget_ms=_float(p, 'solver.time_budget_ms', lo=0.0,
                                          strict_lo=True),
-                   warm_start=bool(_get(p, 'solver.warm_start', True)))
+                   warm_start=bool(_get(p, 'solver.warm_start')))
 
 
 @dataclass(frozen=True)
@@ -387,49 +393,49 @@ class ControllerParams:
         du_max: Optional slew bound on |du| per step (3 values, <= 0 means none).
     """
 
-    kind: str = 'mpc_du'
-    feedback: str = 'error'
+    kind: str = default_of('controller.type')
+    feedback: str = default_of('controller.feedback')
     Q: np.ndarray = None
     R: np.ndarray = None
     Qi: np.ndarray = None
     Qu: np.ndarray = None
-    horizon: int = 20
-    ts: float = 0.01
-    discretisation: str = 'zoh'
-    du_constraint: str = 'soft'
-    slack_weight: float = 1e4
+    horizon: int = default_of('controller.horizon')
+    ts: float = 1.0 / default_of('rates.control_hz')
+    discretisation: str = default_of('controller.discretisation')
+    du_constraint: str = default_of('controller.du_constraint')
+    slack_weight: float = default_of('controller.slack_weight')
     du_max: np.ndarray = None
     solver: SolverParams = field(default_factory=SolverParams)
 
     @classmethod
     def from_params(cls, p: dict, kind: str = None, feedback: str = None) -> 'ControllerParams':
-        kind = kind or str(_get(p, 'controller.type', 'mpc_du'))
+        kind = kind or str(_get(p, 'controller.type'))
         if kind not in ('lqi', 'mpc_i', 'mpc_du'):
             raise ParameterError(f'controller.type: expected lqi, mpc_i or mpc_du, got {kind!r}')
-        feedback = feedback or str(_get(p, 'controller.feedback', 'error'))
+        feedback = feedback or str(_get(p, 'controller.feedback'))
         if feedback not in ('error', 'position'):
             raise ParameterError(f'controller.feedback: expected error or position, '
                                  f'got {feedback!r}')
-        horizon = _float(p, 'controller.horizon', 20, lo=1)
+        horizon = _float(p, 'controller.horizon', lo=1)
         if horizon != int(horizon):
             raise ParameterError(f'controller.horizon: must be an integer >= 1, got {horizon}')
-        disc = str(_get(p, 'controller.discretisation', 'zoh'))
+        disc = str(_get(p, 'controller.discretisation'))
         if disc not in ('zoh', 'euler'):
             raise ParameterError(f'controller.discretisation: expected zoh or euler, got {disc!r}')
-        du_c = str(_get(p, 'controller.du_constraint', 'soft'))
+        du_c = str(_get(p, 'controller.du_constraint'))
         if du_c not in ('soft', 'first_step'):
             raise ParameterError(f'controller.du_constraint: expected soft or first_step, '
                                  f'got {du_c!r}')
-        du_max = _vector(p, 'controller.du_max', 3, default=[0.0, 0.0, 0.0])
+        du_max = _vector(p, 'controller.du_max', 3)
         return cls(kind=kind, feedback=feedback,
                    Q=_weights(p, 'controller.q_diag', 14),
                    R=_weights(p, 'controller.r_diag', 3, positive=True),
                    Qi=_weights(p, 'controller.qi_diag', 3),
-                   Qu=_weights(p, 'controller.qu_diag', 3, default=[0.0, 0.0, 0.0]),
+                   Qu=_weights(p, 'controller.qu_diag', 3),
                    horizon=int(horizon),
-                   ts=_float(p, 'rates.control_hz', 100.0, lo=0.0, strict_lo=True) ** -1,
+                   ts=_float(p, 'rates.control_hz', lo=0.0, strict_lo=True) ** -1,
                    discretisation=disc, du_constraint=du_c,
-                   slack_weight=_float(p, 'controller.slack_weight', 1e4, lo=0.0,
+                   slack_weight=_float(p, 'controller.slack_weight', lo=0.0,
                                        strict_lo=True),
                    du_max=du_max,
                    solver=SolverParams.from_params(p))
@@ -437,6 +443,6 @@ class ControllerParams:
 
 def rates(p: dict) -> Tuple[float, float, float]:
     """(control_hz, mocap_hz, attitude_hz) from ``rates.*``."""
-    return (_float(p, 'rates.control_hz', 100.0, lo=0.0, strict_lo=True),
-            _float(p, 'rates.mocap_hz', 50.0, lo=0.0, strict_lo=True),
-            _float(p, 'rates.attitude_hz', 500.0, lo=0.0, strict_lo=True))
+    return (_float(p, 'rates.control_hz', lo=0.0, strict_lo=True),
+            _float(p, 'rates.mocap_hz', lo=0.0, strict_lo=True),
+            _float(p, 'rates.attitude_hz', lo=0.0, strict_lo=True))

@@ -16,6 +16,7 @@ __all__ = ['main', 'SUBCOMMAND_MODULES']
 #: Modules that register subcommands, in help order.
 SUBCOMMAND_MODULES = (
     'slungload_ros.tools.paths_cmd',
+    'slungload_ros.tools.params_cmd',
     'slungload_ros.tools.mavlink_key_cmd',
     'slungload_ros.tools.model_cmd',
     'slungload_ros.tools.evaluate_cmd',

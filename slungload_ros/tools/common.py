@@ -6,7 +6,7 @@ import os
 import sys
 
 from ..core.errors import ParameterError
-from ..core.params import default_config_files, load_param_files
+from ..core.params import default_config_files
 
 __all__ = ['add_config_args', 'load_config', 'emit_json', 'parse_set']
 
@@ -35,15 +35,22 @@ def parse_set(items) -> dict:
     return out
 
 
-def load_config(args, names=None) -> dict:
-    """Flat parameters from --config files (or the defaults) plus --set overrides."""
+def load_config(args, names=None, reader: str = 'evaluate') -> dict:
+    """Checked parameters of ``reader`` from --config files (or the defaults) and --set.
+
+    Through the same schema as the nodes (:func:`slungload_ros.params.resolve`): a key no
+    node takes, in a file or a ``--set``, is an error naming the nearest known key, and
+    every key ``reader`` declares gets its value or its schema default.
+
+    Raises:
+        ParameterError: A missing file, an unknown key or a bad value.
+    """
+    from ..params import resolve
     files = args.config or (default_config_files(names) if names else default_config_files())
     for f in files:
         if not os.path.isfile(f):
             raise ParameterError(f'--config {f}: no such file')
-    p = load_param_files(files)
-    p.update(parse_set(getattr(args, 'set', [])))
-    return p
+    return resolve(reader, files, parse_set(getattr(args, 'set', [])), origin='--set')
 
 
 def _clean(obj):

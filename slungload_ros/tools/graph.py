@@ -17,7 +17,6 @@ from the shell. ROS-free (only subprocess, signals and YAML), so it can be impor
 
 from dataclasses import dataclass, field
 import os
-import re
 import shutil
 import signal
 import subprocess
@@ -29,6 +28,7 @@ import yaml
 
 from ..core.errors import SlungLoadError
 from ..core.params import default_config_dir, load_param_files
+from ..params import resolve
 
 __all__ = ['GraphError', 'NodeSpec', 'NodeProcess', 'Graph', 'NODE_MODULES', 'GRAPH_ORDER',
            'config_files', 'node_parameters', 'write_node_params', 'node_command',
@@ -61,38 +61,15 @@ def config_files(config_dir: Optional[str] = None) -> List[str]:
     return [os.path.join(d, n) for n in names]
 
 
-def _coerce_like(old, new):
-    """Give an override the type of the value it replaces where YAML typing differs."""
-    if isinstance(old, bool) or isinstance(new, bool):
-        return new
-    if isinstance(old, float) and isinstance(new, int):
-        return float(new)
-    if (isinstance(old, list) and isinstance(new, list) and old
-            and all(isinstance(v, float) for v in old)):
-        return [float(v) if isinstance(v, int) and not isinstance(v, bool) else v for v in new]
-    return new
-
-
-# PyYAML (YAML 1.1) reads 1.0e4 as a string, rcl reads it as a double: the exponent needs a
-# sign in YAML 1.1. The files are written for rcl, so such strings are numbers here too.
-_UNSIGNED_EXPONENT = re.compile(r'^[-+]?(\d+\.?\d*|\.\d+)[eE]\d+$')
-
-
-def _as_rcl_reads_it(value):
-    if isinstance(value, str) and _UNSIGNED_EXPONENT.match(value.strip()):
-        return float(value)
-    if isinstance(value, list):
-        return [_as_rcl_reads_it(v) for v in value]
-    return value
-
-
 def node_parameters(node: str, files: Sequence[str],
                     overrides: Optional[Mapping[str, object]] = None) -> Dict[str, object]:
-    """The flat parameters a node gets: ``/**`` and its section of ``files``, then overrides."""
-    flat = {k: _as_rcl_reads_it(v) for k, v in load_param_files(files, node=node).items()}
-    for key, value in (overrides or {}).items():
-        flat[key] = _coerce_like(flat[key], value) if key in flat else value
-    return flat
+    """The checked parameters a node gets: ``/**`` and its section of ``files``, then overrides.
+
+    Through the schema (:func:`slungload_ros.params.resolve`), so a key the node does not
+    declare stops the flight here, before any process starts, with the message the node
+    would give; the result holds every key of the node (schema defaults filled in).
+    """
+    return resolve(node, files, overrides, origin=f'{node} override')
 
 
 def write_node_params(node: str, files: Sequence[str], path: str,
