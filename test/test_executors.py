@@ -127,22 +127,15 @@ def test_shutdown_gives_up_after_its_timeout(ros):
         node.destroy_node()
 
 
-def _config(tmp_path, body):
-    (tmp_path / 'scheduling.yaml').write_text(body)
-    return str(tmp_path)
-
-
-def test_scheduling_parameters_come_from_yaml_are_read_only_and_overridable(ros, tmp_path):
+def test_scheduling_defaults_come_from_the_schema_are_read_only_and_overridable(ros):
     from rclpy.node import Node
     from rclpy.parameter import Parameter
     from slungload_ros.nodes.executors import configure_scheduling
-    d = _config(tmp_path, 'probe_sched:\n  ros__parameters:\n'
-                '    scheduling: {policy: other, priority: 0, nice: 3}\n')
-    # The override wins over the file, as a --params-file or -p would.
+    # The recorder's defaults (other, 0, nice 10); the override wins, as -p would.
     node = Node('probe_sched', context=ros,
                 parameter_overrides=[Parameter('scheduling.nice', value=0)])
     try:
-        result = configure_scheduling(node, 'probe_sched', config_dir=d)
+        result = configure_scheduling(node, 'recorder')
         assert result.ok and result.request.nice == 0 and result.policy == 'other'
         assert node.get_parameter('scheduling.policy').value == 'other'
         desc = node.describe_parameter('scheduling.priority')
@@ -154,14 +147,12 @@ def test_scheduling_parameters_come_from_yaml_are_read_only_and_overridable(ros,
         node.destroy_node()
 
 
-def test_a_scheduling_section_without_keys_means_time_sharing(ros, tmp_path):
+def test_a_reader_without_scheduling_defaults_means_time_sharing(ros):
     from rclpy.node import Node
     from slungload_ros.nodes.executors import configure_scheduling
-    d = _config(tmp_path, 'someone_else:\n  ros__parameters:\n'
-                '    scheduling: {policy: fifo, priority: 50, nice: 0}\n')
     node = Node('probe_sched2', context=ros)
     try:
-        result = configure_scheduling(node, 'probe_sched2', config_dir=d)
+        result = configure_scheduling(node, 'teleop')
         assert result.ok and result.threads == 0
         assert [node.get_parameter(f'scheduling.{k}').value
                 for k in ('policy', 'priority', 'nice')] == ['other', 0, 0]
@@ -169,19 +160,20 @@ def test_a_scheduling_section_without_keys_means_time_sharing(ros, tmp_path):
         node.destroy_node()
 
 
-def test_invalid_scheduling_yaml_is_a_parameter_error(ros, tmp_path):
+def test_invalid_scheduling_values_are_a_parameter_error(ros):
     import pytest
     from rclpy.node import Node
+    from rclpy.parameter import Parameter
     from slungload_ros.core.errors import ParameterError
     from slungload_ros.nodes.executors import configure_scheduling
-    for body, words in (('{policy: fast, priority: 0, nice: 0}', 'expected one of'),
-                        ('{policy: fifo, priority: 0, nice: 0}', '1..99'),
-                        ('{policy: other, priority: 0, nice: 40}', 'scheduling.nice')):
-        d = _config(tmp_path, f'probe_sched3:\n  ros__parameters:\n    scheduling: {body}\n')
-        node = Node('probe_sched3', context=ros)
+    for values, words in (({'policy': 'fast'}, 'expected one of'),
+                          ({'policy': 'fifo', 'priority': 0}, '1..99'),
+                          ({'nice': 40}, 'scheduling.nice')):
+        node = Node('probe_sched3', context=ros, parameter_overrides=[
+            Parameter(f'scheduling.{k}', value=v) for k, v in values.items()])
         try:
             with pytest.raises(ParameterError) as err:
-                configure_scheduling(node, 'probe_sched3', config_dir=d)
+                configure_scheduling(node, 'teleop')
             assert 'scheduling.' in str(err.value) and words in str(err.value), err.value
         finally:
             node.destroy_node()

@@ -26,7 +26,7 @@ from rclpy.logging import get_logger
 from rclpy.executors import (ConditionReachedException, Executor, ExternalShutdownException,
                              MultiThreadedExecutor, ShutdownException, TimeoutException)
 
-from ..core.errors import SlungLoadError
+from ..core.errors import ParameterError, SlungLoadError
 from ..params.schema import load_schema
 from .params import descriptor, set_command_line
 from .scheduling import SchedulingRequest, SchedulingResult, apply_scheduling
@@ -65,8 +65,11 @@ def configure_scheduling(node, section: str) -> SchedulingResult:
     keys = [k for k in schema.node(section).keys if k.startswith('scheduling.')]
     for key in keys:
         if not node.has_parameter(key):
-            node.declare_parameter(key, schema.default(key, section),
-                                   descriptor(schema.defs[key], False))
+            try:
+                node.declare_parameter(key, schema.default(key, section),
+                                       descriptor(schema.defs[key], False))
+            except Exception as exc:  # noqa: BLE001 - rclpy's type and range errors.
+                raise ParameterError(f'{key}: {exc}') from None
     params = {k: schema.defs[k].check(node.get_parameter(k).value) for k in keys}
     result = apply_scheduling(SchedulingRequest.from_params(params))
     if result.ok:

@@ -31,7 +31,6 @@ msg_docs/tools.md.
 from dataclasses import dataclass, field
 import datetime
 import fnmatch
-import os
 import queue
 import signal
 import sys
@@ -47,12 +46,13 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 
 from ..core.errors import ParameterError, SlungLoadError
 from ..tools.bag import STORAGES, BagError, BagWriter, TopicSpec, known_type, parse_topic_spec
 from ..tools.rosutil import adapt_qos, import_type, named_qos, qos_spec
+from ..params.schema import default_of
 from .executors import configure_scheduling
+from .params import declare_from_schema
 from .graph_diagnostics import ERROR, OK, WARN, make_array, make_status
 from .polled import take_queued
 from .qos import EVENTS
@@ -67,13 +67,8 @@ _FALLBACK_QOS = QoSProfile(depth=10)
 
 
 def default_topics() -> List[str]:
-    """The ``topics`` list of the installed config/recorder.yaml ([] if there is none)."""
-    from ..core.params import default_config_dir, load_param_files
-    try:
-        path = os.path.join(default_config_dir(), 'recorder.yaml')
-        return list(load_param_files([path], node='recorder').get('topics', []))
-    except ParameterError:
-        return []
+    """The schema default of ``topics`` (the list config/recorder.yaml also holds)."""
+    return list(default_of('topics'))
 
 
 def default_bag_name() -> str:
@@ -118,8 +113,9 @@ class Recorder(Node):
     """
 
     def __init__(self, node_name: str = 'recorder', **kwargs):
-        super().__init__(node_name, **kwargs)
-        self._declare()
+        super().__init__(node_name, automatically_declare_parameters_from_overrides=True,
+                         **kwargs)
+        declare_from_schema(self, 'recorder', cli_args=kwargs.get('cli_args'))
         gp = self.get_parameter
         storage = gp('storage').value
         if storage not in STORAGES:
@@ -210,34 +206,6 @@ class Recorder(Node):
                                                        values)]))
 
     # ---- parameters --------------------------------------------------------------------
-
-    def _declare(self) -> None:
-        def d(name, default, text, rng=None, read_only=True):
-            desc = ParameterDescriptor(description=text, read_only=read_only)
-            if rng is not None and isinstance(default, float):
-                desc.floating_point_range = [FloatingPointRange(from_value=rng[0],
-                                                                to_value=rng[1])]
-            elif rng is not None and isinstance(default, int):
-                desc.integer_range = [IntegerRange(from_value=rng[0], to_value=rng[1])]
-            self.declare_parameter(name, default, desc)
-        d('output', '', "bag folder to create (must not exist); '' = rosbag2_<date>-<time>")
-        d('storage', 'mcap', 'storage plugin: mcap | sqlite3')
-        d('topics', default_topics() or ['/diagnostics'],
-          'name[:pkg/msg/Type[:stream|latched|events]] to record; relative names resolve '
-          'in the namespace')
-        d('all_topics', False, 'also record every other topic that appears (ros2 bag -a)')
-        d('duration_s', 0.0, 'stop after this long; 0 = until SIGINT/SIGTERM [s]',
-          (0.0, 1e7))
-        d('depth', 1000, 'history depth of every subscription (absorbs bursts and batches)',
-          (1, 100000))
-        d('discovery_period_s', 0.2, 'graph poll period for new publishers [s]', (0.01, 10.0))
-        d('batch_period_s', 0.01, 'least time between two waits for samples; each wake takes '
-          'every queued sample (0 = one wake per sample) [s]', (0.0, 0.5))
-        d('queue_limit', 200000, 'messages waiting for the writer before new ones are '
-          'dropped (counted)', (100, 10000000))
-        d('diagnostics.period_s', 1.0, '/diagnostics publication period [s]', (0.05, 60.0))
-        d('diagnostics.queue_warn_ratio', 0.5, 'WARN when the writer queue is fuller than '
-          'this fraction of queue_limit (ERROR on any drop or write error)', (0.0, 1.0))
 
     # ---- public helpers ----------------------------------------------------------------
 

@@ -31,13 +31,13 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from std_srvs.srv import Trigger
 
 from .qos import EVENTS, LATCHED
+from .params import declare_from_schema, reject_runtime_changes, static_keys
 from .recorder_node import StopSignals
 
-__all__ = ['Teleop', 'RawTerminal', 'KeyReader', 'parse_keys', 'teleop_defaults', 'DEFAULTS',
+__all__ = ['Teleop', 'RawTerminal', 'KeyReader', 'parse_keys', 'teleop_defaults',
            'EVENT_KEYS', 'MOVE_KEYS', 'HELP', 'main']
 
 #: key -> mission event (service mission/<event>).
@@ -158,24 +158,10 @@ class KeyReader:
                 self._on_key(key)
 
 
-#: Used when no config/teleop.yaml is installed.
-DEFAULTS = {'teleop.step_xy_m': 0.1, 'teleop.step_z_m': 0.1, 'teleop.service_timeout_s': 5.0,
-            'teleop.frame_id': 'map'}
-
-
 def teleop_defaults() -> Dict[str, object]:
-    """DEFAULTS overridden by the installed config/teleop.yaml."""
-    from ..core.errors import ParameterError
-    from ..core.params import default_config_dir, load_param_files
-    out = dict(DEFAULTS)
-    try:
-        path = os.path.join(default_config_dir(), 'teleop.yaml')
-        if os.path.isfile(path):
-            loaded = load_param_files([path], node='teleop')
-            out.update({k: v for k, v in loaded.items() if k in DEFAULTS})
-    except ParameterError:
-        pass
-    return out
+    """The schema defaults of the ``teleop.*`` keys."""
+    from ..params.schema import defaults_of
+    return defaults_of('teleop.')
 
 
 class Teleop(Node):
@@ -187,21 +173,11 @@ class Teleop(Node):
     """
 
     def __init__(self, node_name: str = 'teleop', out=None, **kwargs):
-        super().__init__(node_name, **kwargs)
+        super().__init__(node_name, automatically_declare_parameters_from_overrides=True,
+                         **kwargs)
 
-        defaults = teleop_defaults()
-
-        def d(name, text, lo, hi):
-            self.declare_parameter(name, float(defaults[name]), ParameterDescriptor(
-                description=text, floating_point_range=[FloatingPointRange(
-                    from_value=lo, to_value=hi)]))
-        d('teleop.step_xy_m', 'set-point step per arrow key in x and y [m]', 0.001, 5.0)
-        d('teleop.step_z_m', 'set-point step per r/f key in z [m]', 0.001, 5.0)
-        d('teleop.service_timeout_s', 'report a mission service that has not answered after '
-          'this long [s]', 0.1, 120.0)
-        self.declare_parameter('teleop.frame_id', str(defaults['teleop.frame_id']),
-                               ParameterDescriptor(description='frame of the published goals',
-                                                   read_only=True))
+        declare_from_schema(self, 'teleop', cli_args=kwargs.get('cli_args'))
+        reject_runtime_changes(self, static_keys('teleop'))
         gp = self.get_parameter
         self.step_xy = float(gp('teleop.step_xy_m').value)
         self.step_z = float(gp('teleop.step_z_m').value)
