@@ -176,3 +176,16 @@ def test_table_rows_equal_those_of_the_code_before_the_schema(capsys):
     after = json.loads(capsys.readouterr().out)
     # CPU time of the solves is the only thing allowed to differ.
     assert [d for d in _differences(before, after) if 'solve' not in d] == []
+
+
+def test_graph_parameter_files_go_through_the_same_check(tmp_path):
+    import yaml
+    from slungload_ros.tools.graph import node_parameters, write_node_params
+    with pytest.raises(ParameterError, match='controller.horizon'):
+        node_parameters('controller', FILES, {'controller.horizn': 3})
+    # --set is shared by the nodes: each takes the keys it declares.
+    assert node_parameters('mission', FILES, {'controller.horizon': 3})['plan.dwell_s']
+    path = write_node_params('controller', FILES, str(tmp_path / 'c.yaml'),
+                             {'controller.horizon': 3})
+    flat = yaml.safe_load(open(path))['/**']['ros__parameters']
+    assert flat['controller.horizon'] == 3 and 'plan.dwell_s' not in flat

@@ -391,7 +391,8 @@ def check_files(paths: Sequence[str]) -> None:
 
 
 def resolve(node: str, files: Sequence[str] = (), overrides: Optional[Mapping] = None,
-            origin: str = 'override', strict_files: bool = True) -> Dict[str, Any]:
+            origin: str = 'override', strict_files: bool = True,
+            shared_overrides: bool = False) -> Dict[str, Any]:
     """The checked and defaulted values of every key of ``node``.
 
     Args:
@@ -403,6 +404,8 @@ def resolve(node: str, files: Sequence[str] = (), overrides: Optional[Mapping] =
         origin: How to name the overrides in a message (``--set``).
         strict_files: Also refuse keys of other sections no reader takes
             (:func:`file_problems`).
+        shared_overrides: The overrides go to several nodes (``slungload fly --set``), as a
+            ``/**`` section: a key must be declared by some node, ``node`` takes its own.
 
     Returns:
         ``{key: value}`` for every key of the node, in schema order.
@@ -435,7 +438,11 @@ def resolve(node: str, files: Sequence[str] = (), overrides: Optional[Mapping] =
         if _ignored(key):
             continue
         if key not in keys:
-            raise _error(f'{origin}: {key}: not a parameter of node {node}{_hint(key, keys)}')
+            if shared_overrides and key in schema.defs:
+                continue
+            known = schema.defs if shared_overrides else keys
+            where = 'any node' if shared_overrides else f'node {node}'
+            raise _error(f'{origin}: {key}: not a parameter of {where}{_hint(key, known)}')
         values[key], where[key] = value, origin
     out = {}
     for key in spec.keys:

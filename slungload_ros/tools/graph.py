@@ -67,9 +67,11 @@ def node_parameters(node: str, files: Sequence[str],
 
     Through the schema (:func:`slungload_ros.params.resolve`), so a key the node does not
     declare stops the flight here, before any process starts, with the message the node
-    would give; the result holds every key of the node (schema defaults filled in).
+    would give; the result holds every key of the node (schema defaults filled in). The
+    overrides are shared by the nodes (``--set``): each takes the keys it declares, and a
+    key no node declares is an error.
     """
-    return resolve(node, files, overrides, origin=f'{node} override')
+    return resolve(node, files, overrides, origin='--set', shared_overrides=True)
 
 
 def write_node_params(node: str, files: Sequence[str], path: str,
