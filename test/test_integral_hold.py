@@ -18,7 +18,8 @@ def _hold(zone=0.05, max_hold=3.0):
 
 def test_off_by_default_and_with_zone_zero():
     assert not IntegralHoldParams().enabled
-    assert not IntegralHoldParams.from_params({}).enabled
+    # A missing key takes the schema's default (config/controller.yaml: on, 0.05 m).
+    assert IntegralHoldParams.from_params({}).enabled
     h = IntegralHold(IntegralHoldParams(0.0, 3.0))
     for k, x in enumerate(np.linspace(0.0, 1.0, 50)):
         assert not h.update(0.01 * k, [x, 0.0, 1.0], A, moving=True).any()

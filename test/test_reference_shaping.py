@@ -133,7 +133,11 @@ def test_bad_input_is_refused_with_names_and_shapes():
         ShapingParams.from_params({'controller.shaping.max_accel_mps2': 'fast'})
     with pytest.raises(ParameterError, match='max_accel_mps2'):
         ShapingParams(1.0, math.nan)
-    assert ShapingParams.from_params({}) == ShapingParams(0.0, 0.0)
+    # A missing key takes the schema's default (config/controller.yaml's value).
+    from slungload_ros.params import default_of
+    assert ShapingParams.from_params({}) == ShapingParams(
+        default_of('controller.shaping.max_speed_mps'),
+        default_of('controller.shaping.max_accel_mps2'))
     s = ReferenceShaper(ShapingParams(1.0, 1.0))
     with pytest.raises(ShapeError, match=r'\(2,\)'):
         s.update(0.0, [1.0, 2.0])
