@@ -885,6 +885,12 @@ class MavlinkEndpoint:
         self._sp_set_at = 0.0
         self._streaming = False
         self._stream_start: Optional[float] = None
+        self._sp_boot_ms: Optional[int] = None  # time_boot_ms given with the setpoint
+        # Serialises immediate and keep-alive sends, so their bookkeeping agrees.
+        self._tx_lock = threading.Lock()
+        self._last_immediate: Optional[float] = None
+        self._immediate_sends = 0
+        self._keepalive_sends = 0
         # Vehicle state, written by the reader thread only.
         self._hb_time: Optional[float] = None
         self._hb = (0, 0, 0, 0)  # base_mode, custom_mode, system_status, autopilot (adopted)
@@ -956,8 +962,15 @@ class MavlinkEndpoint:
 
     # ---- setpoints ---------------------------------------------------------------------
 
-    def set_setpoint(self, sp: AttitudeSetpoint) -> None:
+    def set_setpoint(self, sp: AttitudeSetpoint, time_boot_ms: Optional[int] = None) -> None:
         """Replace the setpoint that is streamed (takes effect at the next stream tick).
+
+        Args:
+            sp: The setpoint.
+            time_boot_ms: Sent as SET_ATTITUDE_TARGET.time_boot_ms with this setpoint (low 32
+                bits kept) [ms], e.g. the command's stamp in epoch ms so that the vehicle side
+                can trace latency back to its source; None sends the time since the
+                endpoint was created.
 
         Raises:
             SetpointError: If a field is not finite.
@@ -971,6 +984,34 @@ class MavlinkEndpoint:
             self._sp_fields = (q, thrust)
             self._sp_obj = sp
             self._sp_set_at = self._clock()
+            self._sp_boot_ms = None if time_boot_ms is None else int(time_boot_ms) & 0xFFFFFFFF
+
+    def send_setpoint_now(self) -> bool:
+        """Send the newest setpoint now, from the caller's thread, if streaming is on.
+
+        The streamer then skips its keep-alive until one stream period after this send, so a
+        steady command flow is not doubled on the wire.
+
+        Returns:
+            True if a SET_ATTITUDE_TARGET went out.
+        """
+        with self._tx_lock:
+            now = time.monotonic()
+            sent = self._send_setpoint(now)
+            if sent:
+                self._last_immediate = now
+                self._immediate_sends += 1
+            return sent
+
+    @property
+    def immediate_sends(self) -> int:
+        """SET_ATTITUDE_TARGETs sent by :meth:`send_setpoint_now`."""
+        return self._immediate_sends
+
+    @property
+    def keepalive_sends(self) -> int:
+        """SET_ATTITUDE_TARGETs sent by the streamer (no new setpoint for a period)."""
+        return self._keepalive_sends
 
     def latest_setpoint(self) -> Optional[AttitudeSetpoint]:
         """The setpoint being streamed (with the caller's stamp, for latency tracing), or None."""
@@ -1246,12 +1287,25 @@ class MavlinkEndpoint:
                 self._stats.tx_heartbeats += 1
 
     def _stream_tick(self, now: float) -> None:
+        period = 1.0 / self.config.setpoint_rate_hz
+        with self._tx_lock:
+            # Only a setpoint sent at once makes the keep-alive redundant; the streamer's own
+            # sends must not, or its wake-up jitter would skip every other tick.
+            last = self._last_immediate
+            if last is not None and now - last < period:
+                return
+            if self._send_setpoint(now):
+                self._keepalive_sends += 1
+
+    def _send_setpoint(self, now: float) -> bool:
+        """One SET_ATTITUDE_TARGET of the newest setpoint if streaming; True if sent."""
         with self._sp_lock:
             fields_ = self._sp_fields
+            boot_ms = self._sp_boot_ms
             streaming = self._streaming
             age = self._clock() - self._sp_set_at
         if not streaming:
-            return
+            return False
         timeout = self.config.setpoint_timeout_s
         stale = fields_ is None or (timeout > 0.0 and age > timeout)
         if stale:
@@ -1260,10 +1314,11 @@ class MavlinkEndpoint:
                     self._stats.tx_setpoints_stale += 1
             with self._sp_lock:
                 self._stream_start = None
-            return
+            return False
         q, thrust = fields_
+        stamp_ms = self._time_boot_ms() if boot_ms is None else boot_ms
         msg = self._mav.set_attitude_target_encode(
-            self._time_boot_ms(), self.config.target_system, self.config.target_component,
+            stamp_ms, self.config.target_system, self.config.target_component,
             SETPOINT_TYPE_MASK, list(q), 0.0, 0.0, 0.0, thrust)
         if self._send(msg):
             with self._stats_lock:
@@ -1271,9 +1326,10 @@ class MavlinkEndpoint:
             with self._sp_lock:
                 if self._stream_start is None and self._streaming:
                     self._stream_start = now
-        else:
-            with self._sp_lock:
-                self._stream_start = None
+            return True
+        with self._sp_lock:
+            self._stream_start = None
+        return False
 
     def _stream_loop(self) -> None:
         hb_period = 1.0 / self.config.heartbeat_rate_hz
