@@ -476,7 +476,7 @@ def test_command_loss_watchdog_hands_the_vehicle_to_the_autopilot(context, log_r
             _spin(ex, 0.02)
         assert probe.status_values().get('offboard') == 'true'
         assert vehicle.state().mode == 'OFFBOARD'
-        assert bridge._command_loss_landings == 0
+        assert bridge.command_loss_landings == 0
         t_stop = time.monotonic()
         assert _spin(ex, 5.0, lambda: vehicle.state().mode == 'AUTO.LAND')
         assert time.monotonic() - t_stop >= 0.3
@@ -495,7 +495,7 @@ def test_command_loss_watchdog_hands_the_vehicle_to_the_autopilot(context, log_r
             return False
         assert _spin(ex, 3.0, counted)
         _spin(ex, 1.0)
-        assert bridge._command_loss_landings == 1  # tripped once, not at every tick
+        assert bridge.command_loss_landings == 1  # tripped once, not at every tick
         assert _call(ex, probe, 'kill').success
     finally:
         ex.shutdown()

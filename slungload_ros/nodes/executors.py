@@ -33,7 +33,7 @@ from .params import ParamSpec, declare_flat, load_defaults
 from .scheduling import POLICIES, SchedulingRequest, SchedulingResult, apply_scheduling
 
 __all__ = ['GraphExecutor', 'InlineCallbackGroup', 'run_node', 'tune_interpreter',
-           'configure_scheduling', 'SCHEDULING_PARAMETERS']
+           'configure_scheduling', 'SCHEDULING_PARAMETERS', 'publish_unless_shut_down']
 
 #: GIL switch interval of the graph's processes [s] (CPython's default is 5 ms).
 SWITCH_INTERVAL_S = 0.0005
@@ -195,6 +195,20 @@ class GraphExecutor(MultiThreadedExecutor):
 #: callback takes, shorter than the graph's SIGINT grace (tools/graph.py, 8 s). A service
 #: call blocked on the vehicle (drone/arm: up to mission.drone_timeout_s) may outlast it.
 _SHUTDOWN_WAIT_S = 2.0
+
+
+def publish_unless_shut_down(node: 'rclpy.node.Node', publisher, msg) -> bool:
+    """Publish from a non-executor thread; False (and nothing raised) once the context is
+    shut down, which SIGINT does before destroy_node() can stop the link threads."""
+    if not node.context.ok():
+        return False
+    try:
+        publisher.publish(msg)
+    except Exception:  # noqa: BLE001 - rclpy raises RCLError (private type) on a dead context
+        if node.context.ok():
+            raise
+        return False
+    return True
 
 
 def run_node(name: str, make_node: Callable[[], 'rclpy.node.Node'],
