@@ -1,5 +1,7 @@
 """Controller node: picks the flight law from the mission state and runs it on each estimate.
 
+A thin node over core/flight_supervisor.py (FlightLawSupervisor), which holds the logic below.
+
 Off -> publish nothing. Idle -> idle thrust (bounds.thrust_min_n), zero tilt, reached from a
 landing by the spool-down it began (landing.spool_down_s); Idle with phase 'landing' -> core
 landing law. Hover -> core hover law (PI altitude, PD x/y on the take-off point). Auto and
@@ -19,7 +21,6 @@ open-loop descent instead, for autopilots without one). In Idle without an estim
 the idle thrust streaming.
 """
 
-import math
 import threading
 from typing import Optional
 
@@ -32,25 +33,17 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from ..core.commands import Command, Reference
-from ..core.errors import SlungLoadError
-from ..core.estimator import LOST, StateEstimate, health_from_code
-from ..core.factory import build_controller, build_model
-from ..core.flight_laws import (LAW_HOVER, LAW_IDLE, LAW_LAND, LAW_TRACK, HoverController,
-                                HoverGains, IdleLaw, LandingController, LandingParams,
-                                bumpless_start)
+from ..core.estimator import LOST
+from ..core.flight_supervisor import PENDING, PHASES, FlightLawSupervisor, LawOutput, mode_for
 from ..core.metrics import percentiles
-from ..core.params import ControllerParams, VehicleParams
-from ..core.integral_hold import IntegralHold, IntegralHoldParams
-from ..core.reference_shaping import ReferenceShaper, ShapingParams
-from ..core.upstream_watch import UpstreamWatch, WatchLimits
 from .estimator_node import ns_to_time, stamp_ns
 from .graph_diagnostics import (ERROR, OK, WARN, DiagnosticThresholds, RateMeter, above_level,
                                 make_array, make_status, rate_level, ratio_level, worst)
 from .params import declare_flat, load_defaults, reject_runtime_changes
 from .executors import run_node
-from .msg_layout import COMMAND_NAMES, SOLVER_NAMES, STATE_FIELDS
+from .msg_layout import COMMAND_NAMES, SOLVER_NAMES
 from .qos import EVENTS, LATCHED, STREAM
+from .state_codec import StateDecoder
 
 __all__ = ['ControllerNode', 'SOLVER_NAMES', 'PHASES', 'PENDING', 'mode_for', 'main']
 
@@ -61,33 +54,6 @@ PREFIXES = ('vehicle.', 'attitude.', 'bounds.', 'rates.control_hz', 'thrust_map.
             'freshness.mission_timeout_s', 'flight.',
             'landing.', 'hover_law.', 'diagnostics.period_s', 'diagnostics.rate_',
             'diagnostics.rejected_', 'diagnostics.solver_', 'diagnostics.fallback_')
-#: control/solver's set point under every law but tracking (read only, never modified).
-_NO_SET_POINT = np.full(3, np.nan)
-_LAW_CODE = {'idle': LAW_IDLE, 'hover': LAW_HOVER, 'land': LAW_LAND, 'open_loop': LAW_LAND,
-             'track': LAW_TRACK}
-#: Laws under which the vehicle flies (a lost estimate there is the measurement chain's loss).
-_AIRBORNE = ('hover', 'track', 'track_fallback', 'land', 'open_loop')
-
-
-#: Phases the mission publishes with each state (mission/state and mission/phase are two
-#: topics, so for a moment after a change the controller can hold a new state with an old phase).
-PHASES = {'Idle': ('idle', 'landing', 'landed'), 'Hover': ('taking_off', 'hovering'),
-          'Auto': ('holding',), 'Manual': ('manual',)}
-PENDING = 'pending'
-
-
-def mode_for(state: Optional[str], phase: Optional[str]) -> Optional[str]:
-    """The flight law for a mission state and phase: None (publish nothing), 'idle', 'land',
-    'hover', 'track', or PENDING while the phase does not belong to the state yet."""
-    if state not in PHASES:
-        return None  # Off (at once, whatever the phase), or no state yet
-    if phase not in PHASES[state] and not (state == 'Auto' and str(phase).startswith('waypoint')):
-        return PENDING
-    if state == 'Idle':
-        return 'land' if phase == 'landing' else 'idle'
-    if state == 'Hover':
-        return 'hover'
-    return 'track'
 
 
 class ControllerNode(Node):
@@ -97,50 +63,24 @@ class ControllerNode(Node):
         super().__init__('controller', **kwargs)
         self.params = declare_flat(self, load_defaults(SOURCES, PREFIXES))
         p = self.params
-        self.vehicle = VehicleParams.from_params(p)
-        self.cp = ControllerParams.from_params(p)
-        self.ts = self.cp.ts
+        self.sup = FlightLawSupervisor(p, self._log)
+        self.vehicle = self.sup.vehicle
+        self.cp = self.sup.cp
+        self.ts = self.sup.ts
         self.control_hz = 1.0 / self.ts
-        model = build_model(self.vehicle, self.cp)
-        self.tracker = build_controller(self.vehicle, self.cp, model)
-        gains = HoverGains.from_params(p)
-        self.landing_params = LandingParams.from_params(p)
-        self.hover = HoverController(self.vehicle, gains, self.ts,
-                                     self.landing_params.ground_z_m)
-        self.landing = LandingController(self.vehicle, gains, self.landing_params, self.ts)
-        self.idle = IdleLaw(self.vehicle, self.landing_params.spool_down_s)
-        self.shaper = ReferenceShaper(ShapingParams.from_params(p))
-        self.integral_hold = IntegralHold(IntegralHoldParams.from_params(p))
-        # Only LQI and MPC-I with error feedback have an integral the hold applies to.
-        self._holds = (self.integral_hold.params.enabled and self.cp.kind != 'mpc_du'
-                       and self.cp.feedback == 'error')
-        #: The position set point the tracking law follows (nan outside Auto and Manual).
-        self.set_point = _NO_SET_POINT
+        self.tracker = self.sup.tracker
+        self.landing_params = self.sup.landing_params
+        self.shaper = self.sup.shaper
+        self.integral_hold = self.sup.integral_hold
         self.world = str(p['frames.world'])
-        self.watch = UpstreamWatch(WatchLimits.from_params(p))
-        self.est_timeout_s = self.watch.limits.estimate_timeout_s
-        self.est_timeout_ns = int(self.est_timeout_s * 1e9)
-        #: Why the controller does not command now ('' while it commands).
-        self.stop_reason = ''
-
+        self.est_timeout_ns = int(self.sup.est_timeout_s * 1e9)
+        self._decoder = StateDecoder()
         self._lock = threading.Lock()
-        self.mission_state: Optional[str] = None
-        self.mission_phase: Optional[str] = None
-        self.reference: Optional[np.ndarray] = None
-        self.mode: Optional[str] = None
-        self._selected: Optional[str] = None
-        self.u_last: Optional[np.ndarray] = None
         self._last_rx_ns: Optional[int] = None
         self._last_est_ns = -1
-        self._last_est: Optional[StateEstimate] = None
-        self._index = None
-        self.fallbacks_total = 0
         self.rejected = {}
         self.received = 0
-        self._win_solve = []
         self._win = {'solves': 0, 'fallbacks': 0, 'received': 0, 'rejected': 0, 'overruns': 0}
-        self._solves = 0
-        self._mismatch_logged = False
         t0 = self._now_ns() * 1e-9
         self._meters = {'estimates': RateMeter(t0), 'commands': RateMeter(t0)}
 
@@ -149,11 +89,12 @@ class ControllerNode(Node):
         self._diag_group = MutuallyExclusiveCallbackGroup()
         self.create_subscription(JointState, 'estimator/state', self._on_state, STREAM,
                                  callback_group=self._ctrl_group)
-        self.create_subscription(String, 'mission/state', self._on_mission_state, LATCHED,
-                                 callback_group=self._mission_group)
-        self.create_subscription(String, 'mission/phase', self._on_mission_phase, LATCHED,
-                                 callback_group=self._mission_group)
-        self.create_subscription(String, 'mission/heartbeat', self._on_mission_heartbeat,
+        for topic, cb in (('mission/state', lambda m: self.sup.set_mission_state(m.data)),
+                          ('mission/phase', lambda m: self.sup.set_mission_phase(m.data))):
+            self.create_subscription(String, topic, cb, LATCHED,
+                                     callback_group=self._mission_group)
+        self.create_subscription(String, 'mission/heartbeat',
+                                 lambda m: self.sup.mission_heartbeat(self._now_ns() * 1e-9),
                                  STREAM, callback_group=self._mission_group)
         self.create_subscription(PointStamped, 'mission/reference', self._on_reference,
                                  LATCHED, callback_group=self._mission_group)
@@ -168,31 +109,40 @@ class ControllerNode(Node):
         self.get_logger().info(f'controller: {self.cp.kind} ({self.cp.feedback} feedback), '
                                f'N {self.cp.horizon}, Ts {self.ts * 1e3:.1f} ms')
 
+    def _log(self, level: str, text: str) -> None:
+        # rclpy loggers bind one severity (and throttle) to each call site, hence one each.
+        log = self.get_logger()
+        if level == 'info':
+            log.info(text)
+        elif level == 'warning':
+            log.warning(text)
+        elif level == 'warning_throttled':
+            log.warning(text, throttle_duration_sec=1.0)
+        elif level == 'error_throttled':
+            log.error(text, throttle_duration_sec=1.0)
+        else:
+            log.error(text)
+
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
 
-    # ------------------------------------------------------------ mission inputs
-    def _on_mission_state(self, msg: String) -> None:
-        with self._lock:
-            if msg.data != self.mission_state:
-                self.get_logger().info(f'mission state {self.mission_state} -> {msg.data}')
-            self.mission_state = msg.data
+    # The supervisor's state, under the names the tier-2 tests and tools read.
+    mission_state = property(lambda self: self.sup.mission_state)
+    mission_phase = property(lambda self: self.sup.mission_phase)
+    reference = property(lambda self: self.sup.reference)
+    mode = property(lambda self: self.sup.mode)
+    stop_reason = property(lambda self: self.sup.stop_reason)
+    set_point = property(lambda self: self.sup.set_point)
+    fallbacks_total = property(lambda self: self.sup.fallbacks_total)
+    u_last = property(lambda self: self.sup.u_last)
 
-    def _on_mission_heartbeat(self, msg: String) -> None:
-        with self._lock:
-            self.watch.mission(self._now_ns() * 1e-9)
-
-    def _on_mission_phase(self, msg: String) -> None:
-        with self._lock:
-            self.mission_phase = msg.data
-
+    # ------------------------------------------------------------ inputs
     def _on_reference(self, msg: PointStamped) -> None:
         pt = np.array([msg.point.x, msg.point.y, msg.point.z])
         if msg.header.frame_id != self.world or not np.all(np.isfinite(pt)):
             self._reject('reference', f'frame {msg.header.frame_id!r}, point {pt.tolist()}')
             return
-        with self._lock:
-            self.reference = pt
+        self.sup.set_reference(pt)
 
     def _reject(self, reason: str, detail: str) -> None:
         with self._lock:
@@ -200,45 +150,13 @@ class ControllerNode(Node):
         self.get_logger().warning(f'input rejected ({reason}): {detail}',
                                   throttle_duration_sec=1.0)
 
-    # ------------------------------------------------------------ estimate -> law
-    def _parse(self, msg: JointState) -> Optional[StateEstimate]:
-        names = tuple(msg.name)
-        if self._index is None or self._index[0] != names:
-            if not set(STATE_FIELDS[:14]).issubset(names) or len(msg.position) != len(names):
-                self._reject('names', f'estimator/state names {list(names)[:4]}... with '
-                                      f'{len(msg.position)} values')
-                return None
-            self._index = (names, [names.index(n) for n in STATE_FIELDS if n in names])
-        idx = self._index[1]
-        vals = np.array([msg.position[i] for i in idx], dtype=float)
-        xi = vals[:14]
-        if not np.all(np.isfinite(xi)):
-            self._reject('not_finite', f'state {np.round(xi, 3).tolist()}')
-            return None
-        u_hat = vals[14:17] if len(vals) >= 17 and np.all(np.isfinite(vals[14:17])) else None
-        d = vals[17:20] if len(vals) >= 20 and np.all(np.isfinite(vals[17:20])) else np.zeros(3)
-        # An estimator that does not say what its estimate is built on cannot be trusted.
-        health = health_from_code(vals[21]) if len(vals) >= 22 else LOST
-        age = float(vals[20]) if len(vals) >= 21 and vals[20] >= 0.0 else float('inf')
-        return StateEstimate(stamp_ns(msg.header.stamp) * 1e-9, xi, u_hat, d, np.zeros(14),
-                             mocap_age_s=age, health=health)
-
-    def _select(self) -> Optional[str]:
-        """The law for the mission state now; while the phase lags the state, the last one."""
-        with self._lock:
-            state, phase = self.mission_state, self.mission_phase
-        mode = mode_for(state, phase)
-        if mode == PENDING:
-            return self._selected
-        self._selected = mode
-        return mode
-
     def _on_state(self, msg: JointState) -> None:
         self.received += 1
-        est = self._parse(msg)
-        if est is None:
-            return
         ns = stamp_ns(msg.header.stamp)
+        est, reason, detail = self._decoder.decode(msg.name, msg.position, ns * 1e-9)
+        if est is None:
+            self._reject(reason, detail)
+            return
         # A step corrected by a mocap frame carries the frame's stamp, which can be a little
         # older than the previous step's: only repeats and truly old estimates are refused.
         if ns == self._last_est_ns or ns < self._last_est_ns - self.est_timeout_ns:
@@ -248,167 +166,20 @@ class ControllerNode(Node):
         self._last_est_ns = max(ns, self._last_est_ns)
         now = self._now_ns()
         self._meters['estimates'].tick()
-        with self._lock:
-            self.watch.estimate(now * 1e-9, lost=est.health == LOST)
-        if est.health == LOST:
-            return
-        self._last_rx_ns = now
-        self._last_est = est
-        if self.stop_reason:
-            return
-        mode = self._select()
-        with self._lock:
-            ref = self.reference
-        if mode is None:
-            self.mode = None
-            return
-        cmd, law = self._run(mode, est, ref)
-        self._publish(cmd, law, msg.header.stamp)
-
-    def _enter_idle(self, stamp: float) -> None:
-        # From a landing (closed or open loop) the spool-down it began goes on; from anything
-        # else (init) idle thrust applies at once.
-        if self.mode in ('land', 'open_loop') and self.u_last is not None:
-            self.idle.spool_from(stamp, float(self.u_last[0]))
-        else:
-            self.idle.reset()
-
-    def _enter(self, mode: str, est: StateEstimate, ref: np.ndarray) -> None:
-        if mode == 'idle':
-            self._enter_idle(est.stamp)
-        elif mode == 'hover':
-            self.hover.reset(est)
-        elif mode == 'land':
-            self.landing.reset(est, self.u_last)
-        elif mode == 'track':
-            # The shaped set point starts where the vehicle is, so the law starts on zero
-            # position error and the move to the target follows the minimum-jerk path.
-            self.shaper.reset(est.xi[0:3])
-            self.integral_hold.reset()
-            sp = self.shaper.update(est.stamp, ref)
-            bumpless_start(self.tracker, est, Reference(sp, self.vehicle.yaw), self.u_last)
-        self.get_logger().info(f'flight law {self.mode} -> {mode}')
-        self.mode = mode
-
-    def _run(self, mode: str, est: StateEstimate, ref: Optional[np.ndarray]):
-        if ref is None:
-            # No reference yet (a mission that has not taken off): hold where the vehicle is.
-            ref = est.xi[0:3].copy()
-        if mode != self.mode and not (mode == 'track' and self.mode == 'track_fallback'):
-            self._enter(mode, est, ref)
-        yaw = self.vehicle.yaw
-        if mode != 'track':
-            self.set_point = _NO_SET_POINT
-        if mode == 'idle':
-            return self.idle.compute(est.stamp, yaw), LAW_IDLE
-        if mode == 'land':
-            return self.landing.compute(est, yaw), LAW_LAND
-        if mode == 'hover':
-            return self.hover.compute(est, Reference(ref, yaw)), LAW_HOVER
-        return self._track(est, ref)
-
-    def _track(self, est: StateEstimate, ref: np.ndarray):
-        self.set_point = self.shaper.update(est.stamp, ref)
-        held = None
-        if self._holds:
-            held = self.integral_hold.update(est.stamp, self.set_point, est.xi[0:3],
-                                             self.shaper.moving)
-        r = Reference(self.set_point, self.vehicle.yaw, held)
-        if self.mode == 'track_fallback':
-            # Stays on the hover law until the mission leaves Auto/Manual: flipping back and
-            # forth between laws would be worse than holding.
-            return self._fallback(est, r, 'held')
-        if self.cp.kind == 'mpc_du' and est.u_hat is None:
-            if not self._mismatch_logged:
-                self.get_logger().error(
-                    'controller.type mpc_du but estimator/state has no u_hat (estimator runs '
-                    'without disturbance states; give it controller.type mpc_du): holding '
-                    'with the hover law')
-                self._mismatch_logged = True
-            return self._fallback(est, r, 'no_u_hat')
-        try:
-            cmd = self.tracker.compute(est, r)
-        except SlungLoadError as exc:
-            self.get_logger().error(f'{self.cp.kind} failed: {exc}', throttle_duration_sec=1.0)
-            return self._fallback(est, r, 'error')
-        self._solves += 1
-        self._win_solve.append(cmd.solve_time_ms)
-        if cmd.fallback:
-            self.fallbacks_total += 1
-            self.get_logger().warning(f'{self.cp.kind}: {cmd.status}',
-                                      throttle_duration_sec=1.0)
-        return cmd, LAW_TRACK
-
-    def _fallback(self, est: StateEstimate, ref: Reference, why: str):
-        if self.mode != 'track_fallback':
-            self.hover.reset(est)
-            self.mode = 'track_fallback'
-            self.get_logger().warning(f'flight law track -> hover law ({why})')
-        self.fallbacks_total += 1
-        self._solves += 1
-        cmd = self.hover.compute(est, ref)
-        cmd.fallback = True
-        cmd.status = f'fallback:{why}'
-        return cmd, LAW_HOVER
+        if est.health != LOST:
+            self._last_rx_ns = now
+        out = self.sup.on_estimate(est, now * 1e-9)
+        if out is not None:
+            self._publish(out, msg.header.stamp)
 
     def _on_watchdog(self) -> None:
         now = self._now_ns()
-        t = now * 1e-9
-        with self._lock:
-            gap = self.watch.clock.update(t)
-            state = self.mission_state
-        if gap > self.watch.clock.resume_gap_s:
-            self.get_logger().warning(f'the controller did not run for {gap:.2f} s (station '
-                                      'stall): input timeouts count from now',
-                                      throttle_duration_sec=1.0)
-        mode = self._select()
-        with self._lock:
-            verdict = self.watch.check(t, state, airborne=mode in _AIRBORNE)
-        if verdict.action == 'stop':
-            if not self.stop_reason:
-                self.get_logger().error(f'{verdict.reason}: stopped commanding; the drone '
-                                        'bridge hands the vehicle to the autopilot\'s landing')
-                self.stop_reason = verdict.reason
-                self.get_logger().info(f'flight law {self.mode} -> stopped')
-                self.mode = 'stopped'
-                self.set_point = _NO_SET_POINT
-            return
-        if self.stop_reason:
-            if mode is not None:
-                self.get_logger().warning(f'inputs back after "{self.stop_reason}": '
-                                          'commanding again')
-            self.stop_reason = ''
-            self.mode = None
-        if mode is None:
-            self.mode = None
-            return
-        if verdict.action == 'open_loop':
-            if self.mode != 'open_loop':
-                self.get_logger().error(f'{verdict.reason}: open-loop descent '
-                                        '(landing.on_estimate_loss open_loop)')
-                if self.mode != 'land':
-                    # A closed-loop landing in progress keeps its touchdown; anything else
-                    # starts a fresh descent.
-                    self.landing.reset_open_loop()
-                self.mode = 'open_loop'
-            last = self._last_est
-            height = (math.inf if last is None
-                      else float(last.xi[2]) - self.landing_params.ground_z_m)
-            cmd, law = self.landing.open_loop(t, height, self.vehicle.yaw), LAW_LAND
-        elif mode == 'idle' and self.watch.estimate_age(t) > self.est_timeout_s:
-            # On the ground without an estimate: idle thrust keeps the vehicle armed and still.
-            if self.mode != 'idle':
-                self.get_logger().info(f'flight law {self.mode} -> idle (no estimate)')
-                self._enter_idle(t)
-                self.mode = 'idle'
-            cmd, law = self.idle.compute(t, self.vehicle.yaw), LAW_IDLE
-        else:
-            return
-        self.set_point = _NO_SET_POINT
-        self._publish(cmd, law, ns_to_time(now))
+        out = self.sup.on_watchdog(now * 1e-9)
+        if out is not None:
+            self._publish(out, ns_to_time(now))
 
-    def _publish(self, cmd: Command, law: int, stamp) -> None:
-        self.u_last = cmd.u
+    def _publish(self, out: LawOutput, stamp) -> None:
+        cmd = out.command
         m = JointState()
         m.header.stamp = stamp
         m.header.frame_id = self.world
@@ -419,10 +190,10 @@ class ControllerNode(Node):
         s = JointState()
         s.header.stamp = stamp
         s.name = list(SOLVER_NAMES)
-        sp = self.set_point
+        sp = out.set_point
         s.position = [float(cmd.solve_time_ms), float(cmd.iterations),
-                      float(self.fallbacks_total), 1.0 if cmd.fallback else 0.0, float(law),
-                      float(sp[0]), float(sp[1]), float(sp[2])]
+                      float(self.sup.fallbacks_total), 1.0 if cmd.fallback else 0.0,
+                      float(out.law), float(sp[0]), float(sp[1]), float(sp[2])]
         self.pub_solver.publish(s)
         self._meters['commands'].tick()
 
@@ -434,19 +205,19 @@ class ControllerNode(Node):
         t = now * 1e-9
         r_est = self._meters['estimates'].sample(t)[0]
         r_cmd = self._meters['commands'].sample(t)[0]
+        state, phase = self.mission_state, self.mission_phase
         with self._lock:
-            state, phase = self.mission_state, self.mission_phase
             rejected = dict(self.rejected)
-        solves, self._win_solve = self._win_solve, []
+        solves = self.sup.take_solve_times()
         w = self._win
-        d_solves = self._solves - w['solves']
+        d_solves = self.sup.solves - w['solves']
         d_fb = self.fallbacks_total - w['fallbacks']
         d_rx = self.received - w['received']
         rej_total = sum(rejected.values())
         d_rej = rej_total - w['rejected']
         overruns = self.tracker.stats.overruns
         d_over = overruns - w['overruns']
-        self._win = {'solves': self._solves, 'fallbacks': self.fallbacks_total,
+        self._win = {'solves': self.sup.solves, 'fallbacks': self.fallbacks_total,
                      'received': self.received, 'rejected': rej_total, 'overruns': overruns}
         mode = mode_for(state, phase)
         hw = self.get_fully_qualified_name()
