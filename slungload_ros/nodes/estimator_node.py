@@ -36,13 +36,14 @@ from builtin_interfaces.msg import Time
 from sensor_msgs.msg import Imu, JointState
 
 from ..core.errors import ParameterError, SlungLoadError
-from ..core.estimator import (ATTITUDE, HEALTH_CODES, LOST, MEASURED, MOCAP, PREDICTING,
-                              DualRateKalman)
+from ..core.estimator import ATTITUDE, LOST, MEASURED, MOCAP, PREDICTING
+from ..core.factory import build_estimator
 from ..core.filter_clock import PhaseLockedClock
 from ..core.ground_contact import GroundContact
 from ..core.kinematics import swing_angles
-from ..core.linear import discretise, linearise
-from ..core.params import EstimatorParams, VehicleParams, default_config_dir, rates
+from ..core.params import (ControllerParams, EstimatorParams, VehicleParams, default_config_dir,
+                           rates)
+from ..core.pose_pairing import PosePairer
 from ..links.attitude_frames import AttitudeError, quaternion_to_matrix
 from .graph_diagnostics import (ERROR, OK, WARN, DiagnosticThresholds, RateMeter, above_level,
                                 make_array, make_status, rate_level, ratio_level, worst)
@@ -51,6 +52,7 @@ from .executors import run_node
 from .msg_layout import COMMAND_NAMES, STATE_FIELDS
 from .polled import POLLED, PolledGroup, receive_time_s, take_queued
 from .qos import EVENTS, STREAM
+from .state_codec import parse_command, state_positions
 
 __all__ = ['EstimatorNode', 'STATE_FIELDS', 'COMMAND_NAMES', 'main']
 
@@ -88,9 +90,11 @@ class EstimatorNode(Node):
         control_hz, self.mocap_hz, self.attitude_hz = rates(p)
         self.control_hz = control_hz
         self.ts = 1.0 / control_hz
-        model = discretise(linearise(self.vehicle), self.ts, str(p['controller.discretisation']))
-        self.kf = DualRateKalman(model, EstimatorParams.from_params(p),
-                                 disturbance_states=kind == 'mpc_du')
+        # The estimator knows the controller's type and discretisation only, which is all
+        # the model and the disturbance states depend on.
+        ctrl = ControllerParams(kind=kind, ts=self.ts,
+                                discretisation=str(p['controller.discretisation']))
+        self.kf = build_estimator(self.vehicle, ctrl, EstimatorParams.from_params(p))
         self.world = str(p['frames.world'])
         self.base = str(p['frames.base'])
         self.child = str(p['frames.child'])
@@ -102,7 +106,7 @@ class EstimatorNode(Node):
                                      self.vehicle.f_eq)
 
         self._lock = threading.Lock()
-        self._poses: Dict[str, list] = {'quad': [], 'load': []}
+        self._pairer = PosePairer(self.pair_tol_ns)
         self._last_in: Dict[str, int] = {k: -1 for k in _INPUTS}
         self._pending_mocap_ns: Optional[int] = None
         self._u = self.vehicle.u_eq.copy()
@@ -111,7 +115,6 @@ class EstimatorNode(Node):
         self._rot = np.eye(3)
         self.received = {k: 0 for k in _INPUTS}
         self.rejected: Dict[str, Dict[str, int]] = {k: {} for k in _INPUTS}
-        self.unpaired = 0
         self._health = 'none'
         self.predicting_episodes = 0
         t0 = self._now_ns() * 1e-9
@@ -201,22 +204,9 @@ class EstimatorNode(Node):
         ns = stamp_ns(msg.header.stamp)
         if not self._in_order(what, ns):
             return
-        mine, other = self._poses[body], self._poses['load' if body == 'quad' else 'quad']
-        match = next((o for o in other if abs(o[0] - ns) <= self.pair_tol_ns), None)
-        if match is None:
-            mine.append((ns, pos))
-            # A frame waits for its partner only briefly: a few frames cover any jitter.
-            while len(mine) > 4:
-                mine.pop(0)
-                self.unpaired += 1
-            return
-        quad = pos if body == 'quad' else match[1]
-        load = match[1] if body == 'quad' else pos
-        frame_ns = ns if body == 'quad' else match[0]
-        self.unpaired += sum(1 for o in other if o[0] < match[0])
-        other[:] = [o for o in other if o[0] > match[0]]
-        mine[:] = [m for m in mine if m[0] > ns]
-        self._add_mocap(frame_ns, quad, load)
+        pair = self._pairer.add(body, ns, pos)
+        if pair is not None:
+            self._add_mocap(*pair)
 
     def _add_mocap(self, frame_ns: int, quad, load) -> None:
         try:
@@ -283,15 +273,9 @@ class EstimatorNode(Node):
     def _on_command(self, msg: JointState, arrival_ns: Optional[int] = None) -> None:
         what = 'command'
         self.received[what] += 1
-        try:
-            idx = [list(msg.name).index(n) for n in COMMAND_NAMES[:3]]
-            u = np.array([float(msg.position[i]) for i in idx])
-        except (ValueError, IndexError):
-            self._reject(what, 'names', f'names {list(msg.name)} with {len(msg.position)} '
-                                        f'values, expected {list(COMMAND_NAMES)}')
-            return
-        if not np.all(np.isfinite(u)):
-            self._reject(what, 'not_finite', f'u {u.tolist()}')
+        u, reason, detail = parse_command(msg.name, msg.position)
+        if u is None:
+            self._reject(what, reason, detail)
             return
         # A command carries the stamp of the estimate it came from (latency tracing), which
         # need not increase; the drone applies commands in arrival order, and so does this.
@@ -377,14 +361,11 @@ class EstimatorNode(Node):
     def _publish(self, stamp: int, est, var, rot, orientation) -> None:
         t = ns_to_time(stamp)
         xi = est.xi
-        u_hat = est.u_hat if est.u_hat is not None else np.full(3, math.nan)
         st = JointState()
         st.header.stamp = t
         st.header.frame_id = self.world
         st.name = list(STATE_FIELDS)
-        age = est.mocap_age_s if math.isfinite(est.mocap_age_s) else -1.0
-        st.position = [float(v) for v in np.concatenate([xi, u_hat, est.disturbance])] + [
-            float(age), float(HEALTH_CODES[est.health])]
+        st.position = state_positions(est)
         self.pub_state.publish(st)
 
         od = Odometry()
@@ -460,7 +441,7 @@ class EstimatorNode(Node):
                   f'{rates_now["attitude"]:.0f}/{self.attitude_hz:.0f} Hz, {d_rej} rejected')
         vals = {'mocap_frames_hz': rates_now['pairs'], 'mocap_expected_hz': self.mocap_hz,
                 'attitude_hz': rates_now['attitude'], 'attitude_expected_hz': self.attitude_hz,
-                'command_hz': rates_now['command'], 'unpaired_poses': self.unpaired,
+                'command_hz': rates_now['command'], 'unpaired_poses': self._pairer.unpaired,
                 'rejected_total': rej_total}
         for k in _INPUTS:
             vals[f'{k}_received'] = received[k]
