@@ -12,9 +12,7 @@ reentrant group on a multi-threaded executor, so a ``drone/kill`` is served mid-
 * ``drone/attitude`` (Imu) is published from the reader thread for every ATTITUDE;
   ``drone/status`` (latched) on change and every ``status.period_s``; ``/diagnostics``.
 * ``drone/land`` and the command-loss watchdog hand the vehicle to the autopilot's own landing
-  (:mod:`slungload_ros.links.mavlink_safety`), confirmed by HEARTBEAT.
-
-Details in msg_docs/bridges.md.
+  (:mod:`slungload_ros.links.mavlink_safety`), confirmed by HEARTBEAT. See msg_docs/bridges.md.
 """
 
 from dataclasses import fields
@@ -246,10 +244,8 @@ class DroneBridge(Node):
         """A copy of the command counters."""
         return self._link.counters()
 
-    @property
-    def command_loss_landings(self) -> int:
-        """Times the command-loss watchdog tripped."""
-        return self._link.command_loss_landings
+    #: Times the command-loss watchdog tripped.
+    command_loss_landings = property(lambda self: self._link.command_loss_landings)
 
     # ---- commands ----------------------------------------------------------------------
 
