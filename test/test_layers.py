@@ -109,9 +109,12 @@ def test_package_imports_point_down_only():
 
 def test_import_graph_sees_every_kind_of_import():
     edges = {(m, t) for m, t, _, _ in import_edges(ROOT)}
-    # A relative import two levels up, and one inside a function (tools import lazily).
-    assert ('slungload_ros.nodes.controller_node', 'slungload_ros.core.factory') in edges
-    assert any(m == 'slungload_ros.tools.cli' for m, _ in edges)
+    # A relative import two levels up, and one inside a function (ros_cmds imports lazily).
+    assert ('slungload_ros.nodes.estimator_node', 'slungload_ros.core.factory') in edges
+    assert ('slungload_ros.tools.ros_cmds', 'slungload_ros.io.rate') in edges
+    # An absolute import, and `from . import module`.
+    assert ('slungload_ros.sim.natnet_server', 'slungload_ros.links.natnet_protocol') in edges
+    assert ('slungload_ros.tools.fault_cmd', 'slungload_ros.tools.fly_cmd') in edges
     assert len(edges) > 200
 
 

@@ -88,3 +88,13 @@ def test_controller_kinds_drive_the_factory_and_the_cli_choices():
         sub = next(a for a in parser._actions if a.dest == 'command')
         action = next(a for a in sub.choices[cmd]._actions if a.dest == 'controller')
         assert tuple(action.choices) == kinds, cmd
+
+
+def test_the_parameter_schema_offers_the_registered_controller_kinds():
+    import yaml
+    path = os.path.join(ROOT, 'slungload_ros', 'params', 'schema', 'controller.yaml')
+    if not os.path.exists(path):
+        pytest.skip('no parameter schema in this tree')
+    with open(path, encoding='utf-8') as f:
+        spec = yaml.safe_load(f)['controller']['controller']['type']
+    assert spec['validation']['one_of<>'] == [list(registry.controller_kinds())]
