@@ -35,7 +35,8 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from ..core.errors import ParameterError
 from ..sim.scenario import SIM_PARAMETERS, VEHICLE_PARAMETERS, ParamSpec, SimScenario
 from ..core.rotation import rpy_to_quaternion
-from ..sim.world import GroundTruth, SimWorld
+from ..sim.world import SimWorld
+from ..sim.world_report import GroundTruth
 from .executors import run_node
 from .graph_diagnostics import ERROR, OK, WARN, make_array, make_status
 from .qos import EVENTS, STREAM

@@ -8,6 +8,7 @@ __all__ = ['plot_trace']
 
 
 def _mpl():
+    """matplotlib.pyplot with the file-only Agg backend (no display on the station)."""
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
