@@ -9,8 +9,9 @@ import pytest
 from slungload_ros.core.errors import ParameterError
 from slungload_ros.core.flight_laws import LandingParams
 from slungload_ros.core.flight_plan import FlightPlan, Geofence
-from slungload_ros.core.mission import (TRANSITIONS, Event, Mission, MissionConfig,
-                                        MissionState, Phase, VehicleSnapshot)
+from slungload_ros.core.mission import Mission, MissionConfig
+from slungload_ros.core.mission_states import (Event, MissionState, Phase, TRANSITIONS,
+                                               VehicleSnapshot)
 from slungload_ros.core.params import load_param_files
 
 CONFIG = os.path.join(os.path.dirname(__file__), '..', 'config')

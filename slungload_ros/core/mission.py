@@ -28,7 +28,6 @@ Phases: 'off', 'idle', 'taking_off', 'hovering', 'waypoint i/n', 'holding', 'man
 """
 
 from dataclasses import dataclass
-import enum
 import math
 from typing import Dict, List, Optional, Sequence, Tuple
 
@@ -40,68 +39,15 @@ from .flight_laws import LandingParams, TouchdownDetector
 from .flight_plan import FlightPlan, Geofence, PlanProgress
 from .metrics import cable_angle
 from .station_clock import StationClock
+from .mission_guards import CELL_V_RANGE, MissionGuards
+from .mission_states import (AUTOPILOT_LAND, Decision, Event, FLYING, MEASUREMENT_CHAIN,
+                             MissionCounters, MissionState, Notice, Phase, TRANSITIONS,
+                             VehicleSnapshot)
 
-__all__ = ['MissionState', 'Event', 'Phase', 'TRANSITIONS', 'MissionConfig', 'VehicleSnapshot',
-           'Decision', 'Notice', 'Mission', 'FLYING', 'MEASUREMENT_CHAIN', 'AUTOPILOT_LAND']
+__all__ = ['MissionConfig', 'Mission']
 
-
-class MissionState(str, enum.Enum):
-    """The five states of Fig. 4-3; the value is what mission/state carries."""
-
-    OFF = 'Off'
-    IDLE = 'Idle'
-    HOVER = 'Hover'
-    AUTO = 'Auto'
-    MANUAL = 'Manual'
-
-
-class Event(str, enum.Enum):
-    """The six events of Table 4-1; the value is the service name under mission/."""
-
-    INIT = 'init'
-    TAKEOFF = 'takeoff'
-    MANUAL = 'manual'
-    AUTOMATIC = 'automatic'
-    LAND = 'land'
-    KILL = 'kill'
-
-
-class Phase:
-    """Sub-phases published on mission/phase ('waypoint i/n' is built by the plan)."""
-
-    OFF = 'off'
-    IDLE = 'idle'
-    TAKING_OFF = 'taking_off'
-    HOVERING = 'hovering'
-    HOLDING = 'holding'
-    MANUAL = 'manual'
-    LANDING = 'landing'
-    LANDED = 'landed'
-
-
-_S = MissionState
-_E = Event
-#: (state, event) -> next state, before guards. Kill is allowed from every state.
-TRANSITIONS: Dict[Tuple[MissionState, Event], MissionState] = {
-    (_S.OFF, _E.INIT): _S.IDLE,
-    (_S.IDLE, _E.TAKEOFF): _S.HOVER,
-    (_S.HOVER, _E.MANUAL): _S.MANUAL,
-    (_S.AUTO, _E.MANUAL): _S.MANUAL,
-    (_S.HOVER, _E.AUTOMATIC): _S.AUTO,
-    (_S.MANUAL, _E.AUTOMATIC): _S.AUTO,
-    (_S.HOVER, _E.LAND): _S.IDLE,
-    (_S.AUTO, _E.LAND): _S.IDLE,
-    (_S.MANUAL, _E.LAND): _S.IDLE,
-    **{(s, _E.KILL): _S.OFF for s in MissionState},
-}
-#: States in which the vehicle is (or may be) in the air under a flight law.
-FLYING = (_S.HOVER, _S.AUTO, _S.MANUAL)
 
 _LINKS = ('quad', 'load', 'attitude')
-#: The links that carry the vehicle's position: without any one of them no estimate exists.
-MEASUREMENT_CHAIN = ('quad', 'load', 'estimate')
-#: Notice action: the node asks the autopilot to land on its own (drone/land).
-AUTOPILOT_LAND = 'autopilot_land'
 _LINK_TEXT = {'quad': 'motion capture of the quadrotor', 'load': 'motion capture of the load',
               'attitude': 'attitude telemetry', 'estimate': 'state estimate'}
 
@@ -122,10 +68,6 @@ def _pct(p: dict, key: str, default: float) -> float:
     if v > 100.0:
         raise ParameterError(f'{key}: a charge in percent must be <= 100, got {v}')
     return v
-
-
-#: Voltages per cell a threshold may take [V]: Li-ion empty under load to LiHV full.
-CELL_V_RANGE = (2.8, 4.45)
 
 
 def _cell_limits(p: dict) -> Dict[str, object]:
@@ -253,74 +195,7 @@ class MissionConfig:
                    **_cell_limits(p))
 
 
-@dataclass
-class VehicleSnapshot:
-    """What the mission needs from one estimate (estimator/state).
-
-    Attributes:
-        stamp: Time the estimate is valid at [s].
-        position: Quadrotor position, ENU [m], shape (3,).
-        velocity: Quadrotor velocity, ENU [m/s], shape (3,).
-        theta_l, phi_l: Swing angles [rad].
-        health: The estimate's health (core/estimator.py: 'measured', 'predicting', 'lost').
-    """
-
-    stamp: float
-    position: np.ndarray
-    velocity: np.ndarray
-    theta_l: float = 0.0
-    phi_l: float = 0.0
-    health: str = MEASURED
-
-    @classmethod
-    def from_xi(cls, stamp: float, xi: Sequence[float],
-                health: str = MEASURED) -> 'VehicleSnapshot':
-        x = np.asarray(xi, dtype=float)
-        return cls(stamp, x[0:3].copy(), x[5:8].copy(), float(x[3]), float(x[4]), health)
-
-
-@dataclass
-class Decision:
-    """Answer to an event or a goal: accepted or not, and why."""
-
-    accepted: bool
-    reason: str
-    state: MissionState
-    phase: str
-
-
-@dataclass
-class Notice:
-    """Something the mission did on its own (to be logged by the node)."""
-
-    level: str
-    message: str
-    #: What the node must do about it: '' (log only) or AUTOPILOT_LAND.
-    action: str = ''
-
-
-@dataclass
-class MissionCounters:
-    """Running counts for diagnostics."""
-
-    accepted_events: int = 0
-    refused_events: int = 0
-    accepted_goals: int = 0
-    refused_goals: int = 0
-    automatic_landings: int = 0
-    station_stalls: int = 0
-    offboard_losses: int = 0
-    #: Flights handed to the autopilot's land mode for the loss of the measurement chain.
-    autopilot_handovers: int = 0
-    #: Disarm reports not believed (unsigned link, vehicle still in the air).
-    unconfirmed_disarms: int = 0
-    last_refusal: str = ''
-    last_landing_reason: str = ''
-    #: Why the mission last went to Off on its own (a disarm or a loss of offboard control).
-    last_off_reason: str = ''
-
-
-class Mission:
+class Mission(MissionGuards):
     """The mission state machine.
 
     Args:
@@ -581,51 +456,6 @@ class Mission:
                 return self._no(f'{event.value} refused: {why}')
         return Decision(True, f'{self.state.value} -> {target.value}', self.state, self.phase)
 
-    def _cell_v(self) -> Optional[float]:
-        """The pack voltage per cell [V], None when unknown or not checked."""
-        if self.cfg.battery_cells <= 0 or self._battery_v is None:
-            return None
-        return self._battery_v / self.cfg.battery_cells
-
-    def _volts(self, cell: float) -> str:
-        return (f'{self._battery_v:.2f} V ({cell:.2f} V per cell of '
-                f'{self.cfg.battery_cells})')
-
-    def _battery_too_low(self) -> str:
-        """Why the pack is too low to start a flight, or ''."""
-        limit = self.cfg.battery_min_start_pct
-        pct = self._battery_pct
-        if limit > 0.0 and pct is not None and pct < limit:
-            return (f'battery at {pct:.0f} %, below mission.battery.min_start_pct '
-                    f'{limit:.0f} %')
-        v_limit, cell = self.cfg.battery_min_start_cell_v, self._cell_v()
-        if cell is not None and cell > CELL_V_RANGE[1]:
-            # More than a full LiHV cell: the pack has more cells than configured, and its
-            # per-cell voltage would never read low.
-            return (f'battery at {self._volts(cell)}, above a full cell '
-                    f'({CELL_V_RANGE[1]:.2f} V): is mission.battery.cells right?')
-        if v_limit > 0.0 and cell is not None and cell < v_limit:
-            return (f'battery at {self._volts(cell)}, below '
-                    f'mission.battery.min_start_cell_v {v_limit:.2f} V')
-        return ''
-
-    def _ground_mismatch(self) -> str:
-        """Why the quadrotor's mocap z on the ground contradicts flight.ground_z_m, or ''."""
-        limit = self.cfg.ground_check_m
-        quad = self._pose.get('quad')
-        if limit <= 0.0 or quad is None:
-            return ''
-        ground = self.landing.ground_z_m
-        off = float(quad[2]) - ground
-        if abs(off) <= limit:
-            return ''
-        effect = (f'the landing would end {-off:.2f} m above the floor' if off < 0.0 else
-                  f'touchdown would be expected {off:.2f} m below the floor')
-        return (f'the quadrotor stands at z {quad[2]:.3f} m but flight.ground_z_m is '
-                f'{ground:.3f} m ({abs(off):.2f} m apart, limit landing.ground_check_m '
-                f'{limit:.2f} m): {effect}. Set flight.ground_z_m to the z of the quadrotor '
-                'standing on the floor')
-
     def _not_allowed(self, event: Event) -> str:
         s = self.state
         if event == Event.LAND and s == MissionState.IDLE:
@@ -800,32 +630,6 @@ class Mission:
         if self.state == MissionState.IDLE and self.phase == Phase.LANDING:
             return self._update_landing(now)
         return []
-
-    def _battery_empty(self, now: float) -> str:
-        """Why the flight must end for the battery, or '' (tracks how long it was low).
-
-        The pack is low while its charge is below ``battery_land_pct`` or its voltage per
-        cell below ``battery_land_cell_v``; either may carry the low time on.
-        """
-        cfg = self.cfg
-        pct, cell = self._battery_pct, self._cell_v()
-        low, limits = [], []
-        if cfg.battery_land_pct > 0.0 and pct is not None and pct < cfg.battery_land_pct:
-            low.append(f'{pct:.0f} %')
-            limits.append(f'mission.battery.land_pct {cfg.battery_land_pct:.0f} %')
-        if cfg.battery_land_cell_v > 0.0 and cell is not None and cell < cfg.battery_land_cell_v:
-            low.append(self._volts(cell))
-            limits.append(f'mission.battery.land_cell_v {cfg.battery_land_cell_v:.2f} V')
-        if not low:
-            self._battery_low_since = None
-            return ''
-        if self._battery_low_since is None:
-            self._battery_low_since = now
-        low_for = now - self._battery_low_since
-        if low_for < cfg.battery_low_for_s:
-            return ''
-        self._battery_low_since = None
-        return f'battery low: {" and ".join(low)} for {low_for:.1f} s ({", ".join(limits)})'
 
     def _update_takeoff(self, now: float) -> List[Notice]:
         snap = self.snapshot

@@ -16,7 +16,7 @@ from .mavlink_messages import VehicleStatus
 from .natnet_client import NatNetClient  # noqa: F401
 from .natnet_client import NatNetConfig  # noqa: F401
 from .natnet_client import NatNetConnectionError  # noqa: F401
-from .natnet_client import NatNetStats  # noqa: F401
+from .natnet_stats import NatNetStats
 from .natnet_frames import MocapFrame
 from .natnet_protocol import NatNetProtocolError  # noqa: F401
 from .natnet_protocol import NatNetVersion  # noqa: F401

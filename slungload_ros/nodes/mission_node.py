@@ -39,8 +39,8 @@ from std_srvs.srv import Trigger
 from ..core.flight_laws import LandingParams
 from ..core.flight_plan import FlightPlan, Geofence
 from ..core.estimator import health_from_code
-from ..core.mission import (AUTOPILOT_LAND, FLYING, Event, Mission, MissionConfig,
-                            VehicleSnapshot)
+from ..core.mission import Mission, MissionConfig
+from ..core.mission_states import AUTOPILOT_LAND, Event, FLYING, VehicleSnapshot
 from ..core.model import STATE_NAMES
 from ..core.params import rates
 from ..io.rate import RateMeter
