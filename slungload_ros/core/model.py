@@ -29,7 +29,7 @@ from .params import VehicleParams
 from .rotation import rotation_factors
 
 __all__ = ['N_STATES', 'N_INPUTS', 'N_OUTPUTS', 'STATE_NAMES', 'INPUT_NAMES', 'OUTPUT_NAMES',
-           'Disturbance', 'SlungLoadModel', 'hover_state']
+           'Disturbance', 'SlungLoadModel', 'attitude_lists', 'hover_state']
 
 N_STATES = 14
 N_INPUTS = 3
@@ -60,6 +60,16 @@ class Disturbance:
     pivot_offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
 
+def attitude_lists(params: VehicleParams) -> tuple:
+    """(A, B, C) of the roll model, then of the pitch model, as nested lists.
+
+    Lists, not arrays: the RK4 stages of the model and the plant read single entries, which
+    is several times faster on lists than on numpy arrays.
+    """
+    return (params.roll.A.tolist(), params.roll.B.tolist(), params.roll.C.tolist(),
+            params.pitch.A.tolist(), params.pitch.B.tolist(), params.pitch.C.tolist())
+
+
 class SlungLoadModel:
     """Continuous-time nonlinear model (Eq. 2-29) and a fixed-step RK4 integrator.
 
@@ -71,12 +81,8 @@ class SlungLoadModel:
     def __init__(self, params: VehicleParams, disturbance: Optional[Disturbance] = None):
         self.p = params
         self.d = disturbance or Disturbance()
-        self._a_phi = params.roll.A.tolist()
-        self._b_phi = params.roll.B.tolist()
-        self._c_phi = params.roll.C.tolist()
-        self._a_th = params.pitch.A.tolist()
-        self._b_th = params.pitch.B.tolist()
-        self._c_th = params.pitch.C.tolist()
+        (self._a_phi, self._b_phi, self._c_phi,
+         self._a_th, self._b_th, self._c_th) = attitude_lists(params)
 
     def attitude(self, x: Sequence[float]) -> tuple:
         """Achieved (roll, pitch) [rad] of state x, including any attitude bias."""

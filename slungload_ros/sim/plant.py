@@ -44,7 +44,7 @@ import numpy as np
 
 from ..core.errors import ParameterError, check_shape
 from ..core.kinematics import swing_angles
-from ..core.model import Disturbance, N_STATES, SlungLoadModel
+from ..core.model import Disturbance, N_STATES, SlungLoadModel, attitude_lists
 from ..core.params import VehicleParams
 from ..core.rotation import rotation_factors
 
@@ -209,12 +209,8 @@ class HybridPlant:
         self.disturbance = disturbance if disturbance is not None else Disturbance()
         self.config = config
         self.model = SlungLoadModel(params, self.disturbance)
-        self._a_phi = params.roll.A.tolist()
-        self._b_phi = params.roll.B.tolist()
-        self._c_phi = params.roll.C.tolist()
-        self._a_th = params.pitch.A.tolist()
-        self._b_th = params.pitch.B.tolist()
-        self._c_th = params.pitch.C.tolist()
+        (self._a_phi, self._b_phi, self._c_phi,
+         self._a_th, self._b_th, self._c_th) = attitude_lists(params)
         self._stats = PlantStats()
         self._u = [0.0, 0.0, 0.0]
         self._x: List[float] = [0.0] * N_STATES      # taut-mode state

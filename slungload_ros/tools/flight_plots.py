@@ -6,13 +6,12 @@ report's numbers need no plotting stack.
 """
 
 import math
-import os
 from typing import Dict, List
 
 import numpy as np
 
 from .flight_report import FlightData, Series
-from .plots import _mpl
+from .plots import FigureSaver, _mpl
 
 __all__ = ['STATE_COLOURS', 'plot_flight']
 
@@ -70,15 +69,7 @@ def plot_flight(data: FlightData, outdir: str, bounds: Dict[str, float],
         Paths of the PNGs written.
     """
     plt = _mpl()
-    os.makedirs(outdir, exist_ok=True)
-    paths = []
-
-    def save(fig, name):
-        path = os.path.join(outdir, name)
-        fig.tight_layout()
-        fig.savefig(path, dpi=100)
-        plt.close(fig)
-        paths.append(path)
+    save = FigureSaver(plt, outdir, 100)
 
     fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
     for i, (ax, lab) in enumerate(zip(axes, 'xyz')):
@@ -193,4 +184,4 @@ def plot_flight(data: FlightData, outdir: str, bounds: Dict[str, float],
         ax.grid(alpha=0.3)
         ax.set_title(f'{title}: latency')
         save(fig, 'latency.png')
-    return paths
+    return save.paths

@@ -4,7 +4,7 @@ import os
 
 import numpy as np
 
-__all__ = ['plot_trace']
+__all__ = ['plot_trace', 'FigureSaver']
 
 
 def _mpl():
@@ -15,19 +15,37 @@ def _mpl():
     return plt
 
 
+class FigureSaver:
+    """Writes figures as PNGs into one folder (created) and lists their paths.
+
+    Args:
+        plt: ``matplotlib.pyplot`` (from :func:`_mpl`).
+        outdir: Output folder.
+        dpi: Resolution of the PNGs [dots per inch].
+    """
+
+    def __init__(self, plt, outdir: str, dpi: int):
+        self._plt = plt
+        self._outdir = outdir
+        self._dpi = dpi
+        self.paths = []
+        os.makedirs(outdir, exist_ok=True)
+
+    def __call__(self, fig, name: str) -> str:
+        """Lay out, write ``<outdir>/<name>`` and close ``fig``; returns the path."""
+        path = os.path.join(self._outdir, name)
+        fig.tight_layout()
+        fig.savefig(path, dpi=self._dpi)
+        self._plt.close(fig)
+        self.paths.append(path)
+        return path
+
+
 def plot_trace(trace, outdir: str, title: str) -> list:
     """Write positions, swing, attitude and inputs-with-bounds PNGs; return their paths."""
     plt = _mpl()
-    os.makedirs(outdir, exist_ok=True)
+    save = FigureSaver(plt, outdir, 110)
     t = trace.t
-    paths = []
-
-    def save(fig, name):
-        path = os.path.join(outdir, name)
-        fig.tight_layout()
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        paths.append(path)
 
     fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
     for i, (ax, lab) in enumerate(zip(axes, 'xyz')):
@@ -88,4 +106,4 @@ def plot_trace(trace, outdir: str, title: str) -> list:
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3)
         save(fig, 'disturbance.png')
-    return paths
+    return save.paths
