@@ -12,6 +12,7 @@ import threading
 import time
 from typing import Callable, Dict, Mapping, Optional, Tuple
 
+from ..core.station_clock import StationClock
 from ..core.thrust_map import ThrustMap
 from .arm_sequence import ArmOutcome, ArmSequence
 from .mavlink_endpoint import (AttitudeSample, AttitudeSetpoint, MavlinkConfig, MavlinkEndpoint,
@@ -237,6 +238,10 @@ class DroneLink:
         self._counters = CommandCounters()
         self._stop = threading.Event()
         self._land_lock = threading.Lock()
+        # A gap between the 50 ms ticks longer than half the allowed silence is the bridge's
+        # own stall: the commands of that time may still be queued, so the silence counts
+        # from the resume (as the mission and the controller count theirs).
+        self._station = StationClock(0.5 * float(params()['bridge.command_loss_s']))
         self._land_worker: Optional[threading.Thread] = None
         self.command_loss_landings = 0
         self._attitude_count = 0
@@ -371,8 +376,11 @@ class DroneLink:
         if (hold_until > 0.0 and (worker is None or not worker.is_alive())
                 and not self._land_lock.locked()):
             loss_s = float(self._params()['bridge.command_loss_s'])
-            reason = command_loss_reason(time.monotonic(), self.arming.last_command_time,
-                                         hold_until, loss_s, self.endpoint.vehicle_status())
+            now = time.monotonic()
+            self._station.update(now)
+            last = max(self.arming.last_command_time, self._station.resumed_at)
+            reason = command_loss_reason(now, last, hold_until, loss_s,
+                                         self.endpoint.vehicle_status())
             if reason is not None:
                 self._start_command_loss_landing(reason)
 
