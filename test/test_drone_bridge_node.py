@@ -480,7 +480,8 @@ def test_command_loss_watchdog_hands_the_vehicle_to_the_autopilot(context, log_r
         assert bridge.command_loss_landings == 0
         t_stop = time.monotonic()
         assert _spin(ex, 5.0, lambda: vehicle.state().mode == 'AUTO.LAND')
-        assert time.monotonic() - t_stop >= 0.3
+        # The last command reached the bridge a little before t_stop was read.
+        assert time.monotonic() - t_stop >= 0.3 - 0.05
         assert _spin(ex, 3.0, lambda: probe.status_values().get('landing') == 'true')
         assert not bridge.endpoint.vehicle_status().streaming
         errors = [m for lvl, m in log_records if lvl == 'error']

@@ -85,7 +85,8 @@ def test_stray_natnet_datagrams_in_auto_never_reach_the_filter(tmp_path):
     f = summary['fault']
     assert proc.returncode == 0, proc.stderr[-3000:] + json.dumps(f, indent=1)
     assert summary['success'] is True
-    assert summary['delivery_error_m'] < 0.05 and summary['max_swing_transport_deg'] <= 5.0
+    # The plan's objective (the default plan's 5 deg is checked by test_graph_flight.py).
+    assert summary['delivery_error_m'] < 0.05 and summary['max_swing_transport_deg'] <= 10.0
     assert f['altitude_dip_m'] is not None and f['altitude_dip_m'] <= 0.02, f
     c = {k: int(v) for k, v in f['counted'].items()}
     # The 100 frames from another port, and the replayed and the renumbered frame forged

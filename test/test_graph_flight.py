@@ -29,11 +29,11 @@ PLAN = '''plan:
 '''
 
 
-def fly(tmp_path, *extra, timeout=150.0):
+def fly(tmp_path, *extra, timeout=150.0, offset=None):
     plan = tmp_path / 'plan.yaml'
     plan.write_text(PLAN)
     log_dir = tmp_path / 'logs'
-    offset = free_port_offset(100 + os.getpid() % 50)
+    offset = free_port_offset(100 + os.getpid() % 50) if offset is None else offset
     cmd = [sys.executable, '-m', 'slungload_ros.tools.cli', 'fly', '--sim', '--json',
            '--plan', str(plan), '--port-offset', str(offset), '--domain-id', str(DOMAIN_ID),
            '--log-dir', str(log_dir)] + list(extra)
@@ -166,10 +166,24 @@ def check_bag(summary, log_dir, tmp_path):
     assert 'delivery error' in report and 'max swing during transport' in report
 
 
+def test_a_bad_value_is_refused_before_anything_starts(tmp_path):
+    proc, elapsed, log_dir = fly(tmp_path, '--sim-set', 'sim.rate_hz=-5.0', timeout=60.0)
+    assert proc.returncode == 2 and proc.stdout == ''
+    assert 'sim.rate_hz' in proc.stderr, proc.stderr
+    assert not (log_dir / 'graph.pids').exists()
+
+
 def test_failure_is_reported_and_nothing_is_left_running(tmp_path):
-    # A simulator that cannot start (rate out of range) must fail the flight quickly.
-    proc, elapsed, log_dir = fly(tmp_path, '--sim-set', 'sim.rate_hz=-5.0',
-                                 '--ready-timeout', '30', '--no-realtime', timeout=60.0)
+    # A simulator that cannot start (its MAVLink port is taken) must fail the flight quickly.
+    import socket
+    from slungload_ros.tools.graph import port_offset_overrides
+    offset = free_port_offset(100 + os.getpid() % 50)
+    _, sim_ov = port_offset_overrides(offset, config_files())
+    host, port = str(sim_ov['sim.mavlink.bind']).rsplit(':', 1)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
+        taken.bind((host, int(port)))
+        proc, elapsed, log_dir = fly(tmp_path, '--ready-timeout', '30', '--no-realtime',
+                                     timeout=60.0, offset=offset)
     assert proc.returncode == 1
     assert 'mission failed' in proc.stderr and 'sim exited' in proc.stderr, proc.stderr
     summary = json.loads(proc.stdout)
@@ -190,10 +204,11 @@ def test_failure_is_reported_and_nothing_is_left_running(tmp_path):
 
 
 @pytest.mark.parametrize('sim_set, reason', [
-    # The simulated autopilot reports 31 % (init needs mission.battery.min_start_pct, 30 %)
+    # The simulated autopilot reports 33 % (init and take-off need
+    # mission.battery.min_start_pct, 30 %, and the idle motors drain it in between)
     # and drains 2 %/s with the motors running: below mission.battery.land_pct (20 %) for
     # low_for_s (3 s) the mission lands.
-    (['sim.battery.start_pct=31', 'sim.battery.drain_pct_per_s=2.0'],
+    (['sim.battery.start_pct=33', 'sim.battery.drain_pct_per_s=2.0'],
      'mission.battery.land_pct 20 %'),
     # A voltage-only monitor (no charge in SYS_STATUS): 3 cells at 3.77 V (30 %) draining
     # 3 %/s; below mission.battery.land_cell_v (3.5 V, about 3 %) for 3 s it lands.
@@ -278,7 +293,7 @@ def test_summary_definitions_on_a_synthetic_record():
     assert abs(s['max_swing_transport_deg'] - 10.0) < 1e-6
     assert abs(s['residual_swing_deg'] - 1.0) < 1e-6  # arrival 11.6 s (within 0.1 m) + 5 s
     assert abs(s['control_period_ms']['p50'] - 10.0) < 1e-6
-    assert s['latency_ms'] == {'p50': 3.0, 'p99': 3.98}
+    assert s['latency_ms'] == {'p50': 3.0, 'p99': 3.98, 'max': 4.0}
     # 2.0 s to 30.0 s: about 2800 periods of 10 ms, less the two around the missing frame
     # (no 20 ms period), and the late one of 50 ms.
     assert s['mocap_period_ms']['p50'] == pytest.approx(10.0)

@@ -177,10 +177,10 @@ def _crash_the_controller_in_auto(log_dir, out_path):
 
 def test_a_crashed_controller_hands_the_vehicle_to_its_failsafe_and_the_mission_says_so(
         tmp_path):
-    # The controller dies in Auto. The drone bridge stops streaming its stale setpoint
-    # (mavlink.setpoint_timeout_s), the vehicle's own offboard-loss failsafe takes over
-    # (AUTO.LAND in its HEARTBEAT), and the mission, seeing the vehicle leave offboard
-    # control, goes Off with the reason; mission.sh stops and prints it.
+    # The controller dies in Auto. The drone bridge's command-loss watchdog
+    # (bridge.command_loss_s) stops the stream and asks the autopilot for AUTO.LAND, and the
+    # mission, seeing the vehicle leave offboard control, goes Off with the reason; mission.sh
+    # stops and prints it.
     for attempt in range(2):
         log_dir = tmp_path / f'graph{attempt}'
         rc, text, mission_log, pids, stopped = _crash_the_controller_in_auto(
@@ -197,5 +197,7 @@ def test_a_crashed_controller_hands_the_vehicle_to_its_failsafe_and_the_mission_
                      r'own, expected Auto): vehicle left offboard control \(now AUTO.LAND\)',
                      text), text + mission_log[-2000:]
     assert 'Auto -> Off, nothing is commanded until mission/init' in mission_log
-    assert 'failsafe land' in (log_dir / 'sim.log').read_text()
+    bridge_log = (log_dir / 'drone_bridge.log').read_text()
+    assert 'no control/attitude_thrust for' in bridge_log, bridge_log[-2000:]
+    assert 'asking the autopilot to land' in bridge_log
     assert 'mission/kill' not in text  # the autopilot lands it: no kill in the air
