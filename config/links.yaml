@@ -37,7 +37,7 @@ drone_bridge:
       stream_request_period_s: 2.0 # retry period of the telemetry stream requests [s]
       land_confirm_timeout_s: 5.0  # drone/land: wait this long after the ACK for a HEARTBEAT in
                                    # the land mode before answering failure [s]
-      command_loss_s: 0.5          # armed in offboard, streaming, idle hold over, and no valid
+      command_loss_s: 1.0          # armed in offboard, streaming, idle hold over, and no valid
                                    # control/attitude_thrust this long: autopilot lands [s]
     status:
       attitude_timeout_s: 0.5      # drone/status WARN when ATTITUDE is older than this [s]

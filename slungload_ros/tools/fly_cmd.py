@@ -366,14 +366,19 @@ def _step(graph, probe, progress, event, want_state, timeout_s, want_phase=None,
 
     ``retry_s`` > 0: a refusal because the mission has not yet received some link at all
     ('never received': it is still discovering the graph, which takes seconds on a loaded
-    machine) is retried for that long. Any other refusal fails the flight at once.
+    machine), or an init refused for a link that went stale while the vehicle armed on the
+    floor, is retried for that long. Any other refusal fails the flight at once.
     """
     progress.phase(f'mission/{event}')
     before = probe.state
     deadline = time.monotonic() + retry_s
     while True:
         ok, message = probe.call(event, timeout_s=15.0)
-        if ok or 'never received' not in message or time.monotonic() >= deadline:
+        # A link that is still coming up ('never received'), or that blinked while the
+        # vehicle armed on the floor ('none for 0.52 s': init then disarms again), is worth
+        # another try; any other refusal is the answer.
+        transient = 'never received' in message or (event == 'init' and 'none for' in message)
+        if ok or not transient or time.monotonic() >= deadline:
             break
         progress.phase(f'mission/{event} refused ({message}); retrying')
         graph.check()

@@ -153,7 +153,7 @@ drone_bridge:
         bounds<>: [0.1, 60.0]
     command_loss_s:
       type: double
-      default_value: 0.5
+      default_value: 1.0
       description: 'armed in offboard and streaming, no valid control/attitude_thrust for this long after
         the idle hold: ask the autopilot to land [s]'
       validation:
