@@ -328,7 +328,7 @@ class _FakeProbe:
         return ok, msg
 
 
-def test_init_is_retried_only_while_a_link_was_never_received():
+def test_init_is_retried_while_a_link_comes_up_or_blinked():
     from slungload_ros.tools.fly_cmd import _FlightFailed, _step
     from slungload_ros.tools.progress import Progress
     quiet = Progress('fly', enabled=False)
@@ -337,10 +337,25 @@ def test_init_is_retried_only_while_a_link_was_never_received():
     probe = _FakeProbe([never, never, (True, 'Idle')], 'Idle')
     _step(_FakeGraph(), probe, quiet, 'init', 'Idle', 5.0, retry_s=10.0)
     assert probe.calls == 3 and probe.state == 'Idle'
-    # A link that was up and went quiet is a real fault: no retry.
+    # A link that blinked while the vehicle armed: asked again, and it goes through.
     lost = (False, 'init refused: attitude telemetry: none for 0.62 s (timeout 0.50 s)')
     probe = _FakeProbe([lost, (True, 'Idle')], 'Idle')
-    with pytest.raises(_FlightFailed, match='none for 0.62 s'):
+    _step(_FakeGraph(), probe, quiet, 'init', 'Idle', 5.0, retry_s=10.0)
+    assert probe.calls == 2 and probe.state == 'Idle'
+    # One that stays quiet is a real fault: it fails after BLINK_RETRY_S, not retry_s.
+    import slungload_ros.tools.fly_cmd as fly_cmd
+    saved, fly_cmd.BLINK_RETRY_S = fly_cmd.BLINK_RETRY_S, 0.6
+    try:
+        probe = _FakeProbe([lost] * 20, 'Idle')
+        with pytest.raises(_FlightFailed, match='none for 0.62 s'):
+            _step(_FakeGraph(), probe, quiet, 'init', 'Idle', 5.0, retry_s=10.0)
+        assert 2 <= probe.calls <= 3
+    finally:
+        fly_cmd.BLINK_RETRY_S = saved
+    # Any other refusal is the answer at once.
+    low = (False, 'init refused: battery at 23 %, below mission.battery.min_start_pct 30 %')
+    probe = _FakeProbe([low, (True, 'Idle')], 'Idle')
+    with pytest.raises(_FlightFailed, match='battery'):
         _step(_FakeGraph(), probe, quiet, 'init', 'Idle', 5.0, retry_s=10.0)
     assert probe.calls == 1
     # Never received for longer than the retry time: fails with the mission's reason.

@@ -360,6 +360,10 @@ def _wait(graph: Graph, probe: _Probe, pred, timeout_s: float, what: str,
         time.sleep(0.05)
 
 
+#: How long an init refused for a link that blinked is asked again [s].
+BLINK_RETRY_S = 5.0
+
+
 def _step(graph, probe, progress, event, want_state, timeout_s, want_phase=None,
           retry_s: float = 0.0) -> None:
     """Call mission/<event> and wait for the state (and phase) it leads to.
@@ -371,14 +375,18 @@ def _step(graph, probe, progress, event, want_state, timeout_s, want_phase=None,
     """
     progress.phase(f'mission/{event}')
     before = probe.state
-    deadline = time.monotonic() + retry_s
+    start = time.monotonic()
+    deadline = start + retry_s
     while True:
         ok, message = probe.call(event, timeout_s=15.0)
-        # A link that is still coming up ('never received'), or that blinked while the
-        # vehicle armed on the floor ('none for 0.52 s': init then disarms again), is worth
-        # another try; any other refusal is the answer.
-        transient = 'never received' in message or (event == 'init' and 'none for' in message)
-        if ok or not transient or time.monotonic() >= deadline:
+        # A link that is still coming up ('never received') is retried for retry_s. One that
+        # blinked while the vehicle armed on the floor ('none for 0.52 s': init then disarms
+        # again) gets BLINK_RETRY_S: a link that stays quiet that long is a real fault, and
+        # the flight fails with the mission's reason. Any other refusal is the answer.
+        blink = event == 'init' and 'none for' in message
+        transient = 'never received' in message or blink
+        limit = min(deadline, start + BLINK_RETRY_S) if blink else deadline
+        if ok or not transient or time.monotonic() >= limit:
             break
         progress.phase(f'mission/{event} refused ({message}); retrying')
         graph.check()
