@@ -27,15 +27,16 @@ git ls-files -z | (cd "$SRC" && xargs -0 tar cf -) | (mkdir -p "$WS/src/slungloa
   cat "$WS/build.log" >&2; echo "check_colcon: colcon build failed" >&2; exit 1; }
 INST="$WS/install/slungload_ros"
 fail=0
+# The node registry (slungload_ros/core/registry.py, plain data) is what setup.py exports.
 nodes=$("$PY" - <<'PYEOF'
-import ast, re
-src = open('setup.py').read()
-m = re.search(r'NODES = (\{.*?\n\})', src, re.S)
-print(' '.join(ast.literal_eval(m.group(1)).keys()))
+import runpy
+reg = runpy.run_path('slungload_ros/core/registry.py')['NODES']
+print(' '.join(f"{name}={spec['entry'].split(':')[0]}" for name, spec in reg.items()))
 PYEOF
 )
-for exe in $nodes; do
-  module=$(grep -E "^\s*'$exe': " setup.py | sed -E "s/.*'(slungload_ros[^:]*):main'.*/\1/")
+for pair in $nodes; do
+  exe="${pair%%=*}"
+  module="${pair#*=}"
   path="${module//.//}.py"
   if [ -f "$path" ]; then
     if [ -x "$INST/lib/slungload_ros/$exe" ]; then
