@@ -39,7 +39,7 @@ from ..links.natnet_frames import MocapFrame
 from ..links.natnet_protocol import yup_to_enu_position, yup_to_enu_quaternion
 from ..io.stamps import stamp_seconds, time_from_seconds
 from .params import declare_from_schema, reject_runtime_changes, static_keys
-from .executors import run_node
+from .executors import publish_unless_shut_down, run_node
 from .graph_diagnostics import make_array, make_status
 from .qos import EVENTS, STREAM
 
@@ -329,7 +329,7 @@ class MocapBridge(Node):
                     c.last_pose_time[key] = now
             c.last_frame_time = now
         for key, msg in out:
-            if msg is not None and not _publish_unless_shut_down(self, self._pubs[key], msg):
+            if msg is not None and not publish_unless_shut_down(self, self._pubs[key], msg):
                 return
 
     # ---- relay source (executor thread) ------------------------------------------------
@@ -493,20 +493,6 @@ class MocapBridge(Node):
         if client is not None:
             client.close()
         super().destroy_node()
-
-
-def _publish_unless_shut_down(node: Node, publisher, msg) -> bool:
-    """Publish from the NatNet thread; False (nothing raised) once the context is shut down,
-    which SIGINT does before destroy_node() can stop the client."""
-    if not node.context.ok():
-        return False
-    try:
-        publisher.publish(msg)
-    except Exception:  # noqa: BLE001 - rclpy raises RCLError (private type) on a dead context
-        if node.context.ok():
-            raise
-        return False
-    return True
 
 
 def _fill_pose(msg: PoseStamped, position, quat) -> None:
