@@ -344,7 +344,14 @@ def measure_floor(floor: HostFloor, progress=None) -> Tuple[Dict[str, object], T
                 progress(seq / n)
         if progress is not None:
             progress(1.0)
-        time.sleep(0.5)     # the last datagrams' round trip
+        # The last datagrams' round trip: wait until the echoes stop (a paused relay may
+        # still hold some), 3 s at most.
+        settle = time.monotonic() + 3.0
+        count, quiet_since = len(samples.received), time.monotonic()
+        while time.monotonic() < settle and time.monotonic() - quiet_since < 0.5:
+            time.sleep(0.05)
+            if len(samples.received) != count:
+                count, quiet_since = len(samples.received), time.monotonic()
     finally:
         stop.set()
         _stop_relays(procs)
