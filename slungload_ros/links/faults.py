@@ -26,6 +26,8 @@ import time
 from typing import Any, Callable, List, Optional, Tuple
 
 from ..core.errors import ParameterError
+from ..params.config import schema_defaults
+from .link_config import params_under
 
 __all__ = ['FaultConfig', 'FaultStats', 'FaultyTransport']
 
@@ -34,7 +36,10 @@ _log = logging.getLogger(__name__)
 SendFn = Callable[[bytes, Any], Any]
 
 
+# Each link's fault keys have the same defaults (a clean link); the first link's stand
+# for all of them.
 @dataclass(frozen=True)
+@schema_defaults('sim.faults.mavlink_tx.')
 class FaultConfig:
     """Fault model of one link direction.
 
@@ -49,14 +54,14 @@ class FaultConfig:
         seed: Seed of the random stream.
     """
 
-    loss_pct: float = 0.0
-    delay_ms: float = 0.0
-    jitter_ms: float = 0.0
-    duplicate_pct: float = 0.0
-    reorder_pct: float = 0.0
-    reorder_hold_ms: float = 50.0
-    max_queue: int = 10000
-    seed: int = 0
+    loss_pct: float
+    delay_ms: float
+    jitter_ms: float
+    duplicate_pct: float
+    reorder_pct: float
+    reorder_hold_ms: float
+    max_queue: int
+    seed: int
 
     def __post_init__(self):
         for name in ('loss_pct', 'duplicate_pct', 'reorder_pct'):
@@ -93,16 +98,8 @@ class FaultConfig:
                   'reorder_hold_ms')
         ints = ('max_queue', 'seed')
         kwargs = {}
-        for key, value in p.items():
-            if not key.startswith(prefix):
-                continue
-            name = key[len(prefix):]
-            if name in floats:
-                kwargs[name] = _as_float(prefix + name, value)
-            elif name in ints:
-                kwargs[name] = _as_int(prefix + name, value)
-            else:
-                raise ParameterError(f'{key}: unknown fault parameter')
+        for key, name, value in params_under(p, prefix, floats + ints, 'fault parameter'):
+            kwargs[name] = (_as_float if name in floats else _as_int)(key, value)
         try:
             return cls(**kwargs)
         except ParameterError as exc:

@@ -30,7 +30,7 @@ Design choices:
   HEARTBEAT cannot flip the vehicle's state as the rest of the graph sees it.
 """
 
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 import logging
 import math
 import select
@@ -43,8 +43,10 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from ..core.errors import ParameterError, SlungLoadError
 from ..core.thrust_map import ThrustMap
+from ..params.config import schema_defaults
 from .attitude_frames import frd_rates_to_flu, ned_rpy_to_enu_rpy
-from .mavlink_profiles import check_profile, land_mode, mode_name, offboard_mode, uses_climb_rate
+from .mavlink_profiles import land_mode, mode_name, offboard_mode
+from .link_config import MavlinkLinkConfig, config_from_params, parse_host_port
 from .mavlink_codec import MavlinkCodec
 from .mavlink_messages import (AttitudeSample, AttitudeSetpoint, BatteryStatus, CommandResult,
                                MavlinkStats, VehicleStatus)
@@ -92,79 +94,9 @@ def parse_udp_url(url: str, name: str = 'mavlink.url') -> Tuple[str, str, int]:
     return mode, parts[1], port
 
 
-def parse_host_port(value: str, name: str) -> Tuple[str, int]:
-    """Split 'HOST:PORT' (port 1..65535) into (host, port).
-
-    Raises:
-        ParameterError: Naming ``name`` if the value is malformed.
-    """
-    host, sep, port = str(value).rpartition(':')
-    try:
-        port_i = int(port)
-    except ValueError:
-        port_i = -1
-    if not sep or not host or ':' in host or not 1 <= port_i <= 65535:
-        raise ParameterError(f"{name}: expected 'HOST:PORT' with a port in 1..65535, "
-                             f'got {value!r}')
-    return host, port_i
-
-
-def config_from_params(cls, p: dict, prefix: str):
-    """Build the dataclass ``cls`` from flat ROS-style parameters ``prefix + field``.
-
-    Missing keys keep their defaults. Unknown keys under ``prefix`` are an error, so a typo
-    cannot silently leave a default in place. Values are converted to the field's type
-    (str, int, float); a bool is never taken for a number.
-
-    Raises:
-        ParameterError: Naming the parameter that is unknown or has a bad value.
-    """
-    types = {f.name: f.type for f in fields(cls)}
-    kwargs = {}
-    for key, value in p.items():
-        if not key.startswith(prefix):
-            continue
-        fname = key[len(prefix):]
-        if fname not in types:
-            raise ParameterError(f'{key}: unknown parameter')
-        ftype = types[fname]
-        ftype = ftype if isinstance(ftype, str) else getattr(ftype, '__name__', str(ftype))
-        if ftype == 'str':
-            if not isinstance(value, str):
-                raise ParameterError(f'{key}: expected a string, got {value!r}')
-            kwargs[fname] = value
-        elif ftype == 'int':
-            if isinstance(value, bool) or not isinstance(value, int):
-                raise ParameterError(f'{key}: expected an integer, got {value!r}')
-            kwargs[fname] = int(value)
-        elif ftype == 'float':
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ParameterError(f'{key}: expected a number, got {value!r}')
-            kwargs[fname] = float(value)
-        else:
-            kwargs[fname] = value
-    try:
-        return cls(**kwargs)
-    except ParameterError as exc:
-        msg = str(exc)
-        default = getattr(cls, '_PREFIX', '')
-        if default and msg.startswith(default):
-            msg = prefix + msg[len(default):]
-        raise ParameterError(msg) from None
-
-
-def _check_id(name: str, value: int, lo: int) -> None:
-    if not lo <= value <= 255:
-        raise ParameterError(f'{name}: must be in [{lo}, 255], got {value}')
-
-
-def _check_positive(name: str, value: float) -> None:
-    if not (math.isfinite(value) and value > 0.0):
-        raise ParameterError(f'{name}: must be > 0, got {value}')
-
-
 @dataclass(frozen=True)
-class MavlinkConfig:
+@schema_defaults('mavlink.')
+class MavlinkConfig(MavlinkLinkConfig):
     """Configuration of :class:`MavlinkEndpoint` (ROS parameters ``mavlink.<field>``).
 
     Attributes:
@@ -205,45 +137,36 @@ class MavlinkConfig:
 
     _PREFIX = 'mavlink.'
 
-    url: str = 'udpin:127.0.0.1:14540'
-    source_system: int = 255
-    source_component: int = mavlink2.MAV_COMP_ID_ONBOARD_COMPUTER
-    target_system: int = 1
-    target_component: int = 1
-    profile: str = 'px4'
-    attitude_rate_hz: float = 500.0
-    setpoint_rate_hz: float = 100.0
-    heartbeat_rate_hz: float = 1.0
-    command_timeout_s: float = 0.5
-    command_retries: int = 2
-    signing_key_file: str = ''
-    signing_link_id: int = 1
-    ardupilot_thrust_mode: str = 'thrust'
-    climb_rate_hover_thrust_n: float = 0.0
-    climb_rate_span_n: float = 2.0
-    offboard_warmup_s: float = 1.0
-    setpoint_timeout_s: float = 0.5
-    heartbeat_timeout_s: float = 3.0
-    vehicle_address: str = ''
-    heartbeat_confirm: int = 3
+    url: str
+    source_system: int
+    source_component: int
+    target_system: int
+    target_component: int
+    profile: str
+    attitude_rate_hz: float
+    setpoint_rate_hz: float
+    heartbeat_rate_hz: float
+    command_timeout_s: float
+    command_retries: int
+    signing_key_file: str
+    signing_link_id: int
+    ardupilot_thrust_mode: str
+    climb_rate_hover_thrust_n: float
+    climb_rate_span_n: float
+    offboard_warmup_s: float
+    setpoint_timeout_s: float
+    heartbeat_timeout_s: float
+    vehicle_address: str
+    heartbeat_confirm: int
 
     def __post_init__(self):
         pre = self._PREFIX
         parse_udp_url(self.url, pre + 'url')
-        _check_id(pre + 'source_system', self.source_system, 1)
-        _check_id(pre + 'source_component', self.source_component, 0)
-        _check_id(pre + 'target_system', self.target_system, 1)
-        _check_id(pre + 'target_component', self.target_component, 0)
-        _check_id(pre + 'signing_link_id', self.signing_link_id, 0)
-        check_profile(pre, self.profile, self.ardupilot_thrust_mode,
-                      self.climb_rate_hover_thrust_n)
-        for name in ('attitude_rate_hz', 'setpoint_rate_hz', 'heartbeat_rate_hz',
-                     'command_timeout_s', 'climb_rate_span_n', 'heartbeat_timeout_s'):
-            _check_positive(pre + name, getattr(self, name))
-        for name in ('offboard_warmup_s', 'setpoint_timeout_s'):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0.0):
-                raise ParameterError(f'{pre}{name}: must be >= 0, got {value}')
+        self.check_link((('source_system', 1), ('source_component', 0), ('target_system', 1),
+                         ('target_component', 0)),
+                        ('attitude_rate_hz', 'setpoint_rate_hz', 'heartbeat_rate_hz',
+                         'command_timeout_s', 'heartbeat_timeout_s'),
+                        ('offboard_warmup_s', 'setpoint_timeout_s'))
         if self.setpoint_rate_hz > 1000.0:
             raise ParameterError(f'{pre}setpoint_rate_hz: at most 1000 Hz, '
                                  f'got {self.setpoint_rate_hz}')
@@ -259,20 +182,6 @@ class MavlinkConfig:
                 raise ParameterError(f'{pre}vehicle_address: only for udpin URLs (udpout '
                                      f'sends to, and accepts only, the URL address), got '
                                      f'{self.vehicle_address!r} with {self.url!r}')
-
-    @property
-    def uses_climb_rate(self) -> bool:
-        """True when the thrust field is an ArduPilot climb-rate command."""
-        return uses_climb_rate(self.profile, self.ardupilot_thrust_mode)
-
-    @classmethod
-    def from_params(cls, p: dict, prefix: str = 'mavlink.') -> 'MavlinkConfig':
-        """Build from flat ROS-style parameters (``mavlink.url`` ...).
-
-        Raises:
-            ParameterError: Naming the parameter that is unknown or has a bad value.
-        """
-        return config_from_params(cls, p, prefix)
 
 
 # --------------------------------------------------------------------------------------------

@@ -43,10 +43,11 @@ from typing import Callable, Dict, Mapping, Optional, Tuple, Union
 
 from slungload_ros.core.errors import ParameterError, SlungLoadError
 from slungload_ros.core.params import coerce_value
+from slungload_ros.links.link_config import params_under
+from slungload_ros.params.config import schema_defaults
 from slungload_ros.links.rx_timestamps import enable_rx_timestamps, recv_stamped
-from slungload_ros.links.natnet_protocol import (ConnectRequest, DEFAULT_COMMAND_PORT,
-                                                 DEFAULT_DATA_PORT, DEFAULT_MULTICAST_GROUP,
-                                                 MODELDEF_MARKER_SETS, MODELDEF_RIGID_BODIES,
+from slungload_ros.links.natnet_protocol import (ConnectRequest, MODELDEF_MARKER_SETS,
+                                                 MODELDEF_RIGID_BODIES,
                                                  MessageId, NatNetProtocolError, NatNetVersion,
                                                  ServerInfo, pack_connect, pack_disconnect,
                                                  pack_keepalive, pack_request,
@@ -80,6 +81,7 @@ class NatNetConnectionError(SlungLoadError, ConnectionError):
 
 
 @dataclass(frozen=True)
+@schema_defaults('natnet.')
 class NatNetConfig:
     """Configuration of :class:`NatNetClient`.
 
@@ -114,25 +116,25 @@ class NatNetConfig:
             before frames from another port of the server may start a confirmation, in s.
     """
 
-    server_address: str = '127.0.0.1'
-    local_address: str = '127.0.0.1'
-    command_port: int = DEFAULT_COMMAND_PORT
-    data_port: int = DEFAULT_DATA_PORT
-    multicast_group: str = DEFAULT_MULTICAST_GROUP
-    use_multicast: bool = False
-    natnet_version: str = ''
-    up_axis: str = 'y'
+    server_address: str
+    local_address: str
+    command_port: int
+    data_port: int
+    multicast_group: str
+    use_multicast: bool
+    natnet_version: str
+    up_axis: str
     bodies: Tuple[Union[str, int], ...] = ()
-    connect_timeout_s: float = 1.0
-    connect_attempts: int = 3
-    keepalive_period_s: float = 1.0
-    modeldef_refresh_s: float = 1.0
-    receive_poll_s: float = 0.05
-    receive_buffer_bytes: int = 4 * 1024 * 1024
-    server_data_port: int = 0
-    max_frame_jump: int = 400
-    resync_frames: int = 5
-    source_timeout_s: float = 1.0
+    connect_timeout_s: float
+    connect_attempts: int
+    keepalive_period_s: float
+    modeldef_refresh_s: float
+    receive_poll_s: float
+    receive_buffer_bytes: int
+    server_data_port: int
+    max_frame_jump: int
+    resync_frames: int
+    source_timeout_s: float
 
     def __post_init__(self):
         if self.up_axis not in ('y', 'z'):
@@ -182,14 +184,8 @@ class NatNetConfig:
         """
         known = {f.name for f in fields(cls)}
         kwargs = {}
-        for key, value in flat.items():
-            if not key.startswith(prefix):
-                continue
-            name = key[len(prefix):]
-            if name not in known:
-                if strict:
-                    raise ParameterError(f'{key}: unknown NatNet client parameter')
-                continue
+        for key, name, value in params_under(flat, prefix, known, 'NatNet client parameter',
+                                             strict):
             if name == 'bodies':
                 if isinstance(value, (str, int)):
                     value = [value]

@@ -23,18 +23,18 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from ..core.errors import ParameterError
 from ..core.thrust_map import ThrustMap
+from ..params.config import schema_defaults
 from ..links.attitude_frames import (AttitudeError, enu_rpy_to_ned_rpy, flu_rates_to_frd,
                                      ned_quaternion_to_enu_rpy)
 from ..links.deadlines import next_deadline
 from ..links.rx_timestamps import enable_rx_timestamps, recv_stamped
-from ..links.mavlink_endpoint import config_from_params
+from ..links.link_config import MavlinkLinkConfig, parse_host_port
 from ..links.mavlink_codec import MavlinkCodec
 from ..links.mavlink_messages import RxCounters
 from ..links.mavlink_profiles import (COPTER_MODES, COPTER_MODE_LAND, FORCE_DISARM_MAGIC,
                                       PX4_AUTO_SUB_MODE_LAND, PX4_MAIN_MODES, PX4_MAIN_MODE_AUTO,
                                       PX4_MAIN_MODE_OFFBOARD, command_to_thrust, land_mode,
                                       mode_name, offboard_mode)
-from ..links.mavlink_profiles import check_profile, uses_climb_rate
 
 __all__ = ['MavlinkVehicleConfig', 'AttitudeState', 'VehicleSetpoint', 'VehicleLinkState',
            'VehicleStats', 'MavlinkVehicle']
@@ -50,19 +50,9 @@ _PX4_INITIAL_MAIN_MODE = 1  # MANUAL
 _COPTER_INITIAL_MODE = 0  # STABILIZE
 
 
-def _split_host_port(name: str, value: str) -> Tuple[str, int]:
-    host, sep, port = str(value).rpartition(':')
-    try:
-        port_i = int(port)
-    except ValueError:
-        port_i = -1
-    if not sep or not host or not 0 <= port_i <= 65535:
-        raise ParameterError(f"{name}: expected 'HOST:PORT', got {value!r}")
-    return host, port_i
-
-
 @dataclass(frozen=True)
-class MavlinkVehicleConfig:
+@schema_defaults('sim.mavlink.')
+class MavlinkVehicleConfig(MavlinkLinkConfig):
     """Configuration of :class:`MavlinkVehicle` (ROS parameters ``sim.mavlink.<field>``).
 
     Attributes:
@@ -84,56 +74,31 @@ class MavlinkVehicleConfig:
 
     _PREFIX = 'sim.mavlink.'
 
-    bind: str = '127.0.0.1:14580'
-    remote: str = '127.0.0.1:14540'
-    system_id: int = 1
-    component_id: int = 1
-    peer_system: int = 255
-    peer_component: int = mavlink2.MAV_COMP_ID_ONBOARD_COMPUTER
-    profile: str = 'px4'
-    signing_key_file: str = ''
-    signing_link_id: int = 2
-    heartbeat_rate_hz: float = 1.0
-    offboard_min_rate_hz: float = 2.0
-    offboard_warmup_s: float = 1.0
-    max_stream_rate_hz: float = 1000.0
-    ardupilot_thrust_mode: str = 'thrust'
-    climb_rate_hover_thrust_n: float = 0.0
-    climb_rate_span_n: float = 2.0
+    bind: str
+    remote: str
+    system_id: int
+    component_id: int
+    peer_system: int
+    peer_component: int
+    profile: str
+    signing_key_file: str
+    signing_link_id: int
+    heartbeat_rate_hz: float
+    offboard_min_rate_hz: float
+    offboard_warmup_s: float
+    max_stream_rate_hz: float
+    ardupilot_thrust_mode: str
+    climb_rate_hover_thrust_n: float
+    climb_rate_span_n: float
 
     def __post_init__(self):
         pre = self._PREFIX
-        _split_host_port(pre + 'bind', self.bind)
-        _split_host_port(pre + 'remote', self.remote)
-        for name, lo in (('system_id', 1), ('component_id', 1), ('peer_system', 0),
-                         ('peer_component', 0), ('signing_link_id', 0)):
-            value = getattr(self, name)
-            if not lo <= value <= 255:
-                raise ParameterError(f'{pre}{name}: must be in [{lo}, 255], got {value}')
-        check_profile(pre, self.profile, self.ardupilot_thrust_mode,
-                      self.climb_rate_hover_thrust_n)
-        for name in ('heartbeat_rate_hz', 'offboard_min_rate_hz', 'max_stream_rate_hz',
-                     'climb_rate_span_n'):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise ParameterError(f'{pre}{name}: must be > 0, got {value}')
-        if not (math.isfinite(self.offboard_warmup_s) and self.offboard_warmup_s >= 0.0):
-            raise ParameterError(f'{pre}offboard_warmup_s: must be >= 0, '
-                                 f'got {self.offboard_warmup_s}')
-
-    @property
-    def uses_climb_rate(self) -> bool:
-        """True when the thrust field is read as an ArduPilot climb-rate command."""
-        return uses_climb_rate(self.profile, self.ardupilot_thrust_mode)
-
-    @classmethod
-    def from_params(cls, p: dict, prefix: str = 'sim.mavlink.') -> 'MavlinkVehicleConfig':
-        """Build from flat ROS-style parameters.
-
-        Raises:
-            ParameterError: Naming the parameter that is unknown or has a bad value.
-        """
-        return config_from_params(cls, p, prefix)
+        parse_host_port(self.bind, pre + 'bind', min_port=0)
+        parse_host_port(self.remote, pre + 'remote', min_port=0)
+        self.check_link((('system_id', 1), ('component_id', 1), ('peer_system', 0),
+                         ('peer_component', 0)),
+                        ('heartbeat_rate_hz', 'offboard_min_rate_hz', 'max_stream_rate_hz'),
+                        ('offboard_warmup_s',))
 
 
 @dataclass(frozen=True)
@@ -265,8 +230,8 @@ class MavlinkVehicle:
                                             config.signing_key_file, config.signing_link_id,
                                             'sim.mavlink.signing_key_file')
         self._mav = self._codec.mav
-        host, port = _split_host_port('sim.mavlink.bind', config.bind)
-        rhost, rport = _split_host_port('sim.mavlink.remote', config.remote)
+        host, port = parse_host_port(config.bind, 'sim.mavlink.bind', min_port=0)
+        rhost, rport = parse_host_port(config.remote, 'sim.mavlink.remote', min_port=0)
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             self._sock.bind((host, port))

@@ -27,8 +27,10 @@ import numpy as np
 
 from slungload_ros.core.errors import ParameterError
 from slungload_ros.core.params import coerce_value
-from slungload_ros.links.natnet_protocol import (DEFAULT_COMMAND_PORT, DEFAULT_DATA_PORT,
-                                                 DEFAULT_MULTICAST_GROUP, MODELDEF_MARKER_SETS,
+from slungload_ros.links.link_config import params_under
+from slungload_ros.params.config import schema_defaults
+from slungload_ros.params.schema import default_of
+from slungload_ros.links.natnet_protocol import (MODELDEF_MARKER_SETS,
                                                  MODELDEF_RIGID_BODIES, MessageId,
                                                  NatNetProtocolError, NatNetVersion, ServerInfo,
                                                  enu_to_yup_position, enu_to_yup_quaternion,
@@ -73,14 +75,19 @@ class ServerRigidBody:
     parent_id: int = -1
 
 
-DEFAULT_BODIES = (
-    ServerRigidBody('quad', 1, ((0.10, 0.0, 0.02), (-0.10, 0.0, 0.02), (0.0, 0.12, 0.02),
-                                (0.0, -0.08, 0.03))),
-    ServerRigidBody('load', 2, ((0.02, 0.0, 0.0), (-0.02, 0.0, 0.0), (0.0, 0.025, 0.01))),
-)
+#: Marker offsets of the bodies the simulator streams by default (body FLU) [m].
+_DEFAULT_MARKERS = {
+    'quad': ((0.10, 0.0, 0.02), (-0.10, 0.0, 0.02), (0.0, 0.12, 0.02), (0.0, -0.08, 0.03)),
+    'load': ((0.02, 0.0, 0.0), (-0.02, 0.0, 0.0), (0.0, 0.025, 0.01)),
+}
+#: The bodies of the schema defaults ``sim.natnet.body_names`` / ``body_ids``, with markers.
+DEFAULT_BODIES = tuple(
+    ServerRigidBody(n, i, _DEFAULT_MARKERS.get(n, ()))
+    for n, i in zip(default_of('sim.natnet.body_names'), default_of('sim.natnet.body_ids')))
 
 
 @dataclass(frozen=True)
+@schema_defaults('sim.natnet.')
 class NatNetServerConfig:
     """Configuration of :class:`NatNetServer`.
 
@@ -88,8 +95,10 @@ class NatNetServerConfig:
         local_address: Interface the server binds and sends from.
         command_port: Command port (0 = ephemeral, for tests).
         data_port: Data port announced, and multicast destination port.
+        data_source_port: Local port of the data socket frames are sent from (0 = ephemeral).
         multicast_group: Multicast group for frames.
         use_multicast: True: frames to the group; False: unicast to connected clients.
+        multicast_ttl: IP TTL of multicast frames.
         natnet_version: Bitstream version announced and used ('3.0', '3.1', '4.0', '4.1').
         app_name: Application name in NAT_SERVERINFO.
         app_version: Application version in NAT_SERVERINFO.
@@ -103,30 +112,28 @@ class NatNetServerConfig:
         client_timeout_s: Drop unicast clients silent this long (Motive drops silent clients
             after a few seconds); 0 keeps them until NAT_DISCONNECT.
         stream_marker_sets: Also stream one marker set per body (marker positions in world).
-        multicast_ttl: IP TTL of multicast frames.
-        data_source_port: Local port of the data socket frames are sent from (0 = ephemeral).
         bodies: Rigid bodies described and streamed.
     """
 
-    local_address: str = '127.0.0.1'
-    command_port: int = DEFAULT_COMMAND_PORT
-    data_port: int = DEFAULT_DATA_PORT
-    multicast_group: str = DEFAULT_MULTICAST_GROUP
-    use_multicast: bool = False
-    natnet_version: str = '4.1'
-    app_name: str = 'Motive'
-    app_version: str = '3.1.0.0'
-    rate_hz: float = 50.0
-    up_axis: str = 'y'
-    position_noise_std_m: float = 0.0
-    seed: int = 0
-    clock_frequency_hz: int = 10_000_000
-    camera_latency_s: float = 0.0
-    software_latency_s: float = 0.0
-    client_timeout_s: float = 0.0
-    stream_marker_sets: bool = False
-    multicast_ttl: int = 1
-    data_source_port: int = 0
+    local_address: str
+    command_port: int
+    data_port: int
+    data_source_port: int
+    multicast_group: str
+    use_multicast: bool
+    multicast_ttl: int
+    natnet_version: str
+    app_name: str
+    app_version: str
+    rate_hz: float
+    up_axis: str
+    position_noise_std_m: float
+    seed: int
+    clock_frequency_hz: int
+    camera_latency_s: float
+    software_latency_s: float
+    client_timeout_s: float
+    stream_marker_sets: bool
     bodies: Tuple[ServerRigidBody, ...] = DEFAULT_BODIES
 
     def __post_init__(self):
@@ -165,28 +172,22 @@ class NatNetServerConfig:
         Raises:
             ParameterError: On unknown keys under ``prefix`` (if strict) or invalid values.
         """
-        simple = {f.name: f for f in fields(cls) if f.name != 'bodies'}
+        simple = {f.name for f in fields(cls) if f.name != 'bodies'}
         kwargs, names, ids = {}, None, None
-        for key, value in flat.items():
-            if not key.startswith(prefix):
-                continue
-            name = key[len(prefix):]
+        for key, name, value in params_under(flat, prefix, simple | {'body_names', 'body_ids'},
+                                             'NatNet server parameter', strict):
             if name == 'body_names':
                 names = [str(v) for v in value]
             elif name == 'body_ids':
                 ids = [int(v) for v in value]
-            elif name in simple:
+            else:
                 kwargs[name] = coerce_value(key, value, type(getattr(cls, name)))
-            elif strict:
-                raise ParameterError(f'{key}: unknown NatNet server parameter')
         if (names is None) != (ids is None) or (names is not None and len(names) != len(ids)):
             raise ParameterError(f'{prefix}body_names and {prefix}body_ids must be given together'
                                  ' with equal lengths')
         if names is not None:
-            defaults = {b.name: b for b in DEFAULT_BODIES}
-            kwargs['bodies'] = tuple(
-                ServerRigidBody(n, i, defaults[n].markers if n in defaults else ())
-                for n, i in zip(names, ids))
+            kwargs['bodies'] = tuple(ServerRigidBody(n, i, _DEFAULT_MARKERS.get(n, ()))
+                                     for n, i in zip(names, ids))
         return cls(**kwargs)
 
 
