@@ -189,15 +189,3 @@ def test_graph_parameter_files_go_through_the_same_check(tmp_path):
                              {'controller.horizon': 3})
     flat = yaml.safe_load(open(path))['/**']['ros__parameters']
     assert flat['controller.horizon'] == 3 and 'plan.dwell_s' not in flat
-
-
-def test_the_sim_tables_still_in_scenario_agree_with_the_schema():
-    # sim/scenario.py keeps its own table until the sim node moves to the schema; this keeps
-    # the two from drifting meanwhile.
-    from slungload_ros.sim.scenario import SIM_PARAMETERS
-    schema = load_schema()
-    assert {s.name for s in SIM_PARAMETERS} == {k for k in schema.defs if k.startswith('sim.')}
-    for s in SIM_PARAMETERS:
-        d = schema.defs[s.name]
-        assert d.default == s.default, s.name
-        assert (d.lo, d.hi) == (s.lo, s.hi) or s.lo is None, s.name

@@ -24,8 +24,8 @@ from slungload_ros.links.mavlink_messages import AttitudeSetpoint
 from slungload_ros.links.mavlink_profiles import SETPOINT_TYPE_MASK
 from slungload_ros.links.natnet_client import NatNetClient, NatNetConfig
 from slungload_ros.sim.battery import lipo_rest_cell_v
-from slungload_ros.sim.scenario import (SIM_PARAMETERS, GustConfig, GustModel, SimScenario,
-                                        sim_parameter_defaults)
+from slungload_ros.params.schema import defaults_of, load_schema
+from slungload_ros.sim.scenario import GustConfig, GustModel, SimScenario
 from slungload_ros.core.rotation import rpy_to_quaternion
 from slungload_ros.sim.world import SimWorld, load_sim_params
 
@@ -447,12 +447,22 @@ def test_run_for_and_realtime_report():
     assert rep.integration.max_ms >= rep.integration.p99_ms >= rep.integration.p50_ms
 
 
-def test_sim_yaml_matches_the_parameter_table():
+def test_sim_yaml_matches_the_parameter_schema():
     flat = load_param_files([os.path.join(REPO, 'config', 'sim.yaml')], node='sim')
-    assert flat == sim_parameter_defaults()
-    assert SimScenario.from_params(flat) == SimScenario.from_params({})
-    for spec in SIM_PARAMETERS:
-        assert spec.description
+    assert flat == defaults_of('sim.')
+    assert SimScenario.from_params(flat) == SimScenario.from_params({}) == SimScenario()
+    for key in defaults_of('sim.'):
+        assert load_schema().defs[key].description, key
+
+
+def test_live_keys_are_checked_and_the_others_refused():
+    assert SimScenario.check_live('sim.force_quad_n', [1, 0, 0]) == [1.0, 0.0, 0.0]
+    with pytest.raises(ParameterError, match='sim.force_quad_n'):
+        SimScenario.check_live('sim.force_quad_n', [99.0, 0.0, 0.0])
+    with pytest.raises(ParameterError, match='restart'):
+        SimScenario.check_live('sim.mass_mismatch', 0.1)
+    with pytest.raises(ParameterError, match='nearest known: sim.force_quad_n'):
+        SimScenario.check_live('sim.force_qaud_n', [0.0, 0.0, 0.0])
 
 
 @pytest.mark.parametrize('key, value', [

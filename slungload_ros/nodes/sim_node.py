@@ -1,9 +1,11 @@
 """sim node: the simulated world in a ROS graph, and its ground truth (msg_docs/sim.md).
 
-The node declares every ``sim.*`` parameter of :data:`~slungload_ros.sim.scenario.SIM_PARAMETERS`
-(default, description, range; ports and addresses read-only) and the shared vehicle keys of
-``config/vehicle.yaml`` (typed, no default: pass the file with ``--params-file``), builds a
-:class:`~slungload_ros.sim.world.SimWorld` from the parameter values and starts it. The world
+The node declares its keys from the parameter schema (``params/schema/sim.yaml`` and the
+shared vehicle keys of ``vehicle.yaml``; :func:`~slungload_ros.nodes.params.declare_from_schema`:
+default, description, range; ports and addresses read-only). The vehicle keys must be given
+(``--params-file config/vehicle.yaml``): the world simulates the vehicle the graph flies, never
+a default one. It builds a :class:`~slungload_ros.sim.world.SimWorld` from the values and
+starts it. The world
 serves MAVLink and NatNet on UDP like a real vehicle and Motive; the node only adds:
 
 * ``sim/ground_truth`` (nav_msgs/Odometry, the quadrotor), ``sim/ground_truth/load``
@@ -13,8 +15,9 @@ serves MAVLink and NatNet on UDP like a real vehicle and Motive; the node only a
   ``publish`` is thread-safe) and stamped with the node clock;
 * ``/diagnostics`` once a second: real-time lateness, overruns, link and fault counters.
 
-Live parameters (disturbance forces, attitude bias) reach the running world; the others are
-read at start and a change is refused with the reason.
+Live parameters (disturbance forces, attitude bias: the node's dynamic keys in
+``params/schema/nodes.yaml``) reach the running world; the others are read at start and a
+change is refused with the reason.
 """
 
 import math
@@ -22,23 +25,22 @@ from typing import Any, Dict, List
 
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
-from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
-                              ParameterUninitializedException)
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                SetParametersResult)
+from rcl_interfaces.msg import SetParametersResult
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from ..core.errors import ParameterError
-from ..sim.scenario import SIM_PARAMETERS, VEHICLE_PARAMETERS, ParamSpec, SimScenario
 from ..core.rotation import rpy_to_quaternion
+from ..params.schema import load_schema
+from ..sim.scenario import SimScenario, live_keys
 from ..sim.world import SimWorld
 from ..sim.world_report import GroundTruth
 from .executors import run_node
 from .graph_diagnostics import ERROR, OK, WARN, make_array, make_status
+from .params import declare_from_schema, reject_runtime_changes, static_keys, to_python
 from .qos import EVENTS, STREAM
 
 __all__ = ['SimNode', 'main', 'STATUS_NAMES', 'WORLD_FRAME']
@@ -47,40 +49,6 @@ WORLD_FRAME = 'map'
 #: Labels of ``sim/ground_truth/status`` (JointState.position; flags are 0.0 or 1.0).
 STATUS_NAMES = ('thrust_n', 'tension_n', 'roll', 'pitch', 'armed', 'killed', 'cable_taut',
                 'quad_on_ground', 'load_on_ground', 'failsafe', 'held')
-
-_TYPES = {bool: Parameter.Type.BOOL, int: Parameter.Type.INTEGER,
-          float: Parameter.Type.DOUBLE, str: Parameter.Type.STRING}
-_ARRAY_TYPES = {int: Parameter.Type.INTEGER_ARRAY, float: Parameter.Type.DOUBLE_ARRAY,
-                str: Parameter.Type.STRING_ARRAY}
-
-
-def _descriptor(spec: ParamSpec) -> ParameterDescriptor:
-    text = spec.description + ('' if not spec.live else ' (changes apply at once)')
-    desc = ParameterDescriptor(description=text, read_only=spec.read_only)
-    d = spec.default
-    if spec.lo is not None and spec.hi is not None and not isinstance(d, (bool, list)):
-        if isinstance(d, float):
-            desc.floating_point_range = [FloatingPointRange(
-                from_value=float(spec.lo), to_value=float(spec.hi), step=0.0)]
-        elif isinstance(d, int):
-            desc.integer_range = [IntegerRange(from_value=int(spec.lo), to_value=int(spec.hi),
-                                               step=1)]
-    elif spec.lo is not None and spec.hi is not None:
-        desc.additional_constraints = f'each element in [{spec.lo:g}, {spec.hi:g}]'
-    return desc
-
-
-def _param_type(default: Any) -> Parameter.Type:
-    if isinstance(default, list):
-        return _ARRAY_TYPES[type(default[0])]
-    return _TYPES[type(default)]
-
-
-def _plain(value: Any) -> Any:
-    """ROS parameter value to plain Python (arrays come back as array.array)."""
-    if isinstance(value, (str, bool, int, float)) or value is None:
-        return value
-    return list(value)
 
 
 class SimNode(Node):
@@ -94,12 +62,10 @@ class SimNode(Node):
     """
 
     def __init__(self, **kwargs):
-        super().__init__('sim', **kwargs)
+        super().__init__('sim', automatically_declare_parameters_from_overrides=True, **kwargs)
         self._world = None
-        self._declare()
-        flat = self._flat_values()
-        self._live = {s.name for s in SIM_PARAMETERS if s.live}
-        self._own_static = {s.name for s in SIM_PARAMETERS + VEHICLE_PARAMETERS} - self._live
+        self._require_vehicle_keys()
+        flat = declare_from_schema(self, 'sim', cli_args=kwargs.get('cli_args'))
         self._world = SimWorld(flat)
         try:
             self._pub_quad = self.create_publisher(Odometry, 'sim/ground_truth', STREAM)
@@ -113,7 +79,11 @@ class SimNode(Node):
             self._pub_latency = self.create_publisher(Float64MultiArray, 'sim/latency', EVENTS)
             self._latency_sent = -1
             self.create_timer(0.5, self._publish_latency)
-            self.add_on_set_parameters_callback(self._on_set_parameters)
+            # Refusals first (rclpy calls the last added callback first); the world takes a
+            # live value only once every parameter of the request has been accepted.
+            self.add_on_set_parameters_callback(self._check_live)
+            reject_runtime_changes(self, static_keys('sim'))
+            self.add_post_set_parameters_callback(self._apply_live)
             self._world.on_ground_truth = self._publish_ground_truth
             self.create_timer(1.0, self._publish_diagnostics)
             self._world.start()
@@ -129,87 +99,52 @@ class SimNode(Node):
 
     # ---- parameters --------------------------------------------------------------------
 
-    def _declare(self) -> None:
-        for spec in SIM_PARAMETERS + VEHICLE_PARAMETERS:
-            desc = _descriptor(spec)
-            if spec in VEHICLE_PARAMETERS:
-                desc.read_only = True
-                desc.description += ' (from config/vehicle.yaml)'
-                value = _param_type(spec.default)
-            else:
-                value = list(spec.default) if isinstance(spec.default, list) else spec.default
-            try:
-                self.declare_parameter(spec.name, value, desc)
-            except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
-                # A wrong type in a parameter file (1 for 1.0, or YAML 1.1's y for true).
-                raise ParameterError(f'{spec.name}: {exc}') from None
+    def _require_vehicle_keys(self) -> None:
+        """Refuse to start without the vehicle keys (the overrides are declared by now).
 
-    def _flat_values(self) -> Dict[str, Any]:
-        flat: Dict[str, Any] = {}
-        missing: List[str] = []
-        for spec in SIM_PARAMETERS + VEHICLE_PARAMETERS:
-            try:
-                flat[spec.name] = _plain(self.get_parameter(spec.name).value)
-            except ParameterUninitializedException:
-                missing.append(spec.name)
+        Raises:
+            ParameterError: Naming the first vehicle key not given.
+        """
+        given = self.get_parameters_by_prefix('')
+        missing = [k for k in load_schema().node('sim').keys
+                   if not k.startswith(('sim.', 'scheduling.')) and k not in given]
         if missing:
             raise ParameterError(f'{missing[0]}: missing parameter ({len(missing)} vehicle '
                                  'keys unset); pass --ros-args --params-file '
                                  'config/vehicle.yaml')
-        return flat
 
-    def _on_set_parameters(self, params: List[Parameter]) -> SetParametersResult:
-        changes: Dict[str, Any] = {}
+    def _check_live(self, params: List[Parameter]) -> SetParametersResult:
         for p in params:
-            if p.name in self._own_static:
-                return SetParametersResult(
-                    successful=False,
-                    reason=f'{p.name}: read at start only; restart the sim node to change it')
-            if p.name not in self._live:
-                # Declared by the process set-up (scheduling.*), read-only by its descriptor.
-                continue
-            try:
-                changes[p.name] = SimScenario.check_live(p.name, _plain(p.value))
-            except ParameterError as exc:
-                return SetParametersResult(successful=False, reason=str(exc))
-        if self._world is not None:
+            if p.name in live_keys():
+                try:
+                    SimScenario.check_live(p.name, to_python(p.value))
+                except ParameterError as exc:
+                    return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _apply_live(self, params: List[Parameter]) -> None:
+        changes: Dict[str, Any] = {p.name: SimScenario.check_live(p.name, to_python(p.value))
+                                   for p in params if p.name in live_keys()}
+        if changes and self._world is not None:
             self._world.set_disturbance(
                 force_quad=changes.get('sim.force_quad_n'),
                 force_load=changes.get('sim.force_load_n'),
                 attitude_bias=changes.get('sim.attitude_bias_rad'))
-        return SetParametersResult(successful=True)
 
     # ---- publishing --------------------------------------------------------------------
 
     def _publish_ground_truth(self, gt: GroundTruth) -> None:
         stamp = self.get_clock().now().to_msg()
-        quad = Odometry()
-        quad.header.stamp = stamp
-        quad.header.frame_id = WORLD_FRAME
-        quad.child_frame_id = 'quad'
-        pos = quad.pose.pose.position
-        pos.x, pos.y, pos.z = gt.quad_pos
-        o = quad.pose.pose.orientation
-        o.w, o.x, o.y, o.z = rpy_to_quaternion(gt.roll, gt.pitch, gt.yaw)
         # nav_msgs/Odometry: the twist is in the child frame (body FLU).
-        v_body = _world_to_body(gt.quad_vel, gt.roll, gt.pitch, gt.yaw)
-        lin = quad.twist.twist.linear
-        lin.x, lin.y, lin.z = v_body
+        quad = _odometry(stamp, 'quad', gt.quad_pos, rpy_to_quaternion(gt.roll, gt.pitch, gt.yaw),
+                         _world_to_body(gt.quad_vel, gt.roll, gt.pitch, gt.yaw))
         cph, sph = math.cos(gt.roll), math.sin(gt.roll)
         ang = quad.twist.twist.angular
         ang.x, ang.y, ang.z = gt.roll_rate, cph * gt.pitch_rate, -sph * gt.pitch_rate
         self._pub_quad.publish(quad)
-
-        load = Odometry()
-        load.header.stamp = stamp
-        load.header.frame_id = WORLD_FRAME
-        load.child_frame_id = 'load'
-        pos = load.pose.pose.position
-        pos.x, pos.y, pos.z = gt.load_pos
-        load.pose.pose.orientation.w = 1.0
-        lin = load.twist.twist.linear
-        lin.x, lin.y, lin.z = gt.load_vel
-        self._pub_load.publish(load)
+        # The load is a point: identity orientation, its velocity is the same in any frame.
+        self._pub_load.publish(_odometry(stamp, 'load', gt.load_pos, (1.0, 0.0, 0.0, 0.0),
+                                         gt.load_vel))
 
         swing = JointState()
         swing.header.stamp = stamp
@@ -287,6 +222,22 @@ class SimNode(Node):
             self._world.on_ground_truth = None
             self._world.stop()
         super().destroy_node()
+
+
+def _odometry(stamp, child: str, position, orientation_wxyz, linear) -> Odometry:
+    """An Odometry in :data:`WORLD_FRAME` of ``child``: pose (position [m], orientation as
+    w, x, y, z) and linear twist [m/s]; the angular twist is left zero."""
+    msg = Odometry()
+    msg.header.stamp = stamp
+    msg.header.frame_id = WORLD_FRAME
+    msg.child_frame_id = child
+    pos = msg.pose.pose.position
+    pos.x, pos.y, pos.z = position
+    o = msg.pose.pose.orientation
+    o.w, o.x, o.y, o.z = orientation_wxyz
+    lin = msg.twist.twist.linear
+    lin.x, lin.y, lin.z = linear
+    return msg
 
 
 def _world_to_body(v, roll: float, pitch: float, yaw: float):

@@ -36,9 +36,9 @@ The default ``ground_z_m = -0.5`` m puts the floor half a metre below the mocap 
 thesis hover height z = 1 m a 1.12 m cable leaves the load 0.38 m above the floor.
 """
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 import math
-from typing import List, Optional, Sequence, Tuple
+from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -47,14 +47,17 @@ from ..core.kinematics import swing_angles
 from ..core.model import Disturbance, N_STATES, SlungLoadModel, attitude_lists
 from ..core.params import VehicleParams
 from ..core.rotation import rotation_factors
+from ..params.config import schema_defaults
 
-__all__ = ['PlantConfig', 'PlantState', 'PlantStats', 'HybridPlant', 'TAUT', 'SLACK']
+__all__ = ['PlantConfig', 'SwingAttitude', 'PlantState', 'PlantStats', 'HybridPlant', 'TAUT',
+           'SLACK']
 
 TAUT = 'taut'
 SLACK = 'slack'
 
 
 @dataclass(frozen=True)
+@schema_defaults('sim.')
 class PlantConfig:
     """Contact and mode-switch settings of :class:`HybridPlant`.
 
@@ -68,9 +71,9 @@ class PlantConfig:
             the tolerance keeps round-off at exactly zero tension (free fall) from chattering.
     """
 
-    ground_z_m: float = -0.5
-    quad_rest_height_m: float = 0.05
-    load_rest_height_m: float = 0.0
+    ground_z_m: float
+    quad_rest_height_m: float
+    load_rest_height_m: float
     tension_tol_n: float = 1e-9
 
     def __post_init__(self):
@@ -98,17 +101,40 @@ class PlantConfig:
 
 
 @dataclass(frozen=True)
-class PlantState:
-    """A snapshot of the plant in world ENU and the thesis angles.
+class SwingAttitude:
+    """Swing and attitude of the plant at one instant: part of :class:`PlantState` and of the
+    world's ground truth (:class:`~slungload_ros.sim.world_report.GroundTruth`).
 
     Attributes:
-        quad_pos, quad_vel: Quadrotor centre of mass [m], [m/s], shape (3,).
-        load_pos, load_vel: Load [m], [m/s], shape (3,).
         theta_l, phi_l: Swing angles of the cable direction (Eq. 2-16, 2-17) [rad]; in slack
             mode the angles of the pivot-to-load direction, 0 if the points coincide.
         dtheta_l, dphi_l: Their rates [rad/s].
         roll, pitch, yaw: Achieved attitude phi, theta (with any bias) and held psi [rad].
         roll_rate, pitch_rate: Euler-angle rates dphi/dt, dtheta/dt [rad/s].
+    """
+
+    theta_l: float
+    phi_l: float
+    dtheta_l: float
+    dphi_l: float
+    roll: float
+    pitch: float
+    yaw: float
+    roll_rate: float
+    pitch_rate: float
+
+    def swing_attitude(self) -> Dict[str, float]:
+        """The :class:`SwingAttitude` fields by name, to build another record from this one."""
+        return {f.name: getattr(self, f.name) for f in fields(SwingAttitude)}
+
+
+@dataclass(frozen=True)
+class PlantState(SwingAttitude):
+    """A snapshot of the plant in world ENU and the thesis angles (and :class:`SwingAttitude`).
+
+    Attributes:
+        quad_pos, quad_vel: Quadrotor centre of mass [m], [m/s], shape (3,).
+        load_pos, load_vel: Load [m], [m/s], shape (3,).
         attitude_states: ``[x_phi1 x_phi2 x_theta1 x_theta2]`` of the identified models.
         thrust_n: Thrust applied in the last step [N].
         tension_n: Cable tension [N] (0 when slack).
@@ -121,15 +147,6 @@ class PlantState:
     quad_vel: np.ndarray
     load_pos: np.ndarray
     load_vel: np.ndarray
-    theta_l: float
-    phi_l: float
-    dtheta_l: float
-    dphi_l: float
-    roll: float
-    pitch: float
-    yaw: float
-    roll_rate: float
-    pitch_rate: float
     attitude_states: np.ndarray
     thrust_n: float
     tension_n: float
@@ -452,17 +469,22 @@ class HybridPlant:
         self._load_ground = False
         self._tension = 0.0
         self._stats.taut_to_slack += 1
-        if quad_down:
+        self._touch_down(s, quad_down, load_down or s[8] <= c.load_rest_z)
+        self._s = s
+
+    def _touch_down(self, s: List[float], quad: bool, load: bool) -> None:
+        """Put the quadrotor and/or the load on the ground at rest (in the slack state s)."""
+        c = self.config
+        if quad:
             s[2] = c.quad_rest_z
             s[3:6] = [0.0, 0.0, 0.0]
             self._quad_ground = True
             self._stats.quad_touchdowns += 1
-        if load_down or s[8] <= c.load_rest_z:
+        if load:
             s[8] = c.load_rest_z
             s[9:12] = [0.0, 0.0, 0.0]
             self._load_ground = True
             self._stats.load_touchdowns += 1
-        self._s = s
 
     def _step_slack(self, u, dt) -> None:
         p = self.params
@@ -487,16 +509,7 @@ class HybridPlant:
         h = dt / 6.0
         s = [a + h * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
              for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4)]
-        if qfree and s[2] <= c.quad_rest_z:
-            s[2] = c.quad_rest_z
-            s[3:6] = [0.0, 0.0, 0.0]
-            self._quad_ground = True
-            self._stats.quad_touchdowns += 1
-        if lfree and s[8] <= c.load_rest_z:
-            s[8] = c.load_rest_z
-            s[9:12] = [0.0, 0.0, 0.0]
-            self._load_ground = True
-            self._stats.load_touchdowns += 1
+        self._touch_down(s, qfree and s[2] <= c.quad_rest_z, lfree and s[8] <= c.load_rest_z)
         self._s = s
         self._check_cable(u)
 

@@ -10,7 +10,7 @@ from typing import Any, Dict, Tuple
 from ..links.faults import FaultStats
 from .mavlink_vehicle import VehicleStats
 from .natnet_server import NatNetServerStats
-from .plant import PlantStats
+from .plant import PlantStats, SwingAttitude
 
 __all__ = ['GroundTruth', 'LatenessSummary', 'RealtimeReport', 'LatencySample', 'WorldStats',
            'LatenessHistogram']
@@ -173,16 +173,15 @@ class LatenessHistogram:
 
 
 @dataclass(frozen=True)
-class GroundTruth:
-    """The true state of the world at one instant (for tests and the ``sim`` node only).
+class GroundTruth(SwingAttitude):
+    """The true state of the world at one instant (for tests and the ``sim`` node only); the
+    swing and attitude fields are those of :class:`~slungload_ros.sim.plant.SwingAttitude`.
 
     Attributes:
         t: Simulation time since the world started [s] (steps times dt).
         wall_time: Wall clock when sampled (``time.time()``) [s].
         quad_pos, quad_vel: Quadrotor centre of mass, world ENU [m], [m/s].
         load_pos, load_vel: Load, world ENU [m], [m/s].
-        theta_l, phi_l: Swing angles (Eq. 2-16) [rad]; dtheta_l, dphi_l their rates [rad/s].
-        roll, pitch, yaw: Achieved attitude [rad]; roll_rate, pitch_rate [rad/s] (Euler rates).
         thrust_n: Thrust applied [N].
         tension_n: Cable tension [N] (0 when slack).
         armed, killed: Vehicle arming state.
@@ -198,15 +197,6 @@ class GroundTruth:
     quad_vel: Tuple[float, float, float]
     load_pos: Tuple[float, float, float]
     load_vel: Tuple[float, float, float]
-    theta_l: float
-    phi_l: float
-    dtheta_l: float
-    dphi_l: float
-    roll: float
-    pitch: float
-    yaw: float
-    roll_rate: float
-    pitch_rate: float
     thrust_n: float
     tension_n: float
     armed: bool
