@@ -14,6 +14,7 @@ import math
 from typing import Any, Collection, Iterator, Mapping, Sequence, Tuple
 
 from ..core.errors import ParameterError
+from .mavlink_codec import MavlinkCodec
 from .mavlink_profiles import check_profile, uses_climb_rate
 
 __all__ = ['params_under', 'config_from_params', 'parse_host_port', 'MavlinkLinkConfig']
@@ -110,7 +111,8 @@ class MavlinkLinkConfig:
 
     A subclass sets ``_PREFIX`` (its parameters' prefix, for messages and
     :meth:`from_params`) and has the fields ``profile``, ``ardupilot_thrust_mode``,
-    ``climb_rate_hover_thrust_n``, ``climb_rate_span_n`` and ``signing_link_id``.
+    ``climb_rate_hover_thrust_n``, ``climb_rate_span_n``, ``signing_key_file`` and
+    ``signing_link_id``.
     """
 
     _PREFIX = ''
@@ -144,6 +146,16 @@ class MavlinkLinkConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ParameterError(f'{pre}{name}: must be >= 0, got {value}')
+
+    def make_codec(self, system: int, component: int) -> MavlinkCodec:
+        """The link's MAVLink 2 codec: own ids ``system``/``component``, signing with the key
+        of ``signing_key_file`` ('' = off) and ``signing_link_id``.
+
+        Raises:
+            ParameterError: Naming ``<prefix>signing_key_file`` if the key file is unusable.
+        """
+        return MavlinkCodec.for_link(system, component, self.signing_key_file,
+                                     self.signing_link_id, self._PREFIX + 'signing_key_file')
 
     @property
     def uses_climb_rate(self) -> bool:

@@ -47,7 +47,6 @@ from ..params.config import schema_defaults
 from .attitude_frames import frd_rates_to_flu, ned_rpy_to_enu_rpy
 from .mavlink_profiles import land_mode, mode_name, offboard_mode
 from .link_config import MavlinkLinkConfig, config_from_params, parse_host_port
-from .mavlink_codec import MavlinkCodec
 from .mavlink_messages import (AttitudeSample, AttitudeSetpoint, BatteryStatus, CommandResult,
                                MavlinkStats, VehicleStatus)
 from .mavlink_commands import MavlinkCommands, PendingCommand
@@ -214,9 +213,7 @@ class MavlinkEndpoint(SetpointStream, HeartbeatTracking, MavlinkCommands):
         self.thrust_map = thrust_map
         self.on_attitude = on_attitude
         self._clock = clock
-        self._codec = MavlinkCodec.for_link(config.source_system, config.source_component,
-                                            config.signing_key_file, config.signing_link_id,
-                                            'mavlink.signing_key_file')
+        self._codec = config.make_codec(config.source_system, config.source_component)
         self._mav = self._codec.mav
         mode, host, port = parse_udp_url(config.url)
         self._mode = mode

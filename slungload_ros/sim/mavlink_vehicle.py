@@ -28,8 +28,8 @@ from ..links.attitude_frames import (AttitudeError, enu_rpy_to_ned_rpy, flu_rate
                                      ned_quaternion_to_enu_rpy)
 from ..links.deadlines import next_deadline
 from ..links.rx_timestamps import enable_rx_timestamps, recv_stamped
+from ..links.udp_pending import pending
 from ..links.link_config import MavlinkLinkConfig, parse_host_port
-from ..links.mavlink_codec import MavlinkCodec
 from ..links.mavlink_messages import RxCounters
 from ..links.mavlink_profiles import (COPTER_MODES, COPTER_MODE_LAND, FORCE_DISARM_MAGIC,
                                       PX4_AUTO_SUB_MODE_LAND, PX4_MAIN_MODES, PX4_MAIN_MODE_AUTO,
@@ -226,9 +226,7 @@ class MavlinkVehicle:
         self.thrust_map = thrust_map
         self._send_hook = send_hook
         self.receive_hook = receive_hook
-        self._codec = MavlinkCodec.for_link(config.system_id, config.component_id,
-                                            config.signing_key_file, config.signing_link_id,
-                                            'sim.mavlink.signing_key_file')
+        self._codec = config.make_codec(config.system_id, config.component_id)
         self._mav = self._codec.mav
         host, port = parse_host_port(config.bind, 'sim.mavlink.bind', min_port=0)
         rhost, rport = parse_host_port(config.remote, 'sim.mavlink.remote', min_port=0)
@@ -356,14 +354,9 @@ class MavlinkVehicle:
         """
         self._advance(now_s)
         n = 0
-        while n < 100000:
-            try:
-                data, addr, arrival = recv_stamped(self._sock, 65535, self._stamped)
-            except (BlockingIOError, InterruptedError):
-                break
-            except OSError as exc:
-                _log.debug('vehicle recvfrom: %s', exc)
-                break
+        for data, addr, arrival in pending(
+                lambda: recv_stamped(self._sock, 65535, self._stamped), 100000,
+                'vehicle recvfrom'):
             n += 1
             self.arrival_wall = arrival
             try:

@@ -28,6 +28,7 @@ import numpy as np
 from slungload_ros.core.errors import ParameterError
 from slungload_ros.core.params import coerce_value
 from slungload_ros.links.link_config import params_under
+from slungload_ros.links.udp_pending import pending
 from slungload_ros.params.config import schema_defaults
 from slungload_ros.params.schema import default_of
 from slungload_ros.links.natnet_protocol import (MODELDEF_MARKER_SETS,
@@ -376,17 +377,13 @@ class NatNetServer:
             Number of packets handled.
         """
         handled = 0
-        while handled < _MAX_PACKETS_PER_POLL and not self._closed:
-            try:
-                data, address = self._command.recvfrom(65536)
-            except (BlockingIOError, InterruptedError):
-                break
-            except OSError as exc:
-                # A previous send's ICMP error can surface here; it concerns no request.
-                _log.debug('NatNet server receive error: %s', exc)
-                break
+        # A closed socket raises OSError at once, which ends the loop.
+        for data, address in pending(lambda: self._command.recvfrom(65536),
+                                     _MAX_PACKETS_PER_POLL, 'NatNet server receive error'):
             handled += 1
             self._handle(data, address[:2], now)
+            if self._closed:
+                break
         timeout = float(self._config.client_timeout_s)
         if timeout > 0.0:
             for address, seen in list(self._clients.items()):

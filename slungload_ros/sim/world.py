@@ -110,7 +110,7 @@ class SimWorld:
 
     Args:
         params: Flat parameters: the vehicle keys (``config/vehicle.yaml``) and the ``sim.*``
-            keys (``config/sim.yaml``, :data:`~slungload_ros.sim.scenario.SIM_PARAMETERS`).
+            keys (``config/sim.yaml``; declared in ``params/schema/sim.yaml``).
         on_ground_truth: Called from the world thread with a :class:`GroundTruth` at
             ``sim.ground_truth_rate_hz``; it must be quick. Exceptions are logged and counted.
 
