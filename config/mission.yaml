@@ -24,8 +24,10 @@
       base: base_link            # frame_id of drone/attitude
       child: quad                # child_frame_id of estimator/odometry
     freshness:
-      # Link loss while flying (Hover, Auto, Manual) -> land. The controller also descends
-      # open-loop when its estimate is older than estimate_timeout_s.
+      # Link loss while flying (Hover, Auto, Manual) -> land: mocap or estimate lost hands
+      # the vehicle to the autopilot (landing.on_estimate_loss); attitude lost lands on our
+      # own law. The controller stops commanding when its estimate is older than
+      # estimate_timeout_s.
       mocap_timeout_s: 0.5       # no pose of either body for this long [s]
       attitude_timeout_s: 0.5    # no drone/attitude for this long [s]
       estimate_timeout_s: 0.3    # no estimator/state for this long [s]

@@ -25,8 +25,8 @@ drone_bridge:
 sim:
   ros__parameters:
     scheduling: {policy: fifo, priority: 40, nice: 0}
-# The mission supervises the links: starved behind the real-time processes (two vehicles on
-# one 2-core station) its freshness checks saw a healthy estimator as lost and landed. Real
+# The mission supervises the links: time-shared behind the real-time processes (two vehicles
+# on one 2-core station) its freshness checks can see a healthy estimator as lost and land. Real
 # time below the others, so it runs on time but never delays the chain (about 5 % of a core).
 mission:
   ros__parameters:
