@@ -35,6 +35,8 @@ setup(
         ('share/' + package_name + '/config', glob('config/*.yaml') + glob('config/*.csv')),
         ('share/' + package_name + '/msg_docs', glob('msg_docs/*.md')),
         ('share/' + package_name + '/scripts', glob('scripts/*.sh')),
+        ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
+        ('share/' + package_name + '/rviz', glob('rviz/*.rviz')),
     ],
     package_data={package_name: ['data/*.csv', 'data/*.yaml', 'params/schema/*.yaml']},
     install_requires=[

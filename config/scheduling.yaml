@@ -1,4 +1,4 @@
-# Linux scheduling of each node process (slungload_ros/nodes/scheduling.py; docs/design.md,
+# Linux scheduling of each node process (slungload_ros/io/scheduling.py; docs/design.md,
 # "Node graph timing"). Every node reads its section at start-up; all keys are read-only.
 #   policy: other (time sharing) | fifo | rr (real time: preempts every `other` thread)
 #   priority: 1..99 for fifo / rr, 0 for other
@@ -35,3 +35,7 @@ mission:
 recorder:
   ros__parameters:
     scheduling: {policy: other, priority: 0, nice: 10}
+# Views for people: the lowest claim on the station's cores.
+viz:
+  ros__parameters:
+    scheduling: {policy: other, priority: 0, nice: 15}

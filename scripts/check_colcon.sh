@@ -3,7 +3,7 @@
 # what `ros2 run` needs on a real Jazzy install:
 #   - install/slungload_ros/lib/slungload_ros/ holds every node executable;
 #   - the ament resource index lists the package;
-#   - share/slungload_ros/config holds the YAML files;
+#   - share/slungload_ros/config holds the YAML files, launch/ and rviz/ their files;
 #   - a node started from lib/slungload_ros/ finds its default config through
 #     ament_index_python.
 set -euo pipefail
@@ -53,6 +53,13 @@ if [ -f "$INST/share/ament_index/resource_index/packages/slungload_ros" ]; then
 else
   echo "FAIL ament resource index marker missing" >&2; fail=1
 fi
+for f in launch/flight.launch.py rviz/slungload.rviz; do
+  if [ -f "$INST/share/slungload_ros/$f" ]; then
+    echo "ok   share/slungload_ros/$f"
+  else
+    echo "FAIL share/slungload_ros/$f missing" >&2; fail=1
+  fi
+done
 for y in "$SRC"/config/*.yaml; do
   if [ -f "$INST/share/slungload_ros/config/$(basename "$y")" ]; then
     echo "ok   share/slungload_ros/config/$(basename "$y")"

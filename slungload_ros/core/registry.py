@@ -30,6 +30,8 @@ NODES = {
                  'role': 'bag recorder of the graph topics'},
     'teleop': {'entry': 'slungload_ros.nodes.teleop:main', 'graph': False,
                'role': 'keyboard teleoperation of the mission'},
+    'viz': {'entry': 'slungload_ros.nodes.viz_node:main', 'graph': False,
+            'role': 'RViz / Foxglove markers and paths of the vehicle'},
 }
 
 #: Start order of the graph: the world first, so that the bridges find their peers.

@@ -14,6 +14,7 @@ from typing import Callable, Dict, Mapping, Optional, Tuple
 
 from ..core.station_clock import StationClock
 from ..core.thrust_map import ThrustMap
+from ..io.msg_layout import COMMAND_NAMES
 from .arm_sequence import ArmOutcome, ArmSequence
 from .mavlink_endpoint import MavlinkConfig, MavlinkEndpoint
 from .mavlink_messages import AttitudeSample, AttitudeSetpoint, MavlinkStats, VehicleStatus
@@ -23,8 +24,6 @@ __all__ = ['DroneLink', 'COMMAND_NAMES', 'CommandCounters', 'ClampedCommand', 'v
            'clamp_command', 'link_status', 'link_diagnostics', 'OK', 'WARN', 'ERROR',
            'ENDPOINT_COUNTERS']
 
-#: control/attitude_thrust joint names, in order (nodes/msg_layout.py re-exports them).
-COMMAND_NAMES = ('thrust_n', 'phi_ref_rad', 'theta_ref_rad', 'yaw_ref_rad')
 #: diagnostic_msgs/DiagnosticStatus levels.
 OK, WARN, ERROR = 0, 1, 2
 #: Endpoint counters copied into the bridge's /diagnostics.

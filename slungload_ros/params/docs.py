@@ -18,7 +18,7 @@ DOC_NODES: Dict[str, Tuple[str, ...]] = {
     'topics.md': ('estimator', 'controller', 'mission'),
     'bridges.md': ('drone_bridge', 'mocap_bridge'),
     'sim.md': ('sim',),
-    'tools.md': ('recorder', 'teleop', 'evaluate'),
+    'tools.md': ('recorder', 'teleop', 'viz', 'evaluate'),
 }
 _BLOCK = re.compile(r'<!-- params:(\w+) -->\n.*?<!-- /params -->', re.S)
 

@@ -50,6 +50,10 @@ recorder:
 teleop:
   keys: [teleop., scheduling.]
   dynamic: [teleop.step_xy_m, teleop.step_z_m, teleop.service_timeout_s]
+viz:
+  keys: [viz., frames.world, scheduling.]
+  dynamic: []
+  defaults: {scheduling.policy: other, scheduling.priority: 0, scheduling.nice: 15}
 evaluate:
   keys: [vehicle., attitude., bounds., rates., thrust_map., estimator., controller., solver.,
          frames., estimator_node., flight., landing., freshness.estimate_timeout_s,
