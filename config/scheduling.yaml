@@ -1,4 +1,4 @@
-# Linux scheduling of each node process (slungload_ros/nodes/scheduling.py; docs/design.md,
+# Linux scheduling of each node process (slungload_ros/io/scheduling.py; docs/design.md,
 # "Node graph timing"). Every node reads its section at start-up; all keys are read-only.
 #   policy: other (time sharing) | fifo | rr (real time: preempts every `other` thread)
 #   priority: 1..99 for fifo / rr, 0 for other
@@ -25,8 +25,8 @@ drone_bridge:
 sim:
   ros__parameters:
     scheduling: {policy: fifo, priority: 40, nice: 0}
-# The mission supervises the links: starved behind the real-time processes (two vehicles on
-# one 2-core station) its freshness checks saw a healthy estimator as lost and landed. Real
+# The mission supervises the links: time-shared behind the real-time processes (two vehicles
+# on one 2-core station) its freshness checks can see a healthy estimator as lost and land. Real
 # time below the others, so it runs on time but never delays the chain (about 5 % of a core).
 mission:
   ros__parameters:
@@ -35,3 +35,7 @@ mission:
 recorder:
   ros__parameters:
     scheduling: {policy: other, priority: 0, nice: 10}
+# Views for people: the lowest claim on the station's cores.
+viz:
+  ros__parameters:
+    scheduling: {policy: other, priority: 0, nice: 15}
