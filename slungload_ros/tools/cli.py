@@ -29,6 +29,7 @@ SUBCOMMAND_MODULES = (
     'slungload_ros.tools.record_cmd',
     'slungload_ros.tools.plot_cmd',
     'slungload_ros.tools.fuzz_cmd',
+    'slungload_ros.tools.churn_cmd',
 )
 
 

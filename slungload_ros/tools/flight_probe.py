@@ -34,6 +34,8 @@ class FlightRecord:
             from its velocity (a difference of positions would carry the stamps' jitter).
         command_times: Publish times of control/attitude_thrust (the middleware's source
             timestamp, written by the controller's process; the receive time without one).
+        estimate_times: Publish times of estimator/state (source timestamps, as
+            ``command_times``).
         fallbacks_total: Latest ``fallbacks_total`` of control/solver (None if never seen).
         latency_s: (frame stamp, latency) [s]: mocap stamp to command arrival at the probe,
             first command per frame.
@@ -57,6 +59,7 @@ class FlightRecord:
     truth: List[Tuple[float, Tuple[float, float, float], float]] = field(default_factory=list)
     vertical_speed: List[Tuple[float, float]] = field(default_factory=list)
     command_times: List[float] = field(default_factory=list)
+    estimate_times: List[float] = field(default_factory=list)
     fallbacks_total: Optional[int] = None
     latency_s: List[Tuple[float, float]] = field(default_factory=list)
     events: List[Tuple[float, str]] = field(default_factory=list)
@@ -122,7 +125,7 @@ class FlightProbe:
         polled = PolledGroup()
         self._take_queued = take_queued
         streams = [(PoseStamped, 'mocap/quad/pose', self._on_mocap),
-                   (JointState, 'estimator/state', lambda m, t, s: self._seen('estimate')),
+                   (JointState, 'estimator/state', self._on_estimate),
                    (JointState, 'control/attitude_thrust', self._on_command),
                    (JointState, 'control/solver', self._on_solver),
                    (Odometry, 'sim/ground_truth', self._on_truth_quad),
@@ -242,6 +245,11 @@ class FlightProbe:
                 for key in list(self._mocap_stamps)[:self._keep // 2]:
                     del self._mocap_stamps[key]
 
+    def _on_estimate(self, msg, now_ns: int, src_ns: int) -> None:
+        self.seen['estimate'] = True
+        with self.lock:
+            self.rec.estimate_times.append(src_ns * 1e-9)
+
     def _on_command(self, msg, now_ns: int, src_ns: int) -> None:
         ns = header_ns(msg)
         with self.lock:
@@ -327,6 +335,25 @@ class FlightProbe:
             with self.lock:
                 self.rec.events.append((time.time(), event))
         return bool(res.success), str(res.message)
+
+    def wait_state_published_after(self, state: str, after_monotonic: float,
+                                   timeout_s: float) -> Optional[float]:
+        """When the mission published ``state`` [s, wall clock], if it did after the
+        monotonic time ``after_monotonic``; waits up to ``timeout_s`` for it, else None."""
+        after = time.time() - (time.monotonic() - after_monotonic)
+        deadline = time.monotonic() + timeout_s
+        while True:
+            with self.lock:
+                hit = next((t for t, s in reversed(self.rec.states)
+                            if s == state and t >= after), None)
+            if hit is not None or time.monotonic() >= deadline:
+                return hit
+            time.sleep(0.05)
+
+    def note_event(self, event: str, t: float) -> None:
+        """Record that mission/<event> was taken at ``t`` [s, wall clock]."""
+        with self.lock:
+            self.rec.events.append((t, event))
 
     def snapshot(self) -> FlightRecord:
         """A copy of the record so far."""

@@ -71,9 +71,9 @@ __all__ = ['register', 'run', 'SUMMARY_KEYS', 'FlightRecord', 'summarise_flight'
            'load_plan_file', 'delivery_index', 'diagnostics_seen']
 
 SUMMARY_KEYS = ('success', 'states_visited', 'delivery_error_m', 'max_swing_transport_deg',
-                'residual_swing_deg', 'latency_ms', 'control_period_ms', 'mocap_period_ms',
-                'fallbacks', 'touchdown_speed_mps', 'duration_s', 'diagnostics', 'bag',
-                'scheduling')
+                'residual_swing_deg', 'latency_ms', 'control_period_ms',
+                'estimate_period_ms', 'mocap_period_ms', 'fallbacks', 'touchdown_speed_mps',
+                'duration_s', 'diagnostics', 'bag', 'scheduling', 'churn')
 #: The state sequence of a complete flight (graph contract).
 EXPECTED_STATES = ['Off', 'Idle', 'Hover', 'Auto', 'Idle', 'Off']
 
@@ -135,6 +135,11 @@ def add_flight_arguments(p) -> None:
                    'default: <log-dir>/bag)')
     p.add_argument('--no-record', action='store_true',
                    help='do not record the flight (every flight is recorded by default)')
+    p.add_argument('--churn', type=int, default=0, metavar='N',
+                   help='while flying, N short-lived ROS participants join the graph and '
+                   'leave it, as ros2 commands do (slungload churn); default 0')
+    p.add_argument('--churn-interval', type=float, default=2.0, metavar='S',
+                   help='seconds between two --churn participants (default 2)')
     p.add_argument('--json', action='store_true',
                    help='print one JSON object on stdout and no progress lines')
 
@@ -264,6 +269,7 @@ def summarise_flight(rec: FlightRecord, waypoints: np.ndarray, tolerance_m: floa
     else:
         cmds = []
     periods = np.diff(cmds) if len(cmds) > 1 else []
+    ests = [t for t in rec.estimate_times if takeoff_t <= t <= land_t] if cmds else []
     # Both timing figures cover the flight, take-off call to land call: before it the
     # graph's processes may still be starting (imports, MPC set-up) on the same cores.
     lo, hi = (takeoff_t, land_t) if takeoff_t is not None else (-math.inf, math.inf)
@@ -276,6 +282,7 @@ def summarise_flight(rec: FlightRecord, waypoints: np.ndarray, tolerance_m: floa
         'residual_swing_deg': residual,
         'latency_ms': _percentiles_ms(latencies),
         'control_period_ms': _percentiles_ms(periods),
+        'estimate_period_ms': _percentiles_ms(np.diff(ests) if len(ests) > 1 else []),
         'mocap_period_ms': _percentiles_ms(mocap_periods(rec.mocap_frames, lo, hi)),
         'fallbacks': rec.fallbacks_total,
         'touchdown_speed_mps': touchdown_speed(rec, land_t),
@@ -391,6 +398,15 @@ def _step(graph, probe, progress, event, want_state, timeout_s, want_phase=None,
         progress.phase(f'mission/{event} refused ({message}); retrying')
         graph.check()
         time.sleep(0.5)
+    if not ok and 'no answer within' in message:
+        # The answer can be lost or late while the harness, which runs time-shared, is
+        # starved (other processes joining the graph); the mission's latched state says
+        # whether the call was taken.
+        taken = probe.wait_state_published_after(want_state, start, 5.0)
+        if taken is not None:
+            progress.phase(f'{message}, but mission/state is {want_state}: taken')
+            probe.note_event(event, taken)
+            ok = True
     if not ok:
         raise _FlightFailed(f'mission/{event} refused: {message}')
     _wait(graph, probe, lambda: probe.state == want_state, timeout_s,
@@ -528,9 +544,30 @@ def run(args, fault=None) -> int:
         return _run_graph(args, t0, progress, plan, domain, log_dir, bag, graph, fault)
 
 
+def _start_churn(args, domain) -> dict:
+    """Run ``--churn`` participants in a thread from now on; returns its handle."""
+    import threading
+    from .churn_cmd import run_churn
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
+    ns = args.ns.strip('/')
+    handle = {'stop': threading.Event(), 'result': None}
+
+    def run():
+        try:
+            handle['result'] = run_churn(args.churn, args.churn_interval,
+                                         f'/{ns}/mission' if ns else '/mission', env=env,
+                                         stop=handle['stop'])
+        except Exception as exc:  # noqa: BLE001 - reported in the summary, not a crash
+            handle['result'] = {'error': str(exc)}
+    handle['thread'] = threading.Thread(target=run, name='churn', daemon=True)
+    handle['thread'].start()
+    return handle
+
+
 def _run_graph(args, t0, progress, plan, domain, log_dir, bag, graph, fault=None) -> int:
     failure = None
     probe = None
+    churn = None
     scheduling: Dict[str, str] = {}
     try:
         progress.phase(f'starting {len(graph.specs)} processes (logs in {log_dir})')
@@ -553,6 +590,8 @@ def _run_graph(args, t0, progress, plan, domain, log_dir, bag, graph, fault=None
                            'mission/phase')
         # Each node sets its own policy once built (config/scheduling.yaml); by now all are.
         scheduling = {p.name: process_scheduling(p.popen.pid) for p in graph.procs}
+        if args.churn > 0:
+            churn = _start_churn(args, domain)
         in_auto = None
         if fault is not None:
             from .fault_cmd import apply_fault
@@ -574,6 +613,11 @@ def _run_graph(args, t0, progress, plan, domain, log_dir, bag, graph, fault=None
         if probe is not None and failure is not None and probe.state not in (None, 'Off'):
             # Whatever went wrong, stop the motors before the graph goes away.
             probe.call('kill', timeout_s=5.0)
+        if churn is not None:
+            # The participants started so far finish (each within its timeouts).
+            progress.phase('waiting for the --churn participants')
+            churn['stop'].set()
+            churn['thread'].join()
         progress.phase('stopping the graph')
         record = probe.snapshot() if probe is not None else FlightRecord()
         try:
@@ -588,6 +632,7 @@ def _run_graph(args, t0, progress, plan, domain, log_dir, bag, graph, fault=None
                                args.residual_delay, failure is None, time.monotonic() - t0)
     summary['bag'] = None
     summary['scheduling'] = scheduling
+    summary['churn'] = churn['result'] if churn is not None else None
     if fault is not None:
         from .fault_cmd import judge_fault
         summary['fault'], why = judge_fault(fault, record, log_dir, args)
@@ -641,6 +686,8 @@ def _print_summary(s: dict, log_dir: str) -> None:
         f"{fmt(s['latency_ms']['p99'], ' ms')}",
         f"control period p50/p99:  {fmt(s['control_period_ms']['p50'])} / "
         f"{fmt(s['control_period_ms']['p99'], ' ms')}",
+        f"estimate period p99/max: {fmt(s['estimate_period_ms']['p99'])} / "
+        f"{fmt(s['estimate_period_ms']['max'], ' ms')}",
         f"mocap period p50/p99:    {fmt(s['mocap_period_ms']['p50'])} / "
         f"{fmt(s['mocap_period_ms']['p99'], ' ms')}  (the simulator's frames, nominal 1/rate)",
         f"solver fallbacks:        {fmt(s['fallbacks'])}",
@@ -656,6 +703,15 @@ def _print_summary(s: dict, log_dir: str) -> None:
         lines.append(f"  {d['level']:5s} {d['name']}: {d['message']} (x{d['count']})")
     if s.get('bag'):
         lines.append(f"bag:                     {s['bag']}  (slungload plot {s['bag']} -o DIR)")
+    churn = s.get('churn')
+    if churn and 'participants' in churn:
+        wall = churn['wall_s']
+        lines.append(f"churn:                   {churn['ok']} of {churn['participants']} "
+                     f"participants answered, {fmt(wall['p50'])} / {fmt(wall['max'], ' s')} "
+                     'each (p50 / max)')
+        lines.extend(f'  failed: {e}' for e in churn['errors'])
+    elif churn:
+        lines.append(f"churn:                   error: {churn.get('error')}")
     if s.get('fault'):
         lines.append('fault:')
         lines.extend(f'  {k}: {v}' for k, v in s['fault'].items() if k != 'reasons')
