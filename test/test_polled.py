@@ -75,3 +75,31 @@ def test_take_respects_the_limit_and_a_destroyed_subscription_yields_nothing(rig
     assert take_queued(sub) == []
     assert receive_time_s({}, 12.5) == 12.5
     assert receive_time_s(None, 3.0) == 3.0
+
+
+def test_graph_profiles_come_from_one_builder():
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
+    from slungload_ros.nodes.polled import POLLED, POLLED_DEEP
+    from slungload_ros.nodes.qos import EVENTS, LATCHED, STREAM
+    assert (POLLED.depth, POLLED_DEEP.depth, LATCHED.depth, EVENTS.depth) == (100, 2000, 1, 10)
+    assert STREAM.depth == 5 and STREAM.history == HistoryPolicy.KEEP_LAST
+    for q in (STREAM, POLLED, POLLED_DEEP):
+        assert q.reliability == ReliabilityPolicy.BEST_EFFORT
+        assert q.durability == DurabilityPolicy.VOLATILE
+    assert LATCHED.reliability == EVENTS.reliability == ReliabilityPolicy.RELIABLE
+    assert LATCHED.durability == DurabilityPolicy.TRANSIENT_LOCAL
+    assert EVENTS.durability == DurabilityPolicy.VOLATILE
+
+
+def test_adapted_profile_is_reliable_or_latched_only_when_every_publisher_is():
+    from types import SimpleNamespace
+    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+    from slungload_ros.nodes.qos import LATCHED, STREAM
+    from slungload_ros.nodes.rosutil import adapt_qos
+    q = adapt_qos([SimpleNamespace(qos_profile=LATCHED)] * 2, depth=10)
+    assert q.reliability == ReliabilityPolicy.RELIABLE
+    assert q.durability == DurabilityPolicy.TRANSIENT_LOCAL and q.depth == 10
+    q = adapt_qos([SimpleNamespace(qos_profile=LATCHED), SimpleNamespace(qos_profile=STREAM)])
+    assert q.reliability == ReliabilityPolicy.BEST_EFFORT
+    assert q.durability == DurabilityPolicy.VOLATILE
+    assert adapt_qos([]).reliability == ReliabilityPolicy.RELIABLE

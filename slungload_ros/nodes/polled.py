@@ -14,21 +14,18 @@ from typing import Any, List, Optional, Tuple
 
 from rclpy.callback_groups import CallbackGroup
 from rclpy.exceptions import InvalidHandle
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from .qos import profile
 
 __all__ = ['POLLED', 'POLLED_DEEP', 'PolledGroup', 'take_queued', 'receive_time_s']
 
 #: A stream read by polling: best effort like STREAM (nodes/qos.py), with room for the samples
 #: of a few polling periods (100 = 0.2 s of 500 Hz telemetry).
-POLLED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                    reliability=ReliabilityPolicy.BEST_EFFORT,
-                    durability=DurabilityPolicy.VOLATILE)
+POLLED = profile(100)
 #: The same for a reader that measures the graph and must not lose samples while it is
 #: starved itself: the `slungload fly` probe runs time-shared beside real-time graphs
 #: (2000 = 20 s of a 100 Hz stream).
-POLLED_DEEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
-                         reliability=ReliabilityPolicy.BEST_EFFORT,
-                         durability=DurabilityPolicy.VOLATILE)
+POLLED_DEEP = profile(2000)
 
 
 class PolledGroup(CallbackGroup):

@@ -11,14 +11,24 @@
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
                        qos_profile_sensor_data)
 
-__all__ = ['STREAM', 'LATCHED', 'EVENTS']
+__all__ = ['STREAM', 'LATCHED', 'EVENTS', 'profile']
 
-STREAM = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=qos_profile_sensor_data.depth,
-                    reliability=ReliabilityPolicy.BEST_EFFORT,
-                    durability=DurabilityPolicy.VOLATILE)
-LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                     reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
-EVENTS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                    reliability=ReliabilityPolicy.RELIABLE,
-                    durability=DurabilityPolicy.VOLATILE)
+
+def profile(depth: int, reliable: bool = False, latched: bool = False) -> QoSProfile:
+    """A keep-last profile of the graph.
+
+    Args:
+        depth: History depth [samples].
+        reliable: Reliable delivery (else best effort).
+        latched: Transient local, so that a late joiner gets the history (else volatile).
+    """
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(depth),
+                      reliability=(ReliabilityPolicy.RELIABLE if reliable
+                                   else ReliabilityPolicy.BEST_EFFORT),
+                      durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched
+                                  else DurabilityPolicy.VOLATILE))
+
+
+STREAM = profile(qos_profile_sensor_data.depth)
+LATCHED = profile(1, reliable=True, latched=True)
+EVENTS = profile(10, reliable=True)

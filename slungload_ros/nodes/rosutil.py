@@ -64,7 +64,8 @@ def adapt_qos(endpoints: Sequence, depth: int = 10):
         endpoints: ``TopicEndpointInfo`` of the publishers (empty: reliable, volatile).
         depth: History depth of the subscription (a recorder wants a deep queue).
     """
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+    from ..nodes.qos import profile
     offers = [e.qos_profile for e in endpoints]
     reliable = all(q.reliability == ReliabilityPolicy.RELIABLE for q in offers)
     latched = bool(offers) and all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL
@@ -72,11 +73,7 @@ def adapt_qos(endpoints: Sequence, depth: int = 10):
     if latched:
         # A late joiner gets up to the publishers' depth of history; keep all of it.
         depth = max(depth, max(int(q.depth) for q in offers))
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(depth),
-                      reliability=(ReliabilityPolicy.RELIABLE if reliable
-                                   else ReliabilityPolicy.BEST_EFFORT),
-                      durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched
-                                  else DurabilityPolicy.VOLATILE))
+    return profile(depth, reliable=reliable, latched=latched)
 
 
 def _duration_ns(d) -> int:
