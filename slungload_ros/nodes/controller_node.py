@@ -29,7 +29,6 @@ from geometry_msgs.msg import PointStamped
 import numpy as np
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
@@ -41,22 +40,19 @@ from ..io.rate import RateMeter
 from ..io.stamps import stamp_ns, time_from_ns
 from .graph_diagnostics import (ERROR, OK, WARN, DiagnosticThresholds, above_level,
                                 make_array, make_status, rate_level, ratio_level, worst)
-from .params import declare_from_schema, reject_runtime_changes, static_keys
-from .executors import run_node
+from .params import SchemaNode
+from .executors import node_main
 from .qos import EVENTS, LATCHED, STREAM
 from .state_codec import StateDecoder
 
 __all__ = ['ControllerNode', 'SOLVER_NAMES', 'PHASES', 'PENDING', 'mode_for', 'main']
 
 
-class ControllerNode(Node):
+class ControllerNode(SchemaNode):
     """Flight-law node. Keyword arguments go to :class:`rclpy.node.Node`."""
 
     def __init__(self, **kwargs):
-        super().__init__('controller', automatically_declare_parameters_from_overrides=True,
-                         **kwargs)
-        self._cli_args = kwargs.get('cli_args')
-        self.params = declare_from_schema(self, 'controller', cli_args=self._cli_args)
+        super().__init__('controller', **kwargs)
         p = self.params
         self.sup = FlightLawSupervisor(p, self._log)
         self.vehicle = self.sup.vehicle
@@ -99,7 +95,7 @@ class ControllerNode(Node):
         self.create_timer(self.ts, self._on_watchdog, callback_group=self._ctrl_group)
         th = DiagnosticThresholds.from_params(p)
         self.create_timer(th.period_s, self._on_diagnostics, callback_group=self._diag_group)
-        reject_runtime_changes(self, static_keys('controller'))
+        self.refuse_static_changes()
         self.get_logger().info(f'controller: {self.cp.kind} ({self.cp.feedback} feedback), '
                                f'N {self.cp.horizon}, Ts {self.ts * 1e3:.1f} ms')
 
@@ -193,8 +189,7 @@ class ControllerNode(Node):
 
     # ------------------------------------------------------------ diagnostics
     def _on_diagnostics(self) -> None:
-        th = DiagnosticThresholds.from_params(
-            {n: self.get_parameter(n).value for n in self.params if n.startswith('diag')})
+        th = self.diagnostic_thresholds()
         now = self._now_ns()
         t = now * 1e-9
         r_est = self._meters['estimates'].sample(t)[0]
@@ -259,12 +254,10 @@ class ControllerNode(Node):
         self.pub_diag.publish(make_array(time_from_ns(now), [s_loop, s_solver]))
 
 
-def main(args=None) -> None:
-    """Entry point of ``ros2 run slungload_ros controller``."""
-    # Every callback here is short (an MPC solve is well under a millisecond), so one thread
-    # serves them with the least hand-off latency; the groups keep their meaning if a
-    # multi-threaded executor is used instead.
-    run_node('controller', ControllerNode, SingleThreadedExecutor, args)
+# Every callback here is short (an MPC solve is well under a millisecond), so one thread
+# serves them with the least hand-off latency; the groups keep their meaning if a
+# multi-threaded executor is used instead.
+main = node_main('controller', ControllerNode, SingleThreadedExecutor)
 
 
 if __name__ == '__main__':

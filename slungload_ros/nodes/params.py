@@ -17,14 +17,16 @@ from typing import Dict, Iterable, List, Optional, Sequence, Tuple
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType, ParameterValue, SetParametersResult)
+from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from ..core.errors import ParameterError
 from ..params.schema import IGNORED_NAMES, ParamDef, load_schema, nearest, read_sections
+from .graph_diagnostics import DiagnosticThresholds
 
 __all__ = ['declare_from_schema', 'descriptor', 'current_values', 'parameter_value_to_python',
            'to_python', 'reject_runtime_changes', 'set_command_line', 'params_files',
-           'static_keys']
+           'static_keys', 'SchemaNode']
 
 _TYPES = {
     'bool': Parameter.Type.BOOL, 'int': Parameter.Type.INTEGER,
@@ -225,3 +227,31 @@ def static_keys(reader: str) -> List[str]:
     rclpy refuses by itself): :func:`reject_runtime_changes` refuses them with a reason."""
     spec = load_schema().node(reader)
     return [k for k in spec.keys if k not in spec.dynamic and not load_schema().defs[k].read_only]
+
+
+class SchemaNode(Node):
+    """A node whose parameters are the schema's keys of its name.
+
+    Built with ``automatically_declare_parameters_from_overrides`` (see
+    :func:`declare_from_schema`); :attr:`params` holds the values in force at start-up.
+
+    Args:
+        name: Node name, also its schema section (params/schema/nodes.yaml).
+        **kwargs: Go to :class:`rclpy.node.Node` (``cli_args`` is searched for
+            ``--params-file`` too).
+    """
+
+    def __init__(self, name: str, **kwargs):
+        super().__init__(name, automatically_declare_parameters_from_overrides=True, **kwargs)
+        self._schema_section = name
+        self.params: Dict[str, object] = declare_from_schema(self, name,
+                                                             cli_args=kwargs.get('cli_args'))
+
+    def refuse_static_changes(self) -> None:
+        """Refuse ``ros2 param set`` on the keys this node reads only at start-up."""
+        reject_runtime_changes(self, static_keys(self._schema_section))
+
+    def diagnostic_thresholds(self) -> DiagnosticThresholds:
+        """The ``diagnostics.*`` thresholds in force now (they may change at run time)."""
+        return DiagnosticThresholds.from_params(
+            {n: self.get_parameter(n).value for n in self.params if n.startswith('diag')})
