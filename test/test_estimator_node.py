@@ -303,10 +303,10 @@ def test_applied_command_drives_the_prediction(rig):
     cmd.name = ['thrust_n', 'phi_ref_rad', 'theta_ref_rad', 'yaw_ref_rad']
     cmd.position = [3.0, 0.01, -0.01, 0.0]
     rig.pub_cmd.publish(cmd)
-    assert rig.spin_until(lambda: n._u[0] == 3.0, 1.0)
-    np.testing.assert_allclose(n._applied_input(rig.now_ns()), [3.0, 0.01, -0.01])
+    assert rig.spin_until(lambda: n.feed.u[0] == 3.0, 1.0)
+    np.testing.assert_allclose(n.feed.applied_input(rig.now_ns()), [3.0, 0.01, -0.01])
     later = rig.now_ns() + int(n.params['estimator_node.command_timeout_s'] * 1e9) + 1
-    np.testing.assert_allclose(n._applied_input(later), n.vehicle.u_eq)
+    np.testing.assert_allclose(n.feed.applied_input(later), n.vehicle.u_eq)
 
 
 def test_a_vehicle_standing_at_idle_thrust_is_estimated_at_rest(rig):
@@ -321,7 +321,7 @@ def test_a_vehicle_standing_at_idle_thrust_is_estimated_at_rest(rig):
     rig.stream(0.3, quad, load, phi=0.0, theta=0.0, u=idle)
     k = len(rig.states)
     rig.stream(1.2, quad, load, phi=0.0, theta=0.0, u=idle)
-    assert n._u[0] == n.vehicle.f_min
+    assert n.feed.u[0] == n.vehicle.f_min
     names = list(rig.states[-1].name)
     vz = [m.position[names.index('vz_q')] for m in rig.states[k:]]
     z = [m.position[names.index('z_q')] for m in rig.states[k:]]
@@ -372,7 +372,7 @@ def test_polled_inputs_are_taken_before_the_first_mocap_frame(rig):
     assert rig.spin_until(lambda: (n.received['attitude'], n.received['command'])
                           == (before[0] + 1, before[1] + 1), 1.0)
     assert n.rejected['attitude'].get('frame_id', 0) >= 1
-    assert n._u[0] == 4.0 and n._u_ns <= rig.now_ns()
+    assert n.feed.u[0] == 4.0 and n.feed.u_ns <= rig.now_ns()
     assert not n.kf.initialised  # no frame yet: no step took them
 
 
