@@ -23,23 +23,29 @@ STREAMS = ('quad', 'load', 'attitude', 'estimate')
 
 @dataclass(frozen=True)
 class MissionWindow:
-    """One diagnostics window of the mission."""
+    """One diagnostics window of the mission.
 
-    #: State value and phase, e.g. 'auto', 'transport'.
+    Attributes:
+        state, phase: State value and phase, e.g. 'Auto', 'transport'.
+        flying: The state is one in which the vehicle flies.
+        incidents: An automatic landing or an offboard loss has happened (the state status
+            warns).
+        links_ok, why: core Mission.links_ok: every link fresh, else why not.
+        rates, expected: Stream rates over the window and those expected [Hz] (keys of
+            STREAMS).
+        state_values, link_values: Key/values of the state and links statuses.
+    """
+
     state: str
+    state_values: Dict[str, object]
     phase: str
-    #: In a state in which the vehicle flies.
+    rates: Dict[str, float]
     flying: bool
-    #: An automatic landing or an offboard loss has happened (the state status warns).
+    expected: Dict[str, float]
     incidents: bool
-    #: core Mission.links_ok: every link fresh, else why not.
+    link_values: Dict[str, object]
     links_ok: bool
     why: str
-    #: Stream rates over the window and the rates expected [Hz] (keys of STREAMS).
-    rates: Dict[str, float]
-    expected: Dict[str, float]
-    state_values: Dict[str, object]
-    link_values: Dict[str, object]
 
 
 class MissionMonitor:
@@ -89,6 +95,7 @@ class MissionMonitor:
         vals['cable_distance_m'] = -1.0 if dist is None else dist
         for k, n in sorted(rejected.items()):
             vals[f'rejected_{k}'] = n
-        return MissionWindow(state.value, phase, state in FLYING,
-                             bool(cnt.automatic_landings or cnt.offboard_losses), links_ok, why,
-                             rate, dict(self.expected), state_values, vals)
+        return MissionWindow(state=state.value, state_values=state_values, phase=phase,
+                             rates=rate, flying=state in FLYING, expected=dict(self.expected),
+                             incidents=bool(cnt.automatic_landings or cnt.offboard_losses),
+                             link_values=vals, links_ok=links_ok, why=why)
