@@ -2,19 +2,20 @@
 odometry fields."""
 
 import math
+import os
 import threading
 import time
 
 import numpy as np
 import pytest
 
-from slungload_ros.core.errors import SlungLoadError
+from slungload_ros.core.errors import ParameterError, SlungLoadError
 from slungload_ros.core.estimator import LOST, MEASURED, PREDICTING
 from slungload_ros.core.factory import build_estimator
 from slungload_ros.core.filter_clock import PhaseLockedClock
 from slungload_ros.core.filter_feed import FilterFeed, tilt_from_rotation
 from slungload_ros.core.ground_contact import GroundContact
-from slungload_ros.core.params import ControllerParams, EstimatorParams
+from slungload_ros.core.params import ControllerParams, EstimatorParams, load_param_files
 from slungload_ros.core.rotation import thesis_rotation
 from slungload_ros.io.estimator_monitor import (EstimatorMonitor, FilterCounts, HealthLog,
                                                 InputLedger)
@@ -22,6 +23,7 @@ from slungload_ros.io.filter_thread import FilterClockThread
 from slungload_ros.io.odometry import odometry_fields
 
 MS = 1_000_000
+CONFIG = os.path.join(os.path.dirname(__file__), '..', 'config')
 
 
 @pytest.fixture
@@ -178,3 +180,15 @@ def test_odometry_twist_and_its_covariance_are_in_the_body_frame():
     assert f.twist_covariance[0] == pytest.approx(7.0)
     assert f.twist_covariance[7] == pytest.approx(6.0)
     assert f.twist_covariance[14] == pytest.approx(8.0)
+
+
+def test_feed_from_the_node_parameters_builds_the_filter_the_controller_type_needs(vehicle):
+    p = load_param_files([os.path.join(CONFIG, f)
+                          for f in ('vehicle.yaml', 'estimator.yaml', 'mission.yaml',
+                                    'controller.yaml')])
+    feed = FilterFeed.from_params({**p, 'controller.type': 'mpc_du'}, vehicle)
+    assert feed.kf.with_disturbance
+    assert feed.command_timeout_ns == int(p['estimator_node.command_timeout_s'] * 1e9)
+    assert not FilterFeed.from_params({**p, 'controller.type': 'lqi'}, vehicle).kf.with_disturbance
+    with pytest.raises(ParameterError):
+        FilterFeed.from_params({**p, 'controller.type': 'pid'}, vehicle)

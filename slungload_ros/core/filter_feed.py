@@ -21,8 +21,10 @@ from typing import Optional, Sequence, Tuple
 import numpy as np
 
 from .estimator import ATTITUDE, MOCAP, DualRateKalman, StateEstimate
+from .factory import build_estimator
 from .ground_contact import GroundContact
 from .kinematics import swing_angles
+from .params import ControllerParams, EstimatorParams, VehicleParams, rates
 from .pose_pairing import PosePairer
 
 __all__ = ['FilterFeed', 'FilterStep', 'tilt_from_rotation']
@@ -74,6 +76,25 @@ class FilterFeed:
         self.u_ns: Optional[int] = None
         self._orientation: Optional[Tuple[float, float, float, float]] = None
         self._rot = np.eye(3)
+
+    @classmethod
+    def from_params(cls, p: dict, vehicle: VehicleParams) -> 'FilterFeed':
+        """The filter and its feed of the estimator node's parameters.
+
+        The estimator knows the controller's type and discretisation only, which is all the
+        model and the disturbance states depend on.
+
+        Raises:
+            ParameterError: An unknown controller.type or an invalid value.
+        """
+        ctrl = ControllerParams(kind=str(p['controller.type']), ts=1.0 / rates(p)[0],
+                                discretisation=str(p['controller.discretisation']))
+        kf = build_estimator(vehicle, ctrl, EstimatorParams.from_params(p))
+        contact = GroundContact(float(p['flight.ground_z_m']),
+                                float(p['estimator_node.ground_contact_m']), vehicle.f_eq)
+        return cls(kf, vehicle.u_eq, contact,
+                   int(float(p['estimator_node.pair_tolerance_s']) * 1e9),
+                   int(float(p['estimator_node.command_timeout_s']) * 1e9))
 
     def add_pose(self, body: str, ns: int, pos: Vec3) -> Optional[Tuple[int, Vec3, Vec3]]:
         """A pose of 'quad' or 'load' at stamp ``ns`` [ns]: the completed (frame_ns, quad,

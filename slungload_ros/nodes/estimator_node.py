@@ -33,12 +33,10 @@ from sensor_msgs.msg import Imu, JointState
 
 from ..core.errors import SlungLoadError
 from ..core.estimator import MEASURED
-from ..core.factory import build_estimator, needs_disturbance_states
+from ..core.factory import needs_disturbance_states
 from ..core.filter_clock import PhaseLockedClock
 from ..core.filter_feed import FilterFeed, FilterStep
-from ..core.ground_contact import GroundContact
-from ..core.params import (ControllerParams, EstimatorParams, VehicleParams, default_config_dir,
-                           rates)
+from ..core.params import VehicleParams, default_config_dir, rates
 from ..links.attitude_frames import AttitudeError, quaternion_to_matrix
 from ..io.estimator_monitor import EstimatorMonitor, FilterCounts
 from ..io.filter_thread import FilterClockThread
@@ -66,26 +64,16 @@ class EstimatorNode(SchemaNode):
         # An unknown kind raises ParameterError here, before anything is built.
         needs_disturbance_states(kind)
         self.vehicle = VehicleParams.from_params(p)
-        control_hz, self.mocap_hz, self.attitude_hz = rates(p)
-        self.control_hz = control_hz
-        self.ts = 1.0 / control_hz
-        # The estimator knows the controller's type and discretisation only, which is all
-        # the model and the disturbance states depend on.
-        ctrl = ControllerParams(kind=kind, ts=self.ts,
-                                discretisation=str(p['controller.discretisation']))
-        self.kf = build_estimator(self.vehicle, ctrl, EstimatorParams.from_params(p))
+        self.control_hz, self.mocap_hz, self.attitude_hz = rates(p)
+        self.ts = 1.0 / self.control_hz
+        self.feed = FilterFeed.from_params(p, self.vehicle)
+        self.kf = self.feed.kf
         self.world = str(p['frames.world'])
         self.base = str(p['frames.base'])
         self.child = str(p['frames.child'])
         self.lock_ratio = float(p['estimator_node.phase_lock_ratio'])
-        self.contact = GroundContact(float(p['flight.ground_z_m']),
-                                     float(p['estimator_node.ground_contact_m']),
-                                     self.vehicle.f_eq)
-        self.feed = FilterFeed(self.kf, self.vehicle.u_eq, self.contact,
-                               int(float(p['estimator_node.pair_tolerance_s']) * 1e9),
-                               int(float(p['estimator_node.command_timeout_s']) * 1e9))
         self.monitor = EstimatorMonitor(self._now_ns() * 1e-9, self.mocap_hz, self.attitude_hz,
-                                        control_hz)
+                                        self.control_hz)
 
         self._fast = MutuallyExclusiveCallbackGroup()
         self._slow = MutuallyExclusiveCallbackGroup()
@@ -125,7 +113,6 @@ class EstimatorNode(SchemaNode):
     # Counts under the names the tier-2 tests and tools read.
     received = property(lambda self: self.monitor.ledger.received)
     rejected = property(lambda self: self.monitor.ledger.rejected)
-    predicting_episodes = property(lambda self: self.monitor.health.predicting_episodes)
 
     def _reject(self, what: str, reason: str, detail: str) -> None:
         self.monitor.ledger.reject(what, reason)
