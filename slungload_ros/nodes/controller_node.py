@@ -41,7 +41,7 @@ from ..io.stamps import stamp_ns, time_from_ns
 from .graph_diagnostics import (ERROR, OK, WARN, DiagnosticThresholds, above_level,
                                 make_array, make_status, rate_level, ratio_level, worst)
 from .params import SchemaNode
-from .executors import node_main
+from .executors import run_node
 from .qos import EVENTS, LATCHED, STREAM
 from .state_codec import StateDecoder
 
@@ -254,10 +254,12 @@ class ControllerNode(SchemaNode):
         self.pub_diag.publish(make_array(time_from_ns(now), [s_loop, s_solver]))
 
 
-# Every callback here is short (an MPC solve is well under a millisecond), so one thread
-# serves them with the least hand-off latency; the groups keep their meaning if a
-# multi-threaded executor is used instead.
-main = node_main('controller', ControllerNode, SingleThreadedExecutor)
+def main(args=None) -> None:
+    """Entry point of ``ros2 run slungload_ros controller``."""
+    # Every callback here is short (an MPC solve is well under a millisecond), so one thread
+    # serves them with the least hand-off latency; the groups keep their meaning if a
+    # multi-threaded executor is used instead.
+    run_node('controller', ControllerNode, SingleThreadedExecutor, args)
 
 
 if __name__ == '__main__':

@@ -43,7 +43,7 @@ from ..io.filter_thread import FilterClockThread
 from ..io.msg_layout import COMMAND_NAMES, STATE_FIELDS
 from ..io.odometry import odometry_fields
 from ..io.stamps import stamp_ns, time_from_ns
-from .executors import node_main
+from .executors import run_node
 from .graph_diagnostics import (ERROR, OK, WARN, above_level, make_array, make_status,
                                 rate_level, ratio_level, worst)
 from .params import SchemaNode
@@ -318,9 +318,11 @@ class EstimatorNode(SchemaNode):
         self.pub_diag.publish(make_array(time_from_ns(now), [s_in, s_f]))
 
 
-# One thread serves the callbacks (the filter clock has its own): the multi-threaded
-# executor's hand-off cost more latency than it saved here.
-main = node_main('estimator', EstimatorNode, SingleThreadedExecutor)
+def main(args=None) -> None:
+    """Entry point of ``ros2 run slungload_ros estimator``."""
+    # One thread serves the callbacks (the filter clock has its own): the multi-threaded
+    # executor's hand-off cost more latency than it saved here.
+    run_node('estimator', EstimatorNode, SingleThreadedExecutor, args)
 
 
 if __name__ == '__main__':

@@ -32,7 +32,7 @@ from ..params.schema import load_schema
 from .params import descriptor, set_command_line
 
 __all__ = ['GraphExecutor', 'InlineCallbackGroup', 'run_node', 'tune_interpreter',
-           'configure_scheduling', 'publish_unless_shut_down', 'node_main']
+           'configure_scheduling', 'publish_unless_shut_down']
 
 #: GIL switch interval of the graph's processes [s] (CPython's default is 5 ms).
 SWITCH_INTERVAL_S = 0.0005
@@ -239,18 +239,3 @@ def run_node(name: str, make_node: Callable[[], 'rclpy.node.Node'],
         rclpy.try_shutdown()
     if failed:
         sys.exit(1)
-
-
-def node_main(name: str, make_node: Callable[[], 'rclpy.node.Node'],
-              make_executor: Callable[[], Executor]) -> Callable[[Optional[List[str]]], None]:
-    """The ``main(args=None)`` of a node module: :func:`run_node` with these arguments.
-
-    Args:
-        name: Node name (``ros2 run slungload_ros <name>``).
-        make_node: Builds the node (after ``rclpy.init``).
-        make_executor: Builds the executor that spins it.
-    """
-    def main(args: Optional[List[str]] = None) -> None:
-        run_node(name, make_node, make_executor, args)
-    main.__doc__ = f'Entry point of ``ros2 run slungload_ros {name}``.'
-    return main

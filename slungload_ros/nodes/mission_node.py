@@ -43,7 +43,7 @@ from ..io.mission_inputs import (attitude_problem, pose_problem, read_drone_stat
                                  snapshot_from_state)
 from ..io.mission_monitor import MissionMonitor
 from ..io.stamps import stamp_ns, time_from_ns
-from .executors import GraphExecutor, node_main
+from .executors import GraphExecutor, run_node
 from .graph_diagnostics import ERROR, OK, WARN, make_array, make_status, rate_level, worst
 from .params import SchemaNode
 from .polled import POLLED, PolledGroup, receive_time_s, take_queued
@@ -304,7 +304,9 @@ class MissionNode(SchemaNode):
         self.pub_diag.publish(make_array(time_from_ns(int(now * 1e9)), [s_state, s_links]))
 
 
-main = node_main('mission', MissionNode, lambda: GraphExecutor(num_threads=4))
+def main(args=None) -> None:
+    """Entry point of ``ros2 run slungload_ros mission``."""
+    run_node('mission', MissionNode, lambda: GraphExecutor(num_threads=4), args)
 
 
 if __name__ == '__main__':
