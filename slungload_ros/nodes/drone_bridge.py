@@ -20,7 +20,6 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
-from rcl_interfaces.msg import SetParametersResult
 from sensor_msgs.msg import Imu, JointState
 from std_srvs.srv import Trigger
 
@@ -31,11 +30,12 @@ from ..links.arm_sequence import ArmOutcome
 from ..links.drone_link import CommandCounters, DroneLink, validate_command
 from ..links.mavlink_endpoint import MavlinkConfig, MavlinkEndpoint
 from ..links.mavlink_messages import AttitudeSample
+from ..io.live_params import LiveParams
 from ..io.msg_layout import COMMAND_NAMES
 from ..io.stamps import stamp_ms32, stamp_seconds, time_from_ns
-from .params import declare_from_schema, reject_runtime_changes, static_keys
 from .executors import GraphExecutor, InlineCallbackGroup, publish_unless_shut_down, run_node
 from .graph_diagnostics import make_array, make_status
+from .node_hooks import declare_static, level_log, watch_parameters
 from .qos import EVENTS, LATCHED, STREAM
 
 __all__ = ['DroneBridge', 'CommandCounters', 'COMMAND_NAMES', 'validate_command', 'main']
@@ -58,17 +58,16 @@ class DroneBridge(Node):
     def __init__(self, node_name: str = 'drone_bridge', **kwargs):
         super().__init__(node_name, automatically_declare_parameters_from_overrides=True,
                          **kwargs)
-        self._cli_args = kwargs.get('cli_args')
-        p = self._declare()
-        self._check_bounds(p)
-        self._params = p
+        p = declare_static(self, 'drone_bridge', cli_args=kwargs.get('cli_args'))
+        self._params = LiveParams(p, _check_bounds)
+        self._log = level_log(self, 5.0)
         self._config = MavlinkConfig.from_params(
             {k: v for k, v in p.items() if k.startswith('mavlink.')}, prefix='mavlink.')
         self._thrust_map = ThrustMap.from_params(p)
         self._imu_pub = self.create_publisher(Imu, 'drone/attitude', STREAM)
         self._status_pub = self.create_publisher(DiagnosticStatus, 'drone/status', LATCHED)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', EVENTS)
-        self._link = DroneLink(self._config, self._thrust_map, lambda: self._params,
+        self._link = DroneLink(self._config, self._thrust_map, self._params,
                                self._on_attitude, self._log,
                                on_landed=lambda: self._publish_status(force=True))
         # The setpoint path runs in the executor's thread (no pool hand-off): it only
@@ -84,47 +83,8 @@ class DroneBridge(Node):
         self.create_timer(0.05, self._on_fast_timer, callback_group=self._timer_group)
         self.create_timer(float(p['diagnostics.period_s']), self._publish_diagnostics,
                           callback_group=self._timer_group)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        watch_parameters(self, self._params)
         self._link.start()
-
-    def _log(self, level: str, text: str) -> None:
-        # rclpy loggers bind one severity (and throttle) to each call site, hence one each.
-        log = self.get_logger()
-        if level == 'info':
-            log.info(text)
-        elif level == 'warning':
-            log.warning(text)
-        elif level == 'warning_throttled':
-            log.warning(text, throttle_duration_sec=5.0)
-        else:
-            log.error(text)
-
-    # ---- parameters --------------------------------------------------------------------
-
-    def _declare(self) -> dict:
-        """Declare every parameter from the schema (descriptions, ranges, read-only) and
-        return the values; an integer given for a double is taken as a double."""
-        p = declare_from_schema(self, 'drone_bridge', cli_args=self._cli_args)
-        reject_runtime_changes(self, static_keys('drone_bridge'))
-        return p
-
-    @staticmethod
-    def _check_bounds(p: dict) -> None:
-        if not p['bounds.thrust_max_n'] > p['bounds.thrust_min_n']:
-            raise ParameterError(f"bounds.thrust_max_n: must be > bounds.thrust_min_n, got "
-                                 f"{p['bounds.thrust_max_n']} <= {p['bounds.thrust_min_n']}")
-
-    def _on_set_parameters(self, params) -> SetParametersResult:
-        trial = dict(self._params)
-        for prm in params:
-            if prm.name in trial:
-                trial[prm.name] = prm.value
-        try:
-            self._check_bounds(trial)
-        except ParameterError as exc:
-            return SetParametersResult(successful=False, reason=str(exc))
-        self._params = trial
-        return SetParametersResult(successful=True)
 
     # ---- public helpers (tests, harness) -----------------------------------------------
 
@@ -231,6 +191,12 @@ class DroneBridge(Node):
         """Stop the link threads and the endpoint (threads joined) before the publishers."""
         self._link.close()
         super().destroy_node()
+
+
+def _check_bounds(p: dict) -> None:
+    if not p['bounds.thrust_max_n'] > p['bounds.thrust_min_n']:
+        raise ParameterError(f"bounds.thrust_max_n: must be > bounds.thrust_min_n, got "
+                             f"{p['bounds.thrust_max_n']} <= {p['bounds.thrust_min_n']}")
 
 
 def main(args=None) -> None:
