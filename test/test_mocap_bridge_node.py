@@ -216,7 +216,7 @@ def test_rejected_datagrams_warn_without_counting_as_frame_loss(context):
     try:
         # A first report must be out: the window the injection lands in needs a start.
         assert _spin(ex, 5.0, lambda: probe.mocap_statuses())
-        target = bridge._client.command_socket_address
+        target = bridge.natnet_client().command_socket_address
         n_status = len(probe.mocap_statuses())
         frame = nf.MocapFrame(bridge.natnet_stats().last_frame_number + 1, 0.0)
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as local:
