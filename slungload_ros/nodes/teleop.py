@@ -27,15 +27,12 @@ import time
 from typing import Dict, List, Optional, Tuple
 
 from geometry_msgs.msg import PointStamped
-import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import Trigger
 
 from .qos import EVENTS, LATCHED
-from .params import declare_from_schema, reject_runtime_changes, static_keys
-from .recorder_node import StopSignals
+from .node_hooks import declare_static
+from .node_main import StopSignals, run_stoppable
 
 __all__ = ['Teleop', 'RawTerminal', 'KeyReader', 'parse_keys', 'teleop_defaults',
            'EVENT_KEYS', 'MOVE_KEYS', 'HELP', 'main']
@@ -176,8 +173,7 @@ class Teleop(Node):
         super().__init__(node_name, automatically_declare_parameters_from_overrides=True,
                          **kwargs)
 
-        declare_from_schema(self, 'teleop', cli_args=kwargs.get('cli_args'))
-        reject_runtime_changes(self, static_keys('teleop'))
+        declare_static(self, 'teleop', cli_args=kwargs.get('cli_args'))
         gp = self.get_parameter
         self.step_xy = float(gp('teleop.step_xy_m').value)
         self.step_z = float(gp('teleop.step_z_m').value)
@@ -304,11 +300,10 @@ def _fmt(p) -> str:
 
 def main(args: Optional[List[str]] = None) -> None:
     """``ros2 run slungload_ros teleop`` (keys on this terminal)."""
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = StopSignals()
-    node = Teleop()
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
+    run_stoppable(Teleop, _spin_keys, args)
+
+
+def _spin_keys(node: Teleop, executor, stop: StopSignals) -> None:
     fd = sys.stdin.fileno()
     reader = KeyReader(fd, node.push_key, node.input_closed)
     try:
@@ -317,14 +312,8 @@ def main(args: Optional[List[str]] = None) -> None:
             reader.start()
             while not node.quit_requested and not stop.requested and node.context.ok():
                 executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
     finally:
         reader.stop()
-        node.destroy_node()
-        executor.shutdown()
-        stop.restore()
-        rclpy.try_shutdown()
 
 
 if __name__ == '__main__':
