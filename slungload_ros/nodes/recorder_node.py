@@ -28,80 +28,38 @@ working directory), ``storage`` (mcap | sqlite3), ``topics``, ``all_topics``, ``
 msg_docs/tools.md.
 """
 
-from dataclasses import dataclass, field
-import datetime
-import fnmatch
-import queue
-import signal
-import sys
-import threading
 import time
 from typing import Dict, List, Optional
 
-import rclpy
 import rclpy.exceptions
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
+from rclpy.qos import QoSProfile
 from rclpy.task import Future
 from diagnostic_msgs.msg import DiagnosticArray
 
-from ..core.errors import ParameterError, SlungLoadError
-from ..io.bag import STORAGES, BagError, BagWriter, TopicSpec, known_type, parse_topic_spec
-from ..params.schema import default_of
+from ..core.errors import ParameterError
+from ..io.bag import STORAGES, BagError, BagWriter, known_type
+from ..io.recording import OFFER_WAIT_S, BagRecording, Offer, RecorderStats
+from ..io.topic_selection import (TopicSelection, default_bag_name, default_topics,
+                                  offers_satisfy, qos_text)
 from .rosutil import adapt_qos, import_type, named_qos, qos_spec
-from .executors import configure_scheduling
+from .graph_diagnostics import make_array, make_status
+from .node_hooks import level_log
+from .node_main import StopSignals, run_stoppable
 from .params import declare_from_schema
-from .graph_diagnostics import ERROR, OK, WARN, make_array, make_status
 from .polled import take_queued
 from .qos import EVENTS
 
 __all__ = ['Recorder', 'RecorderStats', 'StopSignals', 'default_topics', 'default_bag_name',
-           'spin_until_stopped', 'main']
-
-_STOP = object()
-#: Longest wait for a topic's offered QoS before its first samples are written anyway [s].
-OFFER_WAIT_S = 2.0
-_FALLBACK_QOS = QoSProfile(depth=10)
-
-
-def default_topics() -> List[str]:
-    """The schema default of ``topics`` (the list config/recorder.yaml also holds)."""
-    return list(default_of('topics'))
-
-
-def default_bag_name() -> str:
-    """'rosbag2_YYYY_MM_DD-HH_MM_SS', the folder name ``ros2 bag record`` picks."""
-    return datetime.datetime.now().strftime('rosbag2_%Y_%m_%d-%H_%M_%S')
-
-
-@dataclass
-class RecorderStats:
-    """What the recorder did, per fully qualified topic.
-
-    Attributes:
-        received: Messages taken by the subscription callbacks.
-        written: Messages written to the bag.
-        subscribed: Topic -> type of every subscription made.
-        skipped: Topic -> type of topics that cannot be recorded (type unknown to the Jazzy
-            typestore or not installed).
-        resubscribed: Subscriptions made again after an incompatible publisher appeared.
-        dropped_queue_full: Messages dropped because the writer queue was full.
-        write_errors: Messages the bag refused (unknown type, storage error).
-    """
-
-    received: Dict[str, int] = field(default_factory=dict)
-    written: Dict[str, int] = field(default_factory=dict)
-    subscribed: Dict[str, str] = field(default_factory=dict)
-    skipped: Dict[str, str] = field(default_factory=dict)
-    resubscribed: int = 0
-    dropped_queue_full: int = 0
-    write_errors: int = 0
+           'spin_until_stopped', 'main', 'OFFER_WAIT_S']
 
 
 class Recorder(Node):
     """The recorder node (module docstring, msg_docs/tools.md).
+
+    Graph and subscriptions here; the topics to record are a
+    :class:`~slungload_ros.io.topic_selection.TopicSelection`, the queue, writer thread and
+    counters a :class:`~slungload_ros.io.recording.BagRecording`.
 
     Args:
         node_name: ROS node name.
@@ -121,136 +79,75 @@ class Recorder(Node):
         if storage not in STORAGES:
             raise ParameterError(f'storage: expected one of {", ".join(STORAGES)}, '
                                  f'got {storage!r}')
-        self._specs: Dict[str, TopicSpec] = {}
-        self._patterns: Dict[str, TopicSpec] = {}
         try:
-            for text in gp('topics').value or []:
-                if not str(text).strip():
-                    continue                     # rclpy has no empty string array: [''] is one
-                spec = parse_topic_spec(text)
-                if any(c in spec.name for c in '*?['):
-                    self._patterns[self._resolve_pattern(spec.name)] = spec
-                else:
-                    self._specs[self.resolve_topic_name(spec.name)] = spec
+            self._topics = TopicSelection.parse(gp('topics').value, self.resolve_topic_name,
+                                                self.get_namespace(),
+                                                bool(gp('all_topics').value))
         except (BagError, rclpy.exceptions.InvalidTopicNameException) as exc:
             raise ParameterError(f'topics: {exc}') from exc
-        self._all = bool(gp('all_topics').value)
-        if not self._specs and not self._patterns and not self._all:
-            raise ParameterError('topics: empty and all_topics is false: nothing to record')
         self._depth = int(gp('depth').value)
         self.batch_period_s = float(gp('batch_period_s').value)
         self._batched = False
-        self._queue_limit = int(gp('queue_limit').value)
         output = gp('output').value or default_bag_name()
-        self._bag = BagWriter(output, storage, open_now=False)
+        self._bag = BagRecording(BagWriter(output, storage, open_now=False),
+                                 int(gp('queue_limit').value), self._graph_offer,
+                                 level_log(self, 1.0)).start()
         self.bag_path = self._bag.path
         self.finished = Future()
-
-        self._lock = threading.Lock()
-        self._stats = RecorderStats()
         self._subs: Dict[str, tuple] = {}
         self._takers: Dict[str, tuple] = {}
-        self._offered: Dict[str, tuple] = {}
-        self._skipped: Dict[str, str] = {}
-        self._queue: 'queue.Queue' = queue.Queue()
         self._closed = False
-        self._open_result: 'queue.Queue' = queue.Queue()
-        self._writer = threading.Thread(target=self._write_loop, name='recorder-writer',
-                                        daemon=True)
-        self._writer.start()
-        failure = self._open_result.get()
-        if failure is not None:
-            self._writer.join()
-            raise failure
 
         self._own_status = f'{self.get_fully_qualified_name()}: bag'.encode()
         self._discover()
         self.create_timer(float(gp('discovery_period_s').value), self._discover)
         self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', EVENTS)
-        self._diag_prev = (time.monotonic(), 0)
         self.create_timer(float(gp('diagnostics.period_s').value), self._on_diagnostics)
         duration = float(gp('duration_s').value)
         if duration > 0.0:
             self._stop_timer = self.create_timer(duration, self._on_duration)
         self.get_logger().info(
-            f'recording to {self.bag_path} ({storage}): '
-            f'{"all topics" if self._all else ", ".join([*self._specs, *self._patterns])}'
+            f'recording to {self.bag_path} ({storage}): {self._topics.describe()}'
             f'{f" for {duration:g} s" if duration > 0 else ""}')
 
-    # ---- diagnostics -------------------------------------------------------------------
-
     def _on_diagnostics(self) -> None:
-        st = self.stats()
-        now = time.monotonic()
-        received = sum(st.received.values())
-        t_prev, n_prev = self._diag_prev
-        self._diag_prev = (now, received)
-        rate = (received - n_prev) / max(now - t_prev, 1e-6)
-        depth = self._queue.qsize()
-        warn = float(self.get_parameter('diagnostics.queue_warn_ratio').value)
-        if st.dropped_queue_full or st.write_errors:
-            level, text = ERROR, (f'{st.dropped_queue_full} dropped (queue full), '
-                                  f'{st.write_errors} write errors')
-        elif depth > warn * self._queue_limit:
-            level, text = WARN, f'writer behind: {depth} messages queued'
-        else:
-            level, text = OK, f'recording {len(st.subscribed)} topics at {rate:.0f} msg/s'
-        values = {'bag': self.bag_path, 'messages_per_s': rate, 'queued': depth,
-                  'received': received, 'written': sum(st.written.values()),
-                  'dropped_queue_full': st.dropped_queue_full,
-                  'write_errors': st.write_errors, 'topics_subscribed': len(st.subscribed),
-                  'topics_skipped': len(st.skipped)}
+        level, text, values = self._bag.health(
+            time.monotonic(), float(self.get_parameter('diagnostics.queue_warn_ratio').value))
         name = self.get_fully_qualified_name()
         self._pub_diag.publish(make_array(self.get_clock().now().to_msg(),
-                                          [make_status(f'{name}: bag', name, level, text,
-                                                       values)]))
-
-    # ---- parameters --------------------------------------------------------------------
-
-    # ---- public helpers ----------------------------------------------------------------
+                                          [make_status(f'{name}: bag', name, bytes([level]),
+                                                       text, values)]))
 
     def stats(self) -> RecorderStats:
         """A copy of the counters."""
-        with self._lock:
-            s = self._stats
-            return RecorderStats(dict(s.received), dict(s.written), dict(s.subscribed),
-                                 dict(self._skipped), s.resubscribed, s.dropped_queue_full,
-                                 s.write_errors)
+        return self._bag.stats()
 
     # ---- discovery (executor thread) ---------------------------------------------------
 
-    def _resolve_pattern(self, pattern: str) -> str:
-        if pattern.startswith('/'):
-            return pattern
-        ns = self.get_namespace().rstrip('/')
-        return f'{ns}/{pattern}'
-
-    def _wanted(self) -> Dict[str, TopicSpec]:
-        wanted = dict(self._specs)
-        if self._all or self._patterns:
-            for name, _types in self.get_topic_names_and_types():
-                if name in wanted:
-                    continue
-                if self._all or any(fnmatch.fnmatchcase(name, pat) for pat in self._patterns):
-                    wanted[name] = TopicSpec(name)
-        return wanted
+    def _graph_offer(self, topic: str) -> Optional[Offer]:
+        """The offered profiles and type hash of the topic's publishers (None: none yet)."""
+        pubs = self.get_publishers_info_by_topic(topic)
+        if not pubs:
+            return None
+        return tuple(qos_spec(p.qos_profile) for p in pubs), str(pubs[0].topic_type_hash)
 
     def _discover(self) -> None:
         if self._closed:
             return
         graph_types = None
-        for topic, spec in self._wanted().items():
+        wanted = self._topics.wanted(lambda: [n for n, _ in self.get_topic_names_and_types()])
+        for topic, spec in wanted.items():
             pubs = self.get_publishers_info_by_topic(topic)
             if pubs:
-                with self._lock:
-                    self._offered[topic] = (tuple(qos_spec(p.qos_profile) for p in pubs),
-                                            str(pubs[0].topic_type_hash))
+                self._bag.note_offer(topic, (qos_spec(p.qos_profile) for p in pubs),
+                                     str(pubs[0].topic_type_hash))
             current = self._subs.get(topic)
             if current is not None:
-                if pubs and not _compatible(current[1], pubs):
+                if pubs and not offers_satisfy(qos_spec(current[1]),
+                                               (qos_spec(p.qos_profile) for p in pubs)):
                     self._resubscribe(topic, current, pubs)
                 continue
-            if topic in self._skipped:
+            if self._bag.is_skipped(topic):
                 continue
             msgtype = spec.msgtype
             if not msgtype and pubs:
@@ -273,16 +170,14 @@ class Recorder(Node):
 
     def _subscribe(self, topic: str, msgtype: str, qos: QoSProfile) -> None:
         if not known_type(msgtype):
-            with self._lock:
-                self._skipped[topic] = msgtype
+            self._bag.skip(topic, msgtype)
             self.get_logger().error(f'{topic}: type {msgtype} is not in the Jazzy typestore '
                                     'of rosbags; not recorded')
             return
         try:
             cls = import_type(msgtype)
         except BagError as exc:
-            with self._lock:
-                self._skipped[topic] = msgtype
+            self._bag.skip(topic, msgtype)
             self.get_logger().error(f'{topic}: {exc}; not recorded')
             return
 
@@ -301,33 +196,29 @@ class Recorder(Node):
             if self.batch_period_s > 0.0:
                 self._take_queued()
         sub = self.create_subscription(cls, topic, callback, qos, raw=True)
-        with self._lock:
-            self._subs[topic] = (sub, qos, msgtype)
-            self._takers[topic] = (sub, take)
-            self._stats.subscribed[topic] = msgtype
-            self._stats.received.setdefault(topic, 0)
+        self._subs[topic] = (sub, qos, msgtype)
+        self._takers[topic] = (sub, take)
+        self._bag.subscribed(topic, msgtype, qos_spec(qos))
         self.get_logger().info(f'subscribed {topic} [{msgtype}] '
-                               f'{_qos_text(qos)}')
+                               f'{qos_text(qos_spec(qos))}')
 
     def _resubscribe(self, topic: str, current: tuple, pubs) -> None:
         sub, old, msgtype = current
         qos = adapt_qos(pubs, self._depth)
         self.destroy_subscription(sub)
-        with self._lock:
-            del self._subs[topic]
-            del self._takers[topic]
-            self._stats.resubscribed += 1
+        del self._subs[topic]
+        del self._takers[topic]
+        self._bag.resubscribed()
         self.get_logger().warning(f'{topic}: a publisher offers QoS incompatible with '
-                                  f'{_qos_text(old)}; subscribing again with {_qos_text(qos)}')
+                                  f'{qos_text(qos_spec(old))}; subscribing again with '
+                                  f'{qos_text(qos_spec(qos))}')
         self._subscribe(topic, msgtype, qos)
 
     # ---- hot path (executor thread): no decoding, no disk ------------------------------
 
     def _take_queued(self) -> None:
         """Take every sample waiting on every subscription (the batch of one wake)."""
-        with self._lock:
-            takers = list(self._takers.values())
-        for sub, take in takers:
+        for sub, take in list(self._takers.values()):
             # Bounded by the history depth, so a flood on one topic cannot hold the thread;
             # a subscription destroyed meanwhile (resubscription, shutdown) gives nothing.
             for data, info in take_queued(sub, limit=max(self._depth, 1)):
@@ -346,113 +237,10 @@ class Recorder(Node):
             t_ns = int(info.get('received_timestamp') or 0)
         if t_ns <= 0:
             t_ns = clock.now().nanoseconds
-        with self._lock:
-            n = self._stats.received.get(topic, 0) + 1
-            self._stats.received[topic] = n
-            if self._queue.qsize() >= self._queue_limit:
-                self._stats.dropped_queue_full += 1
-                return
-        self._queue.put((topic, t_ns, data))
-        if n == 1:
+        if self._bag.put(topic, t_ns, data) == 1:
             # When each topic starts being recorded (slungload fly waits for the latched
             # mission topics: DDS discovery can take seconds on a loaded machine).
             self.get_logger().info(f'first sample on {topic}')
-
-    # ---- writer thread -----------------------------------------------------------------
-
-    def _write_loop(self) -> None:
-        # Samples of a topic whose publishers' offered QoS is not known yet wait here (at
-        # most OFFER_WAIT_S): a latched sample can arrive before the graph cache shows its
-        # publisher, and the offer is what metadata.yaml must say.
-        try:
-            self._bag.open()
-        except BagError as exc:
-            self._open_result.put(exc)
-            return
-        self._open_result.put(None)
-        pending: Dict[str, list] = {}
-        since: Dict[str, float] = {}
-        while True:
-            try:
-                item = self._queue.get(timeout=0.05 if pending else None)
-            except queue.Empty:
-                item = None
-            if item is _STOP:
-                for topic in list(pending):
-                    self._flush(topic, pending.pop(topic), force=True)
-                self._finish()
-                return
-            if item is not None:
-                topic, t_ns, data = item
-                if self._bag.has_topic(topic):
-                    self._write(topic, t_ns, data)
-                else:
-                    pending.setdefault(topic, []).append((t_ns, data))
-                    since.setdefault(topic, time.monotonic())
-            for topic in list(pending):
-                force = time.monotonic() - since[topic] >= OFFER_WAIT_S
-                if self._flush(topic, pending[topic], force):
-                    del pending[topic]
-                    del since[topic]
-
-    def _finish(self) -> None:
-        try:
-            # As ros2 bag record: every subscribed topic is listed, even with no message.
-            for topic in sorted(self.stats().subscribed):
-                if not self._bag.has_topic(topic):
-                    self._add_connection(topic)
-            self._bag.close()
-        except Exception as exc:  # noqa: BLE001 - report any storage failure, never hang
-            self.get_logger().error(f'{self.bag_path}: closing failed: {exc}')
-
-    def _flush(self, topic: str, items: list, force: bool) -> bool:
-        """Add the topic's connection and write its waiting samples; False to wait more."""
-        if not force and not self._offer_known(topic):
-            return False
-        try:
-            self._add_connection(topic)
-        except Exception as exc:  # noqa: BLE001 - the writer thread must outlive a bad topic
-            with self._lock:
-                self._stats.write_errors += len(items)
-            self.get_logger().error(f'{topic}: not recorded: {exc}')
-            return True
-        for t_ns, data in items:
-            self._write(topic, t_ns, data)
-        return True
-
-    def _offer_known(self, topic: str) -> bool:
-        with self._lock:
-            if topic in self._offered:
-                return True
-        pubs = self.get_publishers_info_by_topic(topic)
-        if not pubs:
-            return False
-        with self._lock:
-            self._offered[topic] = (tuple(qos_spec(p.qos_profile) for p in pubs),
-                                    str(pubs[0].topic_type_hash))
-        return True
-
-    def _write(self, topic: str, t_ns: int, data: bytes) -> None:
-        try:
-            self._bag.write(topic, t_ns, data)
-        except Exception as exc:  # noqa: BLE001 - the writer thread must outlive a bad write
-            with self._lock:
-                self._stats.write_errors += 1
-            self.get_logger().error(f'{topic}: not written: {exc}', throttle_duration_sec=1.0)
-            return
-        with self._lock:
-            self._stats.written[topic] = self._stats.written.get(topic, 0) + 1
-
-    def _add_connection(self, topic: str) -> None:
-        with self._lock:
-            offered, rihs01 = self._offered.get(topic, ((), None))
-            sub = self._subs.get(topic)
-            msgtype = self._stats.subscribed[topic]
-        qos = sub[1] if sub is not None else _FALLBACK_QOS
-        if not offered:
-            # No publisher ever showed up in the graph: the subscription profile is the offer.
-            offered = (qos_spec(qos),)
-        self._bag.add_topic(topic, msgtype, offered, rihs01)
 
     # ---- shutdown ----------------------------------------------------------------------
 
@@ -468,19 +256,8 @@ class Recorder(Node):
         self._closed = True
         for sub, _qos, _type in list(self._subs.values()):
             self.destroy_subscription(sub)
-        self._queue.put(_STOP)
-        self._writer.join()
-        s = self.stats()
-        lines = [f'{t}: {s.written.get(t, 0)} written / {s.received.get(t, 0)} received'
-                 for t in sorted(s.subscribed)]
-        silent = sorted(set(self._specs) - set(s.subscribed))
-        self.get_logger().info(
-            f'bag closed: {self.bag_path}, {sum(s.written.values())} messages\n  '
-            + '\n  '.join(lines or ['(no messages)'])
-            + (f'\n  never published: {", ".join(silent)}' if silent else '')
-            + (f'\n  dropped (queue full): {s.dropped_queue_full}'
-               if s.dropped_queue_full else '')
-            + (f'\n  write errors: {s.write_errors}' if s.write_errors else ''))
+        self._bag.close()
+        self.get_logger().info(self._bag.summary(self._topics.specs))
 
     def destroy_node(self):
         self.close()
@@ -493,48 +270,6 @@ def _deeper(profile: QoSProfile, depth: int) -> QoSProfile:
     # keeps its own depth, so a late joiner still gets just the last value.
     return QoSProfile(history=profile.history, depth=max(int(profile.depth), depth),
                       reliability=profile.reliability, durability=profile.durability)
-
-
-def _compatible(sub_qos: QoSProfile, pubs) -> bool:
-    """True when every publisher's offer satisfies the subscription's request."""
-    for p in pubs:
-        q = p.qos_profile
-        if (sub_qos.reliability == ReliabilityPolicy.RELIABLE
-                and q.reliability != ReliabilityPolicy.RELIABLE):
-            return False
-        if (sub_qos.durability == DurabilityPolicy.TRANSIENT_LOCAL
-                and q.durability != DurabilityPolicy.TRANSIENT_LOCAL):
-            return False
-    return True
-
-
-def _qos_text(q: QoSProfile) -> str:
-    rel = 'reliable' if q.reliability == ReliabilityPolicy.RELIABLE else 'best_effort'
-    dur = ('transient_local' if q.durability == DurabilityPolicy.TRANSIENT_LOCAL
-           else 'volatile')
-    return f'({rel}, {dur}, depth {q.depth})'
-
-
-class StopSignals:
-    """SIGINT and SIGTERM request a stop instead of killing the context mid-write.
-
-    rclpy's own handlers shut the context down from the signal, so the bag would be closed
-    with a dead context (its last log lines lost) and a SIGTERM can surface as an RCLError
-    from the executor. Here the signal only sets a flag that :func:`spin_until_stopped`
-    checks between callbacks; the previous handlers come back on :meth:`restore`.
-    """
-
-    def __init__(self):
-        self.requested = None
-        self._old = {s: signal.signal(s, self._handle) for s in (signal.SIGINT, signal.SIGTERM)}
-
-    def _handle(self, signum, _frame) -> None:
-        self.requested = signal.Signals(signum).name
-
-    def restore(self) -> None:
-        """Put the previous handlers back."""
-        for s, h in self._old.items():
-            signal.signal(s, h)
 
 
 def spin_until_stopped(node: Recorder, executor, stop: StopSignals,
@@ -558,33 +293,14 @@ def spin_until_stopped(node: Recorder, executor, stop: StopSignals,
             time.sleep(node.batch_period_s)
 
 
+def _spin_and_say_why(node: Recorder, executor, stop: StopSignals) -> None:
+    why = spin_until_stopped(node, executor, stop)
+    node.get_logger().info(f'stopping ({why})')
+
+
 def main(args: Optional[List[str]] = None) -> None:
     """``ros2 run slungload_ros recorder [--ros-args -p output:=DIR ...]``."""
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = StopSignals()
-    node = None
-    try:
-        node = Recorder()
-        configure_scheduling(node, 'recorder')
-    except SlungLoadError as exc:
-        # A bad parameter or an existing folder: one line, not a traceback.
-        sys.stderr.write(f'recorder: error: {exc}\n')
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-        sys.exit(2)
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        why = spin_until_stopped(node, executor, stop)
-        node.get_logger().info(f'stopping ({why})')
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        executor.shutdown()
-        stop.restore()
-        rclpy.try_shutdown()
+    run_stoppable(Recorder, _spin_and_say_why, args, name='recorder')
 
 
 if __name__ == '__main__':
