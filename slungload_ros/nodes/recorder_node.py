@@ -3,7 +3,7 @@
 * Subscriptions are raw (``raw=True``): the serialized CDR bytes go into a queue with their
   receive time (the middleware's ``received_timestamp``; the node clock under sim time) and
   are never decoded. A writer thread, not the executor, writes them with rosbags
-  (:class:`~slungload_ros.io.bag.BagWriter`), so a slow disk never delays a callback.
+  (:class:`~slungload_ros.io.recording.BagRecording`), so a slow disk never delays a callback.
 * Samples are taken in batches: after a wake the executor's callback takes every sample
   queued on every subscription, and the next wait starts ``batch_period_s`` later. One wake
   per sample costs rclpy's executor about 0.2 ms, which at the graph's 1,500 msg/s was a
