@@ -9,7 +9,8 @@ user's shell does. What each costs the graph is what `slungload fly --churn` mea
 command alone reports what the participants saw.
 
 Output (``--json``): ``participants``, ``ok``, ``failed``, ``errors`` (the first five
-reasons), and the percentiles (p50, p99, max) in seconds of ``startup_s`` (process start to
+reasons), ``spans`` (each participant's [start, exit] on the wall clock, to set beside a
+flight's record), and the percentiles (p50, p99, max) in seconds of ``startup_s`` (process start to
 node created), ``discovery_s`` (node created to service found), ``call_s`` (the call) and
 ``total_s`` (in the participant), and ``wall_s`` (process start to exit, as a shell sees
 it). Exit status 0 when every participant got its answer, 1 otherwise, 2 for bad
@@ -38,6 +39,8 @@ def child_main(argv: List[str]) -> int:
     """One participant: ``--child NODE TIMEOUT_S``; prints one JSON line."""
     t0 = time.monotonic()
     node_name, timeout_s = argv[0], float(argv[1])
+    # A user's shell: time-shared, never the real-time class of a parent in the graph.
+    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     out: Dict[str, object] = {'ok': False}
     import rclpy
     from rclpy.parameter_client import AsyncParameterClient
@@ -104,12 +107,10 @@ def run_churn(participants: int, interval_s: float, node_name: str = 'mission',
     lock = threading.Lock()
 
     def run_one():
-        t0 = time.monotonic()
+        t0, wall0 = time.monotonic(), time.time()
         p = subprocess.Popen(
             [sys.executable, '-m', _MODULE, '--child', node_name, str(timeout_s)],
-            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=child_env,
-            # A user's shell: time-shared, never the chain's real-time class.
-            preexec_fn=lambda: os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0)))
+            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=child_env)
         try:
             stdout, _ = p.communicate(timeout=2.0 * timeout_s + 60.0)
         except subprocess.TimeoutExpired:
@@ -124,6 +125,7 @@ def run_churn(participants: int, interval_s: float, node_name: str = 'mission',
             res['error'] = f'exit status {p.returncode}'
         # Process start to exit, as a shell sees a ros2 command take.
         res['wall_s'] = time.monotonic() - t0
+        res['span'] = [round(wall0, 3), round(time.time(), 3)]
         with lock:
             results.append(res)
 
@@ -145,7 +147,8 @@ def run_churn(participants: int, interval_s: float, node_name: str = 'mission',
     ok = [r for r in results if r.get('ok')]
     out: Dict[str, object] = {'participants': len(results), 'ok': len(ok),
                               'failed': len(results) - len(ok),
-                              'errors': [r['error'] for r in results if not r.get('ok')][:5]}
+                              'errors': [r['error'] for r in results if not r.get('ok')][:5],
+                              'spans': sorted(r['span'] for r in results)}
     for key in ('startup_s', 'discovery_s', 'call_s', 'total_s', 'wall_s'):
         out[key] = percentiles([r[key] for r in results if key in r], (50, 99))
     return out
@@ -157,12 +160,19 @@ def _cmd(args) -> int:
     def progress(i, n):
         if not args.json:
             print(f'churn: participant {i}/{n} started', file=sys.stderr, flush=True)
+    import signal
+    stop = threading.Event()
+    # SIGINT (Ctrl-C, or `slungload fly` at the end of a flight) starts no more
+    # participants; those started finish and the summary is printed.
+    old = signal.signal(signal.SIGINT, lambda *_: stop.set())
     try:
         out = run_churn(args.participants, args.interval, args.node, args.timeout,
-                        progress=progress)
+                        progress=progress, stop=stop)
     except ParameterError as exc:
         print(f'slungload churn: error: {exc}', file=sys.stderr)
         return 2
+    finally:
+        signal.signal(signal.SIGINT, old)
     if args.json:
         print(json.dumps(out))
     else:

@@ -45,9 +45,11 @@ Definitions (msg_docs/bridges.md):
   machine's load.
 """
 
+import json
 import math
 import os
 import signal
+import subprocess
 import sys
 import tempfile
 import time
@@ -545,23 +547,35 @@ def run(args, fault=None) -> int:
 
 
 def _start_churn(args, domain) -> dict:
-    """Run ``--churn`` participants in a thread from now on; returns its handle."""
-    import threading
-    from .churn_cmd import run_churn
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
-    ns = args.ns.strip('/')
-    handle = {'stop': threading.Event(), 'result': None}
+    """Start ``--churn`` participants from now on; returns the handle :func:`_end_churn` takes.
 
-    def run():
-        try:
-            handle['result'] = run_churn(args.churn, args.churn_interval,
-                                         f'/{ns}/mission' if ns else '/mission', env=env,
-                                         stop=handle['stop'])
-        except Exception as exc:  # noqa: BLE001 - reported in the summary, not a crash
-            handle['result'] = {'error': str(exc)}
-    handle['thread'] = threading.Thread(target=run, name='churn', daemon=True)
-    handle['thread'].start()
-    return handle
+    They come from a ``slungload churn`` process of their own, as a user's shell would start
+    ``ros2`` commands: none is a child of the harness, whose probe is in the graph too.
+    """
+    ns = args.ns.strip('/')
+    cmd = [sys.executable, '-m', 'slungload_ros.tools.cli', 'churn', '--participants',
+           str(args.churn), '--interval', str(args.churn_interval), '--node',
+           f'/{ns}/mission' if ns else '/mission', '--json']
+    return {'proc': subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                     text=True, env=dict(os.environ, ROS_DOMAIN_ID=str(domain)),
+                                     start_new_session=True)}
+
+
+def _end_churn(handle: dict) -> dict:
+    """Stop starting participants, wait for those started; their summary (or the error)."""
+    proc = handle['proc']
+    # SIGINT ends the start loop; the participants already started finish on their own.
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+    try:
+        out, err = proc.communicate(timeout=120.0)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        out, err = proc.communicate()
+    try:
+        return json.loads(out.strip().splitlines()[-1])
+    except (ValueError, IndexError):
+        return {'error': f'slungload churn exited {proc.returncode}: {err.strip()[-300:]}'}
 
 
 def _run_graph(args, t0, progress, plan, domain, log_dir, bag, graph, fault=None) -> int:
@@ -614,10 +628,8 @@ def _run_graph(args, t0, progress, plan, domain, log_dir, bag, graph, fault=None
             # Whatever went wrong, stop the motors before the graph goes away.
             probe.call('kill', timeout_s=5.0)
         if churn is not None:
-            # The participants started so far finish (each within its timeouts).
             progress.phase('waiting for the --churn participants')
-            churn['stop'].set()
-            churn['thread'].join()
+            churn = _end_churn(churn)
         progress.phase('stopping the graph')
         record = probe.snapshot() if probe is not None else FlightRecord()
         try:
@@ -632,7 +644,7 @@ def _run_graph(args, t0, progress, plan, domain, log_dir, bag, graph, fault=None
                                args.residual_delay, failure is None, time.monotonic() - t0)
     summary['bag'] = None
     summary['scheduling'] = scheduling
-    summary['churn'] = churn['result'] if churn is not None else None
+    summary['churn'] = churn
     if fault is not None:
         from .fault_cmd import judge_fault
         summary['fault'], why = judge_fault(fault, record, log_dir, args)
