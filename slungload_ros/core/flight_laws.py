@@ -21,7 +21,7 @@ import numpy as np
 from .commands import Command, Reference
 from .errors import ParameterError, ShapeError
 from .estimator import StateEstimate
-from .params import VehicleParams
+from .params import VehicleParams, checked_float
 
 __all__ = ['HoverGains', 'LandingParams', 'AltitudeLoop', 'LateralHold', 'HoverController',
            'TouchdownDetector', 'SpoolDown', 'LandingController', 'IdleLaw', 'bumpless_start',
@@ -35,16 +35,8 @@ LAW_TRACK = 3
 
 
 def _num(p: dict, key: str, default: float, lo: float = None, strict: bool = False) -> float:
-    raw = p.get(key, default)
-    try:
-        v = float(raw)
-    except (TypeError, ValueError) as exc:
-        raise ParameterError(f'{key}: expected a number, got {raw!r}') from exc
-    if not math.isfinite(v):
-        raise ParameterError(f'{key}: must be finite, got {v}')
-    if lo is not None and (v < lo or (strict and v == lo)):
-        raise ParameterError(f'{key}: must be {">" if strict else ">="} {lo}, got {v}')
-    return v
+    # ``key`` of ``p`` (else the dataclass default) through the one numeric check.
+    return checked_float(key, p.get(key, default), lo, strict_lo=strict)
 
 
 @dataclass(frozen=True)

@@ -15,11 +15,11 @@ commanded, and so is everything in the air.
 """
 
 from dataclasses import dataclass
-import math
 
 import numpy as np
 
-from .errors import ParameterError, check_shape
+from .errors import check_shape
+from .params import checked_float
 
 __all__ = ['GroundContact']
 
@@ -39,14 +39,10 @@ class GroundContact:
     hover_thrust_n: float
 
     def __post_init__(self):
-        if not math.isfinite(self.ground_z_m):
-            raise ParameterError(f'flight.ground_z_m: must be finite, got {self.ground_z_m}')
-        if not (math.isfinite(self.contact_m) and self.contact_m >= 0.0):
-            raise ParameterError(f'estimator_node.ground_contact_m: must be >= 0 m (0 = off), '
-                                 f'got {self.contact_m}')
-        if not (math.isfinite(self.hover_thrust_n) and self.hover_thrust_n > 0.0):
-            raise ParameterError(f'GroundContact: hover_thrust_n must be > 0 N, got '
-                                 f'{self.hover_thrust_n}')
+        checked_float('flight.ground_z_m', self.ground_z_m)
+        checked_float('estimator_node.ground_contact_m', self.contact_m, lo=0.0)
+        checked_float('GroundContact.hover_thrust_n', self.hover_thrust_n, lo=0.0,
+                      strict_lo=True)
 
     def supported(self, z: float, thrust_n: float) -> bool:
         """Whether the floor carries part of the weight at height ``z`` [m] and ``thrust_n``."""

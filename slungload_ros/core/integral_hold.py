@@ -22,13 +22,12 @@ it, as the thesis does. With position feedback the set point enters only through
 """
 
 from dataclasses import dataclass
-import math
 from typing import Optional, Sequence
 
 import numpy as np
 
-from .errors import ParameterError, check_shape
-from .params import _float
+from .errors import check_shape
+from .params import _float, checked_float
 
 __all__ = ['IntegralHoldParams', 'IntegralHold']
 
@@ -48,12 +47,9 @@ class IntegralHoldParams:
     max_hold_s: float = 3.0
 
     def __post_init__(self):
-        if not (math.isfinite(self.zone_m) and self.zone_m >= 0.0):
-            raise ParameterError(f'controller.integral_hold.zone_m: must be a finite number '
-                                 f'>= 0 (0 = off), got {self.zone_m}')
-        if not (math.isfinite(self.max_hold_s) and self.max_hold_s > 0.0):
-            raise ParameterError(f'controller.integral_hold.max_hold_s: must be a finite '
-                                 f'number > 0, got {self.max_hold_s}')
+        checked_float('controller.integral_hold.zone_m', self.zone_m, lo=0.0)
+        checked_float('controller.integral_hold.max_hold_s', self.max_hold_s, lo=0.0,
+                      strict_lo=True)
 
     @property
     def enabled(self) -> bool:

@@ -38,6 +38,7 @@ from .estimator import LOST, MEASURED
 from .flight_laws import LandingParams, TouchdownDetector
 from .flight_plan import FlightPlan, Geofence, PlanProgress
 from .metrics import cable_angle
+from .params import checked_float
 from .station_clock import StationClock
 from .mission_guards import CELL_V_RANGE, MissionGuards
 from .mission_states import (AUTOPILOT_LAND, Decision, Event, FLYING, MEASUREMENT_CHAIN,
@@ -53,14 +54,8 @@ _LINK_TEXT = {'quad': 'motion capture of the quadrotor', 'load': 'motion capture
 
 
 def _num(p: dict, key: str, default: float, lo: float = 0.0, strict: bool = True) -> float:
-    raw = p.get(key, default)
-    try:
-        v = float(raw)
-    except (TypeError, ValueError) as exc:
-        raise ParameterError(f'{key}: expected a number, got {raw!r}') from exc
-    if not math.isfinite(v) or v < lo or (strict and v == lo):
-        raise ParameterError(f'{key}: must be {">" if strict else ">="} {lo}, got {v}')
-    return v
+    # ``key`` of ``p`` (else the dataclass default) through the one numeric check.
+    return checked_float(key, p.get(key, default), lo, strict_lo=strict)
 
 
 def _pct(p: dict, key: str, default: float) -> float:

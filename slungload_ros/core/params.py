@@ -11,16 +11,15 @@ import os
 from typing import Dict, Iterable, Optional, Sequence, Tuple
 
 import numpy as np
-import yaml
 
-from ..params.schema import default_of
+from ..params.schema import default_of, flatten, read_yaml_mapping
 from .errors import ParameterError
 from .thrust_map import ThrustMap
 
 __all__ = [
     'AttitudeModel', 'VehicleParams', 'EstimatorParams', 'ControllerParams', 'SolverParams',
     'load_param_files', 'flatten', 'default_config_dir', 'default_config_files',
-    'coerce_value',
+    'coerce_value', 'checked_float',
 ]
 
 CONFIG_FILES = ('vehicle.yaml', 'estimator.yaml', 'controller.yaml', 'evaluate.yaml')
@@ -59,18 +58,6 @@ def default_config_files(names: Sequence[str] = CONFIG_FILES) -> list:
     return [os.path.join(d, n) for n in names]
 
 
-def flatten(tree: dict, prefix: str = '') -> Dict[str, object]:
-    """Flatten nested dicts to dotted keys, as ROS 2 does for parameter names."""
-    out: Dict[str, object] = {}
-    for key, value in tree.items():
-        name = f'{prefix}{key}'
-        if isinstance(value, dict):
-            out.update(flatten(value, name + '.'))
-        else:
-            out[name] = value
-    return out
-
-
 def load_param_files(paths: Iterable[str], node: Optional[str] = None) -> Dict[str, object]:
     """Read ROS 2 parameter files into one flat dict.
 
@@ -83,13 +70,7 @@ def load_param_files(paths: Iterable[str], node: Optional[str] = None) -> Dict[s
     """
     out: Dict[str, object] = {}
     for path in paths:
-        try:
-            with open(path) as fh:
-                doc = yaml.safe_load(fh) or {}
-        except (OSError, yaml.YAMLError) as exc:
-            raise ParameterError(f'{path}: cannot read parameter file: {exc}') from exc
-        if not isinstance(doc, dict):
-            raise ParameterError(f'{path}: top level must be a mapping of node names')
+        doc = read_yaml_mapping(path)
         sections = sorted(doc.items(), key=lambda kv: kv[0] != '/**')
         for name, body in sections:
             if node is not None and name not in ('/**', node, '/' + node):
@@ -133,8 +114,24 @@ def _get(p: dict, key: str, default=None):
     return default
 
 
-def _float(p: dict, key: str, default=None, lo=None, hi=None, strict_lo=False) -> float:
-    raw = _get(p, key, default)
+def checked_float(key: str, raw, lo: Optional[float] = None, hi: Optional[float] = None,
+                  strict_lo: bool = False) -> float:
+    """``raw`` as a finite float in ``[lo, hi]`` (``(lo, hi]`` when ``strict_lo``).
+
+    The one check of a numeric parameter; the readers differ only in where ``raw`` comes
+    from (:func:`_float`: the schema's default; the flight laws and the mission: their
+    dataclass defaults).
+
+    Args:
+        key: Dotted parameter name, for the message.
+        raw: The value as read (a number or a numeric string).
+        lo: Lower bound, None for none (in the parameter's unit).
+        hi: Upper bound, None for none (in the parameter's unit).
+        strict_lo: Whether ``lo`` itself is excluded.
+
+    Raises:
+        ParameterError: Naming ``key``: not a number, not finite, or out of bounds.
+    """
     try:
         v = float(raw)
     except (TypeError, ValueError) as exc:
@@ -146,6 +143,11 @@ def _float(p: dict, key: str, default=None, lo=None, hi=None, strict_lo=False) -
     if hi is not None and v > hi:
         raise ParameterError(f'{key}: must be <= {hi}, got {v}')
     return v
+
+
+def _float(p: dict, key: str, default=None, lo=None, hi=None, strict_lo=False) -> float:
+    # The value of ``key`` (else its schema default) through :func:`checked_float`.
+    return checked_float(key, _get(p, key, default), lo, hi, strict_lo)
 
 
 def _vector(p: dict, key: str, n: int, default=None) -> np.ndarray:

@@ -26,8 +26,8 @@ from typing import Any, Dict, FrozenSet, Iterable, List, Mapping, Optional, Sequ
 import yaml
 
 __all__ = ['ParamDef', 'NodeSpec', 'Schema', 'load_schema', 'default_of', 'defaults_of',
-           'resolve', 'check_files', 'file_problems', 'read_sections', 'nearest', 'TYPES',
-           'IGNORED_NAMES']
+           'resolve', 'check_files', 'file_problems', 'read_sections', 'read_yaml_mapping',
+           'flatten', 'nearest', 'TYPES', 'IGNORED_NAMES']
 
 SCHEMA_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), 'schema')
 TYPES = ('bool', 'int', 'double', 'string', 'bool_array', 'int_array', 'double_array',
@@ -303,14 +303,41 @@ def _hint(key: str, known: Iterable[str]) -> str:
     return f' (nearest known: {near})' if near else ''
 
 
-def _flatten(tree: Mapping, prefix: str = '') -> Dict[str, Any]:
+def flatten(tree: Mapping, prefix: str = '') -> Dict[str, Any]:
+    """Flatten nested mappings to dotted keys, as ROS 2 does for parameter names."""
     out: Dict[str, Any] = {}
     for key, value in tree.items():
         if isinstance(value, Mapping):
-            out.update(_flatten(value, f'{prefix}{key}.'))
+            out.update(flatten(value, f'{prefix}{key}.'))
         else:
             out[f'{prefix}{key}'] = value
     return out
+
+
+def read_yaml_mapping(path: str, where: Optional[str] = None, what: str = 'parameter file',
+                      keys: str = 'node names') -> Dict[str, Any]:
+    """The top-level mapping of the YAML file ``path`` ({} for an empty file).
+
+    The one reader of the package's YAML inputs (parameter files, ``slungload fly --plan``).
+
+    Args:
+        path: The file.
+        where: How messages name the file (default ``path``), e.g. ``'--plan FILE'``.
+        what: What the file is, for the message of an unreadable file.
+        keys: What the top-level keys are, for the message of a file that is no mapping.
+
+    Raises:
+        ParameterError: The file cannot be read or parsed, or its top level is not a mapping.
+    """
+    where = path if where is None else where
+    try:
+        with open(path) as fh:
+            doc = yaml.safe_load(fh) or {}
+    except (OSError, yaml.YAMLError) as exc:
+        raise _error(f'{where}: cannot read {what}: {exc}') from exc
+    if not isinstance(doc, Mapping):
+        raise _error(f'{where}: top level must be a mapping of {keys}')
+    return doc
 
 
 def section_node(section: str) -> Optional[str]:
@@ -325,18 +352,11 @@ def read_sections(path: str) -> List[Tuple[Optional[str], Dict[str, Any]]]:
     Raises:
         ParameterError: Unreadable file, or not a ROS 2 parameter file.
     """
-    try:
-        with open(path) as fh:
-            doc = yaml.safe_load(fh) or {}
-    except (OSError, yaml.YAMLError) as exc:
-        raise _error(f'{path}: cannot read parameter file: {exc}') from exc
-    if not isinstance(doc, Mapping):
-        raise _error(f'{path}: top level must be a mapping of node names')
     out = []
-    for name, body in doc.items():
+    for name, body in read_yaml_mapping(path).items():
         if not isinstance(body, Mapping) or 'ros__parameters' not in body:
             raise _error(f'{path}: section {name!r} has no ros__parameters')
-        out.append((section_node(str(name)), _flatten(body['ros__parameters'] or {})))
+        out.append((section_node(str(name)), flatten(body['ros__parameters'] or {})))
     # Wildcard sections first: a node's own section wins over /** of the same file (rcl).
     out.sort(key=lambda s: s[0] is not None)
     return out

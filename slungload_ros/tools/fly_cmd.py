@@ -54,7 +54,6 @@ import time
 from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
-import yaml
 
 from ..core.errors import ParameterError, SlungLoadError
 from ..core.metrics import percentiles
@@ -150,14 +149,9 @@ def load_plan_file(path: str) -> Dict[str, object]:
     Raises:
         ParameterError: If the file cannot be read or holds no plan keys.
     """
-    try:
-        with open(path) as fh:
-            doc = yaml.safe_load(fh) or {}
-    except (OSError, yaml.YAMLError) as exc:
-        raise ParameterError(f'--plan {path}: {exc}') from None
-    if not isinstance(doc, dict):
-        raise ParameterError(f'--plan {path}: expected a mapping')
-    from ..core.params import flatten
+    from ..params.schema import flatten, read_yaml_mapping
+    doc = read_yaml_mapping(path, where=f'--plan {path}', what='plan file',
+                            keys='plan keys or node names')
     if any(isinstance(v, dict) and 'ros__parameters' in v for v in doc.values()):
         flat = {}
         for v in doc.values():
