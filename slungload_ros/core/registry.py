@@ -1,7 +1,8 @@
 """The one list of the package's nodes and controller kinds; plain data, no imports.
 
 setup.py reads this file with :func:`runpy.run_path` at build time (colcon builds before the
-package's dependencies are importable), so it must stay dicts and tuples of literals.
+package's dependencies are importable), so it must stay plain data: literals, and the one
+comprehension that builds :data:`NODES` from its table, with no imports.
 
 Readers: setup.py (console_scripts), tools/graph.py (modules and start order, and
 ``python -m slungload_ros.tools.graph nodes`` for scripts/start_graph.sh), the ``--controller``
@@ -10,30 +11,31 @@ choices of ``slungload fly/evaluate/bench``, core/factory.py and the estimator n
 
 __all__ = ['NODES', 'GRAPH_ORDER', 'CONTROLLER_KINDS', 'controller_kinds']
 
-#: Executable (= node name = parameter section) -> where its ``main()`` is and what it does.
-#: ``graph``: started by ``slungload fly`` and scripts/start_graph.sh (the recorder is
-#: started on demand, teleop by hand).
-NODES = {
-    'sim': {'entry': 'slungload_ros.nodes.sim_node:main', 'graph': True,
-            'role': 'simulated world: plant, MAVLink vehicle and NatNet server'},
-    'mocap_bridge': {'entry': 'slungload_ros.nodes.mocap_bridge:main', 'graph': True,
-                     'role': 'NatNet client: motion capture -> poses'},
-    'drone_bridge': {'entry': 'slungload_ros.nodes.drone_bridge:main', 'graph': True,
-                     'role': 'MAVLink endpoint: commands -> autopilot, attitude <- autopilot'},
-    'estimator': {'entry': 'slungload_ros.nodes.estimator_node:main', 'graph': True,
-                  'role': 'dual-rate Kalman filter: poses and attitude -> state estimate'},
-    'controller': {'entry': 'slungload_ros.nodes.controller_node:main', 'graph': True,
-                   'role': 'flight laws and LQI/MPC: state estimate -> attitude and thrust'},
-    'mission': {'entry': 'slungload_ros.nodes.mission_node:main', 'graph': True,
-                'role': 'mission supervisor: flight plan, geofence, arming and landing'},
-    'recorder': {'entry': 'slungload_ros.nodes.recorder_node:main', 'graph': False,
-                 'role': 'bag recorder of the graph topics'},
-    'teleop': {'entry': 'slungload_ros.nodes.teleop:main', 'graph': False,
-               'role': 'keyboard teleoperation of the mission'},
-}
-
-#: Start order of the graph: the world first, so that the bridges find their peers.
+#: Start order of the graph (``slungload fly``, scripts/start_graph.sh): the world first, so
+#: that the bridges find their peers. The recorder is started on demand, teleop by hand.
 GRAPH_ORDER = ('sim', 'mocap_bridge', 'drone_bridge', 'estimator', 'controller', 'mission')
+
+#: (executable = node name = parameter section, module under ``slungload_ros.nodes`` whose
+#: ``main()`` it runs, what it does).
+_NODE_TABLE = (
+    ('sim', 'sim_node', 'simulated world: plant, MAVLink vehicle and NatNet server'),
+    ('mocap_bridge', 'mocap_bridge', 'NatNet client: motion capture -> poses'),
+    ('drone_bridge', 'drone_bridge',
+     'MAVLink endpoint: commands -> autopilot, attitude <- autopilot'),
+    ('estimator', 'estimator_node',
+     'dual-rate Kalman filter: poses and attitude -> state estimate'),
+    ('controller', 'controller_node',
+     'flight laws and LQI/MPC: state estimate -> attitude and thrust'),
+    ('mission', 'mission_node', 'mission supervisor: flight plan, geofence, arming and landing'),
+    ('recorder', 'recorder_node', 'bag recorder of the graph topics'),
+    ('teleop', 'teleop', 'keyboard teleoperation of the mission'),
+)
+
+#: Executable -> ``entry`` (where its ``main()`` is), ``graph`` (whether it is in
+#: :data:`GRAPH_ORDER`) and ``role`` (what it does).
+NODES = {name: {'entry': f'slungload_ros.nodes.{module}:main', 'graph': name in GRAPH_ORDER,
+                'role': role}
+         for name, module, role in _NODE_TABLE}
 
 #: ``controller.type`` -> its class, label and what it needs.
 #: ``disturbance_states``: the estimator carries u_hat and d (input disturbance) states.
