@@ -8,7 +8,7 @@ import sys
 from ..core.errors import ParameterError
 from ..core.params import default_config_files
 
-__all__ = ['add_config_args', 'load_config', 'emit_json', 'parse_set']
+__all__ = ['add_config_args', 'load_config', 'emit_json', 'json_safe', 'parse_set']
 
 
 def add_config_args(parser, default_names=None) -> None:
@@ -53,16 +53,20 @@ def load_config(args, names=None, reader: str = 'evaluate') -> dict:
     return resolve(reader, files, parse_set(getattr(args, 'set', [])), origin='--set')
 
 
-def _clean(obj):
+def json_safe(obj):
+    """``obj`` with every non-finite float (NaN, inf) as None, for strict JSON.
+
+    Dicts, lists and tuples are copied recursively (tuples become lists); the rest is kept.
+    """
     if isinstance(obj, float) and not math.isfinite(obj):
         return None
     if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
+        return {k: json_safe(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
+        return [json_safe(v) for v in obj]
     return obj
 
 
 def emit_json(obj, stream=None) -> None:
     """Print strict JSON (NaN and inf become null)."""
-    (stream or sys.stdout).write(json.dumps(_clean(obj), indent=2, allow_nan=False) + '\n')
+    (stream or sys.stdout).write(json.dumps(json_safe(obj), indent=2, allow_nan=False) + '\n')

@@ -46,6 +46,7 @@ from ..core.metrics import cable_angle, percentiles, step_metrics
 from ..io.msg_layout import COMMAND_NAMES, SOLVER_NAMES
 from ..io.bag import BagError, Messages, read_bag
 from ..io.stamps import header_ns
+from .common import json_safe
 
 __all__ = ['Series', 'FlightData', 'Leg', 'FlightMetrics', 'load_flight', 'flight_from_messages',
            'flight_metrics', 'write_report', 'make_report',
@@ -505,18 +506,8 @@ def write_report(metrics: FlightMetrics, outdir: str, pngs: Sequence[str],
     with open(path, 'w') as fh:
         fh.write('\n'.join(lines) + '\n')
     with open(os.path.join(outdir, 'metrics.json'), 'w') as fh:
-        json.dump(_json_clean(asdict(m)), fh, indent=2, allow_nan=False)
+        json.dump(json_safe(asdict(m)), fh, indent=2, allow_nan=False)
     return path
-
-
-def _json_clean(obj):
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if isinstance(obj, dict):
-        return {k: _json_clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_json_clean(v) for v in obj]
-    return obj
 
 
 def make_report(bag: str, outdir: str, bounds: Dict[str, float], ns: str = '',
