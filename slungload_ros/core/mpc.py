@@ -143,6 +143,26 @@ class _MPCBase:
         self.N = params.horizon
         self.stats = ControllerStats()
 
+    def _condense(self, A: np.ndarray, B: np.ndarray, q_extra: np.ndarray):
+        """Fallback gain and condensed cost of an augmented model, weights blockdiag(Q, q_extra).
+
+        Sets ``self.K``, the infinite-horizon LQ gain on (A, B) with weights blockdiag(Q,
+        q_extra) and R (the law a failed solve falls back to), and condenses the horizon with
+        the Riccati solution P as terminal cost (Eq. 3-15 and 3-16).
+
+        Args:
+            A: Augmented state matrix (integral or du model).
+            B: Augmented input matrix.
+            q_extra: Weights of the augmented states (Qi or Qu).
+
+        Returns:
+            (H, F) of :func:`condense`.
+        """
+        Q = block_diag(self.params.Q, q_extra)
+        self.K, P = dlqr(A, B, Q, self.params.R)
+        _, _, H, F = condense(A, B, Q, self.params.R, P, self.N)
+        return H, F
+
     def _finish(self, u_abs, ok, status, ms, iters, fallback_u, est, ref, reason=None):
         self.stats.steps += 1
         self.stats.solve_times_ms.append(ms)
@@ -180,10 +200,7 @@ class MPCIController(_MPCBase):
 
     def __init__(self, vehicle: VehicleParams, model: LinearModel, params: ControllerParams):
         super().__init__(vehicle, params)
-        A, B = integral_model(model)
-        Q = block_diag(params.Q, params.Qi)
-        self.K, P = dlqr(A, B, Q, params.R)
-        _, _, H, self.F = condense(A, B, Q, params.R, P, self.N)
+        H, self.F = self._condense(*integral_model(model), params.Qi)
         self.lo = np.tile(vehicle.u_min - vehicle.u_eq, self.N)
         self.hi = np.tile(vehicle.u_max - vehicle.u_eq, self.N)
         self.qp = CondensedQP(H, np.eye(3 * self.N), self.lo, self.hi, params.solver)
@@ -231,10 +248,7 @@ class MPCDuController(_MPCBase):
 
     def __init__(self, vehicle: VehicleParams, model: LinearModel, params: ControllerParams):
         super().__init__(vehicle, params)
-        A, B = du_model(model)
-        Q = block_diag(params.Q, params.Qu)
-        self.K, P = dlqr(A, B, Q, params.R)
-        _, _, H, F = condense(A, B, Q, params.R, P, self.N)
+        H, F = self._condense(*du_model(model), params.Qu)
         N = self.N
         n = 3 * N
         D = np.eye(n) - np.eye(n, k=-3)
