@@ -47,6 +47,26 @@ def _finish(ax, ylabel):
     ax.grid(alpha=0.3)
 
 
+def _finish_time_plot(save, fig, ax, ylabel: str, title: str, name: str,
+                      loc: str = 'lower right') -> None:
+    """Label a one-axes time plot, add its legends (with the state bands) and write it."""
+    _finish(ax, ylabel)
+    ax.set_xlabel('time [s]')
+    ax.set_title(title)
+    _legends(ax, states=True, loc=loc)
+    save(fig, name)
+
+
+def _finish_time_stack(save, fig, axes, ylabels, title: str, name: str) -> None:
+    """Label a stack of time plots (the state bands' legend on the top one) and write it."""
+    for i, (ax, ylabel) in enumerate(zip(axes, ylabels)):
+        _finish(ax, ylabel)
+        _legends(ax, states=(i == 0))
+    axes[0].set_title(title)
+    axes[-1].set_xlabel('time [s]')
+    save(fig, name)
+
+
 def _step(ax, series: Series, col: int, t_end: float, **kw):
     if not len(series):
         return
@@ -84,11 +104,9 @@ def plot_flight(data: FlightData, outdir: str, bounds: Dict[str, float],
         if np.any(np.isfinite(sp)):
             # The shaped set point the tracking law followed (nan outside Auto and Manual).
             ax.plot(data.solver.t, sp, color='0.4', ls=':', lw=1.0, label=f'{lab}_sp')
-        _finish(ax, f'{lab} [m]')
-        _legends(ax, states=(i == 0))
-    axes[0].set_title(f'{title}: quadrotor and load position ({data.sources.get("quad")})')
-    axes[-1].set_xlabel('time [s]')
-    save(fig, 'position.png')
+    _finish_time_stack(save, fig, axes, [f'{lab} [m]' for lab in 'xyz'],
+                       f'{title}: quadrotor and load position ({data.sources.get("quad")})',
+                       'position.png')
 
     fig, ax = plt.subplots(figsize=(9, 3.8))
     _bands(ax, data)
@@ -100,11 +118,7 @@ def plot_flight(data: FlightData, outdir: str, bounds: Dict[str, float],
                 label='theta_L (estimate)')
         ax.plot(data.swing_est.t, np.rad2deg(data.swing_est.v[:, 1]), ':', lw=0.8,
                 label='phi_L (estimate)')
-    _finish(ax, 'swing [deg]')
-    ax.set_xlabel('time [s]')
-    ax.set_title(f'{title}: swing angles')
-    _legends(ax, states=True)
-    save(fig, 'swing.png')
+    _finish_time_plot(save, fig, ax, 'swing [deg]', f'{title}: swing angles', 'swing.png')
 
     lim = math.degrees(bounds['angle_max_rad'])
     fig, axes = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
@@ -117,11 +131,8 @@ def plot_flight(data: FlightData, outdir: str, bounds: Dict[str, float],
                     label=f'{lab}_ref')
         ax.axhline(lim, color='r', ls='--', lw=0.8, label='bound')
         ax.axhline(-lim, color='r', ls='--', lw=0.8)
-        _finish(ax, f'{lab} [deg]')
-        _legends(ax, states=(j == 0))
-    axes[0].set_title(f'{title}: attitude and references')
-    axes[-1].set_xlabel('time [s]')
-    save(fig, 'attitude.png')
+    _finish_time_stack(save, fig, axes, ['phi [deg]', 'theta [deg]'],
+                       f'{title}: attitude and references', 'attitude.png')
 
     fig, ax = plt.subplots(figsize=(9, 3.8))
     _bands(ax, data)
@@ -132,11 +143,8 @@ def plot_flight(data: FlightData, outdir: str, bounds: Dict[str, float],
                 label='applied f (sim)')
     ax.axhline(bounds['thrust_min_n'], color='r', ls='--', lw=0.8, label='bounds')
     ax.axhline(bounds['thrust_max_n'], color='r', ls='--', lw=0.8)
-    _finish(ax, 'thrust [N]')
-    ax.set_xlabel('time [s]')
-    ax.set_title(f'{title}: thrust')
-    _legends(ax, states=True, loc='center right')
-    save(fig, 'thrust.png')
+    _finish_time_plot(save, fig, ax, 'thrust [N]', f'{title}: thrust', 'thrust.png',
+                      loc='center right')
 
     fig, ax = plt.subplots(figsize=(9, 3.8))
     _bands(ax, data)
@@ -145,11 +153,8 @@ def plot_flight(data: FlightData, outdir: str, bounds: Dict[str, float],
         fb = data.solver.v[:, 3] >= 0.5
         if np.any(fb):
             ax.plot(data.solver.t[fb], data.solver.v[fb, 0], 'rx', ms=5, label='fallback')
-    _finish(ax, 'solve time [ms]')
-    ax.set_xlabel('time [s]')
-    ax.set_title(f'{title}: controller computation')
-    _legends(ax, states=True, loc='center right')
-    save(fig, 'solver.png')
+    _finish_time_plot(save, fig, ax, 'solve time [ms]', f'{title}: controller computation',
+                      'solver.png', loc='center right')
 
     fig, ax = plt.subplots(figsize=(6, 6))
     if len(data.quad):

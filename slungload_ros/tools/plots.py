@@ -41,6 +41,15 @@ class FigureSaver:
         return path
 
 
+def _label_time_plot(ax, ylabel: str, title: str, **legend) -> None:
+    """Axis labels (time on x), title, legend (``legend``: its keywords) and grid."""
+    ax.set_ylabel(ylabel)
+    ax.set_xlabel('time [s]')
+    ax.set_title(title)
+    ax.legend(**legend)
+    ax.grid(alpha=0.3)
+
+
 def plot_trace(trace, outdir: str, title: str) -> list:
     """Write positions, swing, attitude and inputs-with-bounds PNGs; return their paths."""
     plt = _mpl()
@@ -62,11 +71,7 @@ def plot_trace(trace, outdir: str, title: str) -> list:
     fig, ax = plt.subplots(figsize=(8, 3.5))
     ax.plot(t, np.rad2deg(trace.x[:, 3]), label='theta_L')
     ax.plot(t, np.rad2deg(trace.x[:, 4]), label='phi_L')
-    ax.set_ylabel('swing [deg]')
-    ax.set_xlabel('time [s]')
-    ax.set_title(f'{title}: swing angles')
-    ax.legend()
-    ax.grid(alpha=0.3)
+    _label_time_plot(ax, 'swing [deg]', f'{title}: swing angles')
     save(fig, 'swing.png')
 
     fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
@@ -89,21 +94,14 @@ def plot_trace(trace, outdir: str, title: str) -> list:
         ax.plot(t, trace.u_hat[:, 0], label='estimated u_hat f', alpha=0.8)
     ax.axhline(trace.u_min[0], color='r', ls='--', lw=0.8, label='bounds')
     ax.axhline(trace.u_max[0], color='r', ls='--', lw=0.8)
-    ax.set_ylabel('thrust [N]')
-    ax.set_xlabel('time [s]')
-    ax.set_title(f'{title}: thrust')
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
+    _label_time_plot(ax, 'thrust [N]', f'{title}: thrust', fontsize=8)
     save(fig, 'thrust.png')
 
     if np.any(trace.disturbance != 0):
         fig, ax = plt.subplots(figsize=(8, 3.5))
         ax.plot(t, np.rad2deg(trace.disturbance[:, 1]), label='disturbance on phi_ref')
         ax.plot(t, np.rad2deg(trace.u[:, 1]), label='phi_ref applied')
-        ax.set_ylabel('[deg]')
-        ax.set_xlabel('time [s]')
-        ax.set_title(f'{title}: input disturbance and counter-action')
-        ax.legend(fontsize=8)
-        ax.grid(alpha=0.3)
+        _label_time_plot(ax, '[deg]', f'{title}: input disturbance and counter-action',
+                         fontsize=8)
         save(fig, 'disturbance.png')
     return save.paths
