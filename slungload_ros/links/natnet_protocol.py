@@ -98,6 +98,18 @@ class NatNetProtocolError(SlungLoadError, ValueError):
 # Versions
 # ---------------------------------------------------------------------------------------------
 
+def _since(major: int, minor: int, feature: str) -> property:
+    """A :class:`NatNetVersion` flag: whether its bitstream (``key``) is major.minor or later.
+
+    Args:
+        major: First major version with the feature.
+        minor: First minor version (of ``major``) with the feature.
+        feature: What the layout has from that version on (the property's docstring).
+    """
+    return property(lambda self: self.key >= (major, minor),
+                    doc=f'{major}.{minor}+: {feature}.')
+
+
 @dataclass(frozen=True, order=True)
 class NatNetVersion:
     """A NatNet bitstream version ``major.minor.build.revision``.
@@ -145,25 +157,12 @@ class NatNetVersion:
         """(major, minor): the part that selects layouts."""
         return (self.major, self.minor)
 
-    @property
-    def has_data_sizes(self) -> bool:
-        """4.1+: frame data sets and model descriptions carry their byte size."""
-        return self.key >= (4, 1)
-
-    @property
-    def has_precision_timestamp(self) -> bool:
-        """4.1+: frames carry the precision (PTP) timestamp after the tick timestamps."""
-        return self.key >= (4, 1)
-
-    @property
-    def has_assets(self) -> bool:
-        """4.1+: frames carry an assets section after the skeletons."""
-        return self.key >= (4, 1)
-
-    @property
-    def has_marker_names(self) -> bool:
-        """4.0+: rigid body descriptions name each marker."""
-        return self.key >= (4, 0)
+    has_data_sizes = _since(4, 1, 'frame data sets and model descriptions carry their byte '
+                            'size')
+    has_precision_timestamp = _since(4, 1, 'frames carry the precision (PTP) timestamp after '
+                                     'the tick timestamps')
+    has_assets = _since(4, 1, 'frames carry an assets section after the skeletons')
+    has_marker_names = _since(4, 0, 'rigid body descriptions name each marker')
 
     def as_bytes(self) -> bytes:
         """The 4 version bytes as sent on the wire."""
@@ -188,6 +187,20 @@ VEC3 = struct.Struct('<3f')
 VEC4 = struct.Struct('<4f')
 _HEADER = struct.Struct('<HH')
 RB_DATA = struct.Struct('<i3f4ffh')
+
+
+def _field_reader(fmt: struct.Struct, scalar: bool = True):
+    """A :class:`ByteReader` method that reads one ``fmt`` field named ``name``.
+
+    Args:
+        fmt: The field's little-endian layout.
+        scalar: Return its one value (else the tuple, e.g. a VEC3's x, y, z).
+    """
+    def read(self, name: str):
+        values = self.unpack(fmt, name)
+        return values[0] if scalar else values
+    read.__doc__ = f'One {fmt.format!r} field ({"its value" if scalar else "a tuple"}).'
+    return read
 
 
 class ByteReader:
@@ -222,29 +235,14 @@ class ByteReader:
         self.pos += fmt.size
         return values
 
-    def i16(self, name):
-        return self.unpack(I16, name)[0]
-
-    def i32(self, name):
-        return self.unpack(I32, name)[0]
-
-    def u32(self, name):
-        return self.unpack(U32, name)[0]
-
-    def u64(self, name):
-        return self.unpack(U64, name)[0]
-
-    def f32(self, name):
-        return self.unpack(F32, name)[0]
-
-    def f64(self, name):
-        return self.unpack(F64, name)[0]
-
-    def vec3(self, name):
-        return self.unpack(VEC3, name)
-
-    def vec4(self, name):
-        return self.unpack(VEC4, name)
+    i16 = _field_reader(I16)
+    i32 = _field_reader(I32)
+    u32 = _field_reader(U32)
+    u64 = _field_reader(U64)
+    f32 = _field_reader(F32)
+    f64 = _field_reader(F64)
+    vec3 = _field_reader(VEC3, scalar=False)
+    vec4 = _field_reader(VEC4, scalar=False)
 
     def raw(self, n: int, name: str) -> bytes:
         self.need(n, name)
