@@ -122,6 +122,28 @@ class MocapFrame:
         return None
 
 
+#: The frame's clock fields after the data sets, in wire order: (:class:`MocapFrame`
+#: attribute, layout, name in a truncation message).
+_CLOCK_FIELDS = (
+    ('timecode', U32, 'timecode'),
+    ('timecode_sub', U32, 'timecode subframe'),
+    ('timestamp_s', F64, 'timestamp'),
+    ('camera_mid_exposure_ticks', U64, 'camera mid-exposure timestamp'),
+    ('camera_data_received_ticks', U64, 'camera data received timestamp'),
+    ('transmit_ticks', U64, 'transmit timestamp'),
+)
+#: 4.1+: the precision (PTP) timestamp that follows them (whole seconds, fraction).
+_PRECISION_FIELDS = (
+    ('precision_timestamp_s', U32, 'precision timestamp seconds'),
+    ('precision_timestamp_frac', U32, 'precision timestamp fraction'),
+)
+
+
+def _clock_fields(version: NatNetVersion) -> tuple:
+    """The clock fields of a ``version`` frame, as :func:`pack_frame` and the reader see them."""
+    return _CLOCK_FIELDS + (_PRECISION_FIELDS if version.has_precision_timestamp else ())
+
+
 def _section(version: NatNetVersion, count: int, body: bytes) -> bytes:
     out = I32.pack(count)
     if version.has_data_sizes:
@@ -152,14 +174,9 @@ def pack_frame(frame: MocapFrame, version) -> bytes:
     out += _section(version, 0, b'')  # labelled markers
     out += _section(version, 0, b'')  # force plates
     out += _section(version, 0, b'')  # devices
-    out += U32.pack(int(frame.timecode)) + U32.pack(int(frame.timecode_sub))
-    out += F64.pack(float(frame.timestamp_s))
-    out += U64.pack(int(frame.camera_mid_exposure_ticks))
-    out += U64.pack(int(frame.camera_data_received_ticks))
-    out += U64.pack(int(frame.transmit_ticks))
-    if version.has_precision_timestamp:
-        out += U32.pack(int(frame.precision_timestamp_s))
-        out += U32.pack(int(frame.precision_timestamp_frac))
+    for name, fmt, _ in _clock_fields(version):
+        value = getattr(frame, name)
+        out += fmt.pack(float(value) if fmt is F64 else int(value))
     out += I16.pack(int(frame.params))
     out += I32.pack(0)  # end-of-data tag
     return pack_packet(MessageId.NAT_FRAMEOFDATA, bytes(out))
@@ -247,21 +264,12 @@ def unpack_frame(payload: bytes, version, clock_frequency_hz: int = 0,
             for _ in range(n):
                 _skip_channels(r, what)
 
-    timecode = r.u32('timecode')
-    timecode_sub = r.u32('timecode subframe')
-    timestamp = r.f64('timestamp')
-    mid_exposure = r.u64('camera mid-exposure timestamp')
-    data_received = r.u64('camera data received timestamp')
-    transmit = r.u64('transmit timestamp')
-    precision_s = precision_frac = 0
-    if version.has_precision_timestamp:
-        precision_s = r.u32('precision timestamp seconds')
-        precision_frac = r.u32('precision timestamp fraction')
+    clock = {name: r.unpack(fmt, what)[0] for name, fmt, what in _clock_fields(version)}
     params = r.i16('frame params')
     if r.remaining not in (0, 4):
         r.fail(f'{r.remaining} trailing bytes after the frame params (end tag is 4)')
-    if not math.isfinite(timestamp):
-        r.fail(f'non-finite timestamp {timestamp}')
-    return MocapFrame(frame_number, timestamp, tuple(bodies), tuple(marker_sets), timecode,
-                      timecode_sub, mid_exposure, data_received, transmit, precision_s,
-                      precision_frac, params, int(clock_frequency_hz), received_time)
+    if not math.isfinite(clock['timestamp_s']):
+        r.fail(f'non-finite timestamp {clock["timestamp_s"]}')
+    return MocapFrame(frame_number, bodies=tuple(bodies), marker_sets=tuple(marker_sets),
+                      params=params, clock_frequency_hz=int(clock_frequency_hz),
+                      received_time=received_time, **clock)
