@@ -8,7 +8,8 @@ import sys
 from ..core.errors import ParameterError
 from ..core.params import default_config_files
 
-__all__ = ['add_config_args', 'load_config', 'emit_json', 'json_safe', 'parse_set']
+__all__ = ['add_config_args', 'add_namespace_arg', 'load_config', 'emit_json', 'json_safe',
+           'parse_set']
 
 
 def add_config_args(parser, default_names=None) -> None:
@@ -18,6 +19,11 @@ def add_config_args(parser, default_names=None) -> None:
     parser.add_argument('--set', action='append', default=[], metavar='KEY=VALUE',
                         help='override one parameter, VALUE in YAML syntax '
                         '(e.g. --set controller.horizon=40)')
+
+
+def add_namespace_arg(parser, help: str = 'namespace of the graph') -> None:
+    """``--ns NAME`` (default ''): the vehicle namespace that topic and service names are in."""
+    parser.add_argument('--ns', default='', metavar='NAME', help=help)
 
 
 def parse_set(items) -> dict:

@@ -58,7 +58,7 @@ import numpy as np
 from ..core.errors import ParameterError, SlungLoadError
 from ..core.metrics import percentiles
 from ..core.registry import controller_kinds
-from .common import emit_json, parse_set
+from .common import add_namespace_arg, emit_json, parse_set
 from ..io.scheduling import process_scheduling
 from .graph import (Graph, GraphError, config_files, graph_specs, node_parameters,
                     port_offset_overrides)
@@ -99,7 +99,7 @@ def add_flight_arguments(p) -> None:
     p.add_argument('--plan', metavar='FILE', default=None,
                    help='YAML with plan.* keys (waypoints_m, dwell_s, ...), either bare or '
                    'as a ROS 2 parameter file')
-    p.add_argument('--ns', metavar='NAME', default='', help='ROS namespace of the vehicle')
+    add_namespace_arg(p, 'ROS namespace of the vehicle')
     p.add_argument('--set', action='append', default=[], metavar='KEY=VALUE',
                    help='parameter for every node but the simulator (YAML value); repeatable')
     p.add_argument('--sim-set', action='append', default=[], metavar='KEY=VALUE',

@@ -13,11 +13,11 @@ __all__ = ['register', 'run_plot', 'vehicle_bounds']
 
 
 def register(sub) -> None:
+    from .common import add_namespace_arg
     p = sub.add_parser('plot', help='PNG figures and report.md of a recorded flight (no ROS)')
     p.add_argument('bag', metavar='BAG', help='rosbag2 folder (or .mcap/.db3 file)')
     p.add_argument('-o', '--output', required=True, metavar='DIR', help='output folder')
-    p.add_argument('--ns', default='', metavar='NAME',
-                   help='vehicle namespace in the bag (default: unnamespaced or the only one)')
+    add_namespace_arg(p, 'vehicle namespace in the bag (default: unnamespaced or the only one)')
     p.add_argument('--tail', type=float, default=1.0, metavar='S',
                    help='averaging window of the delivery error [s] (default 1)')
     p.add_argument('--residual', type=float, default=2.0, metavar='S',

@@ -18,6 +18,7 @@ __all__ = ['register', 'run_record', 'run_bag_info', 'recorder_overrides']
 
 
 def register(sub) -> None:
+    from .common import add_namespace_arg
     p = sub.add_parser('record', help='record topics into a rosbag2 folder (ros2 bag record)')
     p.add_argument('-o', '--output', default='', metavar='DIR',
                    help="bag folder to create (default rosbag2_<date>-<time>)")
@@ -28,7 +29,7 @@ def register(sub) -> None:
                    help='storage plugin (default from the YAML: mcap)')
     p.add_argument('--duration', type=float, default=None, metavar='S',
                    help='stop after S seconds (default: until Ctrl-C / SIGTERM)')
-    p.add_argument('--ns', default='', metavar='NAME', help='namespace of the graph')
+    add_namespace_arg(p)
     p.add_argument('--config', default=None, metavar='FILE',
                    help='recorder parameter file (default: config/recorder.yaml)')
     p.add_argument('--json', action='store_true',

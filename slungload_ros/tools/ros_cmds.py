@@ -26,11 +26,12 @@ _QOS_CHOICES = ('sensor', 'latched', 'reliable')
 
 
 def register(sub) -> None:
+    from .common import add_namespace_arg
     c = sub.add_parser('call', help='call a std_srvs/Trigger service (ros2 service call)')
     c.add_argument('service', help='e.g. mission/takeoff (relative to --ns)')
     c.add_argument('--timeout', type=float, default=5.0, metavar='S',
                    help='wait this long for the service and for its answer (default 5)')
-    c.add_argument('--ns', default='', metavar='NAME', help='namespace of the graph')
+    add_namespace_arg(c)
     c.add_argument('--json', action='store_true',
                    help='print {"service", "success", "message"} instead (same exit codes)')
     c.set_defaults(func=run_call)
@@ -52,7 +53,7 @@ def register(sub) -> None:
                    help='message type (default: from the graph)')
     e.add_argument('--truncate-length', type=int, default=128, metavar='N',
                    help='truncate arrays and strings longer than N (ros2 default 128)')
-    e.add_argument('--ns', default='', metavar='NAME', help='namespace of the graph')
+    add_namespace_arg(e)
     e.add_argument('--json', action='store_true',
                    help='one JSON object per message (per second with --rate)')
     e.set_defaults(func=run_echo)
@@ -63,8 +64,7 @@ def register(sub) -> None:
                    help='measure every rate for S seconds')
     t.add_argument('--wait', type=float, default=3.0, metavar='S',
                    help='discovery time before listing (default 3)')
-    t.add_argument('--ns', default='', metavar='NAME',
-                   help='only topics under this namespace')
+    add_namespace_arg(t, 'only topics under this namespace')
     t.add_argument('--json', action='store_true')
     t.set_defaults(func=run_topics)
 
