@@ -12,7 +12,8 @@ choices of ``slungload fly/evaluate/bench``, core/factory.py and the estimator n
 __all__ = ['NODES', 'GRAPH_ORDER', 'CONTROLLER_KINDS', 'controller_kinds']
 
 #: Start order of the graph (``slungload fly``, scripts/start_graph.sh): the world first, so
-#: that the bridges find their peers. The recorder is started on demand, teleop by hand.
+#: that the bridges find their peers. The recorder is started on demand, teleop and viz by
+#: hand.
 GRAPH_ORDER = ('sim', 'mocap_bridge', 'drone_bridge', 'estimator', 'controller', 'mission')
 
 #: (executable = node name = parameter section, module under ``slungload_ros.nodes`` whose
@@ -29,6 +30,7 @@ _NODE_TABLE = (
     ('mission', 'mission_node', 'mission supervisor: flight plan, geofence, arming and landing'),
     ('recorder', 'recorder_node', 'bag recorder of the graph topics'),
     ('teleop', 'teleop', 'keyboard teleoperation of the mission'),
+    ('viz', 'viz_node', 'RViz / Foxglove markers and paths of the vehicle'),
 )
 
 #: Executable -> ``entry`` (where its ``main()`` is), ``graph`` (whether it is in
