@@ -318,7 +318,7 @@ def read_yaml_mapping(path: str, where: Optional[str] = None, what: str = 'param
                       keys: str = 'node names') -> Dict[str, Any]:
     """The top-level mapping of the YAML file ``path`` ({} for an empty file).
 
-    The one reader of the package's YAML inputs (parameter files, ``slungload fly --plan``).
+    What reads the YAML files a user hands in (parameter files, ``slungload fly --plan``).
 
     Args:
         path: The file.
