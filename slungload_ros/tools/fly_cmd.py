@@ -56,12 +56,11 @@ import time
 from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
-import yaml
 
 from ..core.errors import ParameterError, SlungLoadError
 from ..core.metrics import percentiles
 from ..core.registry import controller_kinds
-from .common import emit_json, parse_set
+from .common import add_namespace_arg, emit_json, parse_set
 from ..io.scheduling import process_scheduling
 from .graph import (Graph, GraphError, config_files, graph_specs, node_parameters,
                     port_offset_overrides)
@@ -102,7 +101,7 @@ def add_flight_arguments(p) -> None:
     p.add_argument('--plan', metavar='FILE', default=None,
                    help='YAML with plan.* keys (waypoints_m, dwell_s, ...), either bare or '
                    'as a ROS 2 parameter file')
-    p.add_argument('--ns', metavar='NAME', default='', help='ROS namespace of the vehicle')
+    add_namespace_arg(p, 'ROS namespace of the vehicle')
     p.add_argument('--set', action='append', default=[], metavar='KEY=VALUE',
                    help='parameter for every node but the simulator (YAML value); repeatable')
     p.add_argument('--sim-set', action='append', default=[], metavar='KEY=VALUE',
@@ -157,14 +156,9 @@ def load_plan_file(path: str) -> Dict[str, object]:
     Raises:
         ParameterError: If the file cannot be read or holds no plan keys.
     """
-    try:
-        with open(path) as fh:
-            doc = yaml.safe_load(fh) or {}
-    except (OSError, yaml.YAMLError) as exc:
-        raise ParameterError(f'--plan {path}: {exc}') from None
-    if not isinstance(doc, dict):
-        raise ParameterError(f'--plan {path}: expected a mapping')
-    from ..core.params import flatten
+    from ..params.schema import flatten, read_yaml_mapping
+    doc = read_yaml_mapping(path, where=f'--plan {path}', what='plan file',
+                            keys='plan keys or node names')
     if any(isinstance(v, dict) and 'ros__parameters' in v for v in doc.values()):
         flat = {}
         for v in doc.values():
