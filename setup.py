@@ -32,7 +32,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/config', glob('config/*.yaml') + glob('config/*.csv')),
+        ('share/' + package_name + '/config',
+         glob('config/*.yaml') + glob('config/*.csv') + glob('config/*.xml')),
         ('share/' + package_name + '/msg_docs', glob('msg_docs/*.md')),
         ('share/' + package_name + '/scripts', glob('scripts/*.sh')),
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),

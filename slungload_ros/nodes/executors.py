@@ -27,6 +27,7 @@ from rclpy.executors import (ConditionReachedException, Executor, ExternalShutdo
                              MultiThreadedExecutor, ShutdownException, TimeoutException)
 
 from ..core.errors import ParameterError, SlungLoadError
+from ..io.dds_transport import apply_graph_dds_environment
 from ..io.scheduling import SchedulingRequest, SchedulingResult, apply_scheduling
 from ..params.schema import load_schema
 from .params import descriptor, set_command_line
@@ -216,6 +217,8 @@ def run_node(name: str, make_node: Callable[[], 'rclpy.node.Node'],
     """
     tune_interpreter()
     set_command_line(args)
+    # Before the participant exists: no shared memory (io/dds_transport.py).
+    apply_graph_dds_environment()
     rclpy.init(args=args)
     node = None
     executor = None

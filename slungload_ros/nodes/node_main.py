@@ -15,6 +15,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
 from ..core.errors import SlungLoadError
+from ..io.dds_transport import apply_graph_dds_environment
 from .executors import configure_scheduling
 
 __all__ = ['StopSignals', 'run_stoppable', 'ERROR_EXIT_STATUS']
@@ -64,6 +65,7 @@ def run_stoppable(make_node: Callable[[], 'rclpy.node.Node'],
             :class:`SlungLoadError` while building the node is one line on stderr and exit
             status :data:`ERROR_EXIT_STATUS`, not a traceback.
     """
+    apply_graph_dds_environment()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = StopSignals()
     node = None

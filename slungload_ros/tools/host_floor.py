@@ -159,6 +159,8 @@ def relay_main(argv: Optional[Sequence[str]] = None) -> int:
     from sensor_msgs.msg import JointState
     from ..nodes.qos import STREAM
 
+    from ..io.dds_transport import apply_graph_dds_environment
+    apply_graph_dds_environment()        # the transport the graph's chain uses
     rclpy.init()
     node = rclpy.create_node(f'host_floor_{RELAY_ROLES[index]}', namespace=prefix)
     line = _schedule(policy, priority)
