@@ -166,6 +166,24 @@ def check_bag(summary, log_dir, tmp_path):
     assert 'delivery error' in report and 'max swing during transport' in report
 
 
+def test_participants_joining_the_flight_never_land_it(tmp_path):
+    """20 short-lived participants, a node and a service call each as a ros2 command has,
+    join the graph and leave it while the vehicle flies: the mission flies on, the chain
+    sees no link loss, and every participant got its answer."""
+    proc, _, log_dir = fly(tmp_path, '--churn', '20', '--churn-interval', '0.5',
+                           '--no-record', timeout=400.0)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    summary = json.loads(proc.stdout)
+    assert summary['success'] is True and summary['states_visited'] == EXPECTED_STATES
+    churn = summary['churn']
+    assert churn['participants'] == 20 and churn['failed'] == 0, churn
+    for name in ('mission', 'controller', 'drone_bridge'):
+        log = (log_dir / f'{name}.log').read_text()
+        for sign in ('link loss', 'measurement chain lost', 'stopped commanding',
+                     'no control/attitude_thrust'):
+            assert sign not in log, f'{name}: {sign}'
+
+
 def test_a_bad_value_is_refused_before_anything_starts(tmp_path):
     proc, elapsed, log_dir = fly(tmp_path, '--sim-set', 'sim.rate_hz=-5.0', timeout=60.0)
     assert proc.returncode == 2 and proc.stdout == ''
