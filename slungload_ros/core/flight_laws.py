@@ -21,6 +21,7 @@ import numpy as np
 from .commands import Command, Reference
 from .errors import ParameterError, ShapeError
 from .estimator import StateEstimate
+from ..params.config import schema_defaults, schema_values
 from .params import VehicleParams, checked_float
 
 __all__ = ['HoverGains', 'LandingParams', 'AltitudeLoop', 'LateralHold', 'HoverController',
@@ -40,6 +41,7 @@ def _num(p: dict, key: str, default: float, lo: float = None, strict: bool = Fal
 
 
 @dataclass(frozen=True)
+@schema_defaults('hover_law.', keys={'climb_rate_mps': 'flight.takeoff_rate_mps'})
 class HoverGains:
     """Gains of the take-off / hover law (and of the landing law, which reuses them).
 
@@ -56,32 +58,22 @@ class HoverGains:
         climb_rate_mps: Rate at which the altitude set point moves to the reference [m/s].
     """
 
-    kp_z: float = 4.0
-    ki_z: float = 1.0
-    kd_z: float = 3.0
-    i_limit_n: float = 1.0
-    kp_xy: float = 0.1
-    kd_xy: float = 0.15
-    k_swing_rate: float = 0.05
-    k_swing_angle: float = 0.2
-    max_angle_rad: float = 0.0872664626
-    climb_rate_mps: float = 0.3
+    kp_z: float
+    ki_z: float
+    kd_z: float
+    i_limit_n: float
+    kp_xy: float
+    kd_xy: float
+    k_swing_rate: float
+    k_swing_angle: float
+    max_angle_rad: float
+    climb_rate_mps: float
 
     @classmethod
     def from_params(cls, p: dict) -> 'HoverGains':
-        """From ``hover_law.*`` and ``flight.takeoff_rate_mps``."""
-        return cls(kp_z=_num(p, 'hover_law.kp_z', cls.kp_z, 0.0, True),
-                   ki_z=_num(p, 'hover_law.ki_z', cls.ki_z, 0.0),
-                   kd_z=_num(p, 'hover_law.kd_z', cls.kd_z, 0.0, True),
-                   i_limit_n=_num(p, 'hover_law.i_limit_n', cls.i_limit_n, 0.0),
-                   kp_xy=_num(p, 'hover_law.kp_xy', cls.kp_xy, 0.0),
-                   kd_xy=_num(p, 'hover_law.kd_xy', cls.kd_xy, 0.0),
-                   k_swing_rate=_num(p, 'hover_law.k_swing_rate', cls.k_swing_rate),
-                   k_swing_angle=_num(p, 'hover_law.k_swing_angle', cls.k_swing_angle),
-                   max_angle_rad=_num(p, 'hover_law.max_angle_rad', cls.max_angle_rad, 0.0,
-                                      True),
-                   climb_rate_mps=_num(p, 'flight.takeoff_rate_mps', cls.climb_rate_mps, 0.0,
-                                       True))
+        """From ``hover_law.*`` and ``flight.takeoff_rate_mps`` (schema ranges; missing keys
+        take the schema defaults)."""
+        return cls(**schema_values(cls, p))
 
 
 @dataclass(frozen=True)

@@ -10,6 +10,8 @@ from typing import Dict, Iterable
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
+from ..params.config import schema_defaults, schema_values
+
 __all__ = ['OK', 'WARN', 'ERROR', 'DiagnosticThresholds', 'rate_level',
            'ratio_level', 'above_level', 'worst', 'make_status', 'make_array', 'level_name']
 
@@ -25,29 +27,26 @@ def level_name(level) -> str:
 
 
 @dataclass(frozen=True)
+@schema_defaults('diagnostics.')
 class DiagnosticThresholds:
-    """OK/WARN/ERROR limits (``diagnostics.*``)."""
+    """OK/WARN/ERROR limits (``diagnostics.*``; defaults and ranges from the schema)."""
 
-    period_s: float = 1.0
-    rate_warn_ratio: float = 0.8
-    rate_error_ratio: float = 0.5
-    rejected_warn_ratio: float = 0.0
-    rejected_error_ratio: float = 0.1
-    nis_warn: float = 3.0
-    nis_error: float = 10.0
-    solver_warn_ms: float = 5.0
-    solver_error_ms: float = 8.0
-    fallback_warn_ratio: float = 0.0
-    fallback_error_ratio: float = 0.1
+    period_s: float
+    rate_warn_ratio: float
+    rate_error_ratio: float
+    rejected_warn_ratio: float
+    rejected_error_ratio: float
+    nis_warn: float
+    nis_error: float
+    solver_warn_ms: float
+    solver_error_ms: float
+    fallback_warn_ratio: float
+    fallback_error_ratio: float
 
     @classmethod
     def from_params(cls, p: dict) -> 'DiagnosticThresholds':
-        kw = {}
-        for f in cls.__dataclass_fields__:
-            key = f'diagnostics.{f}'
-            if key in p:
-                kw[f] = float(p[key])
-        return cls(**kw)
+        """From the ``diagnostics.*`` keys ``p`` holds (the others: schema defaults)."""
+        return cls(**schema_values(cls, p))
 
 
 def rate_level(measured: float, expected: float, th: DiagnosticThresholds):

@@ -11,7 +11,7 @@ from typing import Any, Callable, Dict, Mapping, Optional, TypeVar
 
 from .schema import load_schema
 
-__all__ = ['schema_defaults', 'schema_kwargs']
+__all__ = ['schema_defaults', 'schema_kwargs', 'schema_values']
 
 T = TypeVar('T')
 
@@ -59,6 +59,22 @@ def schema_kwargs(cls, values: Mapping[str, Any]) -> Dict[str, Any]:
             in, e.g. by :func:`~slungload_ros.params.schema.resolve`).
     """
     return {name: _immutable(values[key]) for name, key in cls._SCHEMA_KEYS.items()}
+
+
+def schema_values(cls, p: Mapping[str, Any]) -> Dict[str, Any]:
+    """``{field: value}`` for each schema field of ``cls`` from flat parameters ``p``.
+
+    A key ``p`` holds is checked by its schema declaration (type, range, choices); a key it
+    lacks takes the schema default. Unlike :func:`schema_kwargs`, ``p`` may be partial (a
+    test, or a caller holding only some keys).
+
+    Raises:
+        ParameterError: A value of the wrong type, out of range or not one of the choices,
+            naming its key.
+    """
+    defs = load_schema().defs
+    return {name: _immutable(defs[key].check(p[key]) if key in p else defs[key].default)
+            for name, key in cls._SCHEMA_KEYS.items()}
 
 
 def _immutable(value: Any) -> Any:
