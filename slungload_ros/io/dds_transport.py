@@ -38,6 +38,19 @@ _USER_CHOICES = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FIL
                  'FASTDDS_BUILTIN_TRANSPORTS')
 
 
+def _range(env: Mapping[str, str]) -> Optional[str]:
+    """The discovery range the graph's choice follows, or None where it leaves things alone
+    (another RMW, or a Fast DDS choice of the user's own)."""
+    if env.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp') != 'rmw_fastrtps_cpp':
+        return None
+    if any(env.get(k) for k in _USER_CHOICES):
+        return None
+    rng = env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', '').strip().upper()
+    if not rng and env.get('ROS_LOCALHOST_ONLY') == '1':
+        rng = 'LOCALHOST'
+    return rng
+
+
 def graph_dds_environment(env: Mapping[str, str], config_dir: str) -> Dict[str, str]:
     """The variables to set in a graph process before ``rclpy.init`` (module docstring).
 
@@ -48,13 +61,7 @@ def graph_dds_environment(env: Mapping[str, str], config_dir: str) -> Dict[str, 
     Returns:
         Variable -> value; empty when nothing changes.
     """
-    if env.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp') != 'rmw_fastrtps_cpp':
-        return {}
-    if any(env.get(k) for k in _USER_CHOICES):
-        return {}
-    rng = env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', '').strip().upper()
-    if not rng and env.get('ROS_LOCALHOST_ONLY') == '1':
-        rng = 'LOCALHOST'
+    rng = _range(env)
     if rng == 'LOCALHOST':
         profile = os.path.join(config_dir, LOOPBACK_PROFILE)
         if not os.path.isfile(profile):
@@ -77,9 +84,7 @@ def apply_graph_dds_environment(env: Optional[MutableMapping[str, str]] = None
     env = os.environ if env is None else env
     config_dir = default_config_dir()
     changes = graph_dds_environment(env, config_dir)
-    if (not changes and env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', '').upper() == 'LOCALHOST'
-            and not any(env.get(k) for k in _USER_CHOICES)
-            and env.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp') == 'rmw_fastrtps_cpp'):
+    if not changes and _range(env) == 'LOCALHOST':
         # Before rclpy.init there is no ROS logger yet.
         print(f'dds: {LOOPBACK_PROFILE} is not in {config_dir}: this process uses Fast '
               'DDS shared memory, and a participant that joins slowly can hold up its '

@@ -60,6 +60,8 @@ class VizNode(Node):
         self.target = None
         self.mission_state = ''
         self.fence_known = False
+        #: Paths changed since they were last published.
+        self._dirty = set()
         self.create_subscription(PoseStamped, 'mocap/quad/pose',
                                  lambda m: setattr(self, 'quad', m), STREAM)
         self.create_subscription(PoseStamped, 'mocap/load/pose',
@@ -90,8 +92,9 @@ class VizNode(Node):
     def _on_state(self, msg: String) -> None:
         # A new flight draws a new path.
         if msg.data == 'Hover' and self.mission_state in ('Off', 'Idle', ''):
-            for trail in self.trails.values():
+            for name, trail in self.trails.items():
                 trail.clear()
+                self._dirty.add(name)
         self.mission_state = msg.data
 
     def _ask_fence(self) -> None:
@@ -119,10 +122,10 @@ class VizNode(Node):
         now = self.get_clock().now()
         stamp = now.to_msg()
         quad = _position(self.quad)
-        if quad is not None:
-            self.trails['flown'].add(now.nanoseconds * 1e-9, quad)
-        if self.set_point is not None:
-            self.trails['reference'].add(now.nanoseconds * 1e-9, self.set_point)
+        t = now.nanoseconds * 1e-9
+        for name, point in (('flown', quad), ('reference', self.set_point)):
+            if point is not None and self.trails[name].add(t, point):
+                self._dirty.add(name)
         orientation = None
         if self.quad is not None:
             o = self.quad.pose.orientation
@@ -130,16 +133,19 @@ class VizNode(Node):
         prims = self.scene.primitives(quad, orientation, _position(self.load), self.set_point,
                                       self.target)
         self.pub_markers.publish(MarkerArray(markers=[self._marker(x, stamp) for x in prims]))
-        for name, trail in self.trails.items():
+        # A latched path is sent again only when it changed: at 10 Hz a 3000-point path
+        # rebuilt every tick would be most of this node's work.
+        for name in sorted(self._dirty):
             path = Path()
             path.header.stamp, path.header.frame_id = stamp, self.world
-            for t, pt in trail.points:
+            for t, pt in self.trails[name].points:
                 ps = PoseStamped()
                 ps.header.stamp, ps.header.frame_id = time_from_ns(int(t * 1e9)), self.world
                 ps.pose.position.x, ps.pose.position.y, ps.pose.position.z = pt
                 ps.pose.orientation.w = 1.0
                 path.poses.append(ps)
             self.pub_paths[name].publish(path)
+        self._dirty.clear()
 
     def _marker(self, prim: Primitive, stamp) -> Marker:
         m = Marker()

@@ -81,8 +81,8 @@ def run_churn(participants: int, interval_s: float, node_name: str = 'mission',
     Args:
         participants: How many, >= 1.
         interval_s: Between two starts [s], >= 0.
-        node_name: Node whose parameters each asks for (a relative name resolves in the
-            participant's namespace, ``ROS_NAMESPACE`` of ``env``).
+        node_name: Node whose parameters each asks for (absolute, ``/uav1/mission``, for a
+            vehicle in a namespace; the participants' own nodes have none).
         timeout_s: Each participant's limit for discovery and for the call [s], > 0.
         env: Environment of the participants (ROS_DOMAIN_ID, ...); None: this process's.
         progress: Called with (started, participants) after each start.

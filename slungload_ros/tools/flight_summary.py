@@ -93,15 +93,14 @@ def summarise_flight(rec: FlightRecord, waypoints: np.ndarray, tolerance_m: floa
         residual = round(math.degrees(sample[2]), 3)
     takeoff_t = next((t for t, e in rec.events if e == 'takeoff'), None)
     land_t = next((t for t, e in rec.events if e == 'land'), math.inf)
-    if takeoff_t is not None:
-        cmds = [t for t in rec.command_times if takeoff_t <= t <= land_t]
-    else:
-        cmds = []
-    periods = np.diff(cmds) if len(cmds) > 1 else []
-    ests = [t for t in rec.estimate_times if takeoff_t <= t <= land_t] if cmds else []
-    # Both timing figures cover the flight, take-off call to land call: before it the
+    # The timing figures cover the flight, take-off call to land call: before it the
     # graph's processes may still be starting (imports, MPC set-up) on the same cores.
     lo, hi = (takeoff_t, land_t) if takeoff_t is not None else (-math.inf, math.inf)
+
+    def gaps(times):
+        # Publish-time gaps need a take-off to start from; without one there are none.
+        sel = [t for t in times if lo <= t <= hi] if takeoff_t is not None else []
+        return np.diff(sel) if len(sel) > 1 else []
     latencies = [lat for t, lat in (rec.sim_latency_s or rec.latency_s) if lo <= t <= hi]
     return {
         'success': bool(success),
@@ -110,8 +109,8 @@ def summarise_flight(rec: FlightRecord, waypoints: np.ndarray, tolerance_m: floa
         'max_swing_transport_deg': max_swing,
         'residual_swing_deg': residual,
         'latency_ms': _percentiles_ms(latencies),
-        'control_period_ms': _percentiles_ms(periods),
-        'estimate_period_ms': _percentiles_ms(np.diff(ests) if len(ests) > 1 else []),
+        'control_period_ms': _percentiles_ms(gaps(rec.command_times)),
+        'estimate_period_ms': _percentiles_ms(gaps(rec.estimate_times)),
         'mocap_period_ms': _percentiles_ms(mocap_periods(rec.mocap_frames, lo, hi)),
         'fallbacks': rec.fallbacks_total,
         'touchdown_speed_mps': touchdown_speed(rec, land_t),
