@@ -62,18 +62,26 @@ latest() { sed -n 's/^data: *//p' "$WORK/$1" 2> /dev/null | tail -n 1 | tr -d "'
 # A value of the mission's /diagnostics status "<ns>/mission: state" (published every
 # diagnostics.period_s, 1 s): last_landing_reason (why it landed on its own) or last_off_reason
 # (why it went Off on its own: a disarm, or the vehicle leaving offboard control).
+# A new participant may take seconds to discover the mission on a loaded station (one echo
+# of 3 s saw no mission status in CI), so up to three echoes are tried, stopping at the first
+# that holds the key; an empty answer still says "see the mission log".
 state_value() {
-  local key="$1" out
-  if command -v ros2 > /dev/null 2>&1; then
-    out="$(timeout 4 ros2 topic echo --full-length /diagnostics diagnostic_msgs/msg/DiagnosticArray 2> /dev/null || true)"
-  else
-    out="$(slungload echo /diagnostics --duration 3 --truncate-length 0 2> /dev/null || true)"
-  fi
-  printf '%s\n' "$out" | awk -v want="$NS/mission: state" -v key="$key" '
-    /^ *(- )?name:/ { v = $0; sub(/^ *(- )?name: */, "", v); gsub(/^['"'"'"]|['"'"'"]$/, "", v); cur = v }
-    cur == want && $0 ~ ("key: *" key) { grab = 1; next }
-    grab && /value:/ { v = $0; sub(/^ *value: */, "", v); gsub(/^['"'"'"]|['"'"'"]$/, "", v); reason = v; grab = 0 }
-    END { if (reason != "") print reason }'
+  local key="$1" out reason attempt
+  for attempt in 1 2 3; do
+    if command -v ros2 > /dev/null 2>&1; then
+      out="$(timeout 4 ros2 topic echo --full-length /diagnostics diagnostic_msgs/msg/DiagnosticArray 2> /dev/null || true)"
+    else
+      out="$(slungload echo /diagnostics --duration 4 --truncate-length 0 2> /dev/null || true)"
+    fi
+    reason="$(printf '%s\n' "$out" | awk -v want="$NS/mission: state" -v key="$key" '
+      /^ *(- )?name:/ { v = $0; sub(/^ *(- )?name: */, "", v); gsub(/^['"'"'"]|['"'"'"]$/, "", v); cur = v }
+      cur == want && $0 ~ ("key: *" key) { grab = 1; next }
+      grab && /value:/ { v = $0; sub(/^ *value: */, "", v); gsub(/^['"'"'"]|['"'"'"]$/, "", v); reason = v; grab = 0 }
+      END { if (reason != "") print reason }')"
+    if [ -n "$reason" ]; then
+      printf '%s\n' "$reason"; return 0
+    fi
+  done
 }
 watch state
 watch phase
