@@ -62,3 +62,20 @@ def test_a_refusal_fails_even_if_the_state_looks_right():
     probe = FakeProbe((False, 'geofence: goal outside'), 'Hover')
     with pytest.raises(fly_cmd._FlightFailed, match='refused: geofence'):
         fly_cmd._step(FakeGraph(), probe, FakeProgress(), 'takeoff', 'Hover', 1.0)
+
+
+@pytest.mark.parametrize('delivery, touchdown, words', [
+    (None, 0.3, 'delivery error was not measured'),
+    (0.25, 0.3, 'delivered 0.250 m'),
+    (0.002, None, 'touchdown was not measured'),
+])
+def test_a_figure_the_record_cannot_give_fails_the_flight(delivery, touchdown, words):
+    # A hole in the probe's record once let a flight succeed with a delivery it never saw.
+    summary = {'delivery_error_m': delivery, 'touchdown_speed_mps': touchdown}
+    why = fly_cmd.unmeasured_figure(summary, 0.1)
+    assert why is not None and words in why
+
+
+def test_measured_figures_within_the_tolerance_pass():
+    summary = {'delivery_error_m': 0.002, 'touchdown_speed_mps': 0.4}
+    assert fly_cmd.unmeasured_figure(summary, 0.1) is None

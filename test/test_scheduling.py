@@ -153,3 +153,31 @@ def test_the_shipped_plan_ranks_the_chain_above_the_sim_above_the_mission_above_
     assert min(r.priority for r in chain) > req['sim'].priority > req['mission'].priority > 0
     assert req['mission'].policy == 'fifo'
     assert req['recorder'].policy == 'other' and req['recorder'].nice > 0
+
+
+_SPAWNER = textwrap.dedent('''
+    import json, subprocess, sys
+    from slungload_ros.io.scheduling import (SchedulingRequest, apply_scheduling,
+                                                describe_thread)
+    result = apply_scheduling(SchedulingRequest('fifo', 11, 0, reset_on_fork=True))
+    child = subprocess.run([sys.executable, '-c', 'import os; from slungload_ros.io.'
+                            'scheduling import describe_thread; print(describe_thread(0))'],
+                           capture_output=True, text=True, check=True)
+    print(json.dumps({'error': result.error, 'self': describe_thread(0),
+                      'child': child.stdout.strip()}))
+''')
+
+
+def test_reset_on_fork_keeps_real_time_from_the_processes_started_afterwards():
+    # fly's probe runs real time; the --churn participants it starts must not inherit it.
+    env = dict(os.environ, PYTHONPATH=_ROOT + os.pathsep + os.environ.get('PYTHONPATH', ''))
+    out = subprocess.run([sys.executable, '-c', _SPAWNER], capture_output=True, text=True,
+                         env=env, timeout=60)
+    assert out.returncode == 0, out.stderr
+    got = json.loads(out.stdout)
+    assert got['child'] == 'other nice 0'
+    if _realtime_permitted(11):
+        assert got['error'] is None
+        assert got['self'] == 'fifo 11'
+    else:
+        assert 'not permitted' in got['error']

@@ -48,11 +48,15 @@ class SchedulingRequest:
         priority: Real-time priority, 1 (lowest) to 99; must be 0 for 'other'.
         nice: Niceness, -20 (most favoured) to 19; used by 'other' (and kept for a fallback
             to 'other' when real time is refused).
+        reset_on_fork: Processes (and threads) this one starts afterwards begin time-shared
+            at nice 0 (``SCHED_RESET_ON_FORK``), for a process that starts others which must
+            not inherit its real-time policy.
     """
 
     policy: str = 'other'
     priority: int = 0
     nice: int = 0
+    reset_on_fork: bool = False
 
     def __post_init__(self):
         if self.policy not in POLICIES:
@@ -123,7 +127,8 @@ def thread_ids(pid: Optional[int] = None) -> List[int]:
 
 def describe_thread(tid: int) -> str:
     """``'fifo 50'`` or ``'other nice 10'`` for a thread or process id (Linux)."""
-    policy = os.sched_getscheduler(tid)
+    # The kernel reports the reset-on-fork flag inside the policy.
+    policy = os.sched_getscheduler(tid) & ~getattr(os, 'SCHED_RESET_ON_FORK', 0)
     names = {getattr(os, c): n for n, c in POLICIES.items() if hasattr(os, c)}
     name = names.get(policy, str(policy))
     if name in _REALTIME:
@@ -200,6 +205,8 @@ def apply_scheduling(request: SchedulingRequest) -> SchedulingResult:
     nice = _apply_nice(request.nice, done, errors)
     if request.policy in _REALTIME:
         const = getattr(os, POLICIES[request.policy])
+        if request.reset_on_fork:
+            const |= getattr(os, 'SCHED_RESET_ON_FORK', 0)
         param = os.sched_param(request.priority)
         done_rt: set = set()
         try:

@@ -42,7 +42,9 @@ Definitions (msg_docs/bridges.md):
 * scheduling: per process, the policy its threads run with once the graph is ready
   (``'fifo 50'``, ``'other nice 10'``; config/scheduling.yaml). A chain process at ``other``
   means the machine refused real time (see its log), and the latency figures depend on the
-  machine's load.
+  machine's load. ``fly`` is this harness: its probe runs real time below every node of the
+  graph (:data:`PROBE_SCHEDULING`) so that a busy station does not leave holes in its record,
+  and the processes it starts afterwards (``--churn``) begin time-shared.
 """
 
 import json
@@ -60,7 +62,7 @@ import numpy as np
 from ..core.errors import ParameterError, SlungLoadError
 from ..core.registry import controller_kinds
 from .common import add_namespace_arg, emit_json, parse_set
-from ..io.scheduling import process_scheduling
+from ..io.scheduling import SchedulingRequest, apply_scheduling, process_scheduling
 from .graph import (Graph, GraphError, config_files, graph_specs, node_parameters,
                     port_offset_overrides)
 from .flight_probe import FlightProbe as _Probe
@@ -187,6 +189,13 @@ def delivery_index(waypoints: np.ndarray, index: Optional[int] = None) -> int:
         return index % n
     d = np.linalg.norm(waypoints - waypoints[0], axis=1)
     return int(np.argmax(d)) if n > 1 else 0
+
+
+#: The harness's probe: real time, so that time-shared work on a busy station (four busy
+#: loops, twenty ``ros2`` processes starting) does not starve the thread that records the
+#: flight, and below the mission (30 in config/scheduling.yaml) and the rest of the graph so
+#: that the record never delays what it measures.
+PROBE_SCHEDULING = SchedulingRequest('fifo', 20, 0, reset_on_fork=True)
 
 
 class _FlightFailed(SlungLoadError):
@@ -450,6 +459,11 @@ def _run_graph(args, t0, progress, plan, domain, log_dir, bag, graph, fault=None
             graph.wait_for(lambda: _log_has(rec_log, 'recording to'), args.ready_timeout,
                            'the recorder')
         probe = _Probe(domain, args.ns)
+        if not args.no_realtime:
+            # The probe's threads exist now; what they receive is the whole record.
+            harness = apply_scheduling(PROBE_SCHEDULING)
+            if not harness.ok:
+                progress.phase(f'the probe runs time-shared: {harness.error}')
         progress.phase('waiting for the graph')
         graph.wait_for(lambda: not probe.missing(), args.ready_timeout,
                        'the graph (still missing: see below)')
@@ -463,6 +477,7 @@ def _run_graph(args, t0, progress, plan, domain, log_dir, bag, graph, fault=None
                            'mission/phase')
         # Each node sets its own policy once built (config/scheduling.yaml); by now all are.
         scheduling = {p.name: process_scheduling(p.popen.pid) for p in graph.procs}
+        scheduling['fly'] = process_scheduling(os.getpid())
         if args.churn > 0:
             churn = _start_churn(args, domain)
         in_auto = None
@@ -519,6 +534,10 @@ def _run_graph(args, t0, progress, plan, domain, log_dir, bag, graph, fault=None
     if failure is None and summary['states_visited'] != EXPECTED_STATES and not killed:
         failure = f'states visited {summary["states_visited"]}, expected {EXPECTED_STATES}'
         summary['success'] = False
+    if failure is None and fault is None:
+        failure = unmeasured_figure(summary, plan['tolerance'])
+        if failure is not None:
+            summary['success'] = False
     speed = summary['touchdown_speed_mps']
     if failure is None and speed is not None and speed > args.max_touchdown_speed:
         failure = (f'hard landing: the quadrotor descended at {speed:.2f} m/s after the land '
@@ -542,6 +561,26 @@ def _log_has(path: str, text: str) -> bool:
             return text in fh.read()
     except OSError:
         return False
+
+
+def unmeasured_figure(summary: dict, tolerance_m: float) -> Optional[str]:
+    """Why a flight without a fault fails on its figures (None when they hold).
+
+    A figure the record cannot give fails the flight, because a success is one that was
+    seen: the delivery error (no ground truth at the end of the delivery leg) and the
+    touchdown speed (none after the land call). A delivery farther than ``tolerance_m``
+    (``plan.position_tolerance_m``) from the waypoint fails it too.
+    """
+    err = summary['delivery_error_m']
+    if err is None:
+        return ('the delivery error was not measured: no ground truth at the end of the '
+                "delivery leg in the probe's record")
+    if err > tolerance_m:
+        return (f'delivered {err:.3f} m from the delivery waypoint (more than '
+                f'plan.position_tolerance_m, {tolerance_m:g} m)')
+    if summary['touchdown_speed_mps'] is None:
+        return 'the touchdown was not measured: no ground truth after the land call'
+    return None
 
 
 def _print_summary(s: dict, log_dir: str) -> None:
