@@ -120,3 +120,15 @@ def test_a_bad_rate_exits_non_zero_with_the_reason():
     assert r.returncode != 0
     assert '--rate' in r.stderr
     assert _relays_running() == []
+
+
+def test_each_link_timeout_is_set_against_the_longest_pause_of_the_host():
+    from slungload_ros.tools.host_floor import FRESHNESS_KEYS, freshness_headroom
+    figures = {'timer_period_ms': {'max': 30.0}, 'chain_latency_ms': {'max': 12.0}}
+    got = freshness_headroom(config_files(), figures)
+    assert set(got) == set(FRESHNESS_KEYS)
+    # The shipped estimate timeout, 0.3 s, over the 30 ms pause (the larger of the two).
+    assert got['freshness.estimate_timeout_s'] == {'timeout_s': 0.3, 'headroom': 10.0}
+    assert got['freshness.mocap_timeout_s']['headroom'] == pytest.approx(500 / 30, abs=0.01)
+    empty = {'timer_period_ms': {'max': None}, 'chain_latency_ms': {'max': None}}
+    assert all(v['headroom'] is None for v in freshness_headroom(config_files(), empty).values())

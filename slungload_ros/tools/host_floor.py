@@ -386,6 +386,36 @@ def floor_from_config(files: Sequence[str], rate_hz: float, seconds: float) -> H
                      sim_policy=sim.policy, sim_priority=sim.priority)
 
 
+#: The graph's link timeouts (mission freshness.*) that this host's pauses must stay under.
+FRESHNESS_KEYS = ('freshness.estimate_timeout_s', 'freshness.mocap_timeout_s',
+                  'freshness.attitude_timeout_s', 'freshness.mission_timeout_s',
+                  'freshness.station_stall_s')
+
+
+def freshness_headroom(files: Sequence[str], figures: Dict[str, object]) -> Dict[str, object]:
+    """Each link timeout of the mission against the largest pause this host showed.
+
+    A timeout is what the station promises to keep: no healthy stream may pause for that
+    long. Its headroom is the timeout over the longest pause of the measurement (the
+    larger of the timer period's and the chain round trip's maximum); under 1 the host
+    itself would trip the timeout with no fault.
+
+    Returns:
+        ``{key: {"timeout_s", "headroom"}}`` (headroom None without samples).
+    """
+    from .graph import node_parameters
+    params = node_parameters('mission', files)
+    worst = [figures[k]['max'] for k in ('timer_period_ms', 'chain_latency_ms')
+             if figures[k].get('max') is not None]
+    pause_ms = max(worst) if worst else None
+    out: Dict[str, object] = {}
+    for key in FRESHNESS_KEYS:
+        timeout = float(params[key])
+        out[key] = {'timeout_s': timeout,
+                    'headroom': None if not pause_ms else round(1e3 * timeout / pause_ms, 2)}
+    return out
+
+
 def plot_floor(samples: TimingSamples, figures: Dict[str, object], path: str) -> str:
     """Two cumulative distributions (timer period, chain latency) with the fly targets."""
     from .plots import _mpl
@@ -431,6 +461,7 @@ def run_host(args) -> int:
     floor = floor_from_config(files, args.rate, seconds)
     bar = Progress(f'host floor, {seconds:g} s at {args.rate:g} Hz', enabled=not args.json)
     figures, samples = measure_floor(floor, bar)
+    figures['freshness'] = freshness_headroom(files, figures)
     if args.plot:
         figures['plot'] = plot_floor(samples, figures, args.plot)
     if args.json:
@@ -451,6 +482,10 @@ def run_host(args) -> int:
           f'malformed {figures["malformed"]}')
     for role, line in figures['scheduling'].items():
         print(f'  {role}: {line}')
+    print('  the link timeouts (config/mission.yaml) over the largest pause here:')
+    for key, f in figures['freshness'].items():
+        head = '-' if f['headroom'] is None else f'{f["headroom"]:g} x'
+        print(f'    {key:30s} {f["timeout_s"]:5.2f} s  {head}')
     if 'plot' in figures:
         print(f'  plot: {figures["plot"]}')
     return 0
