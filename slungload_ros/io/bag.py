@@ -24,7 +24,7 @@ from ..core.errors import SlungLoadError
 __all__ = ['BagError', 'QosSpec', 'TopicSpec', 'BagWriter', 'TopicSummary', 'BagInfo',
            'STORAGES', 'QOS_NAMES', 'BAG_VERSION', 'normalize_type', 'parse_topic_spec',
            'jazzy_typestore', 'known_type', 'read_bag', 'bag_info', 'format_bag_info',
-           'qos_to_dict', 'Messages']
+           'qos_to_dict', 'Messages', 'message_times']
 
 #: Storage plugins, as ``ros2 bag record -s`` names them; mcap is the Jazzy default.
 STORAGES = ('mcap', 'sqlite3')
@@ -265,6 +265,29 @@ class BagWriter:
 
 
 Messages = Dict[str, List[Tuple[int, object]]]
+
+
+def message_times(path: str) -> Dict[str, List[int]]:
+    """The receive times [ns since epoch] of every message of a bag, per topic, undecoded.
+
+    For counts and rates (``slungload bench graph``), where decoding each message would cost
+    more than the figure is worth.
+
+    Raises:
+        BagError: Not a readable bag.
+    """
+    from rosbags.highlevel import AnyReader, AnyReaderError
+    from pathlib import Path
+    out: Dict[str, List[int]] = {}
+    try:
+        with AnyReader([Path(path)], default_typestore=jazzy_typestore()) as reader:
+            for c in reader.connections:
+                out.setdefault(c.topic, [])
+            for conn, t_ns, _raw in reader.messages(connections=reader.connections):
+                out[conn.topic].append(int(t_ns))
+    except (AnyReaderError, OSError, ValueError, KeyError) as exc:
+        raise BagError(f'{path}: cannot read bag: {exc}') from exc
+    return out
 
 
 def read_bag(path: str, topics: Optional[Iterable[str]] = None) -> Messages:

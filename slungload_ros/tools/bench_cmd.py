@@ -1,4 +1,5 @@
-"""`slungload bench solver`: ProxSuite beside OSQP and DAQP on the QPs of a real closed loop.
+"""`slungload bench solver`: ProxSuite beside OSQP and DAQP on the QPs of a real closed loop
+(`bench host` is tools/host_floor.py, `bench graph` tools/bench_graph.py).
 
 Each horizon runs the step scenario in closed loop with the configured MPC (MPC-du by default)
 and keeps every QP it solved. The identical sequence is then replayed on each solver, warm
@@ -18,7 +19,7 @@ from ..core.mpc import CondensedQP
 from ..core.params import SolverParams, VehicleParams
 from ..core.registry import controller_kinds
 from ..sim.offline import run_closed_loop, step_scenario
-from .common import add_config_args, emit_json, load_config
+from .common import add_config_args, add_namespace_arg, emit_json, load_config
 from .progress import Progress
 
 __all__ = ['register', 'record_qps', 'time_solvers']
@@ -29,16 +30,26 @@ _BIG = 1e20
 def register(sub) -> None:
     p = sub.add_parser('bench', help='benchmarks that print figures',
                        description='solver: ProxSuite, OSQP and DAQP on closed-loop QPs. '
-                       'host: the timing floor of this machine (the graph\'s hops, no work).')
-    p.add_argument('what', choices=('solver', 'host'))
+                       'host: the timing floor of this machine (the graph\'s hops, no work). '
+                       'graph: a simulated flight\'s latency and each node\'s CPU, wake-ups '
+                       'and messages over Auto, between two host floors.')
+    p.add_argument('what', choices=('solver', 'host', 'graph'))
     p.add_argument('--horizons', default='10,20,40,80')
     p.add_argument('--controller', choices=controller_kinds(predictive=True), default=None)
     p.add_argument('--seconds', type=float, default=None,
-                   help='solver: closed-loop run per horizon (10); host: measurement (30)')
+                   help='solver: closed-loop run per horizon (10); host: measurement (30); '
+                   'graph: each host floor (10)')
     p.add_argument('--rate', type=float, default=100.0, help='host: send rate [Hz]')
     p.add_argument('--plot', default=None, metavar='PNG', help='host: plot the distributions')
     p.add_argument('--solvers', default='proxsuite,osqp,daqp')
     p.add_argument('--json', action='store_true')
+    p.add_argument('--domain-id', type=int, default=None, metavar='ID',
+                   help='graph: ROS_DOMAIN_ID of the flight (default: $ROS_DOMAIN_ID or 0)')
+    p.add_argument('--port-offset', type=int, default=0, metavar='N',
+                   help='graph: move the flight\'s MAVLink and NatNet ports by N')
+    p.add_argument('--plan', metavar='FILE', default=None,
+                   help='graph: fly this plan instead of config/mission.yaml\'s (as fly --plan)')
+    add_namespace_arg(p)
     add_config_args(p)
     p.set_defaults(func=run)
 
@@ -130,6 +141,9 @@ def run(args) -> int:
     if args.what == 'host':
         from .host_floor import run_host
         return run_host(args)
+    if args.what == 'graph':
+        from .bench_graph import run as run_graph
+        return run_graph(args)
     if args.seconds is None:
         args.seconds = 10.0
     p = load_config(args)

@@ -287,15 +287,22 @@ def _step(graph, probe, progress, event, want_state, timeout_s, want_phase=None,
 
 
 def _fly(graph: Graph, probe: _Probe, progress: Progress, plan: dict, args,
-         in_auto=None) -> None:
+         in_auto=None, watch=None) -> None:
     """The flight sequence; ``in_auto()`` runs once Auto began, and returns False to end the
-    flight there (a rehearsed fault that the graph, not the harness, must end)."""
+    flight there (a rehearsed fault that the graph, not the harness, must end).
+
+    ``watch``: an object whose ``auto(graph, probe)`` runs once Auto began and ``done(graph,
+    probe)`` once the plan has finished, before the land call (``slungload bench graph``
+    samples the processes over that window); :func:`run` gives it the summary as well
+    (``flight_summary(summary)``)."""
     waypoints, tol, delivery = plan['waypoints'], plan['tolerance'], plan['delivery']
     t_end = time.monotonic() + args.timeout
     _step(graph, probe, progress, 'init', 'Idle', 15.0, retry_s=args.ready_timeout)
     _step(graph, probe, progress, 'takeoff', 'Hover', plan['takeoff_timeout'] + 15.0,
           'hovering')
     _step(graph, probe, progress, 'automatic', 'Auto', 15.0)
+    if watch is not None:
+        watch.auto(graph, probe)
     if in_auto is not None and not in_auto():
         return
     progress.phase(f'flying the plan ({len(waypoints)} waypoints, delivery at waypoint '
@@ -314,6 +321,8 @@ def _fly(graph: Graph, probe: _Probe, progress: Progress, plan: dict, args,
 
     _wait(graph, probe, plan_done, max(t_end - time.monotonic(), 1.0),
           'the plan to finish (phase holding)', ('Auto',))
+    if watch is not None:
+        watch.done(graph, probe)
     _step(graph, probe, progress, 'land', 'Idle', 15.0)
     _wait(graph, probe, lambda: probe.phase == 'landed', max(t_end - time.monotonic(), 30.0),
           'mission/phase landed', ('Idle',))
@@ -358,11 +367,12 @@ def _plan_info(params: dict, args) -> dict:
             'takeoff_timeout': float(params.get('mission.takeoff_timeout_s', 30.0))}
 
 
-def run(args, fault=None) -> int:
+def run(args, fault=None, watch=None) -> int:
     """Fly; returns 0 when the mission completed, 1 when it failed (reason on stderr).
 
     ``fault``: a :class:`~slungload_ros.tools.fault_cmd.FaultPlan` to apply in Auto (the
     ``slungload fault`` command); the flight is then judged by how the graph handles it.
+    ``watch``: see :func:`_fly`.
     """
     t0 = time.monotonic()
     name = 'fly' if fault is None else 'fault'
@@ -411,7 +421,7 @@ def run(args, fault=None) -> int:
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     graph = Graph(specs, log_dir, env={'ROS_DOMAIN_ID': str(domain)}, launcher=args.launcher)
     with _TerminationSignals():
-        return _run_graph(args, t0, progress, plan, domain, log_dir, bag, graph, fault)
+        return _run_graph(args, t0, progress, plan, domain, log_dir, bag, graph, fault, watch)
 
 
 def _start_churn(args, domain) -> dict:
@@ -446,7 +456,8 @@ def _end_churn(handle: dict) -> dict:
         return {'error': f'slungload churn exited {proc.returncode}: {err.strip()[-300:]}'}
 
 
-def _run_graph(args, t0, progress, plan, domain, log_dir, bag, graph, fault=None) -> int:
+def _run_graph(args, t0, progress, plan, domain, log_dir, bag, graph, fault=None,
+               watch=None) -> int:
     failure = None
     probe = None
     churn = None
@@ -484,7 +495,7 @@ def _run_graph(args, t0, progress, plan, domain, log_dir, bag, graph, fault=None
         if fault is not None:
             from .fault_cmd import apply_fault
             in_auto = lambda: apply_fault(fault, graph, probe, progress, args)  # noqa: E731
-        _fly(graph, probe, progress, plan, args, in_auto)
+        _fly(graph, probe, progress, plan, args, in_auto, watch)
     except GraphError as exc:
         missing = probe.missing() if probe is not None else []
         failure = str(exc) + (f'; still missing: {", ".join(missing)}' if missing else '')
@@ -544,6 +555,8 @@ def _run_graph(args, t0, progress, plan, domain, log_dir, bag, graph, fault=None
                    f'call (limit --max-touchdown-speed {args.max_touchdown_speed:g} m/s); is '
                    'flight.ground_z_m the floor?')
         summary['success'] = False
+    if watch is not None:
+        watch.flight_summary(summary)
     if args.json:
         emit_json(summary)
     else:
