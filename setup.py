@@ -52,7 +52,7 @@ setup(
     ],
     extras_require={
         'test': ['pytest', 'flake8', 'natnetsdk'],
-        'bench': ['osqp', 'daqp'],
+        'bench': ['osqp', 'daqp', 'py-spy'],
     },
     zip_safe=True,
     maintainer='slungload_ros developers',

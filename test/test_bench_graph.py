@@ -14,7 +14,7 @@ import pytest
 
 from slungload_ros.io.bag import BagWriter, QosSpec, jazzy_typestore, message_times
 from slungload_ros.tools.bench_graph import (ProcessSample, node_rates, node_usage,
-                                             sample_process)
+                                             sample_process, top_functions)
 from slungload_ros.tools.graph import free_port_offset
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -101,3 +101,18 @@ def test_bench_graph_reports_every_figure_it_promises(tmp_path):
     assert r['nodes']['estimator']['msgs_in_per_s'] > 100
     assert r['flight']['success'] is True
     assert 0 < r['bag_kept_pct'] <= 100.5
+
+
+def test_top_functions_count_the_samples_of_the_innermost_frame_per_function(tmp_path):
+    raw = tmp_path / 'estimator.txt'
+    raw.write_text('main (a/node.py:10);spin (rclpy/executors.py:300);'
+                   'wait (rclpy/executors.py:700) 60\n'
+                   'main (a/node.py:10);step (core/estimator.py:40);'
+                   'dot (core/estimator.py:41) 30\n'
+                   'main (a/node.py:10);step (core/estimator.py:40);'
+                   'dot (core/estimator.py:45) 10\n'
+                   ' 99\n')
+    got = top_functions(str(raw))
+    assert got['samples'] == 100
+    assert got['top_self'] == [['wait (rclpy/executors.py)', 60.0],
+                               ['dot (core/estimator.py)', 40.0]]

@@ -47,6 +47,9 @@ def register(sub) -> None:
                    help='graph: ROS_DOMAIN_ID of the flight (default: $ROS_DOMAIN_ID or 0)')
     p.add_argument('--port-offset', type=int, default=0, metavar='N',
                    help='graph: move the flight\'s MAVLink and NatNet ports by N')
+    p.add_argument('--profile', metavar='DIR', default=None,
+                   help='graph: also sample every process with py-spy over Auto; raw stacks '
+                   'in DIR')
     p.add_argument('--plan', metavar='FILE', default=None,
                    help='graph: fly this plan instead of config/mission.yaml\'s (as fly --plan)')
     add_namespace_arg(p)

@@ -22,6 +22,18 @@ The latency (the simulator's samples, frame sent to setpoint received) and the c
 the floors: latency p99 minus the floors' p99 (the larger of the two runs), latency p50 over the
 floors' p50, and each node's CPU per message handled.
 
+``--profile DIR`` also samples every process with py-spy (``pip install py-spy``, the
+``bench`` extra) over the same window: ``py-spy record --nonblocking --format raw`` at 100 Hz,
+idle threads left out, so that a function's share of the samples is its share of the
+process's CPU. The samplers are time-shared, ahead of other time-shared work
+(:data:`PROFILER_NICE`). Real time, under or over the mission, seven of them took the CPU
+that the graph needed on two cores: the mission landed (link loss, station stall). On a
+station that the graph already keeps busy they take fewer samples than 100 a second; the
+figures give each process's count.
+The raw stacks stay in DIR (one ``NAME.txt`` per process, for a flame graph or speedscope),
+and the figures give each process's functions with the most samples of their own
+(``profile``).
+
 A benchmark, not a test: its figures depend on the machine; CI runs it short and checks only
 that it reports.
 """
@@ -30,6 +42,9 @@ import argparse
 import contextlib
 import io
 import os
+import shutil
+import signal
+import subprocess
 import sys
 import time
 from dataclasses import dataclass
@@ -39,6 +54,8 @@ from ..core.metrics import percentiles
 
 __all__ = ['ProcessSample', 'sample_process', 'node_usage', 'run_graph_bench', 'run']
 
+#: Niceness of the py-spy samplers: time-shared, ahead of the station's other work.
+PROFILER_NICE = -5
 _TICKS = os.sysconf('SC_CLK_TCK') if hasattr(os, 'sysconf') else 100
 
 
@@ -136,7 +153,9 @@ class _Watch:
     UDP_COUNTERS = {'mocap_bridge': (('frames_total',), ()),
                     'drone_bridge': (('rx_datagrams',), ('tx_setpoints',))}
 
-    def __init__(self, namespace: str):
+    def __init__(self, namespace: str, profile_dir: Optional[str] = None):
+        self.profile_dir = profile_dir
+        self.profilers: Dict[str, subprocess.Popen] = {}
         self.ns = '/' + namespace.strip('/') if namespace.strip('/') else '/'
         self.start: Dict[str, ProcessSample] = {}
         self.end: Dict[str, ProcessSample] = {}
@@ -153,6 +172,8 @@ class _Watch:
             s = sample_process(p.popen.pid)
             if s is not None:
                 self.start[p.name] = s
+        if self.profile_dir:
+            self.profilers = start_profilers(graph.procs, self.profile_dir)
         node = probe.node
         for p in graph.procs:
             try:
@@ -163,6 +184,7 @@ class _Watch:
             self.topics[p.name] = {'out': [t for t, _ in pubs], 'in': [t for t, _ in subs]}
 
     def done(self, graph, probe) -> None:
+        stop_profilers(self.profilers)
         for p in graph.procs:
             s = sample_process(p.popen.pid)
             if s is not None:
@@ -187,6 +209,77 @@ class _Watch:
                 if a is not None and b is not None:
                     out[side] += (b - a) / dt
         return out
+
+
+def py_spy() -> Optional[str]:
+    """The py-spy executable beside this interpreter or on PATH (None without one)."""
+    here = os.path.join(os.path.dirname(sys.executable), 'py-spy')
+    return here if os.access(here, os.X_OK) else shutil.which('py-spy')
+
+
+def start_profilers(procs, out_dir: str) -> Dict[str, subprocess.Popen]:
+    """One ``py-spy record`` per process, writing ``out_dir/NAME.txt`` (raw stacks)."""
+    exe = py_spy()
+    os.makedirs(out_dir, exist_ok=True)
+    out = {}
+    for p in procs:
+        cmd = [exe, 'record', '--pid', str(p.popen.pid), '--rate', '100', '--format', 'raw',
+               '--nonblocking', '--output', os.path.join(out_dir, f'{p.name}.txt')]
+        out[p.name] = subprocess.Popen(cmd, stdout=subprocess.DEVNULL,
+                                       stderr=open(os.path.join(out_dir, f'{p.name}.err'), 'w'),
+                                       preexec_fn=_above_time_sharing)
+    return out
+
+
+def _above_time_sharing() -> None:
+    # Without permission the sampler keeps nice 0, and its figures say less.
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, PROFILER_NICE)
+    except OSError:
+        pass
+
+
+def stop_profilers(profilers: Dict[str, subprocess.Popen], timeout_s: float = 30.0) -> None:
+    """Ctrl-C each py-spy (it then writes its file) and wait for it."""
+    for pr in profilers.values():
+        if pr.poll() is None:
+            pr.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + timeout_s
+    for pr in profilers.values():
+        try:
+            pr.wait(max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            pr.kill()
+            pr.wait()
+
+
+def top_functions(raw_path: str, n: int = 8) -> Dict[str, object]:
+    """The functions with the most samples of their own in a py-spy raw file.
+
+    Each line of the file is a stack, outermost frame first, ``;``-separated, then its
+    sample count; a frame is ``function (file:line)``, which is aggregated per function and
+    file.
+
+    Returns:
+        ``{"samples": total, "top_self": [[function, % of samples], ...]}``.
+    """
+    counts: Dict[str, int] = {}
+    total = 0
+    with open(raw_path) as f:
+        for line in f:
+            stack, _, count = line.rstrip('\n').rpartition(' ')
+            if not stack or not count.isdigit():
+                continue
+            frame = stack.split(';')[-1]
+            name, _, where = frame.partition(' (')
+            where = where.rstrip(')').rsplit(':', 1)[0]
+            where = '/'.join(where.split('/')[-2:])
+            key = f'{name} ({where})' if where else name
+            counts[key] = counts.get(key, 0) + int(count)
+            total += int(count)
+    top = sorted(counts.items(), key=lambda kv: -kv[1])[:n]
+    return {'samples': total,
+            'top_self': [[k, round(100.0 * v / total, 1)] for k, v in top] if total else []}
 
 
 def _topic_rates(times: Dict[str, List[int]], lo: float, hi: float) -> Dict[str, float]:
@@ -266,7 +359,11 @@ def run_graph_bench(args) -> dict:
     seconds = 10.0 if args.seconds is None else args.seconds
     before = _floor(args.rate, seconds, 'before the flight')
     log_dir = tempfile.mkdtemp(prefix='slungload_bench_graph_')
-    watch = _Watch(args.ns)
+    profile = getattr(args, 'profile', None)
+    if profile and py_spy() is None:
+        raise SlungLoadError('bench graph --profile: py-spy is not installed (pip install '
+                             'py-spy, or the bench extra: pip install .[bench])')
+    watch = _Watch(args.ns, profile)
     fargs = _fly_args(args, log_dir)
     print(f'bench graph: flying (logs in {log_dir})', file=sys.stderr, flush=True)
     with contextlib.redirect_stdout(io.StringIO()):
@@ -329,6 +426,9 @@ def run_graph_bench(args) -> dict:
                 latency['p50'] / floor_p50, 2),
         },
         'window_s': round(hi - lo, 2),
+        'profile': {name: top_functions(os.path.join(profile, f'{name}.txt'))
+                    for name in watch.profilers
+                    if os.path.isfile(os.path.join(profile, f'{name}.txt'))} if profile else None,
         'bag_kept_pct': round(100.0 * kept / seen, 1) if seen else None,
         'flight': {k: watch.summary.get(k) for k in ('success', 'delivery_error_m',
                                                      'max_swing_transport_deg')},
@@ -363,6 +463,10 @@ def _print(r: dict) -> None:
     if kept is not None and kept < 99.0:
         print(f'  the bag kept {kept:g} % of the estimates the probe saw: the message rates '
               'above are short by as much (the recorder fell behind)')
+    for name, prof in sorted((r.get('profile') or {}).items()):
+        print(f'  profile {name} ({prof["samples"]} samples at 100 Hz):')
+        for func, pct in prof['top_self'][:5]:
+            print(f'    {pct:5.1f} %  {func}')
     print(f'  flight: {r["flight"]}; logs in {r["log_dir"]}')
 
 

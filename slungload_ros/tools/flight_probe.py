@@ -88,7 +88,7 @@ class FlightProbe:
         from std_msgs.msg import Float64MultiArray, String
         from std_srvs.srv import Trigger
         from ..nodes.polled import POLLED_DEEP, PolledGroup, take_queued
-        from ..nodes.qos import EVENTS, LATCHED
+        from ..nodes.qos import EVENTS, LATCHED, profile
 
         self._rclpy = rclpy
         self._Trigger = Trigger
@@ -105,8 +105,11 @@ class FlightProbe:
         self.telemetry_up = False
         self.seen = {'mocap': False, 'estimate': False, 'truth': False}
         n = self.node
-        n.create_subscription(String, 'mission/state', self._on_state, LATCHED)
-        n.create_subscription(String, 'mission/phase', self._on_phase, LATCHED)
+        # Latched, and deep: a probe that ran late must still see every change (one phase
+        # lost once put the delivery's end at the landing, 1.8 m away).
+        every_change = profile(50, reliable=True, latched=True)
+        n.create_subscription(String, 'mission/state', self._on_state, every_change)
+        n.create_subscription(String, 'mission/phase', self._on_phase, every_change)
         n.create_subscription(DiagnosticStatus, 'drone/status', self._on_status, LATCHED)
         # Absolute: the graph's nodes publish their diagnostics on /diagnostics.
         n.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, EVENTS)
