@@ -5,7 +5,7 @@
 # (`slungload evaluate`, `table`, `bench`): the estimator's and the controller's keys.
 estimator:
   keys: [vehicle., attitude., bounds., rates., thrust_map., estimator., controller.type,
-         controller.discretisation, frames., estimator_node., flight.ground_z_m,
+         controller.discretisation, frames., estimator_node., flight.ground_z_m, load_id.,
          diagnostics.period_s, diagnostics.rate_, diagnostics.rejected_, diagnostics.nis_,
          scheduling.]
   dynamic: [diagnostics.rate_, diagnostics.rejected_, diagnostics.nis_]
