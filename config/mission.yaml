@@ -88,7 +88,6 @@ controller:
       kp_z: 4.0                  # [N/m]
       ki_z: 1.0                  # [N/(m s)]
       kd_z: 3.0                  # [N s/m]
-      i_limit_n: 1.0             # |integral contribution| <= this [N] (anti-windup)
       kp_xy: 0.1                 # tilt per metre of position error [rad/m]
       kd_xy: 0.15                # tilt per m/s of velocity [rad s/m]
       k_swing_rate: 0.05         # swing damping [rad per rad/s]

@@ -107,7 +107,9 @@ def test_hover_integral_removes_a_mass_error_and_cannot_wind_up(params, vehicle)
     ref = Reference(np.array([0.0, 0.0, 1.0]))
     for k in range(6000):
         cmd = law.compute(est(k * TS, stuck), ref)
-    assert abs(law.alt.integral) <= gains.i_limit_n + 1e-12
+    lo, hi = law.alt.limits
+    assert (lo, hi) == (vehicle.f_min - vehicle.f_eq, vehicle.f_max - vehicle.f_eq)
+    assert lo - 1e-12 <= law.alt.integral <= hi + 1e-12
     assert cmd.thrust_n <= vehicle.f_max
     # 10 % heavier quadrotor than the law assumes: the integral takes the difference.
     heavy = SlungLoadModel(vehicle.with_masses(m_q=vehicle.m_q * 1.1))
@@ -115,6 +117,21 @@ def test_hover_integral_removes_a_mass_error_and_cannot_wind_up(params, vehicle)
     x, log = fly(heavy, law.compute, hover_state([0.0, 0.0, 1.0]), 0.0, 30.0, ref)
     assert abs(x[2] - 1.0) < 0.01
     assert law.alt.integral == pytest.approx(0.1 * vehicle.m_q * vehicle.g, rel=0.05)
+
+
+def test_hover_integral_carries_a_load_heavier_than_configured(params, vehicle):
+    # 30 % heavier quadrotor and a 0.15 kg load where 0.045 kg is configured: 2.4 N more
+    # than hover thrust, which a fixed 1 N clamp could not give (the 0.66 m).
+    gains = HoverGains.from_params(params)
+    law = HoverController(vehicle, gains, TS)
+    plant = SlungLoadModel(vehicle.with_masses(m_q=vehicle.m_q * 1.3, m_l=0.15))
+    need = (vehicle.m_q * 0.3 + 0.15 - vehicle.m_l) * vehicle.g
+    assert need > 2.0
+    law.reset(est(0.0, hover_state([0.0, 0.0, 1.0])))
+    ref = Reference(np.array([0.0, 0.0, 1.0]))
+    x, _ = fly(plant, law.compute, hover_state([0.0, 0.0, 1.0]), 0.0, 40.0, ref)
+    assert abs(x[2] - 1.0) < 0.01
+    assert law.alt.integral == pytest.approx(need, rel=0.05)
 
 
 def test_landing_law_descends_at_the_configured_rate_and_touches_down(params, vehicle):

@@ -49,7 +49,6 @@ class HoverGains:
         kp_z: Altitude proportional gain [N/m].
         ki_z: Altitude integral gain [N/(m s)].
         kd_z: Vertical velocity damping [N s/m].
-        i_limit_n: Bound on the integral's thrust contribution |ki_z * I| [N] (anti-windup).
         kp_xy: Position gain [rad/m] (tilt reference per metre of error).
         kd_xy: Velocity damping [rad s/m].
         k_swing_rate: Swing-rate feedback [rad per rad/s].
@@ -61,7 +60,6 @@ class HoverGains:
     kp_z: float
     ki_z: float
     kd_z: float
-    i_limit_n: float
     kp_xy: float
     kd_xy: float
     k_swing_rate: float
@@ -150,8 +148,10 @@ class AltitudeLoop:
     """f = f_eq + kp e + ki I + kd (vz_sp - vz), with conditional integration and a clamp.
 
     The integral only integrates while the output is not saturated in the direction of the
-    error, and its contribution is clamped to ``i_limit_n``, so a long stay on the ground
-    (or against a thrust bound) cannot wind it up.
+    error, and its contribution stays within what the thrust bounds leave around hover
+    thrust, ``[f_min - f_eq, f_max - f_eq]``: it may carry any weight the vehicle can lift
+    (a fixed 1 N left a heavier vehicle with an unknown load 0.3 m low for 30 s), and a long
+    stay on the ground or against a bound cannot wind it up past the thrust range.
     """
 
     def __init__(self, vehicle: VehicleParams, gains: HoverGains):
@@ -159,10 +159,14 @@ class AltitudeLoop:
         self.g = gains
         self.integral = 0.0
 
+    @property
+    def limits(self) -> tuple:
+        """(low, high) of the integral's thrust contribution [N], from the thrust bounds."""
+        return self.v.f_min - self.v.f_eq, self.v.f_max - self.v.f_eq
+
     def reset(self, integral_n: float = 0.0) -> None:
         """Restart with the integral's thrust contribution set to ``integral_n`` [N]."""
-        lim = self.g.i_limit_n
-        self.integral = float(np.clip(integral_n, -lim, lim))
+        self.integral = float(np.clip(integral_n, *self.limits))
 
     def thrust(self, z_sp: float, vz_sp: float, z: float, vz: float, dt: float) -> float:
         """Thrust [N] within the vehicle's bounds."""
@@ -171,8 +175,7 @@ class AltitudeLoop:
         f = self.v.f_eq + g.kp_z * e + self.integral + g.kd_z * (vz_sp - vz)
         sat = min(max(f, self.v.f_min), self.v.f_max)
         if g.ki_z > 0.0 and (sat == f or (f > sat) != (e > 0.0)):
-            self.integral = float(np.clip(self.integral + g.ki_z * e * dt,
-                                          -g.i_limit_n, g.i_limit_n))
+            self.integral = float(np.clip(self.integral + g.ki_z * e * dt, *self.limits))
         return sat
 
     def bumpless_integral(self, u_thrust: float, z_sp: float, vz_sp: float, z: float,

@@ -131,12 +131,6 @@ controller:
       description: Hover law vertical velocity damping [N s/m]
       validation:
         bounds<>: [1.0e-06, 1000.0]
-    i_limit_n:
-      type: double
-      default_value: 1.0
-      description: Hover law |integral contribution| bound (anti-windup) [N]
-      validation:
-        bounds<>: [0.0, 100.0]
     kp_xy:
       type: double
       default_value: 0.1

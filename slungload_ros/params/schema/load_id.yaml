@@ -6,84 +6,84 @@ load_id:
     liftoff_m:
       type: double
       default_value: 0.1
-      description: the quadrotor is off the floor this far above flight.ground_z_m [m]
+      description: The quadrotor is off the floor this far above flight.ground_z_m [m]
       validation:
         bounds<>: [0.01, 1.0]
     load_lift_m:
       type: double
       default_value: 0.02
-      description: the load has left the floor this far above its resting z [m]
+      description: The load has left the floor this far above its resting z [m]
       validation:
         bounds<>: [0.005, 0.5]
     slack_margin_s:
       type: double
       default_value: 0.3
-      description: left out of the vehicle-alone window before the load lifts (the cable may pull) [s]
+      description: Left out of the vehicle-alone window before the load lifts (the cable may pull) [s]
       validation:
         bounds<>: [0.0, 5.0]
     min_alone_s:
       type: double
       default_value: 0.8
-      description: shortest usable vehicle-alone window, lift-off to load lift-off [s]
+      description: Shortest usable vehicle-alone window, lift-off to load lift-off [s]
       validation:
         bounds<>: [0.2, 30.0]
     settle_s:
       type: double
       default_value: 1.5
-      description: wait after the load lifted before the first hanging window [s]
+      description: Wait after the load lifted before the first hanging window [s]
       validation:
         bounds<>: [0.0, 30.0]
     window_s:
       type: double
       default_value: 1.5
-      description: length of one hanging window (one cable and one mass value) [s]
+      description: Length of one hanging window (one cable and one mass value) [s]
       validation:
         bounds<>: [0.2, 30.0]
     fit_s:
       type: double
       default_value: 0.3
-      description: span of the straight-line velocity fits at each end of a window [s]
+      description: Span of the straight-line velocity fits at each end of a window [s]
       validation:
         bounds<>: [0.05, 5.0]
     windows:
       type: int
       default_value: 3
-      description: consecutive hanging windows that must agree for convergence [-]
+      description: Consecutive hanging windows that must agree for convergence [-]
       validation:
         bounds<>: [1, 20]
     cable_tolerance_m:
       type: double
       default_value: 0.01
-      description: largest cable spread of the agreeing windows [m]
+      description: Largest cable spread of the agreeing windows [m]
       validation:
         bounds<>: [0.0001, 0.5]
     mass_tolerance:
       type: double
       default_value: 0.1
-      description: largest load-mass spread of the agreeing windows over their mean [fraction]
+      description: Largest load-mass spread of the agreeing windows over their mean [fraction]
       validation:
         bounds<>: [0.001, 1.0]
     cable_min_m:
       type: double
       default_value: 0.3
-      description: shortest accepted cable; Auto is refused outside the limits [m]
+      description: Shortest accepted cable; Auto is refused outside the limits [m]
       validation:
         bounds<>: [0.01, 10.0]
     cable_max_m:
       type: double
       default_value: 2.0
-      description: longest accepted cable [m]
+      description: Longest accepted cable [m]
       validation:
         bounds<>: [0.01, 10.0]
     mass_min_kg:
       type: double
       default_value: 0.005
-      description: lightest accepted load [kg]
+      description: Lightest accepted load [kg]
       validation:
         bounds<>: [0.0001, 10.0]
     mass_max_kg:
       type: double
       default_value: 0.3
-      description: heaviest accepted load [kg]
+      description: Heaviest accepted load [kg]
       validation:
         bounds<>: [0.0001, 10.0]
