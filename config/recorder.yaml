@@ -27,6 +27,7 @@ recorder:
       - estimator/state:sensor_msgs/msg/JointState:stream
       - estimator/odometry:nav_msgs/msg/Odometry:stream
       - estimator/swing:sensor_msgs/msg/JointState:stream
+      - estimator/load:sensor_msgs/msg/JointState:latched   # the identified load (core/load_id.py)
       - mission/state:std_msgs/msg/String:latched
       - mission/phase:std_msgs/msg/String:latched
       - mission/reference:geometry_msgs/msg/PointStamped:latched

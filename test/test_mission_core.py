@@ -9,6 +9,8 @@ import pytest
 from slungload_ros.core.errors import ParameterError
 from slungload_ros.core.flight_laws import LandingParams
 from slungload_ros.core.flight_plan import FlightPlan, Geofence
+from slungload_ros.core.load_id import (CONVERGED, FAILED, LOAD_HANGING, OUT_OF_LIMITS,
+                                        LoadEstimate)
 from slungload_ros.core.mission import Mission, MissionConfig
 from slungload_ros.core.mission_states import (Event, MissionState, Phase, TRANSITIONS,
                                                VehicleSnapshot)
@@ -62,6 +64,11 @@ class Rig:
             notices += self.m.update(self.t)
         return notices
 
+    def identify(self, status=CONVERGED, cable=None, mass=0.045):
+        """What estimator/load says: the load identified (the rig's cable by default)."""
+        cable = self.l if cable is None else cable
+        self.m.on_load(self.t, LoadEstimate(status, cable, mass, 0.451, 0.001, 0.001, 3))
+
     def request(self, event):
         self.feed()
         return self.m.request(event, self.t)
@@ -85,6 +92,7 @@ class Rig:
         self.pos = np.array([0.0, 0.0, m.hover_altitude()])
         self.run(m.cfg.free_hold_s + 0.2)
         assert m.phase == Phase.HOVERING
+        self.identify()
         if state == S.HOVER:
             return
         ev = Event.AUTOMATIC if state == S.AUTO else Event.MANUAL
@@ -208,6 +216,52 @@ def test_takeoff_completes_only_when_the_load_hangs_free(params):
     assert m.phase == Phase.HOVERING and m.state == S.HOVER
     assert any('take-off complete' in n.message for n in notices)
     assert rig.t - t0 >= m.cfg.free_hold_s
+
+
+@pytest.mark.parametrize('status, text', [
+    (None, 'no estimator/load received'),
+    (LOAD_HANGING, 'has not converged (cable 0.800 m, mass 150.0 g after 3 windows)'),
+    (OUT_OF_LIMITS, 'outside the load_id limits'),
+    (FAILED, 'land and take off again'),
+])
+def test_automatic_is_refused_until_the_load_is_identified(params, status, text):
+    m = make(params)
+    rig = Rig(m)
+    rig.to(S.HOVER, Phase.HOVERING)
+    m.load = None
+    if status is not None:
+        rig.identify(status, 0.8, 0.15)
+    d = rig.request(Event.AUTOMATIC)
+    assert not d.accepted and m.state == S.HOVER
+    assert d.reason.startswith('automatic refused: ') and text in d.reason
+    rig.identify(CONVERGED, 1.12, 0.045)
+    assert rig.request(Event.AUTOMATIC).accepted and m.state == S.AUTO
+
+
+def test_takeoff_measures_the_cable_against_the_identified_length(params):
+    # Configured 1.12 m, the real cable is 0.8 m: the prior alone never sees it taut.
+    m = make(params)
+    rig = Rig(m, l=0.8)
+    rig.to(S.HOVER, Phase.TAKING_OFF)
+    rig.pos = np.array([0.0, 0.0, m.hover_altitude()])
+    rig.run(3.0)
+    assert m.phase == Phase.TAKING_OFF and m.cable_source() == 'configured'
+    rig.identify(LOAD_HANGING, 0.8, 0.15)  # not converged: still the prior
+    rig.run(2.0)
+    assert m.phase == Phase.TAKING_OFF and m.cable_length() == pytest.approx(1.12)
+    rig.identify(CONVERGED, 0.8, 0.15)
+    rig.run(m.cfg.free_hold_s + 0.2)
+    assert m.phase == Phase.HOVERING and m.cable_length() == pytest.approx(0.8)
+
+
+def test_takeoff_timeout_names_the_cable_it_measured_against(params):
+    m = make(params)
+    rig = Rig(m, l=0.8)
+    rig.to(S.HOVER, Phase.TAKING_OFF)
+    rig.pos = np.array([0.0, 0.0, m.hover_altitude()])
+    notices = rig.run(m.cfg.takeoff_timeout_s + 1.0)
+    text = ' '.join(n.message for n in notices)
+    assert 'cable distance 0.80 m, taut from 0.90 x 1.12 m configured' in text
 
 
 def test_takeoff_timeout_lands(params):

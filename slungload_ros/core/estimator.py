@@ -161,6 +161,30 @@ class DualRateKalman:
         self._sq = {MOCAP: np.zeros(5), ATTITUDE: np.zeros(2)}
         self.initialised = xi0 is not None
 
+    def adopt(self, other: 'DualRateKalman') -> None:
+        """Continue on the model and gains of ``other`` (built elsewhere for a new load),
+        keeping this filter's state, covariance, stamps and counters.
+
+        The states mean the same on both models (absolute positions, swing angles), so the
+        estimate carries over. The input-disturbance states (MPC-du) do not: they hold what
+        the old hover input lacked, so they move by the change of u_eq and the predicted
+        force stays the same at the swap.
+
+        Raises:
+            ShapeError: ``other`` has another state layout.
+        """
+        if other.n != self.n or other.with_disturbance != self.with_disturbance:
+            raise ShapeError(f'adopt: a filter of {other.n} states (disturbance '
+                             f'{other.with_disturbance}) for one of {self.n} '
+                             f'({self.with_disturbance})')
+        if self.with_disturbance:
+            self.x[N_STATES:] += other.model.u_eq - self.model.u_eq
+        self.model, self.params = other.model, other.params
+        self.A, self.B, self.C, self.Q, self.R = other.A, other.B, other.C, other.Q, other.R
+        self._steady = other._steady
+        if other._steady is not None:
+            self.P_steady = other.P_steady
+
     def _steady_state_gains(self):
         # The measurement pattern is periodic (mocap every `mocap_every` steps, attitude every
         # step), so the stationary filter is periodic too. Iterate the Riccati recursion over

@@ -13,13 +13,15 @@ and clock thread feed it at once:
   floor carries the weight (core/ground_contact.py).
 """
 
+import dataclasses
 from dataclasses import dataclass
 import math
 import threading
-from typing import Optional, Sequence, Tuple
+from typing import Callable, Optional, Sequence, Tuple
 
 import numpy as np
 
+from .errors import SlungLoadError
 from .estimator import ATTITUDE, MOCAP, DualRateKalman, StateEstimate
 from .factory import build_estimator
 from .ground_contact import GroundContact
@@ -61,11 +63,15 @@ class FilterFeed:
         contact: Ground contact model of the floor.
         pair_tolerance_ns: Largest stamp difference of the two bodies of one frame [ns].
         command_timeout_ns: Age after which a command no longer counts as applied [ns].
+        builder: Builds a filter with the same settings for another vehicle (an identified
+            load); None: :meth:`build_filter` is refused.
     """
 
     def __init__(self, kf: DualRateKalman, u_eq: Sequence[float], contact: GroundContact,
-                 pair_tolerance_ns: int, command_timeout_ns: int):
+                 pair_tolerance_ns: int, command_timeout_ns: int,
+                 builder: Optional[Callable[[VehicleParams], DualRateKalman]] = None):
         self.kf = kf
+        self._builder = builder
         self.lock = threading.Lock()
         self.pairer = PosePairer(pair_tolerance_ns)
         self.contact = contact
@@ -89,12 +95,38 @@ class FilterFeed:
         """
         ctrl = ControllerParams(kind=str(p['controller.type']), ts=1.0 / rates(p)[0],
                                 discretisation=str(p['controller.discretisation']))
-        kf = build_estimator(vehicle, ctrl, EstimatorParams.from_params(p))
+        est = EstimatorParams.from_params(p)
+        kf = build_estimator(vehicle, ctrl, est)
         contact = GroundContact(float(p['flight.ground_z_m']),
                                 float(p['estimator_node.ground_contact_m']), vehicle.f_eq)
         return cls(kf, vehicle.u_eq, contact,
                    int(float(p['estimator_node.pair_tolerance_s']) * 1e9),
-                   int(float(p['estimator_node.command_timeout_s']) * 1e9))
+                   int(float(p['estimator_node.command_timeout_s']) * 1e9),
+                   lambda v: build_estimator(v, ctrl, est))
+
+    def build_filter(self, vehicle: VehicleParams) -> DualRateKalman:
+        """A filter with this one's settings for another vehicle (slow: linearise, gains).
+
+        Raises:
+            SlungLoadError: The feed was given no builder.
+        """
+        if self._builder is None:
+            raise SlungLoadError('FilterFeed: no filter builder (made without from_params)')
+        return self._builder(vehicle)
+
+    def adopt(self, kf: DualRateKalman, vehicle: VehicleParams) -> None:
+        """Continue on ``kf``'s model and gains, built off the loop for ``vehicle`` (an
+        identified load): a swap under the lock, the state carries over."""
+        with self.lock:
+            self.kf.adopt(kf)
+            self._u_eq = np.array(vehicle.u_eq, dtype=float)
+            if self.u_ns is None:
+                self.u = self._u_eq.copy()
+            self.contact = dataclasses.replace(self.contact, hover_thrust_n=vehicle.f_eq)
+
+    def rotation(self) -> np.ndarray:
+        """Body-to-world rotation of the newest accepted attitude (identity before one)."""
+        return self._rot
 
     def add_pose(self, body: str, ns: int, pos: Vec3) -> Optional[Tuple[int, Vec3, Vec3]]:
         """A pose of 'quad' or 'load' at stamp ``ns`` [ns]: the completed (frame_ns, quad,

@@ -93,11 +93,12 @@ class FlightLawSupervisor:
         self.cp = ControllerParams.from_params(p)
         self.ts = self.cp.ts
         self.tracker = build_controller(self.vehicle, self.cp, build_model(self.vehicle, self.cp))
-        gains = HoverGains.from_params(p)
+        self.gains = HoverGains.from_params(p)
         self.landing_params = LandingParams.from_params(p)
-        self.hover = HoverController(self.vehicle, gains, self.ts, self.landing_params.ground_z_m)
-        self.landing = LandingController(self.vehicle, gains, self.landing_params, self.ts)
-        self.idle = IdleLaw(self.vehicle, self.landing_params.spool_down_s)
+        self._laws(self.vehicle)
+        #: The configured vehicle: its load is the prior an identified one replaces.
+        self.prior = self.vehicle
+        self._offered = None
         self.shaper = ReferenceShaper(ShapingParams.from_params(p))
         self.integral_hold = IntegralHold(IntegralHoldParams.from_params(p))
         # Only LQI and MPC-I with error feedback have an integral the hold applies to.
@@ -123,6 +124,37 @@ class FlightLawSupervisor:
         self._selected: Optional[str] = None
         self._last_est: Optional[StateEstimate] = None
         self._mismatch_logged = False
+
+    def _laws(self, vehicle: VehicleParams) -> None:
+        self.hover = HoverController(vehicle, self.gains, self.ts, self.landing_params.ground_z_m)
+        self.landing = LandingController(vehicle, self.gains, self.landing_params, self.ts)
+        self.idle = IdleLaw(vehicle, self.landing_params.spool_down_s)
+
+    # ---- an identified load ----------------------------------------------------------------
+
+    def offer_model(self, vehicle: VehicleParams, tracker) -> None:
+        """A vehicle with an identified load and its tracking law, built off the control
+        thread (io/model_rebuild.py); taken at the next estimate that is not tracking."""
+        with self._lock:
+            self._offered = (vehicle, tracker)
+
+    def _take_offered(self, mode: Optional[str]) -> None:
+        # Only outside tracking and landing: those laws would need a bumpless restart. The
+        # hover law keeps its set point and its thrust: the integral gives up what the new
+        # hover thrust now carries.
+        if self._offered is None or mode in ('track', 'land') or self.mode in (
+                'track', 'track_fallback', 'land', 'open_loop'):
+            return
+        with self._lock:
+            (vehicle, tracker), self._offered = self._offered, None
+        old = self.hover
+        df = vehicle.f_eq - self.vehicle.f_eq
+        self.vehicle, self.tracker = vehicle, tracker
+        self._laws(vehicle)
+        self.hover.z_sp, self.hover._last = old.z_sp, old._last
+        self.hover.alt.reset(old.alt.integral - df)
+        self._log('info', f'{self.cp.kind} and flight laws now on cable {vehicle.l:.3f} m, load '
+                          f'{vehicle.m_l * 1e3:.1f} g (hover thrust {vehicle.f_eq:.3f} N)')
 
     # ---- mission inputs ------------------------------------------------------------------
 
@@ -183,6 +215,7 @@ class FlightLawSupervisor:
         if self.stop_reason:
             return None
         mode = self.selected_mode()
+        self._take_offered(mode)
         with self._lock:
             ref = self.reference
         if mode is None:

@@ -261,14 +261,22 @@ class LoadIdentifier:
             return math.nan  # commands stopped before the window ended
         return total
 
+    def _thrust_span(self) -> str:
+        if not self._thrust:
+            return 'none received'
+        return f'{len(self._thrust)} from {self._thrust[0][0]:.2f} to {self._thrust[-1][0]:.2f} s'
+
     def _ends(self, frames) -> Optional[Tuple[float, float, np.ndarray, np.ndarray]]:
-        """(t_a, t_b, velocity of quad and load at a, at b): fits over fit_s at both ends."""
+        """(t_a, t_b, velocity of quad and load at a, at b): fits over fit_s at both ends,
+        or None with too few frames."""
         t = np.array([f[0] for f in frames])
         fit = self.p.fit_s
-        a = t <= t[0] + fit
-        b = t >= t[-1] - fit
-        if a.sum() < 3 or b.sum() < 3:
+        # The frames within fit_s of each end, at least three (frames may come late).
+        na = max(3, int(np.count_nonzero(t <= t[0] + fit)))
+        nb = max(3, int(np.count_nonzero(t >= t[-1] - fit)))
+        if na + nb > len(t):
             return None
+        a, b = slice(0, na), slice(len(t) - nb, len(t))
         z = np.array([[f[1][2], f[2][2]] for f in frames])
         va = np.array([_fit_velocity(t[a], z[a, i]) for i in (0, 1)])
         vb = np.array([_fit_velocity(t[b], z[b, i]) for i in (0, 1)])
@@ -283,9 +291,16 @@ class LoadIdentifier:
         imp = math.nan if ends is None else self._impulse(ends[0], ends[1])
         if ends is None or not math.isfinite(imp):
             self.status = FAILED
-            self._reason = (f'the vehicle alone was measured for {span:.2f} s, less than '
-                            f'load_id.min_alone_s {p.min_alone_s:.2f} s (or without thrust '
-                            'commands): land and take off again')
+            if span < p.min_alone_s:
+                why = (f'the vehicle alone was measured for {span:.2f} s, less than '
+                       f'load_id.min_alone_s {p.min_alone_s:.2f} s')
+            elif ends is None:
+                why = (f'the vehicle alone was measured on {len(frames)} frames: too few for '
+                       f'velocity fits over load_id.fit_s {p.fit_s:.2f} s')
+            else:
+                why = (f'no thrust commands cover the vehicle-alone window '
+                       f'{ends[0]:.2f}..{ends[1]:.2f} s ({self._thrust_span()})')
+            self._reason = f'{why}: land and take off again'
             return
         ta, tb, va, vb = ends
         self._vehicle_mass = imp / (self.g * (tb - ta) + (vb[0] - va[0]))

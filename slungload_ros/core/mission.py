@@ -10,7 +10,8 @@ event      from                   guard (a refused event changes nothing and say
 init       Off                    motion capture of both bodies and telemetry are fresh
 takeoff    Idle                   not landing (phase idle or landed); links and estimate fresh
 manual     Hover, Auto            Hover only once hovering; links fresh
-automatic  Hover, Manual          Hover only once hovering; links fresh
+automatic  Hover, Manual          Hover only once hovering; links fresh; the load identified
+                                  within its limits (core/mission_load.py)
 land       Hover, Auto, Manual    none (landing must always be possible)
 kill       any                    none: the emergency stop (the thesis allowed it only on
                                   the ground; here it stops the motors wherever the vehicle is)
@@ -41,6 +42,7 @@ from .metrics import cable_angle
 from .params import checked_float
 from .station_clock import StationClock
 from .mission_guards import CELL_V_RANGE, MissionGuards
+from .mission_load import MissionLoad
 from .mission_states import (AUTOPILOT_LAND, Decision, Event, FLYING, MEASUREMENT_CHAIN,
                              MissionCounters, MissionState, Notice, Phase, TRANSITIONS,
                              VehicleSnapshot)
@@ -190,7 +192,7 @@ class MissionConfig:
                    **_cell_limits(p))
 
 
-class Mission(MissionGuards):
+class Mission(MissionGuards, MissionLoad):
     """The mission state machine.
 
     Args:
@@ -449,6 +451,9 @@ class Mission(MissionGuards):
             ok, why = self.links_ok(now)
             if not ok:
                 return self._no(f'{event.value} refused: {why}')
+            why = self.load_refusal() if event == Event.AUTOMATIC else ''
+            if why:
+                return self._no(f'automatic refused: {why}')
         return Decision(True, f'{self.state.value} -> {target.value}', self.state, self.phase)
 
     def _not_allowed(self, event: Event) -> str:
@@ -632,7 +637,7 @@ class Mission(MissionGuards):
         dist = self.cable_distance()
         free = (abs(snap.position[2] - self.hover_altitude()) <= cfg.altitude_tolerance_m
                 and cable_angle(snap.theta_l, snap.phi_l) <= cfg.free_swing_rad
-                and dist is not None and dist >= cfg.cable_taut_ratio * cfg.cable_length_m)
+                and dist is not None and dist >= cfg.cable_taut_ratio * self.cable_length())
         if free:
             if self._free_since is None:
                 self._free_since = now
@@ -643,7 +648,9 @@ class Mission(MissionGuards):
         else:
             self._free_since = None
         if now - self._t_takeoff > cfg.takeoff_timeout_s:
-            d = 'unknown' if dist is None else f'{dist:.2f} m'
+            d = 'unknown' if dist is None else (
+                f'{dist:.2f} m, taut from {cfg.cable_taut_ratio:.2f} x '
+                f'{self.cable_length():.2f} m {self.cable_source()}')
             return [self._auto_land(now, f'take-off not complete after '
                                          f'{cfg.takeoff_timeout_s:.0f} s (z '
                                          f'{snap.position[2]:.2f} m, cable distance {d}, swing '

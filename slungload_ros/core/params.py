@@ -269,6 +269,22 @@ class VehicleParams:
         return dataclasses.replace(self, m_q=self.m_q if m_q is None else m_q,
                                    m_l=self.m_l if m_l is None else m_l)
 
+    def with_load(self, m_l: float, l: float) -> 'VehicleParams':
+        """A copy carrying another load (an identified one, core/load_id.py).
+
+        Raises:
+            ParameterError: A mass or length that is not finite and positive, or a hover
+                thrust outside the thrust bounds.
+        """
+        import dataclasses
+        m_l = checked_float('load mass', m_l, 0.0, strict_lo=True)
+        l = checked_float('cable length', l, 0.0, strict_lo=True)
+        f_eq = (self.m_q + m_l) * self.g
+        if not self.f_min < f_eq < self.f_max:
+            raise ParameterError(f'load {m_l:.3f} kg: hover thrust {f_eq:.3f} N is outside '
+                                 f'[{self.f_min}, {self.f_max}] N')
+        return dataclasses.replace(self, m_l=m_l, l=l)
+
     @classmethod
     def from_params(cls, p: dict) -> 'VehicleParams':
         m_q = _float(p, 'vehicle.mass_quad_kg', lo=0.0, strict_lo=True)

@@ -35,6 +35,7 @@ from std_msgs.msg import String
 from ..core.estimator import LOST
 from ..core.flight_supervisor import PENDING, PHASES, FlightLawSupervisor, LawOutput, mode_for
 from ..core.metrics import percentiles
+from ..io.load_id_feed import ControllerLoad
 from ..io.msg_layout import COMMAND_NAMES, SOLVER_NAMES
 from ..io.rate import RateMeter
 from ..io.stamps import stamp_ns, time_from_ns
@@ -59,7 +60,6 @@ class ControllerNode(SchemaNode):
         self.cp = self.sup.cp
         self.ts = self.sup.ts
         self.control_hz = 1.0 / self.ts
-        self.tracker = self.sup.tracker
         self.landing_params = self.sup.landing_params
         self.shaper = self.sup.shaper
         self.integral_hold = self.sup.integral_hold
@@ -89,6 +89,11 @@ class ControllerNode(SchemaNode):
                                  STREAM, callback_group=self._mission_group)
         self.create_subscription(PointStamped, 'mission/reference', self._on_reference,
                                  LATCHED, callback_group=self._mission_group)
+        # The identified load: the tracker is rebuilt in a thread of its own.
+        self.load = ControllerLoad(self.sup, self._log)
+        self.create_subscription(JointState, 'estimator/load',
+                                 lambda m: self.load.on_load(m.name, m.position), LATCHED,
+                                 callback_group=self._mission_group)
         self.pub_cmd = self.create_publisher(JointState, 'control/attitude_thrust', STREAM)
         self.pub_solver = self.create_publisher(JointState, 'control/solver', STREAM)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', EVENTS)
@@ -116,6 +121,10 @@ class ControllerNode(SchemaNode):
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
 
+    def destroy_node(self):
+        self.load.stop()
+        return super().destroy_node()
+
     # The supervisor's state, under the names the tier-2 tests and tools read.
     mission_state = property(lambda self: self.sup.mission_state)
     mission_phase = property(lambda self: self.sup.mission_phase)
@@ -125,6 +134,7 @@ class ControllerNode(SchemaNode):
     set_point = property(lambda self: self.sup.set_point)
     fallbacks_total = property(lambda self: self.sup.fallbacks_total)
     u_last = property(lambda self: self.sup.u_last)
+    tracker = property(lambda self: self.sup.tracker)
 
     # ------------------------------------------------------------ inputs
     def _on_reference(self, msg: PointStamped) -> None:

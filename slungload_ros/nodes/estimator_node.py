@@ -26,7 +26,6 @@ from typing import Optional
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
-from nav_msgs.msg import Odometry
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import Imu, JointState
@@ -35,21 +34,23 @@ from ..core.errors import SlungLoadError
 from ..core.estimator import MEASURED
 from ..core.factory import needs_disturbance_states
 from ..core.filter_clock import PhaseLockedClock
-from ..core.filter_feed import FilterFeed, FilterStep
+from ..core.filter_feed import FilterFeed
 from ..core.params import VehicleParams, default_config_dir, rates
 from ..links.attitude_frames import AttitudeError, quaternion_to_matrix
 from ..io.estimator_monitor import EstimatorMonitor, FilterCounts
 from ..io.filter_thread import FilterClockThread
+from ..io.load_id_feed import LoadIdFeed
+from ..io.load_msg import describe_load
 from ..io.msg_layout import COMMAND_NAMES, STATE_FIELDS
-from ..io.odometry import odometry_fields
 from ..io.stamps import stamp_ns, time_from_ns
+from .estimator_msgs import EstimatorOutputs
 from .executors import run_node
 from .graph_diagnostics import (ERROR, OK, WARN, above_level, make_array, make_status,
                                 rate_level, ratio_level, worst)
 from .params import SchemaNode
 from .polled import POLLED, PolledGroup, receive_time_s, take_queued
 from .qos import EVENTS, STREAM
-from .state_codec import parse_command, state_positions
+from .state_codec import parse_command
 
 __all__ = ['EstimatorNode', 'STATE_FIELDS', 'COMMAND_NAMES', 'main']
 
@@ -88,9 +89,8 @@ class EstimatorNode(SchemaNode):
         self._cmd_sub = self.create_subscription(JointState, 'control/attitude_thrust',
                                                  self._on_command, POLLED,
                                                  callback_group=polled)
-        self.pub_state = self.create_publisher(JointState, 'estimator/state', STREAM)
-        self.pub_odom = self.create_publisher(Odometry, 'estimator/odometry', STREAM)
-        self.pub_swing = self.create_publisher(JointState, 'estimator/swing', STREAM)
+        self.out = EstimatorOutputs(self, self.world, self.child)
+        self.load_id = LoadIdFeed(p, self.vehicle, self.feed, self._log)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', EVENTS)
         # A thread, not an executor timer, runs the filter clock (io/filter_thread.py).
         self._step_lock = threading.Lock()
@@ -100,6 +100,7 @@ class EstimatorNode(SchemaNode):
         self._filter_clock.start()
         self.create_timer(self.diagnostic_thresholds().period_s, self._on_diagnostics,
                           callback_group=self._slow)
+        self.create_timer(0.5, self._publish_load, callback_group=self._slow)
         self.refuse_static_changes()
         self.get_logger().info(
             f'estimator: Ts {self.ts * 1e3:.1f} ms, controller.type {kind} '
@@ -107,6 +108,15 @@ class EstimatorNode(SchemaNode):
             f'gain {self.kf.params.gain}; defaults from {default_config_dir()}')
 
     # ------------------------------------------------------------ input checks
+    def _log(self, level: str, text: str) -> None:
+        if level == 'error':
+            self.get_logger().error(text)
+        else:
+            self.get_logger().info(text)
+
+    def _publish_load(self) -> None:
+        self.out.publish_load(self._now_ns(), self.load_id.estimate())
+
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
 
@@ -173,6 +183,9 @@ class EstimatorNode(SchemaNode):
             # Stepping here, in the callback that brought the frame, saves the hand-off to
             # the clock thread (which waits for the GIL up to the switch interval).
             self._step(self._now_ns())
+        # After the step: the identification (core/load_id.py) never delays an estimate.
+        if self.load_id.add_mocap(frame_ns, quad, load):
+            self._publish_load()
 
     def _on_attitude(self, msg: Imu) -> None:
         what = 'attitude'
@@ -211,7 +224,9 @@ class EstimatorNode(SchemaNode):
             return
         # A command carries the stamp of the estimate it came from (latency tracing), which
         # need not increase; the drone applies commands in arrival order, and so does this.
-        self.feed.set_command(u, self._now_ns() if arrival_ns is None else arrival_ns)
+        arrival_ns = self._now_ns() if arrival_ns is None else arrival_ns
+        self.feed.set_command(u, arrival_ns)
+        self.load_id.add_thrust(arrival_ns, float(u[0]))
         self.monitor.tick('command')
 
     # ------------------------------------------------------------ filter clock
@@ -225,6 +240,7 @@ class EstimatorNode(SchemaNode):
 
     def destroy_node(self):
         self._filter_clock.stop()
+        self.load_id.stop()
         return super().destroy_node()
 
     def _step(self, now: int) -> None:
@@ -245,42 +261,7 @@ class EstimatorNode(SchemaNode):
                 self.get_logger().error(note[1])
             elif note is not None:
                 self.get_logger().warning(note[1])
-            self._publish(stamp, step)
-
-    def _publish(self, stamp: int, step: FilterStep) -> None:
-        t = time_from_ns(stamp)
-        est = step.estimate
-        xi = est.xi
-        st = JointState()
-        st.header.stamp = t
-        st.header.frame_id = self.world
-        st.name = list(STATE_FIELDS)
-        st.position = state_positions(est)
-        self.pub_state.publish(st)
-
-        f = odometry_fields(xi, step.variance, step.rot)
-        od = Odometry()
-        od.header.stamp = t
-        od.header.frame_id = self.world
-        od.child_frame_id = self.child
-        pos = od.pose.pose.position
-        pos.x, pos.y, pos.z = f.position
-        if step.orientation is not None:
-            o = od.pose.pose.orientation
-            o.x, o.y, o.z, o.w = (float(v) for v in step.orientation)
-        tw = od.twist.twist.linear
-        tw.x, tw.y, tw.z = f.velocity_body
-        od.pose.covariance = f.pose_covariance
-        od.twist.covariance = f.twist_covariance
-        self.pub_odom.publish(od)
-
-        sw = JointState()
-        sw.header.stamp = t
-        sw.header.frame_id = self.world
-        sw.name = ['theta_l', 'phi_l']
-        sw.position = [float(xi[3]), float(xi[4])]
-        sw.velocity = [float(xi[8]), float(xi[9])]
-        self.pub_swing.publish(sw)
+            self.out.publish(stamp, step)
 
     # ------------------------------------------------------------ diagnostics
     def _on_diagnostics(self) -> None:
@@ -315,7 +296,16 @@ class EstimatorNode(SchemaNode):
                      f'steps {r["steps"]:.0f}/{ex["steps"]:.0f} Hz, NIS per value '
                      f'mocap {w.nis_mocap:.2f} attitude {w.nis_attitude:.2f}')
         s_f = make_status(f'{hw}: filter', hw, lv_f, msg_f, w.filter_values)
-        self.pub_diag.publish(make_array(time_from_ns(now), [s_in, s_f]))
+        load = self.load_id.estimate()
+        lv_l = {'converged': OK, 'waiting': OK, 'out_of_limits': ERROR,
+                'failed': ERROR}.get(load.status, WARN)
+        s_l = make_status(f'{hw}: load', hw, lv_l, describe_load(load),
+                          {'cable_length_m': load.cable_length_m,
+                           'load_mass_kg': load.load_mass_kg,
+                           'vehicle_mass_kg': load.vehicle_mass_kg, 'windows': load.windows,
+                           'rejected': self.load_id.rejected,
+                           'rebuilt': self.load_id.rebuilder.built})
+        self.pub_diag.publish(make_array(time_from_ns(now), [s_in, s_f, s_l]))
 
 
 def main(args=None) -> None:

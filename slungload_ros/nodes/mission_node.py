@@ -41,6 +41,7 @@ from ..core.mission_states import AUTOPILOT_LAND, Event
 from ..core.params import rates
 from ..io.mission_inputs import (attitude_problem, pose_problem, read_drone_status,
                                  snapshot_from_state)
+from ..io.load_msg import load_from_fields
 from ..io.mission_monitor import MissionMonitor
 from ..io.stamps import stamp_ns, time_from_ns
 from .executors import GraphExecutor, run_node
@@ -106,6 +107,8 @@ class MissionNode(SchemaNode):
         self.create_subscription(DiagnosticStatus, 'drone/status', self._on_drone_status,
                                  LATCHED, callback_group=g)
         self.create_subscription(PointStamped, 'mission/goal', self._on_goal, EVENTS,
+                                 callback_group=g)
+        self.create_subscription(JointState, 'estimator/load', self._on_load, LATCHED,
                                  callback_group=g)
         self.create_timer(1.0 / float(p['mission.update_hz']), self._on_update,
                           callback_group=g)
@@ -247,6 +250,14 @@ class MissionNode(SchemaNode):
         with self._lock:
             self.core.on_estimate(self._now() if t is None else t, snap)
         self.monitor.tick('estimate')
+
+    def _on_load(self, msg: JointState) -> None:
+        est, problem = load_from_fields(msg.name, msg.position)
+        if est is None:
+            self._reject('load', problem)
+            return
+        with self._lock:
+            self.core.on_load(self._now(), est)
 
     def _on_drone_status(self, msg: DiagnosticStatus) -> None:
         st = read_drone_status({kv.key: kv.value for kv in msg.values},
