@@ -106,13 +106,16 @@ def test_a_short_cable_that_leaves_no_time_alone_fails_with_the_reason():
     assert 'load_id.min_alone_s' in est.reason
 
 
-def test_back_on_the_floor_starts_over():
+def test_the_next_lift_off_starts_over():
     ident = LoadIdentifier(params(), G)
     takeoff(ident, 0.451, 0.15, 0.8)
     assert ident.estimate().accepted
+    # Landed: the flight's identification stays on record.
     ident.on_mocap(100.0, [0.0, 0.0, GROUND], [0.0, 0.0, GROUND - 0.05])
+    assert ident.estimate().accepted
+    ident.on_mocap(100.02, [0.0, 0.0, GROUND + 0.2], [0.0, 0.0, GROUND - 0.05])
     est = ident.estimate()
-    assert est.status == WAITING and math.isnan(est.load_mass_kg) and est.windows == 0
+    assert est.status == VEHICLE_ALONE and math.isnan(est.load_mass_kg) and est.windows == 0
 
 
 def test_bad_samples_are_counted_never_used():

@@ -24,8 +24,8 @@ The velocity changes dv come from straight-line fits over ``fit_s`` at both ends
 (the impulse is taken between the fits' mid-times). The identification has converged once
 the last ``windows`` windows agree (cable within ``cable_tolerance_m``, mass within
 ``mass_tolerance`` of their mean); the estimate is their mean, and it must lie in the
-configured limits. A quadrotor back on the floor starts it over: the next take-off may carry
-another load.
+configured limits. The next lift-off from the floor starts it over: the next take-off may
+carry another load.
 """
 
 from collections import deque
@@ -158,6 +158,7 @@ class LoadIdentifier:
         self._thrust: Deque[Tuple[float, float]] = deque()
         self._load_rest_z: Optional[float] = None
         self._last_t = -math.inf
+        self._on_floor = False
         self._reset()
 
     def _reset(self) -> None:
@@ -196,12 +197,15 @@ class LoadIdentifier:
         self._last_t = float(t)
         p = self.p
         if q[2] - p.ground_z_m < p.liftoff_m:
-            # On the floor: the load lies where it rests; a new take-off starts over.
-            if self.status != WAITING:
-                self._reset()
+            # On the floor: the load lies where it rests. The last identification stays
+            # (the flight's record); the next lift-off starts over.
+            self._on_floor = True
             self._load_rest_z = float(ld[2])
             self._trim_thrust(t)
             return True
+        if self._on_floor:
+            self._on_floor = False
+            self._reset()
         if self._load_rest_z is None:
             # Airborne without having seen the floor: nothing to tell slack from taut by.
             self._reason = 'the quadrotor was never seen on the floor: no take-off to measure'

@@ -300,7 +300,7 @@ class EstimatorNode(SchemaNode):
         lv_l = {'converged': OK, 'waiting': OK, 'out_of_limits': ERROR,
                 'failed': ERROR}.get(load.status, WARN)
         s_l = make_status(f'{hw}: load', hw, lv_l, describe_load(load),
-                          {'cable_length_m': load.cable_length_m,
+                          {'status': load.status, 'cable_length_m': load.cable_length_m,
                            'load_mass_kg': load.load_mass_kg,
                            'vehicle_mass_kg': load.vehicle_mass_kg, 'windows': load.windows,
                            'rejected': self.load_id.rejected,

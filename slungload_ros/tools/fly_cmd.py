@@ -35,6 +35,8 @@ Definitions (msg_docs/bridges.md):
   period's: the two run at different rates.) ``slungload bench host`` measures such pauses
   without a flight.
 * fallbacks: ``fallbacks_total`` of ``control/solver`` at the end.
+* load: the estimator's identification of the load at the end (core/load_id.py: status,
+  cable, load and vehicle mass, windows; tools/flight_load.py), None if none was reported.
 * touchdown speed: the quadrotor's fastest descent (ground-truth velocity) from the land
   call to the end of the record: the descent rate until touchdown, then the drop of the last
   ``landing.touchdown_height_m`` once the motors idle. Over ``--max-touchdown-speed`` the
@@ -63,6 +65,7 @@ from .common import add_namespace_arg, emit_json, parse_set
 from ..io.scheduling import process_scheduling
 from .graph import (Graph, GraphError, config_files, graph_specs, node_parameters,
                     port_offset_overrides)
+from .flight_load import describe_summary_load, identified_load
 from .flight_probe import FlightProbe as _Probe
 from .flight_probe import FlightRecord
 from .flight_summary import (arrival_time, diagnostics_seen, mocap_periods, summarise_flight,
@@ -77,7 +80,7 @@ __all__ = ['register', 'run', 'SUMMARY_KEYS', 'FlightRecord', 'summarise_flight'
 SUMMARY_KEYS = ('success', 'states_visited', 'delivery_error_m', 'max_swing_transport_deg',
                 'residual_swing_deg', 'latency_ms', 'control_period_ms',
                 'estimate_period_ms', 'mocap_period_ms', 'fallbacks', 'touchdown_speed_mps',
-                'duration_s', 'diagnostics', 'bag', 'scheduling', 'churn')
+                'duration_s', 'diagnostics', 'bag', 'scheduling', 'churn', 'load')
 #: The state sequence of a complete flight (graph contract).
 EXPECTED_STATES = ['Off', 'Idle', 'Hover', 'Auto', 'Idle', 'Off']
 
@@ -504,6 +507,7 @@ def _run_graph(args, t0, progress, plan, domain, log_dir, bag, graph, fault=None
     summary['bag'] = None
     summary['scheduling'] = scheduling
     summary['churn'] = churn
+    summary['load'] = identified_load(record)
     if fault is not None:
         from .fault_cmd import judge_fault
         summary['fault'], why = judge_fault(fault, record, log_dir, args)
@@ -564,6 +568,7 @@ def _print_summary(s: dict, log_dir: str) -> None:
         f"solver fallbacks:        {fmt(s['fallbacks'])}",
         f"touchdown speed:         {fmt(s['touchdown_speed_mps'], ' m/s')}",
         f"duration:                {fmt(s['duration_s'], ' s')}",
+        f"identified load:         {describe_summary_load(s.get('load'))}",
         f'logs:                    {log_dir}',
     ]
     for name, how in (s.get('scheduling') or {}).items():
