@@ -329,8 +329,37 @@ def test_flight_with_manual_goals_and_geofence(rig):
     assert 'taking_off' in rig.phases and 'landing' in rig.phases and 'landed' in rig.phases
 
 
+def publish_load(rig, status, cable, mass):
+    from sensor_msgs.msg import JointState
+    from slungload_ros.core.load_id import LoadEstimate
+    from slungload_ros.io.load_msg import LOAD_NAMES, load_positions
+    from slungload_ros.nodes.qos import LATCHED
+    if not hasattr(rig, 'pub_load_id'):
+        rig.pub_load_id = rig.probe.create_publisher(JointState, 'estimator/load', LATCHED)
+    m = JointState()
+    m.header.frame_id = 'map'
+    m.name = list(LOAD_NAMES)
+    m.position = load_positions(LoadEstimate(status, cable, mass, 0.586, 0.001, 0.002, 3))
+    rig.pub_load_id.publish(m)
+    return m
+
+
 def test_automatic_plan_progresses(rig):
     rig.hover()
+    # Not before the load is identified: refused with the reason, then accepted.
+    res, _ = rig.call('automatic')
+    assert not res.success and 'no estimator/load received' in res.message
+    publish_load(rig, 'load_hanging', 0.8, 0.15)
+    assert rig.run(1.0, lambda: rig.node.core.load is not None)
+    res, _ = rig.call('automatic')
+    assert not res.success and 'has not converged (cable 0.800 m' in res.message
+    bad = publish_load(rig, 'converged', 0.8, 0.15)
+    bad.position[1] = float('nan')
+    rig.pub_load_id.publish(bad)
+    assert rig.run(1.0, lambda: rig.node.monitor.rejected.get('load', 0) == 1)
+    assert rig.node.core.load.status == 'load_hanging'
+    publish_load(rig, 'converged', 0.8, 0.15)
+    assert rig.run(1.0, lambda: rig.node.core.load.accepted)
     assert rig.call('automatic')[0].success
     for wp in rig.node.core.plan.waypoints:
         rig.pos = wp.position.copy()

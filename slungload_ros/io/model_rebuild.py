@@ -47,6 +47,7 @@ class ModelRebuilder(Generic[K, T]):
         self._pending: Optional[K] = None
         self._has_pending = False
         self._stop = False
+        #: Builds applied so far.
         self.built = 0
         self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
         self._thread.start()
@@ -57,13 +58,6 @@ class ModelRebuilder(Generic[K, T]):
             self._pending, self._has_pending = key, True
             self._cv.notify()
 
-    def idle(self) -> bool:
-        """True when nothing is pending or being built."""
-        with self._cv:
-            return not self._has_pending and not self._busy
-
-    _busy = False
-
     def _loop(self) -> None:
         while True:
             with self._cv:
@@ -71,7 +65,7 @@ class ModelRebuilder(Generic[K, T]):
                     self._cv.wait()
                 if self._stop:
                     return
-                key, self._has_pending, self._busy = self._pending, False, True
+                key, self._has_pending = self._pending, False
             interval = sys.getswitchinterval()
             sys.setswitchinterval(min(interval, BUILD_SWITCH_S))
             try:
@@ -83,8 +77,6 @@ class ModelRebuilder(Generic[K, T]):
                 self._on_error(key, exc)
             finally:
                 sys.setswitchinterval(interval)
-                with self._cv:
-                    self._busy = False
 
     def stop(self, timeout_s: float = 2.0) -> None:
         """Stop the thread (a build in progress finishes first, up to ``timeout_s`` [s])."""
