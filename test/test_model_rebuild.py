@@ -12,7 +12,11 @@ from slungload_ros.core.factory import build_controller, build_estimator, build_
 from slungload_ros.core.params import ControllerParams, EstimatorParams, VehicleParams
 from slungload_ros.io.model_rebuild import ModelRebuilder
 
+from slungload_ros.params.schema import resolve
+
 from test_flight_supervisor import Flight
+
+EST = EstimatorParams.from_params(resolve('estimator'))
 
 
 def test_the_worker_builds_the_newest_submission_and_outlives_a_failure():
@@ -49,20 +53,20 @@ def test_the_worker_builds_the_newest_submission_and_outlives_a_failure():
 
 
 def test_a_filter_adopts_another_model_and_keeps_the_predicted_force():
-    v = VehicleParams()
+    v = VehicleParams.from_params(resolve('estimator'))
     heavy = v.with_load(0.15, 0.8)
     cp = ControllerParams(kind='mpc_du')
-    kf = build_estimator(v, cp, EstimatorParams())
+    kf = build_estimator(v, cp, EST)
     kf.reset(np.r_[0.0, 0.0, 1.0, np.zeros(11)])
     kf.x[14] = -1.0  # the disturbance carried what the old hover thrust lacked
     x, P = kf.x.copy(), kf.P.copy()
-    new = build_estimator(heavy, cp, EstimatorParams())
+    new = build_estimator(heavy, cp, EST)
     kf.adopt(new)
     assert kf.model is new.model and np.array_equal(kf.A, new.A)
     assert np.array_equal(kf.x[:14], x[:14]) and np.array_equal(kf.P, P)
     assert kf.x[14] == pytest.approx(-1.0 + (heavy.f_eq - v.f_eq))
     with pytest.raises(ShapeError):
-        kf.adopt(build_estimator(v, ControllerParams(kind='lqi'), EstimatorParams()))
+        kf.adopt(build_estimator(v, ControllerParams(kind='lqi'), EST))
 
 
 def test_with_load_refuses_a_load_the_thrust_cannot_carry():

@@ -1,13 +1,14 @@
 """The identified load of a flight, for the fly summary (no ROS).
 
-The estimator reports its identification (core/load_id.py) on /diagnostics as the status
-``<fqn>: load``; the probe keeps the latest key/values of each status, and the last ones of a
-flight are its identification (it stays on record after the landing, until the next lift-off).
+The probe keeps the newest ``estimator/load`` (core/load_id.py, io/load_msg.py); the last one
+of a flight is its identification (it stays on record after the landing, until the next
+lift-off).
 """
 
 import math
 from typing import Dict, Optional
 
+from ..io.load_msg import load_from_fields
 from .flight_probe import FlightRecord
 
 __all__ = ['identified_load', 'describe_summary_load', 'LOAD_KEYS']
@@ -16,24 +17,22 @@ __all__ = ['identified_load', 'describe_summary_load', 'LOAD_KEYS']
 LOAD_KEYS = ('status', 'cable_length_m', 'load_mass_kg', 'vehicle_mass_kg', 'windows')
 
 
-def _number(text: Optional[str]) -> Optional[float]:
-    try:
-        v = float(text)
-    except (TypeError, ValueError):
-        return None
-    return round(v, 4) if math.isfinite(v) else None
+def _number(v: float) -> Optional[float]:
+    return round(float(v), 4) if math.isfinite(v) else None
 
 
 def identified_load(rec: FlightRecord) -> Optional[Dict[str, object]]:
-    """``{'status', 'cable_length_m', 'load_mass_kg', 'vehicle_mass_kg', 'windows'}`` from
-    the estimator's last ``load`` status (the first word of its message is the status), or
-    None if the flight never reported one; unknown figures are None."""
-    for name, values in rec.diagnostic_values.items():
-        if name.endswith('estimator: load'):
-            out = {k: _number(values.get(k)) for k in LOAD_KEYS[1:]}
-            out['windows'] = None if out['windows'] is None else int(out['windows'])
-            return {'status': values.get('status', ''), **out}
-    return None
+    """``{'status', 'cable_length_m', 'load_mass_kg', 'vehicle_mass_kg', 'windows'}`` of the
+    newest ``estimator/load``; None if the flight never published one (or only a malformed
+    one: then ``status`` says why); unknown figures are None."""
+    if rec.load is None:
+        return None
+    est, why = load_from_fields(*rec.load)
+    if est is None:
+        return {'status': f'refused: {why}', **{k: None for k in LOAD_KEYS[1:]}}
+    return {'status': est.status, 'cable_length_m': _number(est.cable_length_m),
+            'load_mass_kg': _number(est.load_mass_kg),
+            'vehicle_mass_kg': _number(est.vehicle_mass_kg), 'windows': est.windows}
 
 
 def describe_summary_load(load: Optional[Dict[str, object]]) -> str:

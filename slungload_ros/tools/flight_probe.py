@@ -52,6 +52,7 @@ class FlightRecord:
             counters at the end of the flight).
         vehicle: (simulator stamp t [s], armed, quad on the ground) per
             ``sim/ground_truth/status`` sample.
+        load: (names, values) of the newest ``estimator/load`` (None before one).
     """
 
     states: List[Tuple[float, str]] = field(default_factory=list)
@@ -68,6 +69,7 @@ class FlightRecord:
     diagnostics: List[Dict[str, object]] = field(default_factory=list)
     diagnostic_values: Dict[str, Dict[str, str]] = field(default_factory=dict)
     vehicle: List[Tuple[float, bool, bool]] = field(default_factory=list)
+    load: Optional[Tuple[List[str], List[float]]] = None
 
 
 class FlightProbe:
@@ -108,6 +110,7 @@ class FlightProbe:
         n.create_subscription(String, 'mission/state', self._on_state, LATCHED)
         n.create_subscription(String, 'mission/phase', self._on_phase, LATCHED)
         n.create_subscription(DiagnosticStatus, 'drone/status', self._on_status, LATCHED)
+        n.create_subscription(JointState, 'estimator/load', self._on_load, LATCHED)
         # Absolute: the graph's nodes publish their diagnostics on /diagnostics.
         n.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, EVENTS)
         self._diag_index: Dict[Tuple[str, str], Dict[str, object]] = {}
@@ -206,6 +209,10 @@ class FlightProbe:
         except ValueError:
             age = math.inf
         self.telemetry_up = self.link_up and math.isfinite(age) and 0.0 <= age < 0.2
+
+    def _on_load(self, msg) -> None:
+        with self.lock:
+            self.rec.load = (list(msg.name), [float(v) for v in msg.position])
 
     def _on_diagnostics(self, msg) -> None:
         now = time.time()
