@@ -20,8 +20,9 @@ GROUND = -0.45
 
 
 def takeoff(ident, m_q, m_l, cable, seed=0, noise=1e-3, duration=14.0, swing=0.05,
-            climb=0.3, hover_z=1.0):
-    """Feed ``ident`` a take-off; returns the estimates at each mocap frame."""
+            climb=0.3, hover_z=1.0, stalls=()):
+    """Feed ``ident`` a take-off; returns the estimates at each mocap frame. Nothing is fed
+    during the ``stalls`` ((start, end) [s]: a station that did not run)."""
     rng = np.random.default_rng(seed)
     dt = 0.01
     z, vz = GROUND, 0.0
@@ -53,6 +54,8 @@ def takeoff(ident, m_q, m_l, cable, seed=0, noise=1e-3, duration=14.0, swing=0.0
             lz, lx = load_rest, 0.02
             fz = m_q * (G + az) if z > GROUND + 1e-6 or az > 0 else 0.0
         r33 = math.cos(tilt)
+        if any(a <= t < b for a, b in stalls):
+            continue
         ident.on_thrust(t, max(fz, 0.0) / r33, r33)
         if k % 2 == 0:
             quad = np.array([0.0, 0.0, z]) + rng.normal(0.0, noise, 3)
@@ -149,3 +152,16 @@ def test_inconsistent_settings_are_refused():
         params(cable_min_m=2.0, cable_max_m=1.0)
     with pytest.raises(ParameterError, match='load_id.windows'):
         LoadIdParams.from_params({'load_id.windows': 0})
+
+
+def test_a_stalled_station_drops_the_windows_it_cut():
+    # Stalls while the vehicle is alone (0.8 m cable: the load lifts near t 3 s) and while
+    # the load hangs: the alone window keeps its longest clean stretch, hanging windows
+    # with a gap are dropped, and the result is as good as without stalls.
+    ident = LoadIdentifier(params(), G)
+    takeoff(ident, 0.451 * 1.3, 0.15, 0.8, stalls=((1.6, 1.9), (6.0, 6.4)), duration=16.0)
+    est = ident.estimate()
+    assert est.accepted, est.reason
+    assert ident.dropped >= 1
+    assert abs(est.load_mass_kg - 0.15) < 0.015
+    assert abs(est.vehicle_mass_kg - 0.451 * 1.3) < 0.01

@@ -65,6 +65,9 @@ class LoadIdParams:
         settle_s: Wait after the load lifted before the first hanging window [s].
         window_s: Length of one hanging window [s].
         fit_s: Span of the straight-line velocity fits at each end of a window [s].
+        max_gap_s: Longest gap between frames or thrust samples inside a window [s]: a
+            stalled station delays what it measures, so a window with a longer gap is
+            dropped (the vehicle-alone window keeps its longest stretch without one).
         windows: Consecutive windows that must agree [-].
         cable_tolerance_m: Their largest cable spread [m].
         mass_tolerance: Their largest mass spread over the mean [-].
@@ -80,6 +83,7 @@ class LoadIdParams:
     settle_s: float
     window_s: float
     fit_s: float
+    max_gap_s: float
     windows: int
     cable_tolerance_m: float
     mass_tolerance: float
@@ -155,6 +159,8 @@ class LoadIdentifier:
         self.p = params
         self.g = float(g)
         self.rejected = 0
+        #: Hanging windows dropped for a gap (a stalled station).
+        self.dropped = 0
         self._thrust: Deque[Tuple[float, float]] = deque()
         self._load_rest_z: Optional[float] = None
         self._last_t = -math.inf
@@ -265,6 +271,23 @@ class LoadIdentifier:
             return math.nan  # commands stopped before the window ended
         return total
 
+    def _gap_free(self, frames) -> list:
+        """The longest run of ``frames`` with no frame or thrust gap over max_gap_s."""
+        gap = self.p.max_gap_s
+        th = [t for t, _ in self._thrust]
+        holes = [(a, b) for a, b in zip(th, th[1:]) if b - a > gap]
+        best, start = (0, 0), 0
+        for i in range(1, len(frames) + 1):
+            broken = i == len(frames)
+            if not broken:
+                a, b = frames[i - 1][0], frames[i][0]
+                broken = b - a > gap or any(h0 < b and h1 > a for h0, h1 in holes)
+            if broken:
+                if i - start > best[1] - best[0]:
+                    best = (start, i)
+                start = i
+        return frames[best[0]:best[1]]
+
     def _thrust_span(self) -> str:
         if not self._thrust:
             return 'none received'
@@ -288,7 +311,8 @@ class LoadIdentifier:
 
     def _finish_alone(self) -> None:
         p = self.p
-        frames = [f for f in self._frames if f[0] <= self._lift_t - p.slack_margin_s]
+        frames = self._gap_free([f for f in self._frames
+                                 if f[0] <= self._lift_t - p.slack_margin_s])
         self._frames = []
         span = frames[-1][0] - frames[0][0] if len(frames) > 1 else 0.0
         ends = self._ends(frames) if span >= p.min_alone_s else None
@@ -296,7 +320,8 @@ class LoadIdentifier:
         if ends is None or not math.isfinite(imp):
             self.status = FAILED
             if span < p.min_alone_s:
-                why = (f'the vehicle alone was measured for {span:.2f} s, less than '
+                why = (f'the vehicle alone was measured for {span:.2f} s without a gap of '
+                       f'load_id.max_gap_s {p.max_gap_s:.2f} s, less than '
                        f'load_id.min_alone_s {p.min_alone_s:.2f} s')
             elif ends is None:
                 why = (f'the vehicle alone was measured on {len(frames)} frames: too few for '
@@ -314,7 +339,9 @@ class LoadIdentifier:
     def _finish_window(self) -> None:
         frames, self._frames = self._frames, []
         ends = self._ends(frames)
-        if ends is None:
+        if ends is None or len(self._gap_free(frames)) < len(frames):
+            self.dropped += 1
+            self._trim_thrust(frames[-1][0])
             return
         ta, tb, va, vb = ends
         imp = self._impulse(ta, tb)

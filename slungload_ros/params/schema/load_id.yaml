@@ -45,6 +45,12 @@ load_id:
       description: Span of the straight-line velocity fits at each end of a window [s]
       validation:
         bounds<>: [0.05, 5.0]
+    max_gap_s:
+      type: double
+      default_value: 0.1
+      description: Longest gap between frames or thrust samples inside a window; a window with a longer one (a stalled station) is dropped [s]
+      validation:
+        bounds<>: [0.02, 5.0]
     windows:
       type: int
       default_value: 3
