@@ -6,12 +6,12 @@ lift-off).
 """
 
 import math
-from typing import Dict, Optional
+from typing import Dict, List, Optional, Tuple
 
 from ..io.load_msg import load_from_fields
 from .flight_probe import FlightRecord
 
-__all__ = ['identified_load', 'describe_summary_load', 'LOAD_KEYS']
+__all__ = ['identified_load', 'describe_summary_load', 'load_accepted', 'LOAD_KEYS']
 
 #: Keys of the summary's ``load`` object.
 LOAD_KEYS = ('status', 'cable_length_m', 'load_mass_kg', 'vehicle_mass_kg', 'windows')
@@ -33,6 +33,14 @@ def identified_load(rec: FlightRecord) -> Optional[Dict[str, object]]:
     return {'status': est.status, 'cable_length_m': _number(est.cable_length_m),
             'load_mass_kg': _number(est.load_mass_kg),
             'vehicle_mass_kg': _number(est.vehicle_mass_kg), 'windows': est.windows}
+
+
+def load_accepted(load: Optional[Tuple[List[str], List[float]]]) -> bool:
+    """Whether a recorded ``estimator/load`` (names, values) says converged within limits."""
+    if load is None:
+        return False
+    est, _ = load_from_fields(*load)
+    return est is not None and est.accepted
 
 
 def describe_summary_load(load: Optional[Dict[str, object]]) -> str:

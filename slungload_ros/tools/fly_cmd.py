@@ -65,7 +65,7 @@ from .common import add_namespace_arg, emit_json, parse_set
 from ..io.scheduling import process_scheduling
 from .graph import (Graph, GraphError, config_files, graph_specs, node_parameters,
                     port_offset_overrides)
-from .flight_load import describe_summary_load, identified_load
+from .flight_load import describe_summary_load, identified_load, load_accepted
 from .flight_probe import FlightProbe as _Probe
 from .flight_probe import FlightRecord
 from .flight_summary import (arrival_time, diagnostics_seen, mocap_periods, summarise_flight,
@@ -289,6 +289,11 @@ def _fly(graph: Graph, probe: _Probe, progress: Progress, plan: dict, args,
     _step(graph, probe, progress, 'init', 'Idle', 15.0, retry_s=args.ready_timeout)
     _step(graph, probe, progress, 'takeoff', 'Hover', plan['takeoff_timeout'] + 15.0,
           'hovering')
+    # Auto is refused until the estimator has identified the load (estimator/load): a
+    # hanging load may need a few more seconds of hover than the take-off.
+    progress.phase('waiting for the load identification (estimator/load)')
+    _wait(graph, probe, lambda: load_accepted(probe.rec.load), plan['takeoff_timeout'],
+          'estimator/load converged', ('Hover',))
     _step(graph, probe, progress, 'automatic', 'Auto', 15.0)
     if in_auto is not None and not in_auto():
         return
