@@ -85,3 +85,21 @@ def test_bad_load_messages_are_refused_with_the_reason():
     assert est is None and 'finite and positive' in why
     est, why = load_from_fields(LOAD_NAMES, [2.0] + [math.nan] * 6)
     assert est is not None and est.status == 'load_hanging' and est.windows == 0
+
+
+def test_the_fly_summary_reads_the_newest_estimator_load():
+    from slungload_ros.core.load_id import LoadEstimate
+    from slungload_ros.io.load_msg import LOAD_NAMES, load_positions
+    from slungload_ros.tools.flight_load import (describe_summary_load, identified_load,
+                                                 load_accepted)
+    from slungload_ros.tools.flight_probe import FlightRecord
+    rec = FlightRecord()
+    assert identified_load(rec) is None and not load_accepted(rec.load)
+    est = LoadEstimate('converged', 0.8, 0.1499, 0.5861, 0.001, 0.002, 3)
+    rec.load = (list(LOAD_NAMES), load_positions(est))
+    s = identified_load(rec)
+    assert s == {'status': 'converged', 'cable_length_m': 0.8, 'load_mass_kg': 0.1499,
+                 'vehicle_mass_kg': 0.5861, 'windows': 3}
+    assert load_accepted(rec.load) and '149.900 g' in describe_summary_load(s)
+    rec.load = (['status'], [3.0])
+    assert identified_load(rec)['status'].startswith('refused: ') and not load_accepted(rec.load)
