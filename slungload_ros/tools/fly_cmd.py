@@ -35,6 +35,8 @@ Definitions (msg_docs/bridges.md):
   period's: the two run at different rates.) ``slungload bench host`` measures such pauses
   without a flight.
 * fallbacks: ``fallbacks_total`` of ``control/solver`` at the end.
+* load: the estimator's identification of the load at the end (core/load_id.py: status,
+  cable, load and vehicle mass, windows; tools/flight_load.py), None if none was reported.
 * touchdown speed: the quadrotor's fastest descent (ground-truth velocity) from the land
   call to the end of the record: the descent rate until touchdown, then the drop of the last
   ``landing.touchdown_height_m`` once the motors idle. Over ``--max-touchdown-speed`` the
@@ -65,6 +67,7 @@ from .common import add_namespace_arg, emit_json, parse_set
 from ..io.scheduling import SchedulingRequest, apply_scheduling, process_scheduling
 from .graph import (Graph, GraphError, config_files, graph_specs, node_parameters,
                     port_offset_overrides)
+from .flight_load import describe_summary_load, identified_load, load_accepted
 from .flight_probe import FlightProbe as _Probe
 from .flight_probe import FlightRecord
 from .flight_summary import (arrival_time, diagnostics_seen, mocap_periods, summarise_flight,
@@ -79,7 +82,7 @@ __all__ = ['register', 'run', 'SUMMARY_KEYS', 'FlightRecord', 'summarise_flight'
 SUMMARY_KEYS = ('success', 'states_visited', 'delivery_error_m', 'max_swing_transport_deg',
                 'residual_swing_deg', 'latency_ms', 'control_period_ms',
                 'estimate_period_ms', 'mocap_period_ms', 'fallbacks', 'touchdown_speed_mps',
-                'duration_s', 'diagnostics', 'bag', 'scheduling', 'churn')
+                'duration_s', 'diagnostics', 'bag', 'scheduling', 'churn', 'load')
 #: The state sequence of a complete flight (graph contract).
 EXPECTED_STATES = ['Off', 'Idle', 'Hover', 'Auto', 'Idle', 'Off']
 
@@ -300,6 +303,11 @@ def _fly(graph: Graph, probe: _Probe, progress: Progress, plan: dict, args,
     _step(graph, probe, progress, 'init', 'Idle', 15.0, retry_s=args.ready_timeout)
     _step(graph, probe, progress, 'takeoff', 'Hover', plan['takeoff_timeout'] + 15.0,
           'hovering')
+    # Auto is refused until the estimator has identified the load (estimator/load): a
+    # hanging load may need a few more seconds of hover than the take-off.
+    progress.phase('waiting for the load identification (estimator/load)')
+    _wait(graph, probe, lambda: load_accepted(probe.rec.load), plan['takeoff_timeout'],
+          'estimator/load converged', ('Hover',))
     _step(graph, probe, progress, 'automatic', 'Auto', 15.0)
     if watch is not None:
         watch.auto(graph, probe)
@@ -530,6 +538,7 @@ def _run_graph(args, t0, progress, plan, domain, log_dir, bag, graph, fault=None
     summary['bag'] = None
     summary['scheduling'] = scheduling
     summary['churn'] = churn
+    summary['load'] = identified_load(record)
     if fault is not None:
         from .fault_cmd import judge_fault
         summary['fault'], why = judge_fault(fault, record, log_dir, args)
@@ -616,6 +625,7 @@ def _print_summary(s: dict, log_dir: str) -> None:
         f"solver fallbacks:        {fmt(s['fallbacks'])}",
         f"touchdown speed:         {fmt(s['touchdown_speed_mps'], ' m/s')}",
         f"duration:                {fmt(s['duration_s'], ' s')}",
+        f"identified load:         {describe_summary_load(s.get('load'))}",
         f'logs:                    {log_dir}',
     ]
     for name, how in (s.get('scheduling') or {}).items():
