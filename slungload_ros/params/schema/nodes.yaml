@@ -59,5 +59,5 @@ evaluate:
          frames., estimator_node., flight., landing., freshness.estimate_timeout_s,
          freshness.mission_timeout_s, hover_law., diagnostics.period_s, diagnostics.rate_,
          diagnostics.rejected_, diagnostics.nis_, diagnostics.solver_, diagnostics.fallback_,
-         evaluate., scheduling.]
+         evaluate., metrics., scheduling.]
   sections: [estimator, controller, evaluate]
