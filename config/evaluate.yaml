@@ -23,3 +23,21 @@ evaluate:
         off_s: 20.0              # ... and is removed
         amplitude_rad: 0.0349066 # 2 deg
         duration_s: 40.0
+      robust:
+        # `slungload evaluate --robust`: one case per mismatch below, each on top of the
+        # nominal run (docs/design.md, "Robust evaluation"). This project's choice of set.
+        attitude_bandwidth_factors: [0.8, 1.2]  # plant attitude 20 % slower, 20 % faster
+        attitude_delay_s: 0.02                  # ... with the command 20 ms late
+        mocap_latency_s: 0.02                   # mocap 20 ms old when the filter takes it
+        mocap_noise_m: 0.001                    # ... with 1 mm noise per marker
+        cable_length_factors: [0.8, 1.2]        # plant cable 20 % shorter, 20 % longer
+        load_mass_factor: 2.0                   # plant load twice the model's
+        pivot_offset_m: [0.02, 0.02, -0.05]     # suspension point off the centre of mass
+    metrics:
+      # The definitions of the transport figures (slungload_ros/core/transport_metrics.py).
+      residual_window_s: 2.0     # residual swing: largest cable angle this long after arrival
+      arrival_tolerance_m: 0.05  # arrival: quadrotor this close to the target, and staying
+      arrival_swing_deg: 1.0     # ... with the cable angle below this
+      delivery_window_s: 1.0     # delivery error: mean position over the leg's last second
+      altitude_band_m: 0.02      # altitude recovered: back within this of its set point
+      bound_margin: 0.005        # an input within 0.5 % of its range of a bound is at it

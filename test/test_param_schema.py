@@ -166,11 +166,13 @@ def _differences(before, after, path=''):
     return [] if before == after else [path]
 
 
-def test_table_rows_equal_those_of_the_code_before_the_schema(capsys):
-    """``slungload table --json`` against a run of commit 4ef2a94 (before the schema)."""
+def test_table_rows_equal_the_recorded_ones(capsys):
+    """``slungload table --json`` against test/data/table_reference.json: first a run of commit
+    4ef2a94 (before the schema), recorded again when the closed loop changed on purpose
+    (the offline filter starting from the first measurements, not from zero: issue 15)."""
     import json
     from slungload_ros.tools.cli import main
-    with open(os.path.join(REPO, 'test', 'data', 'table_before_schema.json')) as fh:
+    with open(os.path.join(REPO, 'test', 'data', 'table_reference.json')) as fh:
         before = json.load(fh)
     assert main(['table', '--json']) == 0
     after = json.loads(capsys.readouterr().out)

@@ -6,6 +6,7 @@ Gaussian noise; the dual-rate Kalman filter and the controller run at ``rates.co
 and the command is held between control steps. This is the same core the nodes run.
 """
 
+from collections import deque
 from dataclasses import dataclass, field
 import time
 from typing import Callable, Dict, Optional
@@ -22,6 +23,9 @@ from ..core.model import Disturbance, SlungLoadModel, hover_state
 from ..core.params import ControllerParams, EstimatorParams, VehicleParams, rates
 from ..core.integral_hold import IntegralHold, IntegralHoldParams
 from ..core.reference_shaping import ReferenceShaper, ShapingParams
+from ..core.transport_metrics import (MetricsParams, TransportLeg, altitude_figures,
+                                      bound_dict, bound_share, transport_figures)
+from .robust import NOMINAL, Mismatch
 
 __all__ = ['Scenario', 'Trace', 'run_closed_loop', 'step_scenario', 'disturbance_scenario',
            'summarise']
@@ -66,6 +70,7 @@ class Trace:
     wall_time_s: float
     u_min: np.ndarray
     u_max: np.ndarray
+    u_eq: np.ndarray = None  # the model's hover input (3,)
 
 
 def _p(p, key, default):
@@ -80,8 +85,11 @@ def step_scenario(p: dict, vehicle: VehicleParams) -> Scenario:
     x0 = hover_state(start, float(_p(p, 'evaluate.step.theta_l0_rad', np.pi / 10)),
                      float(_p(p, 'evaluate.step.phi_l0_rad', -np.pi / 10)))
     target = start + step
-    return Scenario('step', x0, lambda t: target if t >= t_step else start,
-                    float(_p(p, 'evaluate.step.duration_s', 30.0)),
+    duration = float(_p(p, 'evaluate.step.duration_s', 30.0))
+    if not duration > t_step:
+        raise ParameterError(f'evaluate.step.duration_s: the run must outlast the step '
+                             f'(t_step_s {t_step}), got {duration}')
+    return Scenario('step', x0, lambda t: target if t >= t_step else start, duration,
                     info={'t_step': t_step, 'start': start, 'target': target})
 
 
@@ -92,16 +100,16 @@ def disturbance_scenario(p: dict, vehicle: VehicleParams) -> Scenario:
     t1 = float(_p(p, 'evaluate.disturbance.ramp_end_s', 15.0))
     t2 = float(_p(p, 'evaluate.disturbance.off_s', 20.0))
     amp = float(_p(p, 'evaluate.disturbance.amplitude_rad', np.deg2rad(2.0)))
-    if not t0 < t1 <= t2:
-        raise ParameterError(f'evaluate.disturbance: need ramp_start_s < ramp_end_s <= off_s, '
-                             f'got {t0}, {t1}, {t2}')
+    duration = float(_p(p, 'evaluate.disturbance.duration_s', 40.0))
+    if not t0 < t1 <= t2 < duration:
+        raise ParameterError(f'evaluate.disturbance: need ramp_start_s < ramp_end_s <= off_s '
+                             f'< duration_s, got {t0}, {t1}, {t2}, {duration}')
 
     def offset(t):
         if t < t0 or t >= t2:
             return np.zeros(3)
         return np.array([0.0, amp * min(1.0, (t - t0) / (t1 - t0)), 0.0])
-    return Scenario('disturbance', hover_state(start), lambda t: start,
-                    float(_p(p, 'evaluate.disturbance.duration_s', 40.0)), offset,
+    return Scenario('disturbance', hover_state(start), lambda t: start, duration, offset,
                     info={'t_on': t0, 't_off': t2, 'start': start})
 
 
@@ -109,7 +117,8 @@ def run_closed_loop(p: dict, scenario: Scenario, kind: str = None, feedback: str
                     mass_mismatch: float = None,
                     progress: Optional[Callable[[float], None]] = None,
                     shaping: Optional[ShapingParams] = None,
-                    integral_hold: Optional[IntegralHoldParams] = None) -> Trace:
+                    integral_hold: Optional[IntegralHoldParams] = None,
+                    mismatch: Optional[Mismatch] = None) -> Trace:
     """Run one scenario and return its trace.
 
     Args:
@@ -125,7 +134,10 @@ def run_closed_loop(p: dict, scenario: Scenario, kind: str = None, feedback: str
         integral_hold: Hold the position integral of LQI and MPC-I on the axes whose set
             point moves, as the controller node does (:mod:`slungload_ros.core.integral_hold`);
             None (default) integrates throughout, as the thesis.
+        mismatch: How else the plant differs from the model (:mod:`slungload_ros.sim.robust`);
+            None: only in the quadrotor mass.
     """
+    mis = NOMINAL if mismatch is None else mismatch
     vehicle = VehicleParams.from_params(p)
     ctrl_p = ControllerParams.from_params(p, kind=kind, feedback=feedback)
     est_p = EstimatorParams.from_params(p)
@@ -143,14 +155,16 @@ def run_closed_loop(p: dict, scenario: Scenario, kind: str = None, feedback: str
     mocap_every = max(1, int(round(plant_hz / mocap_hz)))
     att_every = max(1, int(round(plant_hz / att_hz)))
     rng = np.random.default_rng(int(_p(p, 'evaluate.seed', 1)))
-    sig_m = float(_p(p, 'evaluate.mocap_noise_m', 0.001))
+    sig_m = float(_p(p, 'evaluate.mocap_noise_m', 0.001)) if mis.mocap_noise_m is None \
+        else mis.mocap_noise_m
     sig_a = float(_p(p, 'evaluate.attitude_noise_rad', 0.001))
 
     model = build_model(vehicle, ctrl_p)
     ctrl = build_controller(vehicle, ctrl_p, model)
     kf = build_estimator(vehicle, ctrl_p, est_p, model)
-    dist = Disturbance()
-    plant = SlungLoadModel(vehicle.with_masses(m_q=vehicle.m_q * (1.0 + mm)), dist)
+    dist = Disturbance(pivot_offset=np.asarray(mis.pivot_offset_m, dtype=float))
+    plant = SlungLoadModel(mis.plant_vehicle(vehicle.with_masses(m_q=vehicle.m_q * (1.0 + mm))),
+                           dist)
 
     x = scenario.x0.copy()
     u = vehicle.u_eq.copy()
@@ -164,6 +178,33 @@ def run_closed_loop(p: dict, scenario: Scenario, kind: str = None, feedback: str
     ctrl.reset(u) if ctrl.kind == 'mpc_du' else ctrl.reset()
     n_ctrl = int(round(scenario.duration_s * control_hz))
     rec = {k: [] for k in ('t', 'x', 'load', 'att', 'u', 'uh', 'xh', 'ref', 'd')}
+
+    # Mocap frames on their way to the filter: (arrival time, stamp, values).
+    frames = deque()
+    # Commands on their way to the plant: (when sent, u); the plant applies the newest one
+    # sent at least command_delay_s ago.
+    sent = deque([(-np.inf, u.copy())])
+
+    def measure(tp, mocap=True, attitude=True):
+        # What the motion capture and the attitude telemetry report of the plant at tp.
+        if mocap:
+            pq = x[0:3] + rng.normal(0.0, sig_m, 3)
+            pl = plant.load_position(x) + rng.normal(0.0, sig_m, 3)
+            th, ph = swing_angles(pq, pl)
+            frames.append((tp + mis.mocap_latency_s, tp, [pq[0], pq[1], pq[2], th, ph]))
+        while frames and frames[0][0] <= tp + 1e-12:
+            _, stamp, values = frames.popleft()
+            kf.add_measurement(MOCAP, stamp, values)
+        if attitude:
+            kf.add_measurement(ATTITUDE, tp,
+                               np.asarray(plant.attitude(x)) + rng.normal(0.0, sig_a, 2))
+    # As the estimator node does, the filter starts from the first measurements (here those
+    # of the state the loop starts in, as though the vehicle had been there before), not
+    # from zero, which put it 1 m below its estimate and the first commands at the bound.
+    if mis.mocap_latency_s > 0.0:
+        # The frame that reaches the filter at the start was taken mocap_latency_s earlier.
+        measure(-mis.mocap_latency_s, attitude=False)
+    measure(0.0)
     wall0 = time.perf_counter()
     i_plant = 0
     for k in range(n_ctrl):
@@ -177,6 +218,7 @@ def run_closed_loop(p: dict, scenario: Scenario, kind: str = None, feedback: str
         ref = Reference(sp, vehicle.yaw, held)
         cmd = ctrl.compute(est, ref)
         u = cmd.u
+        sent.append((t, u.copy()))
         d_now = scenario.input_offset(t) if scenario.input_offset else np.zeros(3)
         rec['t'].append(t)
         rec['x'].append(x.copy())
@@ -191,17 +233,11 @@ def run_closed_loop(p: dict, scenario: Scenario, kind: str = None, feedback: str
             tp = i_plant * dt
             if scenario.input_offset is not None:
                 dist.input_offset = scenario.input_offset(tp)
-            x = plant.step(x, u, dt)
+            while len(sent) > 1 and sent[1][0] <= tp - mis.command_delay_s + 1e-12:
+                sent.popleft()
+            x = plant.step(x, sent[0][1], dt)
             i_plant += 1
-            tp = i_plant * dt
-            if i_plant % mocap_every == 0:
-                pq = x[0:3] + rng.normal(0.0, sig_m, 3)
-                pl = plant.load_position(x) + rng.normal(0.0, sig_m, 3)
-                th, ph = swing_angles(pq, pl)
-                kf.add_measurement(MOCAP, tp, [pq[0], pq[1], pq[2], th, ph])
-            if i_plant % att_every == 0:
-                kf.add_measurement(ATTITUDE, tp,
-                                   np.asarray(plant.attitude(x)) + rng.normal(0.0, sig_a, 2))
+            measure(i_plant * dt, i_plant % mocap_every == 0, i_plant % att_every == 0)
         if progress is not None and k % max(1, n_ctrl // 20) == 0:
             progress(k / n_ctrl)
     wall = time.perf_counter() - wall0
@@ -211,22 +247,39 @@ def run_closed_loop(p: dict, scenario: Scenario, kind: str = None, feedback: str
     return Trace(np.asarray(rec['t']), np.asarray(rec['x']), np.asarray(rec['load']),
                  np.asarray(rec['att']), np.asarray(rec['u']), np.asarray(rec['uh']),
                  np.asarray(rec['xh']), np.asarray(rec['ref']), np.asarray(rec['d']),
-                 solve, ctrl.stats.fallbacks, wall, vehicle.u_min, vehicle.u_max)
+                 solve, ctrl.stats.fallbacks, wall, vehicle.u_min, vehicle.u_max, vehicle.u_eq)
 
 
-def summarise(trace: Trace, scenario: Scenario) -> dict:
-    """The metrics `slungload evaluate --json` prints (see :mod:`slungload_ros.core.metrics`).
+def summarise(trace: Trace, scenario: Scenario, metrics: Optional[MetricsParams] = None,
+              startup_s: float = 0.1) -> dict:
+    """The metrics `slungload evaluate --json` prints.
 
-    For the step scenario, rise, settling and overshoot are the worse of x and y; the
-    steady-state error is the norm of the mean 3-D position error over the last 3 s. For the
-    disturbance scenario, ``max_deviation_m`` is the largest y excursion while the ramp acts,
-    ``windup_overshoot_m`` the excursion past the set point after it is removed (integral
-    windup), ``settling_time_s`` the time after removal until y stays within 2 cm, and rise
-    time and percentage overshoot are null. Swing is the cable angle from the vertical.
-    Metrics that never happened (no settling) are null.
+    For the step scenario, rise, settling and overshoot are the worse of x and y
+    (:mod:`slungload_ros.core.metrics`); the steady-state error is the norm of the mean 3-D
+    position error over the last 3 s. The step is one transport leg, from the step to the
+    end of the run, and the swing and altitude figures are those of
+    :mod:`slungload_ros.core.transport_metrics` (``metrics``: default the schema's):
+    ``initial_swing_deg`` (the swing the run starts with), ``max_swing_deg`` (from the first
+    rise of the swing to arrival, so not the initial swing's decay), ``arrival_s`` and
+    ``residual_swing_deg`` (the largest swing over ``metrics.residual_window_s`` after it).
+
+    For the disturbance scenario, ``max_deviation_m`` is the largest y excursion while the
+    ramp acts, ``windup_overshoot_m`` the excursion past the set point after it is removed
+    (integral windup), ``settling_time_s`` the time after removal until y stays within 2 cm;
+    rise time, percentage overshoot, arrival and residual swing are null (no transport) and
+    ``max_swing_deg`` covers the whole run.
+
+    Both: ``swing_after_settling_deg`` is the largest swing after settling;
+    ``altitude_max_deviation_m`` and ``altitude_recovery_s`` the largest |z - z_ref| and the
+    time until z stays within ``metrics.altitude_band_m``; ``input_at_bound_pct`` the share of
+    control steps with each input at its bound; ``startup_thrust_excess_n`` the largest
+    thrust command above the model's hover thrust over the first ``startup_s``. Swing is the
+    cable angle from the vertical. Metrics that never happened (no settling) are null.
     """
+    mp = metrics or MetricsParams()
     t = trace.t
-    swing = np.rad2deg(cable_angle(trace.x[:, 3], trace.x[:, 4]))
+    angle = cable_angle(trace.x[:, 3], trace.x[:, 4])
+    swing = np.rad2deg(angle)
     out = {}
     if scenario.name == 'step':
         t_step = scenario.info['t_step']
@@ -239,8 +292,13 @@ def summarise(trace: Trace, scenario: Scenario) -> dict:
         tail = t >= t[-1] - 3.0
         sse = float(np.linalg.norm(np.mean(trace.x[tail, 0:3] - target, axis=0)))
         after = t >= (t_step + settle) if np.isfinite(settle) else np.zeros_like(t, bool)
+        fig = transport_figures(t, trace.x[:, 0:3], angle,
+                                [TransportLeg(t_step, float(t[-1]), tuple(target))], mp)
         out.update(rise_time_s=rise, settling_time_s=settle, overshoot_pct=over,
-                   steady_state_error_m=sse)
+                   steady_state_error_m=sse, initial_swing_deg=fig.initial_swing_deg,
+                   max_swing_deg=fig.max_swing_deg, arrival_s=fig.arrival_s,
+                   residual_swing_deg=fig.residual_swing_deg)
+        alt = fig.altitude
     else:
         t_on, t_off = scenario.info['t_on'], scenario.info['t_off']
         start = scenario.info['start']
@@ -261,9 +319,17 @@ def summarise(trace: Trace, scenario: Scenario) -> dict:
         # Rise and percentage overshoot describe a step; a disturbance has neither.
         out.update(rise_time_s=None, settling_time_s=settle, overshoot_pct=None,
                    steady_state_error_m=sse, max_deviation_m=abs(dev),
-                   windup_overshoot_m=wind)
-    out['max_swing_deg'] = float(swing.max())
+                   windup_overshoot_m=wind, initial_swing_deg=float(swing[0]),
+                   max_swing_deg=float(swing.max()), arrival_s=None, residual_swing_deg=None)
+        alt = altitude_figures(t, trace.x[:, 2], trace.ref[:, 2], mp.altitude_band_m)
     out['swing_after_settling_deg'] = float(swing[after].max()) if after.any() else float('nan')
+    out['altitude_max_deviation_m'] = alt.max_deviation_m
+    out['altitude_recovery_s'] = alt.recovery_time_s
+    out['input_at_bound_pct'] = bound_dict(bound_share(trace.u, trace.u_min, trace.u_max,
+                                                       mp.bound_margin))
+    early = t < t[0] + startup_s
+    hover = trace.u_eq[0] if trace.u_eq is not None else float('nan')
+    out['startup_thrust_excess_n'] = float(np.max(trace.u[early, 0]) - hover)
     out['solve_time_ms'] = percentiles(trace.solve_ms)
     out['fallbacks'] = int(trace.fallbacks)
     out['sim_time_s'] = float(t[-1] + (t[1] - t[0]))

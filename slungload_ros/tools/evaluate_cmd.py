@@ -7,11 +7,13 @@ from ..core.integral_hold import IntegralHoldParams
 from ..core.params import VehicleParams
 from ..core.reference_shaping import ShapingParams
 from ..core.registry import controller_kinds
+from ..core.transport_metrics import MetricsParams
 from ..sim.offline import disturbance_scenario, run_closed_loop, step_scenario, summarise
+from ..sim.robust import robust_cases, worst_of
 from .common import add_config_args, emit_json, load_config
 from .progress import Progress
 
-__all__ = ['register', 'evaluate', 'TABLE_3_1']
+__all__ = ['register', 'evaluate', 'evaluate_robust', 'TABLE_3_1']
 
 #: Table 3-1 of the thesis: (controller, feedback) -> (rise s, settling s, overshoot %).
 TABLE_3_1 = [
@@ -36,6 +38,10 @@ def register(sub) -> None:
                    'the minimum-jerk path (controller.shaping.*) instead of the thesis\'s '
                    'step, and hold the LQI/MPC-I integral over the move '
                    '(controller.integral_hold.*)')
+    p.add_argument('--robust', action='store_true',
+                   help='run the scenario also with each mismatch of evaluate.robust.* '
+                   '(docs/design.md, "Robust evaluation") and report the nominal figures, '
+                   'the worst of each over the cases, and each case')
     p.add_argument('--plot', default=None, metavar='DIR', help='write PNG figures here')
     p.add_argument('--json', action='store_true')
     add_config_args(p)
@@ -45,18 +51,22 @@ def register(sub) -> None:
     t.add_argument('--markdown', action='store_true')
     t.add_argument('--json', action='store_true')
     t.add_argument('--mass-mismatch', type=float, default=None, metavar='F')
+    t.add_argument('--robust', action='store_true',
+                   help='add the worst case over the mismatches of evaluate.robust.* '
+                   '(overshoot, swing after settling) to each row')
     add_config_args(t)
     t.set_defaults(func=run_table)
 
 
 def evaluate(p, controller, feedback, scenario_name, mass_mismatch=None, progress=None,
-             shaping=False):
+             shaping=False, mismatch=None):
     """Run one scenario; returns (summary dict, trace, scenario).
 
     ``shaping`` True shapes the set point with ``controller.shaping.*`` (an error if both
     limits are 0) and holds the LQI/MPC-I integral over the move with
     ``controller.integral_hold.*`` (zone 0: no hold), as the controller node does; False
-    steps the set point and integrates throughout, as the thesis does.
+    steps the set point and integrates throughout, as the thesis does. ``mismatch``: a
+    :class:`~slungload_ros.sim.robust.Mismatch` of the plant (None: nominal).
     """
     vehicle = VehicleParams.from_params(p)
     if scenario_name == 'step':
@@ -73,14 +83,47 @@ def evaluate(p, controller, feedback, scenario_name, mass_mismatch=None, progres
             raise ParameterError('--shaping: controller.shaping.max_speed_mps and '
                                  'max_accel_mps2 are both 0 (shaping off)')
     trace = run_closed_loop(p, scenario, controller, feedback, mass_mismatch, progress, shape,
-                            hold)
-    return summarise(trace, scenario), trace, scenario
+                            hold, mismatch)
+    return summarise(trace, scenario, MetricsParams.from_params(p)), trace, scenario
+
+
+def evaluate_robust(p, controller, feedback, scenario_name, mass_mismatch=None,
+                    shaping=False, label='', stream=None) -> dict:
+    """The scenario nominal and with each mismatch of ``evaluate.robust.*``.
+
+    Returns:
+        ``{'nominal': METRICS, 'worst': METRICS, 'cases': [{'name', **METRICS}]}``, METRICS
+        the keys of :func:`evaluate`'s summary and ``worst`` each key's worst value over the
+        nominal run and the cases (:func:`~slungload_ros.sim.robust.worst_of`). One progress
+        line per run goes to ``stream`` (stderr) when it is a terminal.
+    """
+    cases = robust_cases(p)
+    runs = []
+    for i, case in enumerate([None] + cases):
+        name = 'nominal' if case is None else case.name
+        bar = Progress(f'{label}[{i + 1}/{len(cases) + 1}] {name}', stream=stream)
+        s, _, _ = evaluate(p, controller, feedback, scenario_name, mass_mismatch, bar,
+                           shaping, case)
+        runs.append((name, s))
+    summaries = [s for _, s in runs]
+    return {'nominal': runs[0][1], 'worst': worst_of(summaries),
+            'cases': [{'name': name, **s} for name, s in runs[1:]]}
 
 
 def run_evaluate(args) -> int:
     p = load_config(args)
     kind = args.controller or p.get('controller.type', 'mpc_du')
     fb = args.feedback or p.get('controller.feedback', 'error')
+    if args.robust:
+        if args.plot:
+            raise ParameterError('--robust: no --plot (it runs the scenario many times)')
+        out = evaluate_robust(p, kind, fb, args.scenario, args.mass_mismatch, args.shaping,
+                              f'evaluate {kind}/{fb} {args.scenario} ')
+        if args.json:
+            emit_json(out)
+            return 0
+        _print_robust(out)
+        return 0
     bar = Progress(f'evaluate {kind}/{fb} {args.scenario}', enabled=not args.json)
     summary, trace, _ = evaluate(p, kind, fb, args.scenario, args.mass_mismatch, bar,
                                  args.shaping)
@@ -101,31 +144,27 @@ def _fmt(v, digits=1):
     return '-' if v is None else f'{v:.{digits}f}'
 
 
-def run_table(args) -> int:
-    p = load_config(args)
-    rows = []
-    for i, (kind, fb, label, rise, settle, over) in enumerate(TABLE_3_1):
-        bar = Progress(f'[{i + 1}/5] {label}', enabled=not args.json)
-        s, _, _ = evaluate(p, kind, fb, 'step', args.mass_mismatch, bar)
-        rows.append({'method': label, 'controller': kind, 'feedback': fb,
-                     'rise_time_s': s['rise_time_s'], 'settling_time_s': s['settling_time_s'],
-                     'overshoot_pct': s['overshoot_pct'],
-                     'steady_state_error_m': s['steady_state_error_m'],
-                     'solve_time_p99_ms': s['solve_time_ms']['p99'],
-                     'thesis': {'rise_time_s': rise, 'settling_time_s': settle,
-                                'overshoot_pct': over}})
-    if args.json:
-        emit_json(rows)
-        return 0
-    head = ('method', 'rise s (thesis)', 'settling s (thesis)', 'overshoot % (thesis)',
-            'ss error mm', 'solve p99 ms')
-    lines = [[r['method'],
-              f"{_fmt(r['rise_time_s'])} ({r['thesis']['rise_time_s']:.0f})",
-              f"{_fmt(r['settling_time_s'])} ({r['thesis']['settling_time_s']:.0f})",
-              f"{_fmt(r['overshoot_pct'])} ({r['thesis']['overshoot_pct']:.0f})",
-              _fmt(r['steady_state_error_m'] * 1e3), _fmt(r['solve_time_p99_ms'], 3)]
-             for r in rows]
-    if args.markdown:
+#: The figures of the robust report's text table: (key, heading, decimals).
+ROBUST_COLUMNS = (('overshoot_pct', 'overshoot %', 1), ('settling_time_s', 'settling s', 2),
+                  ('swing_after_settling_deg', 'swing after settling deg', 2),
+                  ('max_swing_deg', 'max swing deg', 2),
+                  ('residual_swing_deg', 'residual swing deg', 2),
+                  ('max_deviation_m', 'max deviation m', 3),
+                  ('altitude_max_deviation_m', 'altitude dev m', 3),
+                  ('steady_state_error_m', 'ss error m', 4))
+
+
+def _print_robust(out: dict) -> None:
+    rows = [('nominal', out['nominal'])] + [(c['name'], c) for c in out['cases']] + \
+        [('worst', out['worst'])]
+    cols = [c for c in ROBUST_COLUMNS if any(r.get(c[0]) is not None for _, r in rows)]
+    head = ['case'] + [h for _, h, _ in cols]
+    lines = [[name] + [_fmt(r.get(k), d) for k, _, d in cols] for name, r in rows]
+    _print_rows(head, lines, markdown=False)
+
+
+def _print_rows(head, lines, markdown: bool) -> None:
+    if markdown:
         print('| ' + ' | '.join(head) + ' |')
         print('|' + '---|' * len(head))
         for line in lines:
@@ -135,4 +174,50 @@ def run_table(args) -> int:
         for line in [head] + lines:
             print('  '.join(str(x).ljust(w) for x, w in zip(line, widths)))
     sys.stdout.flush()
+
+
+def run_table(args) -> int:
+    p = load_config(args)
+    rows = []
+    for i, (kind, fb, label, rise, settle, over) in enumerate(TABLE_3_1):
+        if args.robust:
+            r = evaluate_robust(p, kind, fb, 'step', args.mass_mismatch,
+                                label=f'[{i + 1}/5] {label} ')
+            s = r['nominal']
+        else:
+            bar = Progress(f'[{i + 1}/5] {label}', enabled=not args.json)
+            s, _, _ = evaluate(p, kind, fb, 'step', args.mass_mismatch, bar)
+        row = {'method': label, 'controller': kind, 'feedback': fb,
+               'rise_time_s': s['rise_time_s'], 'settling_time_s': s['settling_time_s'],
+               'overshoot_pct': s['overshoot_pct'],
+               'steady_state_error_m': s['steady_state_error_m'],
+               'solve_time_p99_ms': s['solve_time_ms']['p99'],
+               'thesis': {'rise_time_s': rise, 'settling_time_s': settle,
+                          'overshoot_pct': over}}
+        if args.robust:
+            w = r['worst']
+            row['robust_worst'] = {k: w[k] for k in (
+                'overshoot_pct', 'settling_time_s', 'swing_after_settling_deg',
+                'residual_swing_deg', 'max_swing_deg')}
+        rows.append(row)
+    if args.json:
+        emit_json(rows)
+        return 0
+    head = ['method', 'rise s (thesis)', 'settling s (thesis)', 'overshoot % (thesis)',
+            'ss error mm', 'solve p99 ms']
+    if args.robust:
+        head += ['worst overshoot %', 'worst settling s', 'worst swing after settling deg']
+    lines = []
+    for r in rows:
+        line = [r['method'],
+                f"{_fmt(r['rise_time_s'])} ({r['thesis']['rise_time_s']:.0f})",
+                f"{_fmt(r['settling_time_s'])} ({r['thesis']['settling_time_s']:.0f})",
+                f"{_fmt(r['overshoot_pct'])} ({r['thesis']['overshoot_pct']:.0f})",
+                _fmt(r['steady_state_error_m'] * 1e3), _fmt(r['solve_time_p99_ms'], 3)]
+        if args.robust:
+            w = r['robust_worst']
+            line += [_fmt(w['overshoot_pct']), _fmt(w['settling_time_s']),
+                     _fmt(w['swing_after_settling_deg'], 2)]
+        lines.append(line)
+    _print_rows(head, lines, args.markdown)
     return 0

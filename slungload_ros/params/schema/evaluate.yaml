@@ -105,3 +105,47 @@ evaluate:
         description: 'disturbance scenario: simulated time [s]'
         validation:
           bounds<>: [0.01, 100000.0]
+    robust:
+      attitude_bandwidth_factors:
+        type: double_array
+        default_value: [0.8, 1.2]
+        description: 'robust set: one case per factor, the plant''s attitude models run this much faster (A and B scaled), with attitude_delay_s [1]'
+        validation:
+          element_bounds<>: [0.1, 10.0]
+      attitude_delay_s:
+        type: double
+        default_value: 0.02
+        description: 'robust set: the command reaches the plant this late in the attitude-bandwidth cases [s]'
+        validation:
+          bounds<>: [0.0, 1.0]
+      mocap_latency_s:
+        type: double
+        default_value: 0.02
+        description: 'robust set: motion capture reaches the filter this long after it was taken [s]'
+        validation:
+          bounds<>: [0.0, 1.0]
+      mocap_noise_m:
+        type: double
+        default_value: 0.001
+        description: 'robust set: std of each marker position in the mocap-latency case [m]'
+        validation:
+          bounds<>: [0.0, 1.0]
+      cable_length_factors:
+        type: double_array
+        default_value: [0.8, 1.2]
+        description: 'robust set: one case per factor, plant cable length = factor x model''s [1]'
+        validation:
+          element_bounds<>: [0.1, 10.0]
+      load_mass_factor:
+        type: double
+        default_value: 2.0
+        description: 'robust set: plant load mass = this x model''s (2: off by 100 %) [1]'
+        validation:
+          bounds<>: [0.0, 20.0]
+      pivot_offset_m:
+        type: double_array
+        default_value: [0.02, 0.02, -0.05]
+        description: 'robust set: suspension point relative to the centre of mass, body FLU, unknown to the model [m]'
+        validation:
+          element_bounds<>: [-0.5, 0.5]
+          fixed_size<>: [3]
