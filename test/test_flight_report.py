@@ -212,20 +212,28 @@ def expected(synth, truth: bool, tail_s=1.0, residual_s=2.0, band=0.02):
     overshoot = max(0.0, proj.max() / length - 1.0) * 100.0
     outside = np.nonzero(np.abs(proj - length) > band * length)[0]
     settling = t[leg][outside[-1] + 1] - T_LEG
-    tail = (t >= T_LAND - tail_s - 1e-9) & (t <= T_LAND + 1e-9)
-    delivery = np.linalg.norm(load[tail, :2].mean(axis=0) - TARGET[:2])
+    tail = (t >= T_LAND - tail_s - 1e-9) & (t < T_LAND)
+    load_err = np.linalg.norm(load[tail, :2].mean(axis=0) - TARGET[:2])
     quad_err = np.linalg.norm(quad[tail].mean(axis=0) - TARGET)
     if truth:
         cable = np.degrees(np.arccos(np.cos(s.swing[:, 0]) * np.cos(s.swing[:, 1])))
     else:
         rel = load - quad
         cable = np.degrees(np.arccos(-rel[:, 2] / np.linalg.norm(rel, axis=1)))
-    res = (t >= T_LAND - residual_s - 1e-9) & (t <= T_LAND + 1e-9)
+    # Arrival: within 5 cm and below 1 deg, then within 5 cm to the end of the leg.
+    in_leg = np.nonzero(leg)[0]
+    away = [i for i in in_leg if np.linalg.norm(quad[i] - TARGET) > 0.05]
+    arrived = next(i for i in range(away[-1] + 1, in_leg[-1] + 1) if cable[i] < 1.0)
+    # The transport's maximum: from the first rise of the swing to arrival.
+    rise = next(i for i in in_leg if cable[i + 1] > cable[i])
+    res = (t >= t[arrived] - 1e-9) & (t <= t[arrived] + residual_s + 1e-9)
     lat = (_ns(0) + np.round(s.cmd_t * 1e9).astype(np.int64) - s.cmd_stamp)[s.cmd_traced] / 1e6
     auto = s.law == 3
     return {
-        'delivery error': delivery, 'quadrotor final error': quad_err,
-        'max swing during transport': cable[leg].max(), 'residual swing': cable[res].max(),
+        'delivery error': quad_err, 'load delivery error (horizontal)': load_err,
+        'initial swing': cable[in_leg[0]], 'arrival after leg start': t[arrived] - T_LEG,
+        'max swing during transport': cable[rise:arrived + 1].max(),
+        'residual swing': cable[res].max(),
         'max overshoot': overshoot, 'max settling time': settling,
         'command latency p50': np.percentile(lat, 50),
         'command latency p99': np.percentile(lat, 99), 'command latency max': lat.max(),
@@ -295,8 +303,9 @@ def test_report_uses_mocap_when_the_bag_has_no_ground_truth(synth, tmp_path):
     report = parse_report(out / 'report.md')
     want = expected(synth, truth=False)
     _check(report, want)
-    # The mocap bias shows: the delivery error differs from the ground-truth one.
-    assert abs(want['delivery error'] - expected(synth, truth=True)['delivery error']) > 1e-3
+    # The mocap bias shows: the load's error differs from the ground-truth one.
+    assert abs(want['load delivery error (horizontal)']
+               - expected(synth, truth=True)['load delivery error (horizontal)']) > 1e-3
     assert 'quad `/mocap/quad/pose`' in (out / 'report.md').read_text()
 
 
@@ -377,17 +386,42 @@ def test_delivery_leg_is_the_farthest_set_point_and_can_be_chosen():
     t, quad, load, data = _two_leg_flight()
     m = flight_metrics(data)
     assert len(m.legs) == 2 and m.delivery_leg == 1
-    tail = (t >= 9.0) & (t <= 10.0)
+    tail = (t >= 9.0) & (t < 10.0)
     assert m.delivery_error_m == pytest.approx(
+        np.linalg.norm(quad[tail].mean(axis=0) - [2.0, 0.0, 1.0]), abs=1e-12)
+    assert m.load_delivery_error_m == pytest.approx(
         np.linalg.norm(load[tail, :2].mean(axis=0) - [2.0, 0.0]), abs=1e-12)
-    res = (t >= 8.0) & (t <= 10.0)
     rel = load - quad
     angle = np.degrees(np.arccos(-rel[:, 2] / np.linalg.norm(rel, axis=1)))
+    # Arrival: the first sample within 5 cm (and staying) with the swing below 1 deg; the
+    # residual swing is the largest over the 2 s after it, the whole window.
+    near = np.linalg.norm(quad - [2.0, 0.0, 1.0], axis=1) <= 0.05
+    leg = (t >= 2.0) & (t <= 10.0)
+    first = np.nonzero(leg & ~near)[0][-1] + 1
+    arrived = next(i for i in range(first, t.size) if angle[i] < 1.0)
+    assert m.arrival_s == pytest.approx(t[arrived] - 2.0)
+    res = (t >= t[arrived]) & (t <= t[arrived] + 2.0)
     assert m.residual_swing_deg == pytest.approx(angle[res].max(), abs=1e-9)
+    assert m.residual_swing_deg > angle[arrived]
     second = flight_metrics(data, delivery_leg=2)
-    last = (t >= 18.0) & (t <= 19.0)
+    last = (t >= 18.0) & (t < 19.0)
     assert second.delivery_leg == 2
     assert second.delivery_error_m == pytest.approx(
-        np.linalg.norm(load[last, :2].mean(axis=0) - [0.5, 0.0]), abs=1e-12)
+        np.linalg.norm(quad[last].mean(axis=0) - [0.5, 0.0, 1.0]), abs=1e-12)
     with pytest.raises(Exception, match='the flight has 2 legs'):
         flight_metrics(data, delivery_leg=3)
+
+
+def test_waypoint_phases_make_the_legs_when_the_bag_has_them():
+    """A plan whose first waypoint is the hover point: the phases give that leg too, as
+    ``slungload fly`` counts it, and the delivery is still the farthest target."""
+    from dataclasses import replace
+    t, quad, load, data = _two_leg_flight()
+    phases = [(1.0, 'waypoint 1/3'), (2.0, 'waypoint 2/3'), (10.0, 'waypoint 3/3'),
+              (15.0, 'holding')]
+    m = flight_metrics(replace(data, phases=phases))
+    assert [(leg.t_start, leg.t_end) for leg in m.legs] == [(1.0, 2.0), (2.0, 10.0),
+                                                            (10.0, 19.0)]
+    assert m.legs[0].target == (0.0, 0.0, 1.0) and math.isnan(m.legs[0].overshoot_pct)
+    assert m.delivery_leg == 2
+    assert m.delivery_error_m == flight_metrics(data).delivery_error_m

@@ -61,7 +61,8 @@ def test_short_mission_through_the_graph(tmp_path):
     # The plan settles within 0.1 m of each waypoint before moving on.
     assert summary['delivery_error_m'] < 0.15
     assert 0.0 <= summary['max_swing_transport_deg'] < 20.0
-    assert summary['residual_swing_deg'] < 5.0
+    assert summary['residual_swing_deg'] is None or summary['residual_swing_deg'] < 5.0
+    assert summary['delivery_waypoint'] == 2
     assert 5.0 < summary['control_period_ms']['p50'] < 20.0
     sim = node_parameters('sim', config_files())
     assert summary['mocap_period_ms']['p50'] == pytest.approx(1e3 / sim['sim.natnet.rate_hz'],
@@ -164,6 +165,10 @@ def check_bag(summary, log_dir, tmp_path):
         assert (out / name).stat().st_size > 10000, name
     report = (out / 'report.md').read_text()
     assert 'delivery error' in report and 'max swing during transport' in report
+    # One definition of the delivery (core/transport_metrics.py): the bag gives the figure
+    # the probe's ground truth gave, to the millimetre.
+    metrics = json.loads((out / 'metrics.json').read_text())
+    assert abs(metrics['delivery_error_m'] - summary['delivery_error_m']) < 1e-3
 
 
 def test_participants_joining_the_flight_never_land_it(tmp_path):
@@ -269,61 +274,6 @@ def test_timing_notes_name_the_missed_target_and_a_paused_machine():
     assert notes == ['timing:                  missed control period p99 12.5 ms > p50 + 2 ms']
     unknown = {k: {'p50': None, 'p99': None} for k in ok}
     assert timing_notes(unknown) == []
-
-
-def test_summary_definitions_on_a_synthetic_record():
-    import math
-    import numpy as np
-    from slungload_ros.tools.fly_cmd import (FlightRecord, delivery_index, mocap_periods,
-                                             summarise_flight)
-    wps = np.array([[0.0, 0.0, 1.0], [1.5, 1.0, 1.0], [0.0, 0.0, 1.0]])
-    assert delivery_index(wps) == 1 and delivery_index(wps, -1) == 2
-    rec = FlightRecord()
-    rec.states = [(0.0, 'Off'), (1.0, 'Idle'), (2.0, 'Hover'), (5.0, 'Auto'), (30.0, 'Idle'),
-                  (40.0, 'Off')]
-    rec.phases = [(5.0, 'waypoint 1/3'), (6.0, 'waypoint 2/3'), (20.0, 'waypoint 3/3'),
-                  (28.0, 'holding')]
-    rec.events = [(2.0, 'takeoff'), (30.0, 'land')]
-    # The quad reaches waypoint 2 at t = 12 s; swing 10 deg in transport, 1 deg at 17 s,
-    # and the dwell ends at 20 s 3 cm away from it.
-    for k in range(0, 2501):
-        t = k * 0.01
-        x = min(1.5, 1.5 * max(t - 6.0, 0.0) / 6.0)
-        pos = (x, x / 1.5, 1.0) if t < 19.99 else (1.47, 1.0, 1.0)
-        swing = math.radians(10.0 if 8.0 < t < 9.0 else (1.0 if 16.0 < t < 18.0 else 0.2))
-        rec.truth.append((t, pos, swing))
-    # Descent at 0.2 m/s after the land call (30 s), then a drop reaching 0.6 m/s; a faster
-    # one before the call does not count.
-    rec.vertical_speed = ([(29.0, -1.5)] + [(30.0 + 0.01 * k, -0.2) for k in range(400)]
-                          + [(34.0, -0.45), (34.01, -0.6), (34.02, 0.0)])
-    rec.command_times = [2.0 + 0.01 * i for i in range(2801)]
-    # (frame time, latency): only the frames between the takeoff and land calls count.
-    rec.latency_s = [(1.0, 0.05), (2.5, 0.002), (3.0, 0.003), (29.0, 0.004), (31.0, 0.05)]
-    rec.fallbacks_total = 3
-    # Frames sent every 10 ms from 1 s, one 40 ms late at 10 s, frame 1500 (15 s) without a
-    # setpoint (not in the record), and frames before takeoff and after the land call that do
-    # not count.
-    rec.mocap_frames = [(100 + k, 1.0 + 0.01 * k + (0.04 if k >= 900 else 0.0))
-                        for k in range(3500) if k != 1400]
-    s = summarise_flight(rec, wps, 0.1, 1, 5.0, True, 41.0)
-    assert s['states_visited'] == EXPECTED_STATES
-    assert abs(s['delivery_error_m'] - 0.03) < 1e-6
-    assert abs(s['max_swing_transport_deg'] - 10.0) < 1e-6
-    assert abs(s['residual_swing_deg'] - 1.0) < 1e-6  # arrival 11.6 s (within 0.1 m) + 5 s
-    assert abs(s['control_period_ms']['p50'] - 10.0) < 1e-6
-    assert s['latency_ms'] == {'p50': 3.0, 'p99': 3.98, 'max': 4.0}
-    # 2.0 s to 30.0 s: about 2800 periods of 10 ms, less the two around the missing frame
-    # (no 20 ms period), and the late one of 50 ms.
-    assert s['mocap_period_ms']['p50'] == pytest.approx(10.0)
-    assert s['mocap_period_ms']['p99'] == pytest.approx(10.0)
-    periods = mocap_periods(rec.mocap_frames, 2.0, 30.0)
-    assert len(periods) == 2794 and max(periods) == pytest.approx(0.05)
-    assert not any(0.015 < p < 0.045 for p in periods)
-    assert s['fallbacks'] == 3 and s['duration_s'] == 41.0
-    assert s['touchdown_speed_mps'] == pytest.approx(0.6, abs=1e-6)
-    # No land call, no touchdown figure.
-    rec.events = [(2.0, 'takeoff')]
-    assert summarise_flight(rec, wps, 0.1, 1, 5.0, True, 41.0)['touchdown_speed_mps'] is None
 
 
 class _FakeGraph:

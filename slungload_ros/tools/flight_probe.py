@@ -15,6 +15,7 @@ import time
 from typing import Dict, List, Optional, Tuple
 
 from ..core.metrics import cable_angle
+from ..io.msg_layout import COMMAND_NAMES
 from ..io.stamps import header_ns
 from ..links.attitude_frames import quaternion_to_matrix
 
@@ -34,6 +35,7 @@ class FlightRecord:
             from its velocity (a difference of positions would carry the stamps' jitter).
         command_times: Publish times of control/attitude_thrust (the middleware's source
             timestamp, written by the controller's process; the receive time without one).
+        commands: (publish time [s], thrust [N], phi_ref [rad], theta_ref [rad]) of each.
         estimate_times: Publish times of estimator/state (source timestamps, as
             ``command_times``).
         fallbacks_total: Latest ``fallbacks_total`` of control/solver (None if never seen).
@@ -59,6 +61,7 @@ class FlightRecord:
     truth: List[Tuple[float, Tuple[float, float, float], float]] = field(default_factory=list)
     vertical_speed: List[Tuple[float, float]] = field(default_factory=list)
     command_times: List[float] = field(default_factory=list)
+    commands: List[Tuple[float, float, float, float]] = field(default_factory=list)
     estimate_times: List[float] = field(default_factory=list)
     fallbacks_total: Optional[int] = None
     latency_s: List[Tuple[float, float]] = field(default_factory=list)
@@ -256,6 +259,9 @@ class FlightProbe:
             # The period is the controller's: when it published, not when this non-real-time
             # probe happened to receive (the latency figure covers the delivery).
             self.rec.command_times.append(src_ns * 1e-9)
+            by = dict(zip(msg.name, msg.position))
+            self.rec.commands.append((src_ns * 1e-9, *(float(by.get(n, math.nan))
+                                                       for n in COMMAND_NAMES[:3])))
             # The first command carrying a mocap frame's stamp was computed from that frame.
             if self._mocap_stamps.get(ns) is False:
                 self._mocap_stamps[ns] = True

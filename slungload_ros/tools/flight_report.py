@@ -12,18 +12,20 @@ swing angles from ``sim/ground_truth/swing``, else from the two positions (inver
 
 Metric definitions (:func:`flight_metrics`):
 
-* A *transport leg* starts when ``mission/reference`` changes by more than ``min_step_m``
-  while the mission state is Auto (or up to ``lead_s`` before Auto is entered), and ends at
-  the next change or when Auto is left. Overshoot, rise and settling time (2 % band) of a leg
-  are :func:`~slungload_ros.core.metrics.step_metrics` of the quadrotor position projected on
-  the leg's direction, from the leg start.
-* The delivery leg is the one whose set point is farthest from where the first leg started
-  (the convention of ``slungload fly``), or the ``delivery_leg``-th (1-based).
-* Delivery error: horizontal distance between the load position averaged over the last
-  ``tail_s`` of the delivery leg and that leg's set point (the quadrotor's if the bag has no
-  load); the quadrotor's 3-D error over the same window is given too.
-* Maximum swing during transport: the largest cable angle acos(cos theta_L cos phi_L) over all
-  legs; residual swing: the largest over the last ``residual_s`` of the delivery leg.
+* A *transport leg* is what :func:`~slungload_ros.core.transport_metrics.waypoint_phases`
+  makes of ``mission/phase`` in Auto, as ``slungload fly`` does: each ``waypoint i/n`` phase
+  starts one, which ends at the next or when Auto is left; its target is
+  ``mission/reference`` in the middle of the leg. A bag without waypoint phases: a leg starts
+  when ``mission/reference`` changes by more than ``min_step_m`` while the mission state is
+  Auto (or up to ``lead_s`` before Auto is entered), and ends at the next change or when
+  Auto is left. Overshoot, rise and settling time (2 % band) of a leg are
+  :func:`~slungload_ros.core.metrics.step_metrics` of the quadrotor position projected on
+  the leg's direction, from the leg start (none for a leg shorter than ``min_step_m``).
+* The delivery leg, arrival, delivery error (the quadrotor's, 3-D), initial swing, maximum
+  swing in transport, residual swing, altitude deviation and the inputs at their bounds are
+  :mod:`slungload_ros.core.transport_metrics`'s, the definitions ``slungload fly`` uses, with
+  the ``metrics.*`` thresholds. The load's horizontal error over the same window is given
+  too (``load_delivery_error_m``).
 * Latency: for each ``control/attitude_thrust``, its receive time minus its header.stamp.
   The stamp is that of the mocap frame the estimate was corrected with, so the commands whose
   stamp equals a recorded ``mocap/quad/pose`` stamp are the traced ones (mocap time of the
@@ -33,7 +35,7 @@ Metric definitions (:func:`flight_metrics`):
   ``fallbacks_total`` at the end.
 """
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 import json
 import math
 import os
@@ -43,6 +45,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..core.metrics import cable_angle, percentiles, step_metrics
+from ..core.transport_metrics import (MetricsParams, TransportLeg, bound_dict, bound_share,
+                                      transport_figures, waypoint_phases)
 from ..io.msg_layout import COMMAND_NAMES, SOLVER_NAMES
 from ..io.bag import BagError, Messages, read_bag
 from ..io.stamps import header_ns
@@ -142,10 +146,14 @@ class FlightMetrics:
     legs: List[Leg]
     delivery_leg: int
     delivery_error_m: float
-    delivery_source: str
-    quad_final_error_m: float
+    load_delivery_error_m: float
+    initial_swing_deg: float
     max_swing_transport_deg: float
+    arrival_s: float
     residual_swing_deg: float
+    altitude_max_deviation_m: float
+    altitude_recovery_s: float
+    input_at_bound_pct: Dict[str, Optional[float]]
     max_overshoot_pct: float
     max_settling_time_s: float
     command_latency_ms: Dict[str, float]
@@ -340,9 +348,11 @@ def _ref_at(reference: Series, t: float) -> Optional[np.ndarray]:
     return None if i < 0 else reference.v[i]
 
 
-def _legs(data: FlightData, min_step_m: float, lead_s: float) -> List[Tuple[float, float,
-                                                                            np.ndarray,
-                                                                            np.ndarray]]:
+#: (start [s], end [s], set point before, target) of one leg.
+_RawLeg = Tuple[float, float, np.ndarray, np.ndarray]
+
+
+def _legs(data: FlightData, min_step_m: float, lead_s: float) -> List[_RawLeg]:
     out = []
     ref = data.reference
     for state, a0, a1 in data.states:
@@ -370,50 +380,100 @@ def _pct(samples) -> Dict[str, Optional[float]]:
     return {**percentiles(s), 'n': int(s.size)}
 
 
-def flight_metrics(data: FlightData, tail_s: float = 1.0, residual_s: float = 2.0,
-                   band: float = 0.02, min_step_m: float = 0.01, lead_s: float = 0.25,
-                   delivery_leg: Optional[int] = None) -> FlightMetrics:
-    """The flight's metrics (definitions in the module docstring)."""
+def _phase_legs(data: FlightData, lead_s: float) -> List[_RawLeg]:
+    """The legs of ``mission/phase`` (module docstring), as :func:`_legs` gives them."""
+    out = []
+    for state, a0, a1 in data.states:
+        if state != 'Auto' or not len(data.reference):
+            continue
+        for _, t0, t1 in waypoint_phases(data.phases, a0 - lead_s, a1):
+            p0 = _ref_at(data.reference, t0 - lead_s)
+            p1 = _ref_at(data.reference, 0.5 * (t0 + t1))
+            if p1 is not None:
+                out.append((t0, t1, p1 if p0 is None else p0, p1))
+    return out
+
+
+def _nearest(series: Series, t: np.ndarray) -> np.ndarray:
+    """Row of ``series`` nearest in time to each of ``t`` (series not empty)."""
+    i = np.clip(np.searchsorted(series.t, t), 1, len(series) - 1) if len(series) > 1 \
+        else np.zeros(t.size, dtype=int)
+    if len(series) > 1:
+        i = np.where(np.abs(series.t[i - 1] - t) <= np.abs(series.t[i] - t), i - 1, i)
+    return i
+
+
+def flight_metrics(data: FlightData, tail_s: Optional[float] = None,
+                   residual_s: Optional[float] = None, band: float = 0.02,
+                   min_step_m: float = 0.01, lead_s: float = 0.25,
+                   delivery_leg: Optional[int] = None,
+                   metrics: Optional[MetricsParams] = None,
+                   bounds: Optional[Dict[str, float]] = None) -> FlightMetrics:
+    """The flight's metrics (definitions in the module docstring).
+
+    Args:
+        data: The flight.
+        tail_s: Delivery averaging window [s]; None: ``metrics.delivery_window_s``.
+        residual_s: Residual swing window [s]; None: ``metrics.residual_window_s``.
+        band: Settling band of the leg table, a fraction of the leg length.
+        min_step_m: A set point change larger than this starts a leg [m].
+        lead_s: A leg may start this long before Auto is entered [s].
+        delivery_leg: 1-based delivery leg; None: the farthest.
+        metrics: Thresholds (default: the schema's).
+        bounds: ``thrust_min_n``, ``thrust_max_n``, ``angle_max_rad`` for the share of
+            commands at a bound (None: not counted).
+
+    Raises:
+        BagError: ``delivery_leg`` outside the legs.
+    """
+    mp = metrics or MetricsParams()
+    over = {}
+    if tail_s is not None:
+        over['delivery_window_s'] = float(tail_s)
+    if residual_s is not None:
+        over['residual_window_s'] = float(residual_s)
+    if over:
+        mp = replace(mp, **over)
+    raw = _phase_legs(data, lead_s) or _legs(data, min_step_m, lead_s)
     legs = []
-    for tc, te, p0, p1 in _legs(data, min_step_m, lead_s):
+    for tc, te, p0, p1 in raw:
         d = p1 - p0
         length = float(np.linalg.norm(d))
         q = data.quad.window(tc, te)
-        if len(q) < 2:
-            continue
-        s = (q.v - p0) @ (d / length)
-        sm = step_metrics(q.t, s, 0.0, length, t_step=tc, band=band,
-                          tail_s=min(tail_s, te - tc))
+        rise = settle = overshoot = math.nan
+        if len(q) >= 2 and length > min_step_m:
+            s = (q.v - p0) @ (d / length)
+            sm = step_metrics(q.t, s, 0.0, length, t_step=tc, band=band,
+                              tail_s=min(mp.delivery_window_s, te - tc))
+            rise, settle, overshoot = sm.rise_time_s, sm.settling_time_s, sm.overshoot_pct
         sw = data.swing.window(tc, te)
         swing = float(np.rad2deg(cable_angle(sw.v[:, 0], sw.v[:, 1]).max())) if len(sw) \
             else math.nan
-        legs.append(Leg(tc, te, tuple(p0.tolist()), tuple(p1.tolist()), length,
-                        sm.rise_time_s, sm.settling_time_s, sm.overshoot_pct, swing))
-    delivery = quad_err = residual = math.nan
-    source = ''
-    chosen = 0
-    if legs:
-        if delivery_leg is None:
-            origin = np.asarray(legs[0].start)
-            chosen = 1 + int(np.argmax([np.linalg.norm(np.asarray(leg.target) - origin)
-                                        for leg in legs]))
-        elif 1 <= delivery_leg <= len(legs):
-            chosen = int(delivery_leg)
-        else:
-            raise BagError(f'delivery leg {delivery_leg}: the flight has {len(legs)} legs')
-        last = legs[chosen - 1]
-        target = np.asarray(last.target)
-        body = data.load if len(data.load.window(last.t_end - tail_s, last.t_end)) else data.quad
-        source = 'load' if body is data.load else 'quad'
-        w = body.window(last.t_end - tail_s, last.t_end)
-        delivery = float(np.linalg.norm(w.v[:, :2].mean(axis=0) - target[:2]))
-        wq = data.quad.window(last.t_end - tail_s, last.t_end)
-        if len(wq):
-            quad_err = float(np.linalg.norm(wq.v.mean(axis=0) - target))
-        sw = data.swing.window(last.t_end - residual_s, last.t_end)
-        if len(sw):
-            residual = float(np.rad2deg(cable_angle(sw.v[:, 0], sw.v[:, 1]).max()))
-    swings = [leg.max_swing_deg for leg in legs if math.isfinite(leg.max_swing_deg)]
+        legs.append(Leg(tc, te, tuple(p0.tolist()), tuple(p1.tolist()), length, rise, settle,
+                        overshoot, swing))
+    if delivery_leg is not None and not 1 <= delivery_leg <= max(len(legs), 1):
+        raise BagError(f'delivery leg {delivery_leg}: the flight has {len(legs)} legs')
+    fig = None
+    load_err = math.nan
+    inputs = {'thrust': None, 'roll': None, 'pitch': None, 'any': None}
+    if legs and len(data.quad) and len(data.swing):
+        rows = _nearest(data.swing, data.quad.t)
+        angle = cable_angle(data.swing.v[rows, 0], data.swing.v[rows, 1])
+        fig = transport_figures(data.quad.t, data.quad.v, angle,
+                                [TransportLeg(leg.t_start, leg.t_end, leg.target)
+                                 for leg in legs], mp,
+                                None if delivery_leg is None else delivery_leg - 1)
+        last = legs[fig.delivery_leg]
+        # The window of the delivery error: [end - window, end).
+        w = data.load.window(last.t_end - mp.delivery_window_s, last.t_end)
+        w = w.v[w.t < last.t_end]
+        if len(w):
+            load_err = float(np.linalg.norm(w[:, :2].mean(axis=0) - fig.target[:2]))
+        cmd = data.command.window(legs[0].t_start, legs[-1].t_end)
+        if bounds is not None:
+            a = bounds['angle_max_rad']
+            inputs = bound_dict(bound_share(cmd.v[:, 0:3], (bounds['thrust_min_n'], -a, -a),
+                                            (bounds['thrust_max_n'], a, a), mp.bound_margin))
     solver = data.solver
     solve = solver.v[:, 0] if len(solver) else np.zeros(0)
     if len(solver) and np.any(np.isfinite(solver.v[:, 4])):
@@ -426,13 +486,26 @@ def flight_metrics(data: FlightData, tail_s: float = 1.0, residual_s: float = 2.
     for state, _a, _b in data.states:
         if not visited or visited[-1] != state:
             visited.append(state)
+
+    def figure(name):
+        v = None if fig is None else getattr(fig, name)
+        return math.nan if v is None else float(v)
     return FlightMetrics(
-        duration_s=data.t_end, states_visited=visited, legs=legs, delivery_leg=chosen,
-        delivery_error_m=delivery, delivery_source=source, quad_final_error_m=quad_err,
-        max_swing_transport_deg=max(swings) if swings else math.nan,
-        residual_swing_deg=residual,
-        max_overshoot_pct=max((leg.overshoot_pct for leg in legs), default=math.nan),
-        max_settling_time_s=(max(leg.settling_time_s for leg in legs) if legs else math.nan),
+        duration_s=data.t_end, states_visited=visited, legs=legs,
+        delivery_leg=0 if fig is None else fig.delivery_leg + 1,
+        delivery_error_m=figure('delivery_error_m'), load_delivery_error_m=load_err,
+        initial_swing_deg=figure('initial_swing_deg'),
+        max_swing_transport_deg=figure('max_swing_deg'), arrival_s=figure('arrival_s'),
+        residual_swing_deg=figure('residual_swing_deg'),
+        altitude_max_deviation_m=math.nan if fig is None or
+        fig.altitude.max_deviation_m is None else fig.altitude.max_deviation_m,
+        altitude_recovery_s=math.nan if fig is None or
+        fig.altitude.recovery_time_s is None else fig.altitude.recovery_time_s,
+        input_at_bound_pct=inputs,
+        max_overshoot_pct=max((leg.overshoot_pct for leg in legs
+                               if math.isfinite(leg.overshoot_pct)), default=math.nan),
+        max_settling_time_s=max((leg.settling_time_s for leg in legs
+                                 if not math.isnan(leg.overshoot_pct)), default=math.nan),
         command_latency_ms=_pct(traced), commands_traced=int(traced.size),
         commands_total=int(data.command_lat_ms.size),
         mocap_latency_ms=_pct(data.mocap_lat_ms), estimator_latency_ms=_pct(data.est_lat_ms),
@@ -459,9 +532,15 @@ def write_report(metrics: FlightMetrics, outdir: str, pngs: Sequence[str],
         ('transport legs', str(len(m.legs)), ''),
         ('delivery leg', str(m.delivery_leg) if m.legs else 'n/a', ''),
         ('delivery error', _f(m.delivery_error_m, 4), 'm'),
-        ('quadrotor final error', _f(m.quad_final_error_m, 4), 'm'),
+        ('load delivery error (horizontal)', _f(m.load_delivery_error_m, 4), 'm'),
+        ('initial swing', _f(m.initial_swing_deg, 3), 'deg'),
         ('max swing during transport', _f(m.max_swing_transport_deg, 3), 'deg'),
+        ('arrival after leg start', _f(m.arrival_s, 3), 's'),
         ('residual swing', _f(m.residual_swing_deg, 3), 'deg'),
+        ('altitude max deviation', _f(m.altitude_max_deviation_m, 4), 'm'),
+        ('altitude recovery time', _f(m.altitude_recovery_s, 3), 's'),
+        *[(f'commands at a bound ({k})', _f(v, 2), '%')
+          for k, v in m.input_at_bound_pct.items()],
         ('max overshoot', _f(m.max_overshoot_pct, 2), '%'),
         ('max settling time', _f(m.max_settling_time_s, 3), 's'),
         ('command latency p50', _f(cl['p50'], 3), 'ms'),
@@ -518,7 +597,7 @@ def make_report(bag: str, outdir: str, bounds: Dict[str, float], ns: str = '',
         (metrics, [report path, png paths...]).
     """
     data = load_flight(bag, ns)
-    metrics = flight_metrics(data, **metric_options)
+    metrics = flight_metrics(data, bounds=bounds, **metric_options)
     from .flight_plots import plot_flight  # matplotlib only when figures are drawn
     pngs = plot_flight(data, outdir, bounds, title=os.path.basename(os.path.normpath(bag)))
     report = write_report(metrics, outdir, pngs, bag)

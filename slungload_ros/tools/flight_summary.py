@@ -1,9 +1,10 @@
 """The summary of a flight from what the harness's probe recorded (no ROS).
 
 :func:`summarise_flight` turns a :class:`~slungload_ros.tools.flight_probe.FlightRecord`
-into the figures ``slungload fly`` prints (msg_docs/bridges.md): delivery error, swing,
-latency and periods, touchdown speed, the /diagnostics reports. fly_cmd.py runs the flight;
-the definitions of each figure live here.
+into the figures ``slungload fly`` prints (msg_docs/bridges.md): the transport's (delivery
+error, swing, altitude, inputs at a bound: :mod:`slungload_ros.core.transport_metrics`, the
+definitions ``slungload plot`` uses on the bag), latency and periods, touchdown speed, the
+/diagnostics reports. fly_cmd.py runs the flight; the definitions of the others live here.
 """
 
 import math
@@ -12,10 +13,13 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from ..core.metrics import percentiles
+from ..core.transport_metrics import (MetricsParams, TransportFigures, TransportLeg, bound_dict,
+                                      bound_share, figures_dict, transport_figures,
+                                      waypoint_phases)
 from .flight_probe import FlightRecord
 
 __all__ = ['summarise_flight', 'mocap_periods', 'diagnostics_seen', 'touchdown_speed',
-           'arrival_time']
+           'arrival_time', 'flight_legs', 'transport_of']
 
 
 def mocap_periods(frames: Sequence[Tuple[int, float]], lo: float = -math.inf,
@@ -35,62 +39,78 @@ def _percentiles_ms(values_s: Sequence[float]) -> Dict[str, Optional[float]]:
     return {k: None if v is None else round(v, 3) for k, v in pc.items()}
 
 
-def _first_after(items, t0, pred=lambda v: True):
-    for t, v in items:
-        if t >= t0 and pred(v):
-            return t
+def _auto_window(rec: FlightRecord) -> Optional[Tuple[float, float]]:
+    """(entered, left) of the first Auto state (left: inf while still in it); None if never."""
+    for k, (t, state) in enumerate(rec.states):
+        if state == 'Auto':
+            later = [u for u, st in rec.states[k + 1:] if st != 'Auto']
+            return t, (later[0] if later else math.inf)
     return None
 
 
-def _truth_at(truth, t):
-    """The ground-truth sample nearest to time t (None without samples)."""
-    if not truth or t is None:
-        return None
-    times = [s[0] for s in truth]
-    i = int(np.searchsorted(times, t))
-    cands = [j for j in (i - 1, i) if 0 <= j < len(truth)]
-    j = min(cands, key=lambda k: abs(times[k] - t))
-    return truth[j] if abs(times[j] - t) < 0.5 else None
+def flight_legs(rec: FlightRecord, waypoints: np.ndarray) -> List[Tuple[int, TransportLeg]]:
+    """The transport legs of the flight, each with its 1-based waypoint number: each
+    ``waypoint i/n`` phase in Auto, to waypoint i
+    (:func:`~slungload_ros.core.transport_metrics.waypoint_phases`, as ``slungload plot``)."""
+    auto = _auto_window(rec)
+    if auto is None:
+        return []
+    return [(i, TransportLeg(t0, t1, tuple(float(c) for c in waypoints[i - 1])))
+            for i, t0, t1 in waypoint_phases(rec.phases, *auto) if 1 <= i <= len(waypoints)]
 
 
-def summarise_flight(rec: FlightRecord, waypoints: np.ndarray, tolerance_m: float,
-                     delivery: int, residual_delay_s: float, success: bool,
-                     duration_s: float) -> Dict[str, object]:
+def transport_of(rec: FlightRecord, waypoints: np.ndarray, metrics: MetricsParams,
+                 delivery: Optional[int] = None
+                 ) -> Tuple[List[Tuple[int, TransportLeg]], Optional[TransportFigures]]:
+    """The numbered legs (:func:`flight_legs`) and the transport figures of the flight so far
+    (None before its first leg or without ground truth); ``delivery``: the 0-based delivery
+    waypoint (its first leg), None: the farthest."""
+    legs = flight_legs(rec, waypoints)
+    if not legs or not rec.truth:
+        return legs, None
+    chosen = None
+    if delivery is not None:
+        chosen = next((k for k, (i, _) in enumerate(legs) if i == delivery + 1), None)
+        if chosen is None:
+            return legs, None
+    t = np.array([s[0] for s in rec.truth], dtype=float)
+    pos = np.array([s[1] for s in rec.truth], dtype=float)
+    angle = np.array([s[2] for s in rec.truth], dtype=float)
+    return legs, transport_figures(t, pos, angle, [leg for _, leg in legs], metrics, chosen)
+
+
+def summarise_flight(rec: FlightRecord, waypoints: np.ndarray, metrics: MetricsParams,
+                     delivery: Optional[int], success: bool, duration_s: float,
+                     bounds: Optional[Tuple[Sequence[float], Sequence[float]]] = None
+                     ) -> Dict[str, object]:
     """The summary object (keys of ``fly_cmd.SUMMARY_KEYS`` but ``bag``, ``scheduling``, ``churn``,
-    which the harness adds; unknown values are None)."""
+    which the harness adds; unknown values are None).
+
+    Args:
+        rec: What the probe recorded.
+        waypoints: The plan's waypoints [m], shape (n, 3).
+        metrics: The ``metrics.*`` thresholds.
+        delivery: 0-based delivery waypoint; None: the leg farthest from the start.
+        success: Whether the mission completed.
+        duration_s: Wall time of the whole command [s].
+        bounds: (u_min, u_max) of the commands [N, rad, rad], for the share at a bound.
+    """
     states = []
     for _, s in rec.states:
         if not states or states[-1] != s:
             states.append(s)
-    n = len(waypoints)
-    target = np.asarray(waypoints[delivery], dtype=float)
-    phase_name = f'waypoint {delivery + 1}/{n}'
-    auto_t = _first_after(rec.states, -math.inf, lambda s: s == 'Auto')
-    start = _first_after(rec.phases, auto_t if auto_t is not None else math.inf,
-                         lambda p: p == phase_name)
-    end = None
-    if start is not None:
-        end = _first_after(rec.phases, start, lambda p: p != phase_name)
-    arrival = None
-    if start is not None:
-        stop = end if end is not None else math.inf
-        for t, pos, _ in rec.truth:
-            if start <= t <= stop and np.linalg.norm(np.asarray(pos) - target) <= tolerance_m:
-                arrival = t
-                break
-    delivery_error = None
-    sample = _truth_at(rec.truth, end)
-    if sample is not None:
-        delivery_error = round(float(np.linalg.norm(np.asarray(sample[1]) - target)), 4)
-    max_swing = None
-    if auto_t is not None and arrival is not None:
-        angles = [a for t, _, a in rec.truth if auto_t <= t <= arrival]
-        if angles:
-            max_swing = round(math.degrees(max(angles)), 3)
-    residual = None
-    sample = _truth_at(rec.truth, None if arrival is None else arrival + residual_delay_s)
-    if sample is not None:
-        residual = round(math.degrees(sample[2]), 3)
+    legs, fig = transport_of(rec, waypoints, metrics, delivery)
+    figures = {k: None for k in ('delivery_error_m', 'initial_swing_deg', 'max_swing_deg',
+                                 'arrival_s', 'residual_swing_deg', 'altitude_max_deviation_m',
+                                 'altitude_recovery_s')}
+    if fig is not None:
+        figures = figures_dict(fig, digits=4)
+    inputs = {'thrust': None, 'roll': None, 'pitch': None, 'any': None}
+    if legs and bounds is not None:
+        lo_t, hi_t = legs[0][1].t_start, legs[-1][1].t_end
+        u = [c[1:4] for c in rec.commands if lo_t <= c[0] <= hi_t]
+        inputs = bound_dict(bound_share(np.asarray(u, dtype=float).reshape(-1, 3), bounds[0],
+                                        bounds[1], metrics.bound_margin), 3)
     takeoff_t = next((t for t, e in rec.events if e == 'takeoff'), None)
     land_t = next((t for t, e in rec.events if e == 'land'), math.inf)
     # The timing figures cover the flight, take-off call to land call: before it the
@@ -105,9 +125,15 @@ def summarise_flight(rec: FlightRecord, waypoints: np.ndarray, tolerance_m: floa
     return {
         'success': bool(success),
         'states_visited': states,
-        'delivery_error_m': delivery_error,
-        'max_swing_transport_deg': max_swing,
-        'residual_swing_deg': residual,
+        'delivery_waypoint': None if fig is None else legs[fig.delivery_leg][0],
+        'delivery_error_m': figures['delivery_error_m'],
+        'initial_swing_deg': figures['initial_swing_deg'],
+        'max_swing_transport_deg': figures['max_swing_deg'],
+        'arrival_s': figures['arrival_s'],
+        'residual_swing_deg': figures['residual_swing_deg'],
+        'altitude_max_deviation_m': figures['altitude_max_deviation_m'],
+        'altitude_recovery_s': figures['altitude_recovery_s'],
+        'input_at_bound_pct': inputs,
         'latency_ms': _percentiles_ms(latencies),
         'control_period_ms': _percentiles_ms(gaps(rec.command_times)),
         'estimate_period_ms': _percentiles_ms(gaps(rec.estimate_times)),
@@ -138,18 +164,14 @@ def touchdown_speed(rec: FlightRecord, land_t: float) -> Optional[float]:
     return round(max(0.0, max(down)), 3) if down else None
 
 
-def arrival_time(rec: FlightRecord, waypoints: np.ndarray, tolerance_m: float,
-                 delivery: int) -> Optional[float]:
-    """When the quadrotor arrived at the delivery waypoint (see the module docstring)."""
-    phase_name = f'waypoint {delivery + 1}/{len(waypoints)}'
-    target = np.asarray(waypoints[delivery], dtype=float)
-    start = _first_after(rec.phases, -math.inf, lambda p: p == phase_name)
-    if start is None:
+def arrival_time(rec: FlightRecord, waypoints: np.ndarray, metrics: MetricsParams,
+                 delivery: Optional[int] = None) -> Optional[float]:
+    """When the quadrotor arrived at the delivery waypoint so far [s, the truth's clock]
+    (:mod:`slungload_ros.core.transport_metrics`); None before."""
+    legs, fig = transport_of(rec, waypoints, metrics, delivery)
+    if fig is None or fig.arrival_s is None:
         return None
-    for t, pos, _ in rec.truth:
-        if t >= start and np.linalg.norm(np.asarray(pos) - target) <= tolerance_m:
-            return t
-    return None
+    return legs[fig.delivery_leg][1].t_start + fig.arrival_s
 
 
 # --------------------------------------------------------------------------------------------

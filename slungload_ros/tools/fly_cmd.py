@@ -9,14 +9,16 @@ prints a summary (``--json``: one object with exactly the keys of :data:`SUMMARY
 
 Definitions (msg_docs/bridges.md):
 
-* delivery waypoint: ``--delivery-index`` (0-based), by default the waypoint farthest from the
-  first one; delivery error: ground-truth distance of the QUADROTOR to that waypoint when its
-  dwell ends (the phase ``waypoint i/n`` is left), because the plan commands the quadrotor.
-* arrival: the first ground-truth sample within ``plan.position_tolerance_m`` of the delivery
-  waypoint while it is the target; transport: from entering Auto to arrival.
+* transport figures: the legs are the ``waypoint i/n`` phases in Auto, each to waypoint i;
+  the delivery leg (by default the one whose waypoint lies farthest from where the
+  quadrotor was when the first leg began; ``--delivery-index``, 0-based, chooses the
+  waypoint), arrival, delivery error (the QUADROTOR's, as the plan commands it), initial
+  swing, max swing in transport, residual swing (the largest over
+  ``metrics.residual_window_s`` after arrival), altitude deviation and recovery, and the
+  share of commands at a bound are :mod:`slungload_ros.core.transport_metrics`'s, on the
+  ground truth: the definitions ``slungload plot`` uses on the bag. The land call waits for
+  the residual window to pass.
 * swing: the ground-truth cable angle from vertical, acos(cos theta_L cos phi_L).
-* max swing during transport: its maximum over the transport; residual swing: its value
-  ``--residual-delay`` (5 s) after arrival.
 * latency: the simulator's own samples (``sim/latency``, msg_docs/sim.md): a NatNet frame
   leaving the simulator to the first SET_ATTITUDE_TARGET computed from it reaching the
   vehicle's socket (mocap bridge, estimator, controller, drone bridge, two UDP and three DDS
@@ -66,7 +68,7 @@ from .graph import (Graph, GraphError, config_files, graph_specs, node_parameter
 from .flight_probe import FlightProbe as _Probe
 from .flight_probe import FlightRecord
 from .flight_summary import (arrival_time, diagnostics_seen, mocap_periods, summarise_flight,
-                             touchdown_speed)
+                             touchdown_speed, transport_of)
 from .progress import Progress
 
 # The summary's figures are defined in flight_summary.py; re-exported for existing callers.
@@ -74,8 +76,10 @@ __all__ = ['register', 'run', 'SUMMARY_KEYS', 'FlightRecord', 'summarise_flight'
            'load_plan_file', 'delivery_index', 'diagnostics_seen', 'mocap_periods',
            'touchdown_speed', 'arrival_time']
 
-SUMMARY_KEYS = ('success', 'states_visited', 'delivery_error_m', 'max_swing_transport_deg',
-                'residual_swing_deg', 'latency_ms', 'control_period_ms',
+SUMMARY_KEYS = ('success', 'states_visited', 'delivery_waypoint', 'delivery_error_m',
+                'initial_swing_deg', 'max_swing_transport_deg', 'arrival_s',
+                'residual_swing_deg', 'altitude_max_deviation_m', 'altitude_recovery_s',
+                'input_at_bound_pct', 'latency_ms', 'control_period_ms',
                 'estimate_period_ms', 'mocap_period_ms', 'fallbacks', 'touchdown_speed_mps',
                 'duration_s', 'diagnostics', 'bag', 'scheduling', 'churn')
 #: The state sequence of a complete flight (graph contract).
@@ -124,9 +128,8 @@ def add_flight_arguments(p) -> None:
     p.add_argument('--launcher', choices=('python', 'ros2', 'auto'), default='python',
                    help="python: this interpreter runs each node module; ros2: 'ros2 run'")
     p.add_argument('--delivery-index', type=int, default=None, metavar='I',
-                   help='0-based delivery waypoint (default: farthest from the first)')
-    p.add_argument('--residual-delay', type=float, default=5.0, metavar='S',
-                   help='residual swing is sampled this long after arrival [s]')
+                   help='0-based delivery waypoint (default: the one farthest from where '
+                   'the transport began)')
     p.add_argument('--max-touchdown-speed', type=float, default=1.0, metavar='M/S',
                    help='fail the flight when the quadrotor descends faster than this after '
                    'the land call (ground truth) [m/s]')
@@ -178,15 +181,18 @@ def load_plan_file(path: str) -> Dict[str, object]:
     return out
 
 
-def delivery_index(waypoints: np.ndarray, index: Optional[int] = None) -> int:
-    """The delivery waypoint: ``index`` if given, else the one farthest from the first."""
+def delivery_index(waypoints: np.ndarray, index: int) -> int:
+    """``--delivery-index``, checked against the plan, as a 0-based waypoint (negative counts
+    from the end). Without it the delivery leg is the farthest
+    (:func:`~slungload_ros.core.transport_metrics.delivery_leg`).
+
+    Raises:
+        ParameterError: ``index`` outside the plan.
+    """
     n = len(waypoints)
-    if index is not None:
-        if not -n <= index < n:
-            raise ParameterError(f'--delivery-index {index}: the plan has {n} waypoints')
-        return index % n
-    d = np.linalg.norm(waypoints - waypoints[0], axis=1)
-    return int(np.argmax(d)) if n > 1 else 0
+    if not -n <= index < n:
+        raise ParameterError(f'--delivery-index {index}: the plan has {n} waypoints')
+    return index % n
 
 
 class _FlightFailed(SlungLoadError):
@@ -281,7 +287,7 @@ def _fly(graph: Graph, probe: _Probe, progress: Progress, plan: dict, args,
          in_auto=None) -> None:
     """The flight sequence; ``in_auto()`` runs once Auto began, and returns False to end the
     flight there (a rehearsed fault that the graph, not the harness, must end)."""
-    waypoints, tol, delivery = plan['waypoints'], plan['tolerance'], plan['delivery']
+    waypoints, metrics, delivery = plan['waypoints'], plan['metrics'], plan['delivery']
     t_end = time.monotonic() + args.timeout
     _step(graph, probe, progress, 'init', 'Idle', 15.0, retry_s=args.ready_timeout)
     _step(graph, probe, progress, 'takeoff', 'Hover', plan['takeoff_timeout'] + 15.0,
@@ -300,8 +306,14 @@ def _fly(graph: Graph, probe: _Probe, progress: Progress, plan: dict, args,
             progress.phase(f'mission/phase {last_phase}')
         if probe.phase != 'holding':
             return False
-        arrived = arrival_time(probe.snapshot(), waypoints, tol, delivery)
-        return arrived is not None and time.time() >= arrived + args.residual_delay
+        # The residual swing needs its window after arrival (after the plan ended, if the
+        # quadrotor never arrived: the figure is then null).
+        rec = probe.snapshot()
+        arrived = arrival_time(rec, waypoints, metrics, delivery)
+        if arrived is None:
+            legs, _ = transport_of(rec, waypoints, metrics, delivery)
+            arrived = legs[-1][1].t_start if legs else time.time()
+        return time.time() >= arrived + metrics.residual_window_s + 0.5
 
     _wait(graph, probe, plan_done, max(t_end - time.monotonic(), 1.0),
           'the plan to finish (phase holding)', ('Auto',))
@@ -340,12 +352,23 @@ class _TerminationSignals:
         return False
 
 
-def _plan_info(params: dict, args) -> dict:
+def _plan_info(params: dict, args, files, node_ov: dict) -> dict:
+    """The plan's waypoints, the delivery waypoint, the ``metrics.*`` thresholds and the
+    command bounds of the flight."""
     from ..core.flight_plan import FlightPlan
+    from ..core.params import VehicleParams
+    from ..core.transport_metrics import MetricsParams
+    from ..params import resolve
     plan = FlightPlan.from_params(params)
     waypoints = np.array([wp.position for wp in plan.waypoints], dtype=float)
-    return {'waypoints': waypoints, 'tolerance': plan.position_tolerance_m,
-            'delivery': delivery_index(waypoints, args.delivery_index),
+    vehicle = VehicleParams.from_params(node_parameters('controller', files, node_ov))
+    metrics = MetricsParams.from_params(resolve(
+        'evaluate', files, {k: v for k, v in node_ov.items() if k.startswith('metrics.')},
+        origin='--set'))
+    return {'waypoints': waypoints, 'metrics': metrics,
+            'delivery': None if args.delivery_index is None
+            else delivery_index(waypoints, args.delivery_index),
+            'bounds': (vehicle.u_min, vehicle.u_max),
             'takeoff_timeout': float(params.get('mission.takeoff_timeout_s', 30.0))}
 
 
@@ -380,7 +403,7 @@ def run(args, fault=None) -> int:
     if args.no_realtime:
         for ov in (node_ov, sim_ov, rec_ov):
             ov.update({'scheduling.policy': 'other', 'scheduling.priority': 0})
-    plan = _plan_info(node_parameters('mission', files, node_ov), args)
+    plan = _plan_info(node_parameters('mission', files, node_ov), args, files, node_ov)
     domain = args.domain_id if args.domain_id is not None else int(
         os.environ.get('ROS_DOMAIN_ID', '0') or 0)
     log_dir = args.log_dir or tempfile.mkdtemp(prefix='slungload_fly_')
@@ -499,8 +522,8 @@ def _run_graph(args, t0, progress, plan, domain, log_dir, bag, graph, fault=None
                 graph.stop()
             except GraphError as exc:
                 failure = failure or str(exc)
-    summary = summarise_flight(record, plan['waypoints'], plan['tolerance'], plan['delivery'],
-                               args.residual_delay, failure is None, time.monotonic() - t0)
+    summary = summarise_flight(record, plan['waypoints'], plan['metrics'], plan['delivery'],
+                               failure is None, time.monotonic() - t0, plan['bounds'])
     summary['bag'] = None
     summary['scheduling'] = scheduling
     summary['churn'] = churn
@@ -551,8 +574,14 @@ def _print_summary(s: dict, log_dir: str) -> None:
         f"result:                  {'success' if s['success'] else 'FAILED'}",
         f"states visited:          {' -> '.join(s['states_visited']) or 'none'}",
         f"delivery error:          {fmt(s['delivery_error_m'], ' m')}",
+        f"initial swing:           {fmt(s['initial_swing_deg'], ' deg')}",
         f"max swing in transport:  {fmt(s['max_swing_transport_deg'], ' deg')}",
+        f"arrival after leg start: {fmt(s['arrival_s'], ' s')}",
         f"residual swing:          {fmt(s['residual_swing_deg'], ' deg')}",
+        f"altitude max deviation:  {fmt(s['altitude_max_deviation_m'], ' m')} (recovered "
+        f"in {fmt(s['altitude_recovery_s'], ' s')})",
+        'commands at a bound:     ' + ', '.join(
+            f"{k} {fmt(v, ' %')}" for k, v in s['input_at_bound_pct'].items()),
         f"latency p50 / p99:       {fmt(s['latency_ms']['p50'])} / "
         f"{fmt(s['latency_ms']['p99'], ' ms')}",
         f"control period p50/p99:  {fmt(s['control_period_ms']['p50'])} / "
