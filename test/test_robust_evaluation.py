@@ -110,3 +110,20 @@ def test_disturbance_scenario_that_ends_before_the_ramp_is_off_is_refused(params
     v = VehicleParams.from_params(params)
     with pytest.raises(ParameterError, match='duration_s'):
         disturbance_scenario({**params, 'evaluate.disturbance.duration_s': 10.0}, v)
+
+
+def test_table_robust_adds_the_worst_case_to_each_row(capsys):
+    from slungload_ros.tools.cli import main
+    short = ['--set', 'evaluate.step.duration_s=1.0']
+    assert main(['table', '--robust', '--json'] + short) == 0
+    import json
+    rows = json.loads(capsys.readouterr().out)
+    assert len(rows) == 5
+    for r in rows:
+        w = r['robust_worst']
+        assert set(w) == {'overshoot_pct', 'settling_time_s', 'swing_after_settling_deg',
+                          'residual_swing_deg', 'max_swing_deg'}
+        assert w['overshoot_pct'] >= r['overshoot_pct']
+    assert main(['table', '--robust', '--markdown'] + short) == 0
+    head = capsys.readouterr().out.splitlines()[0]
+    assert 'worst overshoot %' in head and 'worst swing after settling deg' in head

@@ -160,6 +160,8 @@ def test_waypoint_phases_make_the_legs_of_fly_and_plot():
     assert waypoint_phases(phases, 5.0, 29.0) == [(1, 5.0, 7.0), (2, 7.0, 15.0),
                                                   (3, 15.0, 29.0)]
     assert waypoint_phases(phases, 8.0, 29.0) == [(3, 15.0, 29.0)]
+    # The first waypoint's phase is published just before the Auto state.
+    assert waypoint_phases(phases, 5.001, 29.0)[0] == (1, 5.0, 7.0)
 
 
 def test_mismatched_sample_counts_are_an_error():

@@ -175,17 +175,19 @@ def _deg(rad) -> float:
     return float(math.degrees(float(rad)))
 
 
-def waypoint_phases(phases: Sequence[Tuple[float, str]], t_from: float,
-                    t_to: float) -> List[Tuple[int, float, float]]:
+def waypoint_phases(phases: Sequence[Tuple[float, str]], t_from: float, t_to: float,
+                    lead_s: float = 0.25) -> List[Tuple[int, float, float]]:
     """The legs of a flight plan from the mission's phases (no target: the caller knows it).
 
-    Each ``'waypoint i/n'`` phase entered within [t_from, t_to) (the Auto state) starts a
-    leg, which ends when the next one starts or at ``t_to`` (so the holding after the last
-    waypoint belongs to the last leg).
+    Each ``'waypoint i/n'`` phase entered within [t_from - lead_s, t_to) (the Auto state; the
+    mission publishes the first waypoint's phase just before the state) starts a leg, which
+    ends when the next one starts or at ``t_to`` (so the holding after the last waypoint
+    belongs to the last leg).
 
     Args:
         phases: (t, phase) on every change of mission/phase [s].
         t_from, t_to: The Auto state [s].
+        lead_s: How much earlier than ``t_from`` a phase may come [s].
 
     Returns:
         (waypoint number i, 1-based; t_start; t_end) of each leg, in order.
@@ -193,7 +195,7 @@ def waypoint_phases(phases: Sequence[Tuple[float, str]], t_from: float,
     starts = []
     for t, phase in phases:
         m = _WAYPOINT.match(str(phase))
-        if m and t_from <= t < t_to and (not starts or starts[-1][0] != int(m.group(1))):
+        if m and t_from - lead_s <= t < t_to and (not starts or starts[-1][0] != int(m.group(1))):
             starts.append((int(m.group(1)), float(t)))
     return [(i, t0, starts[j + 1][1] if j + 1 < len(starts) else float(t_to))
             for j, (i, t0) in enumerate(starts)]

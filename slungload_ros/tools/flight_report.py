@@ -1,8 +1,10 @@
 """Metrics and thesis-style figures of a recorded flight, from the bag alone (no ROS).
 
 Works on any rosbag2 folder with the graph contract's topics (msg_docs/tools.md), recorded
-here or elsewhere, namespaced or not. Every time is the bag's receive time, in seconds from
-the first message of the bag.
+here or elsewhere, namespaced or not. Times are in seconds from the first message of the bag:
+the header stamps of the simulator's ground truth and of ``mission/reference`` (when the world
+was sampled and the mission set the target, the clocks ``slungload fly`` reads too, so a
+recorder that receives late does not move them), the receive times of everything else.
 
 Sources, best first: the quadrotor and load positions from ``sim/ground_truth`` (+
 ``/load``) when the bag has them, else from ``mocap/quad/pose`` and ``mocap/load/pose``; the
@@ -86,7 +88,8 @@ class FlightData:
         t_end: Last receive time [s].
         quad, load: Positions ENU (n, 3) [m]; ``sources`` says where they came from.
         swing: (theta_L, phi_L) [rad]; swing_est: the estimator's, if recorded.
-        reference: Set points (n, 3) [m], each held until the next.
+        reference: Set points (n, 3) [m], each held until the next, at their header stamps
+            (their receive times if unstamped).
         states: (state, t_start, t_end) intervals of mission/state.
         phases: (t, phase) of mission/phase.
         attitude: (roll, pitch) [rad].
@@ -120,6 +123,8 @@ class FlightData:
     command_traced: np.ndarray
     counts: Dict[str, int]
     sources: Dict[str, str]
+    #: Receive times of ``reference`` [s], in its order (None: not known).
+    reference_received: Optional[np.ndarray] = None
 
 
 @dataclass
@@ -220,21 +225,34 @@ def _times(items, t0_ns: int) -> np.ndarray:
     return np.array([(t - t0_ns) * 1e-9 for t, _ in items], dtype=float)
 
 
-def _points(items, t0_ns: int, get) -> Series:
+def _series(items, t0_ns: int, v: np.ndarray, stamped: bool) -> Series:
+    """``v`` at the receive times of ``items``, or at their header stamps if ``stamped`` and
+    every one has a stamp."""
+    t = _times(items, t0_ns)
+    if stamped:
+        stamps = np.array([header_ns(m) for _, m in items], dtype=np.int64)
+        if np.all(stamps > 0):
+            t = (stamps - t0_ns) * 1e-9
+            order = np.argsort(t, kind='stable')
+            t, v = t[order], v[order]
+    return Series(t, v)
+
+
+def _points(items, t0_ns: int, get, stamped: bool = False) -> Series:
     if not items:
         return Series.empty(3)
     v = np.array([[float(c) for c in (get(m).x, get(m).y, get(m).z)] for _, m in items])
-    return Series(_times(items, t0_ns), v)
+    return _series(items, t0_ns, v, stamped)
 
 
-def _joint(items, t0_ns: int, names: Sequence[str]) -> Series:
+def _joint(items, t0_ns: int, names: Sequence[str], stamped: bool = False) -> Series:
     if not items:
         return Series.empty(len(names))
     rows = []
     for _, m in items:
         by = dict(zip(list(m.name), [float(p) for p in m.position]))
         rows.append([by.get(n, math.nan) for n in names])
-    return Series(_times(items, t0_ns), np.array(rows, dtype=float))
+    return _series(items, t0_ns, np.array(rows, dtype=float), stamped)
 
 
 def _latency_ms(items) -> np.ndarray:
@@ -261,10 +279,10 @@ def flight_from_messages(messages: Messages, ns: str = '') -> FlightData:
         return _topic(messages, name, ns)
     sources = {}
     if items('sim/ground_truth'):
-        quad = _points(items('sim/ground_truth'), t0, lambda m: m.pose.pose.position)
+        quad = _points(items('sim/ground_truth'), t0, lambda m: m.pose.pose.position, True)
         sources['quad'] = src('sim/ground_truth')
         load_items = items('sim/ground_truth/load')
-        load = _points(load_items, t0, lambda m: m.pose.pose.position)
+        load = _points(load_items, t0, lambda m: m.pose.pose.position, True)
         sources['load'] = src('sim/ground_truth/load') if load_items else ''
     elif items('mocap/quad/pose'):
         quad = _points(items('mocap/quad/pose'), t0, lambda m: m.pose.position)
@@ -276,7 +294,7 @@ def flight_from_messages(messages: Messages, ns: str = '') -> FlightData:
 
     swing_est = _joint(items('estimator/swing'), t0, ('theta_l', 'phi_l'))
     if items('sim/ground_truth/swing'):
-        swing = _joint(items('sim/ground_truth/swing'), t0, ('theta_l', 'phi_l'))
+        swing = _joint(items('sim/ground_truth/swing'), t0, ('theta_l', 'phi_l'), True)
         sources['swing'] = src('sim/ground_truth/swing')
     elif len(load) and len(quad):
         at = np.column_stack([np.interp(quad.t, load.t, load.v[:, i]) for i in range(3)])
@@ -287,7 +305,8 @@ def flight_from_messages(messages: Messages, ns: str = '') -> FlightData:
         swing = swing_est
         sources['swing'] = src('estimator/swing') or ''
 
-    reference = _points(items('mission/reference'), t0, lambda m: m.point)
+    ref_items = items('mission/reference')
+    reference = _points(ref_items, t0, lambda m: m.point, True)
     sources['reference'] = src('mission/reference') or ''
     state_items = items('mission/state')
     states = []
@@ -332,7 +351,10 @@ def flight_from_messages(messages: Messages, ns: str = '') -> FlightData:
         mocap_lat_ms=_latency_ms(items('mocap/quad/pose')),
         est_lat_ms=_latency_ms(items('estimator/state')),
         command_lat_ms=command_lat, command_traced=traced,
-        counts={t: len(v) for t, v in messages.items()}, sources=sources)
+        counts={t: len(v) for t, v in messages.items()}, sources=sources,
+        # In the order of ``reference`` (its stamps).
+        reference_received=_series(ref_items, t0, _times(ref_items, t0)[:, None], True).v[:, 0]
+        if ref_items else None)
 
 
 def load_flight(path: str, ns: str = '') -> FlightData:
@@ -355,11 +377,14 @@ _RawLeg = Tuple[float, float, np.ndarray, np.ndarray]
 def _legs(data: FlightData, min_step_m: float, lead_s: float) -> List[_RawLeg]:
     out = []
     ref = data.reference
+    # Which set points fall in Auto is a matter of receive times (the states have no stamp);
+    # when each was set, of their stamps.
+    rx = _received(data)
     for state, a0, a1 in data.states:
         if state != 'Auto' or not len(ref):
             continue
-        idx = np.nonzero((ref.t >= a0 - lead_s) & (ref.t < a1))[0]
-        prev = _ref_at(ref, a0 - lead_s - 1e-9)
+        idx = np.nonzero((rx >= a0 - lead_s) & (rx < a1))[0]
+        prev = ref.v[idx[0] - 1] if idx.size and idx[0] > 0 else None
         changes = []
         for i in idx:
             p = ref.v[i]
@@ -386,12 +411,33 @@ def _phase_legs(data: FlightData, lead_s: float) -> List[_RawLeg]:
     for state, a0, a1 in data.states:
         if state != 'Auto' or not len(data.reference):
             continue
-        for _, t0, t1 in waypoint_phases(data.phases, a0 - lead_s, a1):
+        starts = []
+        for _, t0, _t1 in waypoint_phases(data.phases, a0, a1, lead_s):
+            starts.append(_set_at(data, t0))
+        for k, t0 in enumerate(starts):
+            t1 = starts[k + 1] if k + 1 < len(starts) else a1
             p0 = _ref_at(data.reference, t0 - lead_s)
             p1 = _ref_at(data.reference, 0.5 * (t0 + t1))
             if p1 is not None:
                 out.append((t0, t1, p1 if p0 is None else p0, p1))
     return out
+
+
+def _received(data: FlightData) -> np.ndarray:
+    """Receive times of ``data.reference`` [s] (its own times when not known)."""
+    rx = data.reference_received
+    return rx if rx is not None and rx.size == len(data.reference) else data.reference.t
+
+
+def _set_at(data: FlightData, t_phase: float, within_s: float = 0.1) -> float:
+    """When the mission set the target of a phase received at ``t_phase``: the stamp of the
+    mission/reference received with it, within ``within_s`` (the mission publishes both in
+    one step; the phase itself has no stamp), else ``t_phase``."""
+    rx = _received(data)
+    near = np.nonzero(np.abs(rx - t_phase) <= within_s)[0]
+    if near.size == 0:
+        return t_phase
+    return float(data.reference.t[near[np.argmin(np.abs(rx[near] - t_phase))]])
 
 
 def _nearest(series: Series, t: np.ndarray) -> np.ndarray:

@@ -295,8 +295,9 @@ def _fly(graph: Graph, probe: _Probe, progress: Progress, plan: dict, args,
     _step(graph, probe, progress, 'automatic', 'Auto', 15.0)
     if in_auto is not None and not in_auto():
         return
+    where = 'the farthest from the start' if delivery is None else f'{delivery + 1}'
     progress.phase(f'flying the plan ({len(waypoints)} waypoints, delivery at waypoint '
-                   f'{delivery + 1})')
+                   f'{where})')
     last_phase = None
 
     def plan_done():
