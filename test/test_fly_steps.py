@@ -6,6 +6,7 @@ import time
 import pytest
 
 from slungload_ros.tools import fly_cmd
+from slungload_ros.tools.flight_summary import unmeasured_figure
 
 
 class FakeGraph:
@@ -72,10 +73,10 @@ def test_a_refusal_fails_even_if_the_state_looks_right():
 def test_a_figure_the_record_cannot_give_fails_the_flight(delivery, touchdown, words):
     # A hole in the probe's record once let a flight succeed with a delivery it never saw.
     summary = {'delivery_error_m': delivery, 'touchdown_speed_mps': touchdown}
-    why = fly_cmd.unmeasured_figure(summary, 0.1)
+    why = unmeasured_figure(summary, 0.1)
     assert why is not None and words in why
 
 
 def test_measured_figures_within_the_tolerance_pass():
     summary = {'delivery_error_m': 0.002, 'touchdown_speed_mps': 0.4}
-    assert fly_cmd.unmeasured_figure(summary, 0.1) is None
+    assert unmeasured_figure(summary, 0.1) is None

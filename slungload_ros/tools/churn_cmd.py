@@ -19,6 +19,7 @@ options.
 
 import json
 import os
+import signal
 import subprocess
 import sys
 import threading
@@ -28,7 +29,7 @@ from typing import Callable, Dict, List, Optional
 # Nothing of the package at the top: a participant imports this module and should cost what
 # a ros2 command costs, not numpy's import.
 
-__all__ = ['run_churn', 'register', 'child_main']
+__all__ = ['run_churn', 'register', 'child_main', 'start_churn', 'end_churn']
 
 _MODULE = 'slungload_ros.tools.churn_cmd'
 #: The parameter a participant asks for: every graph node declares it.
@@ -205,3 +206,36 @@ def register(sub) -> None:
 if __name__ == '__main__':
     if sys.argv[1:2] == ['--child']:
         sys.exit(child_main(sys.argv[2:]))
+
+
+def start_churn(participants: int, interval_s: float, namespace: str, domain: int) -> dict:
+    """Start participants from now on (``fly --churn``); returns the handle
+    :func:`end_churn` takes.
+
+    They come from a ``slungload churn`` process of their own, as a user's shell would start
+    ``ros2`` commands: none is a child of the harness, whose probe is in the graph too.
+    """
+    ns = namespace.strip('/')
+    cmd = [sys.executable, '-m', 'slungload_ros.tools.cli', 'churn', '--participants',
+           str(participants), '--interval', str(interval_s), '--node',
+           f'/{ns}/mission' if ns else '/mission', '--json']
+    return {'proc': subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                     text=True, env=dict(os.environ, ROS_DOMAIN_ID=str(domain)),
+                                     start_new_session=True)}
+
+
+def end_churn(handle: dict) -> dict:
+    """Stop starting participants, wait for those started; their summary (or the error)."""
+    proc = handle['proc']
+    # SIGINT ends the start loop; the participants already started finish on their own.
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+    try:
+        out, err = proc.communicate(timeout=120.0)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        out, err = proc.communicate()
+    try:
+        return json.loads(out.strip().splitlines()[-1])
+    except (ValueError, IndexError):
+        return {'error': f'slungload churn exited {proc.returncode}: {err.strip()[-300:]}'}
