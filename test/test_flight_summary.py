@@ -53,7 +53,7 @@ def test_summary_definitions_on_a_synthetic_record():
     assert delivery_index(WPS, -1) == 2
     rec = _record()
     s = summarise_flight(rec, WPS, MetricsParams(), None, True, 41.0, BOUNDS)
-    assert tuple(s) + ('bag', 'scheduling', 'churn') == SUMMARY_KEYS
+    assert tuple(s) + ('bag', 'scheduling', 'churn', 'load') == SUMMARY_KEYS
     assert s['states_visited'] == EXPECTED_STATES
     # Waypoint 2 is the farthest from where the transport began.
     assert s['delivery_waypoint'] == 2

@@ -83,8 +83,8 @@ def summarise_flight(rec: FlightRecord, waypoints: np.ndarray, metrics: MetricsP
                      delivery: Optional[int], success: bool, duration_s: float,
                      bounds: Optional[Tuple[Sequence[float], Sequence[float]]] = None
                      ) -> Dict[str, object]:
-    """The summary object (keys of ``fly_cmd.SUMMARY_KEYS`` but ``bag``, ``scheduling``, ``churn``,
-    which the harness adds; unknown values are None).
+    """The summary object (keys of ``fly_cmd.SUMMARY_KEYS`` but ``bag``, ``scheduling``,
+    ``churn`` and ``load``, which the harness adds; unknown values are None).
 
     Args:
         rec: What the probe recorded.
