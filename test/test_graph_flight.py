@@ -88,8 +88,13 @@ def check_scheduling(summary, log_dir):
         [sys.executable, '-c', 'import os; os.sched_setscheduler(0, os.SCHED_FIFO, '
          'os.sched_param(50))'], capture_output=True).returncode == 0
     assert set(summary['scheduling']) == {'sim', 'mocap_bridge', 'drone_bridge', 'estimator',
-                                          'controller', 'mission', 'recorder'}
-    for name, got in summary['scheduling'].items():
+                                          'controller', 'mission', 'recorder', 'fly'}
+    # The harness's probe: real time below every node, when permitted (fly_cmd.PROBE_SCHEDULING;
+    # a thread it started afterwards may be time-shared, SCHED_RESET_ON_FORK).
+    nodes = dict(summary['scheduling'])
+    probe = nodes.pop('fly')
+    assert probe.startswith('fifo 20' if permitted else 'other'), probe
+    for name, got in nodes.items():
         want = SchedulingRequest.from_params(load_param_files([path], node=name))
         log = (log_dir / f'{name}.log').read_text()
         if want.policy == 'fifo' and not permitted:
