@@ -142,12 +142,19 @@ explain_landing() {  # a refusal while the mission lands on its own: say why it 
 
 step() {  # step EVENT: call mission/EVENT and fail on success=false
   echo "mission/$1"
-  local out rc ready_by=$((SECONDS + ${READY_TIMEOUT%.*}))
+  local out rc ready_by=$((SECONDS + ${READY_TIMEOUT%.*})) start=$SECONDS
   while true; do
     rc=0
     out="$(call "$1" 2>&1)" || rc=$?
     if [ "$1" = init ] && [ $SECONDS -lt $ready_by ] && printf '%s' "$out" | grep -q 'never received'; then
       echo "  not ready yet ($(printf '%s\n' "$out" | grep -o '[a-z ]*: never received ([^)]*)' | tail -n 1 | sed 's/^ *//')); asking again"
+      sleep 1
+      continue
+    fi
+    # Auto waits for the load's identification (estimator/load), which may need a few more
+    # seconds of hover than the take-off: ask again until it converges or TIMEOUT passes.
+    if [ "$1" = automatic ] && [ $SECONDS -lt $((start + TIMEOUT)) ] && printf '%s' "$out" | grep -q 'has not converged'; then
+      echo "  the load is being identified ($(printf '%s\n' "$out" | grep -o 'cable [^)]*' | tail -n 1)); asking again"
       sleep 1
       continue
     fi
