@@ -41,7 +41,8 @@ def test_the_node_identifies_the_load_and_rebuilds_its_filter(ros):
     rig.probe.create_subscription(JointState, 'estimator/load', loads.append, LATCHED)
     try:
         rec = Recorder()
-        takeoff(rec, 0.451 * 1.3, 0.15, 0.8, duration=11.0)
+        # Hanging long enough that a window dropped for a gap (a loaded CI host) leaves three.
+        takeoff(rec, 0.451 * 1.3, 0.15, 0.8, duration=14.0)
         thrust = iter(rec.thrust)
         t0 = time.monotonic()
         pending = next(thrust)
