@@ -14,7 +14,9 @@
 # last_off_reason on /diagnostics). An init refused because the mission has not yet heard from a
 # link at all ("never received": DDS discovery on a loaded station takes seconds after
 # start_graph.sh) is asked again every second for --ready-timeout (60 s), as `slungload fly`
-# does; a link that was up and went quiet fails at once.
+# does; a link that was up and went quiet fails at once. An automatic refused because the load
+# is still being identified ("has not converged": Auto waits for estimator/load) is asked again
+# every second for --timeout, as `slungload fly` waits for it.
 set -euo pipefail
 
 NS=''
