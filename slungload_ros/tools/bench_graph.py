@@ -232,11 +232,13 @@ def start_profilers(procs, out_dir: str) -> Dict[str, subprocess.Popen]:
 
 
 def _above_time_sharing() -> None:
-    # Without permission the sampler keeps nice 0, and its figures say less.
+    # Without permission the sampler keeps nice 0, and its figures say less: its .err file
+    # (stderr, in the child before py-spy starts) says so.
     try:
         os.setpriority(os.PRIO_PROCESS, 0, PROFILER_NICE)
-    except OSError:
-        pass
+    except OSError as exc:
+        sys.stderr.write(f'bench graph: sampler at nice 0, nice {PROFILER_NICE} refused: '
+                         f'{exc.strerror or exc}\n')
 
 
 def stop_profilers(profilers: Dict[str, subprocess.Popen], timeout_s: float = 30.0) -> None:
