@@ -10,6 +10,15 @@ estimator:
       # Random-walk noise of the input-disturbance states [f phi_ref theta_ref] that give
       # MPC-du its u_hat (N^2, rad^2 per step). Not in the thesis; tuned in simulation.
       qd_diag: [1.0, 1.0e-3, 1.0e-3]
+      # The bias of the measured swing angles (a cable hung off the centre of mass), learned
+      # while the load must hang vertically: the pivot still, the swing slow, the cable taut.
+      # Not in the thesis; tau_s 0 turns it off (docs/design.md, "Swing-measurement bias").
+      swing_bias:
+        tau_s: 4.0               # time constant of the average [s] (about 2 pendulum periods)
+        max_deg: 3.0             # largest bias learned, per angle [deg] (6 cm on 1.12 m)
+        max_speed_mps: 0.05      # the pivot counts as still below this speed [m/s]
+        max_rate_dps: 3.0        # the load counts as hanging below this swing rate [deg/s]
+        taut_ratio: 0.9          # taut from this measured distance / cable length [-]
       gain: time_varying         # or steady_state (DARE gain for the mocap+attitude step)
       max_age_s: 0.1             # older measurements are rejected and counted
       # What an estimate is built on (estimator/state mocap_age_s, health): 'measured' while

@@ -32,7 +32,7 @@ def feed(vehicle, params):
                          EstimatorParams.from_params(params))
     contact = GroundContact(0.0, 0.0, vehicle.f_eq)  # 0 m: no ground contact
     return FilterFeed(kf, vehicle.u_eq, contact, pair_tolerance_ns=2 * MS,
-                      command_timeout_ns=100 * MS)
+                      command_timeout_ns=100 * MS, cable_length_m=vehicle.l)
 
 
 def test_tilt_inverts_the_thesis_rotation():

@@ -169,7 +169,8 @@ def _differences(before, after, path=''):
 def test_table_rows_equal_the_recorded_ones(capsys):
     """``slungload table --json`` against test/data/table_reference.json: first a run of commit
     4ef2a94 (before the schema), recorded again when the closed loop changed on purpose
-    (the offline filter starting from the first measurements, not from zero: issue 15)."""
+    (the offline filter starting from the first measurements, not from zero; MPC-du's own
+    state weight with 100 on the swing rates, chosen over the robust set: issue 15)."""
     import json
     from slungload_ros.tools.cli import main
     with open(os.path.join(REPO, 'test', 'data', 'table_reference.json')) as fh:

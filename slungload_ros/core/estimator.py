@@ -10,6 +10,11 @@ With ``disturbance_states=True`` the state is augmented with a constant input di
 (``xi+ = A xi + B (u + d)``, ``d+ = d``), so ``u_hat = u_applied + d_hat`` is *estimated*, as
 MPC-du needs (Sec. 3-4-4), not copied from the last command.
 
+The measured swing angles reach the filter less their bias (a cable hung off the centre of
+mass; :mod:`slungload_ros.core.swing_bias`, not in the thesis), which the filter learns from
+the frames it is given while the load must hang vertically. The estimate's swing angles are
+the pendulum's.
+
 Every estimate says what it is built on (not in the thesis): the age of the newest
 motion-capture correction it used, and a health of MEASURED, PREDICTING or LOST
 (``measured_age_s``, ``max_prediction_s``). Motion capture is the only measurement of
@@ -31,6 +36,7 @@ from .errors import ShapeError, check_shape
 from .linear import LinearModel
 from .model import N_INPUTS, N_STATES
 from .params import EstimatorParams
+from .swing_bias import SwingBias
 
 __all__ = ['StateEstimate', 'EstimatorStats', 'DualRateKalman', 'MOCAP', 'ATTITUDE',
            'MEASURED', 'PREDICTING', 'LOST', 'HEALTH_CODES', 'health_from_code']
@@ -72,6 +78,7 @@ class StateEstimate:
         mocap_age_s: Filter time since the newest motion-capture correction used [s] (inf
             before the first).
         health: MEASURED, PREDICTING or LOST (see the module docstring).
+        swing_bias: Bias taken off the measured [theta_L, phi_L] [rad], shape (2,).
     """
 
     stamp: float
@@ -83,6 +90,7 @@ class StateEstimate:
     attitude_used: bool = False
     mocap_age_s: float = float('inf')
     health: str = LOST
+    swing_bias: np.ndarray = field(default_factory=lambda: np.zeros(2))
 
 
 @dataclass
@@ -141,6 +149,7 @@ class DualRateKalman:
         if params.gain == 'steady_state':
             self._steady = self._steady_state_gains()
         self.stats = EstimatorStats()
+        self.swing_bias = SwingBias(params.swing_bias)
         self.reset()
 
     def reset(self, xi0: Optional[np.ndarray] = None, stamp: float = 0.0) -> None:
@@ -150,6 +159,7 @@ class DualRateKalman:
             check_shape('xi0', np.asarray(xi0, dtype=float), (N_STATES,))
             self.x[:N_STATES] = xi0
         self.P = self.params.P0 * np.eye(self.n)
+        self.swing_bias.reset()
         self.stamp = stamp
         self._pending = {}
         self._last_stamp = {MOCAP: -np.inf, ATTITUDE: -np.inf}
@@ -221,13 +231,16 @@ class DualRateKalman:
         self.P_steady = P
         return gains
 
-    def add_measurement(self, kind: str, stamp: float, values) -> bool:
+    def add_measurement(self, kind: str, stamp: float, values,
+                        cable_taut: Optional[bool] = None) -> bool:
         """Queue a measurement for the next step.
 
         Args:
             kind: MOCAP (values = [x_Q, y_Q, z_Q, theta_L, phi_L]) or ATTITUDE ([phi, theta]).
             stamp: Measurement time [s] on the filter's clock.
             values: The measured values (m, rad).
+            cable_taut: MOCAP: whether the measured distance says the cable is taut; the
+                swing bias learns only from taut frames (None: not known, it does not learn).
 
         Returns:
             True if accepted; False if rejected as stale, out of order or invalid (counted).
@@ -246,6 +259,12 @@ class DualRateKalman:
             self.stats.rejected_stale += 1
             return False
         self._last_stamp[kind] = stamp
+        if kind == MOCAP:
+            if self.initialised:
+                self.swing_bias.observe(stamp, v[3:5], float(np.linalg.norm(self.x[5:8])),
+                                        self.x[8:10], bool(cable_taut))
+            v = v.copy()
+            v[3:5] -= self.swing_bias.bias
         # Several attitude samples may arrive per step: the newest one carries the most news.
         self._pending[kind] = v
         if kind == MOCAP:
@@ -373,7 +392,8 @@ class DualRateKalman:
             d = np.zeros(N_INPUTS)
             u_hat = None
         return StateEstimate(self.stamp, xi, u_hat, d, np.diag(self.P).copy(),
-                             mocap_used, attitude_used, self.mocap_age(), self.health())
+                             mocap_used, attitude_used, self.mocap_age(), self.health(),
+                             self.swing_bias.bias.copy())
 
     def innovation_rms(self) -> dict:
         """RMS innovation per output group since reset (m and rad)."""

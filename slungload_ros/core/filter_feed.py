@@ -26,6 +26,7 @@ from .estimator import ATTITUDE, MOCAP, DualRateKalman, StateEstimate
 from .factory import build_estimator
 from .ground_contact import GroundContact
 from .kinematics import swing_angles
+from .swing_bias import cable_taut
 from .params import ControllerParams, EstimatorParams, VehicleParams, rates
 from .pose_pairing import PosePairer
 
@@ -63,12 +64,14 @@ class FilterFeed:
         contact: Ground contact model of the floor.
         pair_tolerance_ns: Largest stamp difference of the two bodies of one frame [ns].
         command_timeout_ns: Age after which a command no longer counts as applied [ns].
+        cable_length_m: The model's cable length, which says whether a frame's cable is
+            taut (the swing bias learns only from those) [m].
         builder: Builds a filter with the same settings for another vehicle (an identified
             load); None: :meth:`build_filter` is refused.
     """
 
     def __init__(self, kf: DualRateKalman, u_eq: Sequence[float], contact: GroundContact,
-                 pair_tolerance_ns: int, command_timeout_ns: int,
+                 pair_tolerance_ns: int, command_timeout_ns: int, cable_length_m: float,
                  builder: Optional[Callable[[VehicleParams], DualRateKalman]] = None):
         self.kf = kf
         self._builder = builder
@@ -76,6 +79,7 @@ class FilterFeed:
         self.pairer = PosePairer(pair_tolerance_ns)
         self.contact = contact
         self.command_timeout_ns = int(command_timeout_ns)
+        self._cable_m = float(cable_length_m)
         self._u_eq = np.array(u_eq, dtype=float)
         #: The newest command and when it arrived [ns] (None before the first).
         self.u = self._u_eq.copy()
@@ -101,7 +105,7 @@ class FilterFeed:
                                 float(p['estimator_node.ground_contact_m']), vehicle.f_eq)
         return cls(kf, vehicle.u_eq, contact,
                    int(float(p['estimator_node.pair_tolerance_s']) * 1e9),
-                   int(float(p['estimator_node.command_timeout_s']) * 1e9),
+                   int(float(p['estimator_node.command_timeout_s']) * 1e9), vehicle.l,
                    lambda v: build_estimator(v, ctrl, est))
 
     def build_filter(self, vehicle: VehicleParams) -> DualRateKalman:
@@ -120,6 +124,7 @@ class FilterFeed:
         with self.lock:
             self.kf.adopt(kf)
             self._u_eq = np.array(vehicle.u_eq, dtype=float)
+            self._cable_m = float(vehicle.l)
             if self.u_ns is None:
                 self.u = self._u_eq.copy()
             self.contact = dataclasses.replace(self.contact, hover_thrust_n=vehicle.f_eq)
@@ -141,8 +146,9 @@ class FilterFeed:
         """
         theta_l, phi_l = swing_angles(quad, load)
         with self.lock:
+            taut = cable_taut(quad, load, self._cable_m, self.kf.params.swing_bias.taut_ratio)
             return self.kf.add_measurement(MOCAP, frame_ns * 1e-9,
-                                           [quad[0], quad[1], quad[2], theta_l, phi_l])
+                                           [quad[0], quad[1], quad[2], theta_l, phi_l], taut)
 
     def add_attitude(self, ns: int, rot: np.ndarray,
                      orientation: Tuple[float, float, float, float]) -> bool:

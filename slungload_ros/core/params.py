@@ -14,6 +14,7 @@ import numpy as np
 
 from ..params.schema import default_of, flatten, read_yaml_mapping
 from .errors import ParameterError
+from .swing_bias import SwingBiasParams
 from .thrust_map import ThrustMap
 
 __all__ = [
@@ -317,6 +318,8 @@ class EstimatorParams:
         R: Measurement noise covariance of the 7 outputs.
         P0: Initial covariance (scalar times identity in the thesis).
         Qd: Process noise of the 3 input-disturbance states (MPC-du mode).
+        swing_bias: How the bias of the measured swing angles is learned
+            (:mod:`slungload_ros.core.swing_bias`).
         gain: 'time_varying' (Eq. 3-3 to 3-5 every step) or 'steady_state'.
         max_age_s: Measurements older than this (w.r.t. the filter clock) are rejected.
         mocap_every: Control steps per mocap frame (rates.control_hz / rates.mocap_hz), the
@@ -338,6 +341,7 @@ class EstimatorParams:
     R: np.ndarray
     P0: float = default_of('estimator.p0')
     Qd: np.ndarray = None
+    swing_bias: SwingBiasParams = field(default_factory=SwingBiasParams)
     gain: str = default_of('estimator.gain')
     max_age_s: float = default_of('estimator.max_age_s')
     mocap_every: int = 2
@@ -357,6 +361,7 @@ class EstimatorParams:
                    R=_weights(p, 'estimator.r_diag', 7, positive=True),
                    P0=_float(p, 'estimator.p0', lo=0.0, strict_lo=True),
                    Qd=_weights(p, 'estimator.qd_diag', 3),
+                   swing_bias=SwingBiasParams.from_params(p),
                    gain=gain,
                    max_age_s=_float(p, 'estimator.max_age_s', lo=0.0, strict_lo=True),
                    mocap_every=max(1, int(round(rates(p)[0] / rates(p)[1]))),
@@ -400,7 +405,9 @@ class ControllerParams:
     Attributes:
         kind: 'lqi', 'mpc_i' or 'mpc_du'.
         feedback: 'error' (feed xi - xi_ref, Eq. 3-9) or 'position' (feed xi).
-        Q: State weight (14 x 14). R: input weight (3 x 3). Qi: integral weight (3 x 3).
+        Q: State weight (14 x 14): ``controller.q_diag`` for LQI and MPC-I,
+            ``controller.mpc_du_q_diag`` for MPC-du. R: input weight (3 x 3). Qi: integral
+            weight (3 x 3).
         Qu: Weight on the previous-input states of MPC-du (3 x 3).
         horizon: N, prediction steps.
         ts: Control period [s].
@@ -446,7 +453,8 @@ class ControllerParams:
                                  f'got {du_c!r}')
         du_max = _vector(p, 'controller.du_max', 3)
         return cls(kind=kind, feedback=feedback,
-                   Q=_weights(p, 'controller.q_diag', 14),
+                   Q=_weights(p, 'controller.mpc_du_q_diag' if kind == 'mpc_du'
+                              else 'controller.q_diag', 14),
                    R=_weights(p, 'controller.r_diag', 3, positive=True),
                    Qi=_weights(p, 'controller.qi_diag', 3),
                    Qu=_weights(p, 'controller.qu_diag', 3),

@@ -11,6 +11,7 @@
 """
 
 from dataclasses import dataclass, replace
+import math
 import threading
 from typing import Dict, Optional, Sequence, Tuple
 
@@ -110,12 +111,16 @@ class FilterCounts:
     stats: EstimatorStats
     #: RMS innovation per group since the start [m, rad] (DualRateKalman.innovation_rms).
     innovation_rms: dict
+    #: Bias taken off the measured [theta_L, phi_L] [rad] and the frames that taught it.
+    swing_bias: tuple = (0.0, 0.0)
+    swing_bias_frames: int = 0
 
     @classmethod
     def of(cls, kf) -> 'FilterCounts':
         """Copy the counters of a :class:`~slungload_ros.core.estimator.DualRateKalman`."""
         return cls(bool(kf.initialised), bool(kf.with_disturbance), replace(kf.stats),
-                   kf.innovation_rms())
+                   kf.innovation_rms(), tuple(float(b) for b in kf.swing_bias.bias),
+                   int(kf.swing_bias.frames))
 
 
 @dataclass(frozen=True)
@@ -206,7 +211,10 @@ class EstimatorMonitor:
                  'rejected_invalid': st.rejected_invalid, 'health': health,
                  'rejected_gate': st.rejected_gate, 'rejected_gate_window': d_gate,
                  'reacquisitions': st.reacquisitions,
-                 'predicting_episodes': self.health.predicting_episodes}
+                 'predicting_episodes': self.health.predicting_episodes,
+                 'swing_bias_theta_deg': math.degrees(counts.swing_bias[0]),
+                 'swing_bias_phi_deg': math.degrees(counts.swing_bias[1]),
+                 'swing_bias_frames': counts.swing_bias_frames}
         rms = counts.innovation_rms
         for group, names in ((MOCAP, _MOCAP_VALUES), (ATTITUDE, _ATTITUDE_VALUES)):
             for i, name in enumerate(names):

@@ -25,6 +25,7 @@ from ..core.integral_hold import IntegralHold, IntegralHoldParams
 from ..core.reference_shaping import ReferenceShaper, ShapingParams
 from ..core.transport_metrics import (MetricsParams, TransportLeg, altitude_figures,
                                       bound_dict, bound_share, transport_figures)
+from ..core.swing_bias import cable_taut
 from .robust import NOMINAL, Mismatch
 
 __all__ = ['Scenario', 'Trace', 'run_closed_loop', 'step_scenario', 'disturbance_scenario',
@@ -191,10 +192,11 @@ def run_closed_loop(p: dict, scenario: Scenario, kind: str = None, feedback: str
             pq = x[0:3] + rng.normal(0.0, sig_m, 3)
             pl = plant.load_position(x) + rng.normal(0.0, sig_m, 3)
             th, ph = swing_angles(pq, pl)
-            frames.append((tp + mis.mocap_latency_s, tp, [pq[0], pq[1], pq[2], th, ph]))
+            taut = cable_taut(pq, pl, vehicle.l, est_p.swing_bias.taut_ratio)
+            frames.append((tp + mis.mocap_latency_s, tp, [pq[0], pq[1], pq[2], th, ph], taut))
         while frames and frames[0][0] <= tp + 1e-12:
-            _, stamp, values = frames.popleft()
-            kf.add_measurement(MOCAP, stamp, values)
+            _, stamp, values, taut = frames.popleft()
+            kf.add_measurement(MOCAP, stamp, values, taut)
         if attitude:
             kf.add_measurement(ATTITUDE, tp,
                                np.asarray(plant.attitude(x)) + rng.normal(0.0, sig_a, 2))

@@ -29,7 +29,13 @@ controller:
       type: double_array
       default_value: [50.0, 50.0, 10.0, 100.0, 100.0, 1.0, 1.0, 1.0, 10.0, 10.0, 0.001, 0.001, 0.001,
         0.001]
-      description: State weight Q diagonal (14) or matrix (196)
+      description: State weight Q diagonal (14) or matrix (196) of LQI and MPC-I
+    mpc_du_q_diag:
+      type: double_array
+      default_value: [50.0, 50.0, 10.0, 100.0, 100.0, 1.0, 1.0, 1.0, 100.0, 100.0, 0.001, 0.001, 0.001,
+        0.001]
+      description: State weight Q diagonal (14) or matrix (196) of MPC-du (the thesis's Q but for the
+        swing rates, 100 for 10, chosen over the robust set)
     r_diag:
       type: double_array
       default_value: [1.0, 10000.0, 10000.0]

@@ -20,6 +20,40 @@ estimator:
       type: double_array
       default_value: [1.0, 0.001, 0.001]
       description: Random-walk noise of the 3 input-disturbance states (MPC-du) [N^2, rad^2]
+    swing_bias:
+      tau_s:
+        type: double
+        default_value: 4.0
+        description: 'Time constant of the average of the measured swing angles while the load must
+          hang vertically, whose mean the filter takes as their bias (a cable hung off the centre of
+          mass); 0 = off, the thesis [s]'
+        validation:
+          bounds<>: [0.0, 600.0]
+      max_deg:
+        type: double
+        default_value: 3.0
+        description: Largest swing-angle bias it may learn, per angle [deg]
+        validation:
+          bounds<>: [0.0, 30.0]
+      max_speed_mps:
+        type: double
+        default_value: 0.05
+        description: The suspension point counts as still below this estimated quadrotor speed [m/s]
+        validation:
+          bounds<>: [0.0, 10.0]
+      max_rate_dps:
+        type: double
+        default_value: 3.0
+        description: The load counts as hanging below this estimated swing rate, per angle [deg/s]
+        validation:
+          bounds<>: [0.0, 360.0]
+      taut_ratio:
+        type: double
+        default_value: 0.9
+        description: The cable is taut from this measured quadrotor-to-load distance over the cable
+          length [-]
+        validation:
+          bounds<>: [0.1, 1.0]
     gain:
       type: string
       default_value: time_varying
