@@ -4,9 +4,10 @@ controller:
     type:
       type: string
       default_value: mpc_du
-      description: 'Formulation: lqi, mpc_i or mpc_du (the estimator adds disturbance states for mpc_du)'
+      description: 'Formulation: lqi, mpc_i, mpc_du or ltv_mpc (the estimator adds disturbance states
+        for mpc_du and ltv_mpc)'
       validation:
-        one_of<>: [[lqi, mpc_i, mpc_du]]
+        one_of<>: [[lqi, mpc_i, mpc_du, ltv_mpc]]
     feedback:
       type: string
       default_value: error
@@ -88,6 +89,91 @@ controller:
           [s]'
         validation:
           bounds<>: [0.001, 60.0]
+    planner:
+      swing_max_rad:
+        type: double
+        default_value: 0.1745329252
+        description: 'Trajectory planner: bound on the cable angle from the vertical along the plan
+          (10 deg) [rad]'
+        validation:
+          bounds<>: [0.001, 1.0]
+      intervals:
+        type: int
+        default_value: 40
+        description: 'Trajectory planner: multiple-shooting intervals of one leg [1]'
+        validation:
+          bounds<>: [4, 400]
+      duration_s:
+        type: double
+        default_value: 0.0
+        description: 'Trajectory planner: given leg duration, used when not shorter than the minimum
+          time (0 = minimum time) [s]'
+        validation:
+          bounds<>: [0.0, 600.0]
+      bound_margin:
+        type: double
+        default_value: 0.85
+        description: 'Trajectory planner: fraction of the tilt bound the plan may use; the rest is left
+          to the feedback [1]'
+        validation:
+          bounds<>: [0.1, 1.0]
+      thrust_band:
+        type: double
+        default_value: 0.15
+        description: 'Trajectory planner: the thrust of the plan stays within this fraction of the hover thrust
+          (and within bounds.thrust_*), so that it tilts to accelerate rather than climbs [1]'
+        validation:
+          bounds<>: [0.01, 1.0]
+      altitude_band_m:
+        type: double
+        default_value: 0.05
+        description: 'Trajectory planner: the quadrotor stays within this of the altitudes of the start
+          and the goal (between them on a climb) [m]'
+        validation:
+          bounds<>: [0.0, 10.0]
+      rate_weight:
+        type: double
+        default_value: 0.01
+        description: 'Trajectory planner: weight beside the time of the squared input changes per
+          interval (thrust in N, angles in tilt bounds), for a smooth plan [s]'
+        validation:
+          bounds<>: [0.0, 1000.0]
+      time_limit_s:
+        type: double
+        default_value: 1.0
+        description: 'Trajectory planner: wall-time limit of one solve; over it the leg falls back to
+          minimum-jerk shaping [s]'
+        validation:
+          bounds<>: [0.01, 60.0]
+      max_iter:
+        type: int
+        default_value: 300
+        description: 'Trajectory planner: Ipopt iteration limit [1]'
+        validation:
+          bounds<>: [1, 100000]
+    aggressive:
+      angle_max_rad:
+        type: double
+        default_value: 0.3490658504
+        description: 'ltv_mpc and its planner: bound on |phi_ref| and |theta_ref| in place of
+          bounds.angle_max_rad (20 deg; the thesis flew 5 deg) [rad]'
+        validation:
+          bounds<>: [0.001, 0.7854]
+    ltv:
+      swing_slack_weight:
+        type: double
+        default_value: 1000.0
+        description: 'ltv_mpc: exact-penalty weight of the soft swing bound (controller.planner.swing_max_rad
+          plus swing_margin_rad) [1/rad]'
+        validation:
+          bounds<>: [1.0e-09, 1000000000000.0]
+      swing_margin_rad:
+        type: double
+        default_value: 0.0349065850
+        description: 'ltv_mpc: the soft swing bound lies this far outside the plan''s swing bound (2 deg)
+          [rad]'
+        validation:
+          bounds<>: [0.0, 1.0]
   solver:
     eps_abs:
       type: double

@@ -1,0 +1,115 @@
+"""The nonlinear model of Eq. 2-29 as CasADi expressions (planner and LTV MPC, no ROS).
+
+:class:`~slungload_ros.core.model.SlungLoadModel` is written for speed in plain Python; the
+trajectory planner needs the same right-hand side as a symbolic expression (Ipopt wants exact
+derivatives), and the LTV MPC its Jacobians along a plan. This module writes the model once
+more in CasADi SX, term for term as ``SlungLoadModel._f`` without a :class:`Disturbance`
+(the controller's model knows none), and the tests hold the two to 1e-12.
+
+The Jacobians are CasADi's algorithmic derivatives, exact to round-off, so the LTV model has
+no finite-difference step to choose.
+"""
+
+from typing import Tuple
+
+import casadi as ca
+import numpy as np
+
+from .model import N_INPUTS, N_STATES
+from .params import VehicleParams
+
+__all__ = ['symbolic_rhs', 'dynamics_function', 'jacobian_function', 'rk4_function']
+
+
+def symbolic_rhs(x, u, params: VehicleParams):
+    """dx/dt (14,) of Eq. 2-29 for CasADi state x (14,) and absolute input u (3,).
+
+    Args:
+        x: State ``[x_Q y_Q z_Q theta_L phi_L dx_Q dy_Q dz_Q dtheta_L dphi_L x_phi1 x_phi2
+            x_th1 x_th2]`` (CasADi SX or MX, 14 entries).
+        u: ``[f, phi_ref, theta_ref]`` [N, rad, rad].
+        params: Masses, cable length, gravity, yaw and the attitude models.
+
+    Returns:
+        A CasADi column (14, 1).
+    """
+    p = params
+    m_q, m_l, l, g = p.m_q, p.m_l, p.l, p.g
+    m_t = m_q + m_l
+    f, phi_ref, th_ref = u[0], u[1], u[2]
+    a, b = p.roll.A, p.roll.B
+    dxp1 = a[0, 0] * x[10] + a[0, 1] * x[11] + b[0] * phi_ref
+    dxp2 = a[1, 0] * x[10] + a[1, 1] * x[11] + b[1] * phi_ref
+    a, b = p.pitch.A, p.pitch.B
+    dxt1 = a[0, 0] * x[12] + a[0, 1] * x[13] + b[0] * th_ref
+    dxt2 = a[1, 0] * x[12] + a[1, 1] * x[13] + b[1] * th_ref
+    phi = p.roll.C[0] * x[10] + p.roll.C[1] * x[11]
+    theta = p.pitch.C[0] * x[12] + p.pitch.C[1] * x[13]
+    cps, sps = float(np.cos(p.yaw)), float(np.sin(p.yaw))
+    cph, sph = ca.cos(phi), ca.sin(phi)
+    cth, sth = ca.cos(theta), ca.sin(theta)
+    # Thrust along the body z axis (Eq. 2-1, 2-28).
+    fx = f * (cps * sth * cph + sps * sph)
+    fy = f * (sps * sth * cph - cps * sph)
+    fz = f * (cth * cph) - m_t * g
+    tl, pl, dtl, dpl = x[3], x[4], x[8], x[9]
+    ct, st = ca.cos(tl), ca.sin(tl)
+    cp, sp = ca.cos(pl), ca.sin(pl)
+    jt = (-l * st * sp, l * ct, l * st * cp)
+    jp = (l * ct * cp, 0.0, l * ct * sp)
+    bx = l * (-ct * sp * (dtl * dtl + dpl * dpl) - 2.0 * st * cp * dtl * dpl)
+    by = l * (-st * dtl * dtl)
+    bz = l * (ct * cp * (dtl * dtl + dpl * dpl) - 2.0 * st * sp * dtl * dpl)
+    wx = -fx / m_t
+    wy = -fy / m_t
+    wz = -g - fz / m_t
+    ratio = m_q / m_t
+    n_t = l * l
+    n_p = l * l * ct * ct
+    ddtl = ((jt[0] * wx + jt[1] * wy + jt[2] * wz) / ratio
+            - (jt[0] * bx + jt[1] * by + jt[2] * bz)) / n_t
+    ddpl = ((jp[0] * wx + jp[1] * wy + jp[2] * wz) / ratio
+            - (jp[0] * bx + jp[1] * by + jp[2] * bz)) / n_p
+    k = m_l / m_t
+    ax = fx / m_t - k * (jt[0] * ddtl + jp[0] * ddpl + bx)
+    ay = fy / m_t - k * (jt[1] * ddtl + jp[1] * ddpl + by)
+    az = fz / m_t - k * (jt[2] * ddtl + jp[2] * ddpl + bz)
+    return ca.vertcat(x[5], x[6], x[7], dtl, dpl, ax, ay, az, ddtl, ddpl,
+                      dxp1, dxp2, dxt1, dxt2)
+
+
+def _symbols() -> Tuple[ca.SX, ca.SX]:
+    return ca.SX.sym('x', N_STATES), ca.SX.sym('u', N_INPUTS)
+
+
+def dynamics_function(params: VehicleParams) -> ca.Function:
+    """CasADi ``f(x (14), u (3)) -> dx/dt (14)`` of Eq. 2-29."""
+    x, u = _symbols()
+    return ca.Function('slungload_f', [x, u], [symbolic_rhs(x, u, params)])
+
+
+def jacobian_function(params: VehicleParams) -> ca.Function:
+    """CasADi ``J(x, u) -> (A_c (14 x 14), B_c (14 x 3))``, the continuous-time Jacobians of
+    Eq. 2-29 at (x, u), as Eq. 2-30 is at hover."""
+    x, u = _symbols()
+    f = symbolic_rhs(x, u, params)
+    return ca.Function('slungload_jac', [x, u], [ca.jacobian(f, x), ca.jacobian(f, u)])
+
+
+def rk4_function(params: VehicleParams, steps: int = 1) -> ca.Function:
+    """CasADi ``F(x, u, h) -> x(h)``: ``steps`` RK4 steps over h [s] with u held (ZOH).
+
+    The same integrator as :meth:`~slungload_ros.core.model.SlungLoadModel.step`.
+    """
+    x, u = _symbols()
+    h = ca.SX.sym('h')
+    f = dynamics_function(params)
+    dt = h / steps
+    xk = x
+    for _ in range(steps):
+        k1 = f(xk, u)
+        k2 = f(xk + 0.5 * dt * k1, u)
+        k3 = f(xk + 0.5 * dt * k2, u)
+        k4 = f(xk + dt * k3, u)
+        xk = xk + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return ca.Function('slungload_rk4', [x, u, h], [xk])
