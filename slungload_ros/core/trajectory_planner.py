@@ -19,16 +19,20 @@ controller no authority to correct the mismatch it meets. The thrust band b
 (``thrust_band``, within ``bounds.thrust_*``) keeps the plan from buying horizontal
 acceleration with climbs and dives at full thrust, which a minimum-time solution otherwise
 does, and the altitude band (``altitude_band_m``) from dips that use the vertical
-acceleration to retune the pendulum. ``S`` scales each input change (thrust per newton, angles per tilt bound); the small weight ``w`` [s] removes the chattering a pure minimum-time solution has
-on its singular arcs. Given a duration (``duration_s``), the minimum time is solved first and
-the plan takes the longer of the two (minimum time comes first).
+acceleration to retune the pendulum. ``S`` scales each input change (thrust per newton,
+angles per tilt bound); the small weight ``w`` [s] removes the chattering a pure
+minimum-time solution has on its singular arcs. Given a duration (``duration_s``), the
+minimum time is solved first and the plan takes the longer of the two (minimum time comes
+first).
 
 Ipopt (through CasADi, exact Hessians of the SX expressions) is warm-started from the
 minimum-jerk path of :mod:`.reference_shaping` with the quasi-static swing and attitude of
-its acceleration. The NLP is built once per vehicle and node count (:class:`TrajectoryPlanner`),
-so one leg costs one Ipopt call; the start, goal, bounds and geofence enter as variable bounds.
-A solve that fails, or runs past ``time_limit_s``, returns the minimum-jerk path instead
-(:attr:`Plan.optimal` False, :attr:`Plan.status` saying why): the flight goes on as today.
+its acceleration. The NLP is built once per vehicle and node count
+(:class:`TrajectoryPlanner`; :meth:`~TrajectoryPlanner.prepare` builds the solver ahead of
+the first leg, which takes seconds), so one leg costs one Ipopt call; the start, goal,
+bounds and geofence enter as variable bounds. A solve that fails, or runs past
+``time_limit_s``, returns the minimum-jerk path instead (:attr:`Plan.optimal` False,
+:attr:`Plan.status` saying why): the flight goes on as today.
 
 The result is sampled at the control period: each sample is the nonlinear model integrated
 from its interval's node with that interval's input, so the samples are the plan's own
@@ -269,6 +273,10 @@ class TrajectoryPlanner:
         self._nlp = nlp
         self._solvers = {}
         self._F = F
+
+    def prepare(self, params: PlannerParams) -> None:
+        """Build the Ipopt solver for ``params`` now (seconds), not at the first leg."""
+        self._solver(params.max_iter, params.time_limit_s)
 
     def _solver(self, max_iter: int, time_limit_s: float) -> ca.Function:
         key = (int(max_iter), float(time_limit_s))
