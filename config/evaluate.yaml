@@ -16,6 +16,15 @@ evaluate:
         phi_l0_rad: -0.3141592654    # -pi/10
         t_step_s: 0.0
         duration_s: 30.0
+      transport:
+        # `slungload evaluate --scenario transport` (issue 16): one rest-to-rest leg with no
+        # initial swing, the plant 10 % heavier (mass_mismatch) and its pivot 2 cm off.
+        start_m: [0.0, 0.0, 1.0]
+        direction: [1.0, 1.0, 0.0]   # diagonal, as the step of Table 3-1
+        distance_m: 1.8              # the default plan's longest leg
+        t_move_s: 1.0                # hover first, so the filter has converged
+        duration_s: 12.0             # simulated after the move starts [s]
+        pivot_offset_m: [0.02, 0.0, 0.0]  # body FLU, unknown to the controller
       disturbance:
         start_m: [0.0, 0.0, 1.0]
         ramp_start_s: 5.0        # ramp on phi_ref begins

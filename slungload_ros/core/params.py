@@ -409,6 +409,12 @@ class ControllerParams:
             'first_step' (the thesis's relaxation of the first step).
         slack_weight: Exact-penalty weight rho on the slack (linear) of the soft variant.
         du_max: Optional slew bound on |du| per step (3 values, <= 0 means none).
+        aggressive_angle_max: ltv_mpc's bound on |phi_ref|, |theta_ref| [rad]
+            (``controller.aggressive.angle_max_rad``), in place of ``bounds.angle_max_rad``.
+        swing_slack_weight: ltv_mpc's exact-penalty weight of the soft swing bound [1/rad].
+        swing_margin: ltv_mpc's soft swing bound beyond the plan's [rad].
+        planner: ltv_mpc's :class:`~slungload_ros.core.trajectory_planner.PlannerParams`
+            (None for the other kinds, which need no CasADi).
     """
 
     kind: str = default_of('controller.type')
@@ -424,12 +430,17 @@ class ControllerParams:
     slack_weight: float = default_of('controller.slack_weight')
     du_max: np.ndarray = None
     solver: SolverParams = field(default_factory=SolverParams)
+    aggressive_angle_max: float = default_of('controller.aggressive.angle_max_rad')
+    swing_slack_weight: float = default_of('controller.ltv.swing_slack_weight')
+    swing_margin: float = default_of('controller.ltv.swing_margin_rad')
+    planner: object = None
 
     @classmethod
     def from_params(cls, p: dict, kind: str = None, feedback: str = None) -> 'ControllerParams':
         kind = kind or str(_get(p, 'controller.type'))
-        if kind not in ('lqi', 'mpc_i', 'mpc_du'):
-            raise ParameterError(f'controller.type: expected lqi, mpc_i or mpc_du, got {kind!r}')
+        if kind not in ('lqi', 'mpc_i', 'mpc_du', 'ltv_mpc'):
+            raise ParameterError(f'controller.type: expected lqi, mpc_i, mpc_du or ltv_mpc, '
+                                 f'got {kind!r}')
         feedback = feedback or str(_get(p, 'controller.feedback'))
         if feedback not in ('error', 'position'):
             raise ParameterError(f'controller.feedback: expected error or position, '
@@ -445,6 +456,11 @@ class ControllerParams:
             raise ParameterError(f'controller.du_constraint: expected soft or first_step, '
                                  f'got {du_c!r}')
         du_max = _vector(p, 'controller.du_max', 3)
+        planner = None
+        if kind == 'ltv_mpc':
+            # Imported here: only the LTV MPC needs CasADi.
+            from .trajectory_planner import PlannerParams
+            planner = PlannerParams.from_params(p)
         return cls(kind=kind, feedback=feedback,
                    Q=_weights(p, 'controller.q_diag', 14),
                    R=_weights(p, 'controller.r_diag', 3, positive=True),
@@ -456,7 +472,13 @@ class ControllerParams:
                    slack_weight=_float(p, 'controller.slack_weight', lo=0.0,
                                        strict_lo=True),
                    du_max=du_max,
-                   solver=SolverParams.from_params(p))
+                   solver=SolverParams.from_params(p),
+                   aggressive_angle_max=_float(p, 'controller.aggressive.angle_max_rad',
+                                               lo=0.0, strict_lo=True),
+                   swing_slack_weight=_float(p, 'controller.ltv.swing_slack_weight', lo=0.0,
+                                             strict_lo=True),
+                   swing_margin=_float(p, 'controller.ltv.swing_margin_rad', lo=0.0),
+                   planner=planner)
 
 
 def rates(p: dict) -> Tuple[float, float, float]:

@@ -49,6 +49,8 @@ CONTROLLER_KINDS = {
               'disturbance_states': False, 'predictive': True},
     'mpc_du': {'class': 'slungload_ros.core.mpc:MPCDuController', 'label': 'MPC-du',
                'disturbance_states': True, 'predictive': True},
+    'ltv_mpc': {'class': 'slungload_ros.core.ltv_mpc:LTVMPCController', 'label': 'LTV MPC',
+                'disturbance_states': True, 'predictive': True},
 }
 
 

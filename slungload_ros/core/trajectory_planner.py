@@ -407,7 +407,15 @@ class TrajectoryPlanner:
             ji = j[inside]
             Fm = self._F.map(int(inside.sum()))
             xs[inside] = np.array(Fm(X[ji].T, U[ji].T, tau[inside][None, :])).T
-            us[inside] = U[ji]
+            # Each sample holds the plan's mean input over its period: a sample that straddles
+            # a node (or the end) then misses the plan's next sample by a second-order term
+            # only, where the input at its start would miss it by the whole input step.
+            edges = np.append(np.arange(N + 1) * h, np.inf)
+            uext = np.vstack([U, self.vehicle.u_eq])
+            for k in np.nonzero(inside)[0]:
+                a, b = t[k], t[k] + ts
+                w = np.clip(np.minimum(edges[1:], b) - np.maximum(edges[:-1], a), 0.0, None)
+                us[k] = w @ uext / ts
         return Plan(t, xs, us, T, True, status, 0.0, iters, t_min)
 
 

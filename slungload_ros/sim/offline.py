@@ -42,6 +42,8 @@ class Scenario:
         duration_s: Simulated time [s].
         input_offset: Disturbance on u as a function of time -> (3,) [N, rad, rad].
         info: Scenario constants used by the metrics.
+        on_step: Called with (t, controller) before each control step, outside its timing
+            (the transport scenario hands the LTV MPC its plan here).
     """
 
     name: str
@@ -50,6 +52,7 @@ class Scenario:
     duration_s: float
     input_offset: Optional[Callable[[float], np.ndarray]] = None
     info: Dict[str, float] = field(default_factory=dict)
+    on_step: Optional[Callable[[float, object], None]] = None
 
 
 @dataclass
@@ -71,6 +74,7 @@ class Trace:
     u_min: np.ndarray
     u_max: np.ndarray
     u_eq: np.ndarray = None  # the model's hover input (3,)
+    step_ms: np.ndarray = None  # wall time of each whole controller step [ms]
 
 
 def _p(p, key, default):
@@ -175,9 +179,9 @@ def run_closed_loop(p: dict, scenario: Scenario, kind: str = None, feedback: str
         shaper.reset(scenario.x0[0:3])
     hold = IntegralHold(integral_hold) \
         if integral_hold is not None and integral_hold.enabled else None
-    ctrl.reset(u) if ctrl.kind == 'mpc_du' else ctrl.reset()
+    ctrl.reset(u) if ctrl.kind in ('mpc_du', 'ltv_mpc') else ctrl.reset()
     n_ctrl = int(round(scenario.duration_s * control_hz))
-    rec = {k: [] for k in ('t', 'x', 'load', 'att', 'u', 'uh', 'xh', 'ref', 'd')}
+    rec = {k: [] for k in ('t', 'x', 'load', 'att', 'u', 'uh', 'xh', 'ref', 'd', 'step_ms')}
 
     # Mocap frames on their way to the filter: (arrival time, stamp, values).
     frames = deque()
@@ -216,7 +220,11 @@ def run_closed_loop(p: dict, scenario: Scenario, kind: str = None, feedback: str
         if hold is not None:
             held = hold.update(t, sp, est.xi[0:3], shaper is not None and shaper.moving)
         ref = Reference(sp, vehicle.yaw, held)
+        if scenario.on_step is not None:
+            scenario.on_step(t, ctrl)
+        t_ctrl = time.perf_counter()
         cmd = ctrl.compute(est, ref)
+        rec['step_ms'].append((time.perf_counter() - t_ctrl) * 1e3)
         u = cmd.u
         sent.append((t, u.copy()))
         d_now = scenario.input_offset(t) if scenario.input_offset else np.zeros(3)
@@ -247,7 +255,8 @@ def run_closed_loop(p: dict, scenario: Scenario, kind: str = None, feedback: str
     return Trace(np.asarray(rec['t']), np.asarray(rec['x']), np.asarray(rec['load']),
                  np.asarray(rec['att']), np.asarray(rec['u']), np.asarray(rec['uh']),
                  np.asarray(rec['xh']), np.asarray(rec['ref']), np.asarray(rec['d']),
-                 solve, ctrl.stats.fallbacks, wall, vehicle.u_min, vehicle.u_max, vehicle.u_eq)
+                 solve, ctrl.stats.fallbacks, wall, vehicle.u_min, vehicle.u_max, vehicle.u_eq,
+                 np.asarray(rec['step_ms']))
 
 
 def summarise(trace: Trace, scenario: Scenario, metrics: Optional[MetricsParams] = None,

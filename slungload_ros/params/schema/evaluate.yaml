@@ -68,6 +68,44 @@ evaluate:
         description: 'step scenario: simulated time [s]'
         validation:
           bounds<>: [0.01, 100000.0]
+    transport:
+      start_m:
+        type: double_array
+        default_value: [0.0, 0.0, 1.0]
+        description: 'transport scenario: start of the leg, at rest with no swing, world [m]'
+        validation:
+          fixed_size<>: [3]
+      direction:
+        type: double_array
+        default_value: [1.0, 1.0, 0.0]
+        description: 'transport scenario: direction of the leg (normalised), world [1]'
+        validation:
+          fixed_size<>: [3]
+      distance_m:
+        type: double
+        default_value: 1.8
+        description: 'transport scenario: length of the leg (--distance) [m]'
+        validation:
+          bounds<>: [0.01, 100.0]
+      t_move_s:
+        type: double
+        default_value: 1.0
+        description: 'transport scenario: hover before the move starts [s]'
+        validation:
+          bounds<>: [0.0, 100.0]
+      duration_s:
+        type: double
+        default_value: 12.0
+        description: 'transport scenario: simulated time after the move starts [s]'
+        validation:
+          bounds<>: [1.0, 10000.0]
+      pivot_offset_m:
+        type: double_array
+        default_value: [0.02, 0.0, 0.0]
+        description: 'transport scenario: suspension point of the plant off its centre of mass,
+          body FLU, unknown to the controller [m]'
+        validation:
+          fixed_size<>: [3]
     disturbance:
       start_m:
         type: double_array
