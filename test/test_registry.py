@@ -68,18 +68,18 @@ def test_start_graph_refuses_an_unregistered_controller_with_the_registered_ones
                          env=dict(os.environ, PYTHON=sys.executable), capture_output=True,
                          text=True, timeout=60)
     assert out.returncode == 2
-    assert '--controller must be one of: lqi mpc_i mpc_du' in out.stderr
+    assert '--controller must be one of: lqi mpc_i mpc_du ltv_mpc' in out.stderr
     assert not (tmp_path / 'graph.pids').exists()
 
 
 def test_controller_kinds_drive_the_factory_and_the_cli_choices():
     from slungload_ros.tools.cli import build_parser
-    assert registry.controller_kinds() == ('lqi', 'mpc_i', 'mpc_du')
-    assert registry.controller_kinds(predictive=True) == ('mpc_i', 'mpc_du')
+    assert registry.controller_kinds() == ('lqi', 'mpc_i', 'mpc_du', 'ltv_mpc')
+    assert registry.controller_kinds(predictive=True) == ('mpc_i', 'mpc_du', 'ltv_mpc')
     for kind, spec in registry.CONTROLLER_KINDS.items():
         assert controller_class(kind).kind == kind
         assert needs_disturbance_states(kind) == spec['disturbance_states']
-    with pytest.raises(ParameterError, match="expected lqi, mpc_i or mpc_du, got 'pid'"):
+    with pytest.raises(ParameterError, match="expected lqi, mpc_i, mpc_du or ltv_mpc, got 'pid'"):
         controller_class('pid')
     parser = build_parser()
     for cmd, kinds in (('fly', registry.controller_kinds()),

@@ -145,7 +145,8 @@ def run_transport(p: dict, kind: str, feedback: Optional[str] = None,
     ctrl = state['ctrl']
     summary = summarise_transport(trace, scenario, MetricsParams.from_params(p), ctrl, plan,
                                   limit if limit.optimal else None,
-                                  state['tables'].prepare_ms if 'tables' in state else None)
+                                  state['tables'].prepare_ms if 'tables' in state else None,
+                                  math.degrees(pp.swing_max_rad))
     return TransportRun(trace, scenario, plan, summary)
 
 
@@ -156,8 +157,19 @@ def _tilt_deg(attitude: np.ndarray) -> np.ndarray:
 
 def summarise_transport(trace: Trace, scenario: Scenario, metrics: MetricsParams, ctrl,
                         plan: Optional[Plan], limit: Optional[Plan],
-                        prepare_ms: Optional[float]) -> dict:
-    """The figures of the module docstring, as ``slungload evaluate --json`` prints them."""
+                        prepare_ms: Optional[float], swing_limit_deg: float) -> dict:
+    """The figures of the module docstring, as ``slungload evaluate --json`` prints them.
+
+    Args:
+        trace: The run.
+        scenario: Its scenario (start, target, t_move).
+        metrics: Thresholds of the figures.
+        ctrl: The controller flown (its kind, bounds and counters).
+        plan: The plan it flew, or None.
+        limit: The minimum-time plan under the full bounds, or None if it failed.
+        prepare_ms: Time to condense along the plan [ms], or None.
+        swing_limit_deg: The planner's swing bound [deg], reported beside the swing.
+    """
     t = trace.t
     angle = cable_angle(trace.x[:, 3], trace.x[:, 4])
     t_move = scenario.info['t_move']
@@ -173,6 +185,7 @@ def summarise_transport(trace: Trace, scenario: Scenario, metrics: MetricsParams
         'min_time_bound_s': None if limit is None else float(limit.duration_s),
         'plan_duration_s': None if plan is None else float(plan.duration_s),
         'max_swing_deg': fig.max_swing_deg,
+        'swing_limit_deg': float(swing_limit_deg),
         'residual_swing_deg': fig.residual_swing_deg,
         'max_tilt_deg': float(_tilt_deg(trace.attitude[moving]).max()),
         'angle_bound_deg': math.degrees(float(ctrl.vehicle.angle_max)),

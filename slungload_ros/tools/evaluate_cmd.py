@@ -30,7 +30,12 @@ def register(sub) -> None:
                        'time, no ROS')
     p.add_argument('--controller', choices=controller_kinds(), default=None)
     p.add_argument('--feedback', choices=('error', 'position'), default=None)
-    p.add_argument('--scenario', choices=('step', 'disturbance'), default='step')
+    p.add_argument('--scenario', choices=('step', 'disturbance', 'transport'), default='step',
+                   help='transport: one rest-to-rest leg (evaluate.transport.*), ltv_mpc on '
+                   'its plan (docs/design.md, "Time-optimal transport")')
+    p.add_argument('--distance', type=float, default=None, metavar='M',
+                   help='transport: length of the leg [m] (default '
+                   'evaluate.transport.distance_m)')
     p.add_argument('--mass-mismatch', type=float, default=None, metavar='F',
                    help='plant quadrotor mass = (1 + F) x model mass (default from YAML: 0.1)')
     p.add_argument('--shaping', action='store_true',
@@ -114,6 +119,10 @@ def run_evaluate(args) -> int:
     p = load_config(args)
     kind = args.controller or p.get('controller.type', 'mpc_du')
     fb = args.feedback or p.get('controller.feedback', 'error')
+    if args.scenario == 'transport':
+        return _run_transport(args, p, kind, fb)
+    if args.distance is not None:
+        raise ParameterError('--distance: only with --scenario transport')
     if args.robust:
         if args.plot:
             raise ParameterError('--robust: no --plot (it runs the scenario many times)')
@@ -137,6 +146,33 @@ def run_evaluate(args) -> int:
     for key, value in summary.items():
         print(f'{key:28s} {value}')
     print(f'real-time factor             {summary["sim_time_s"] / summary["wall_time_s"]:.1f}x')
+    return 0
+
+
+def _run_transport(args, p, kind, fb) -> int:
+    """``evaluate --scenario transport``: one run, its figures (and plots)."""
+    from ..sim.transport import run_transport
+    if args.robust:
+        raise ParameterError('--robust: not with --scenario transport (its plant already '
+                             'carries the mass mismatch and the pivot offset)')
+    shape = None
+    if args.shaping:
+        shape = ShapingParams.from_params(p)
+        if not shape.enabled:
+            raise ParameterError('--shaping: controller.shaping.max_speed_mps and '
+                                 'max_accel_mps2 are both 0 (shaping off)')
+    bar = Progress(f'evaluate {kind} transport', enabled=not args.json)
+    run = run_transport(p, kind, fb, args.distance, args.mass_mismatch, bar, shape)
+    summary = dict(run.summary)
+    if args.plot:
+        from .transport_plots import plot_transport
+        summary['plots'] = plot_transport(run, args.plot, f'{kind}, transport '
+                                          f'{summary["distance_m"]:g} m')
+    if args.json:
+        emit_json(summary)
+        return 0
+    for key, value in summary.items():
+        print(f'{key:28s} {value}')
     return 0
 
 
