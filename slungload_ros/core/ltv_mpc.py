@@ -7,10 +7,11 @@ nonlinear model linearised at each sample j of the plan (x_j, u_j)::
 
     dx_{j+1} = A_j dx_j + B_j du_j + c_j,   c_j = F(x_j, u_j) - x_{j+1}
 
-in deviations from the plan, dx = x - x_j and du = u - u_j; (A_j, B_j) is the exact ZOH of
-the CasADi Jacobians (or Euler, as ``controller.discretisation``), F the RK4 step of the
-nonlinear model and c_j what the sampled plan misses of it. As in MPC-du the state is
-augmented with the previous input deviation, estimated as ``u_hat - u_{j-1}`` from the
+in deviations from the plan, dx = x - x_j and du = u - u_j; F is the RK4 step of the
+nonlinear model over the control period with the input held (its ZOH discretisation),
+(A_j, B_j) its CasADi Jacobians (with ``controller.discretisation: euler``, I + ts A_c and
+ts B_c of the continuous ones), and c_j what the sampled plan misses of F. As in MPC-du
+the state is augmented with the previous input deviation, estimated as ``u_hat - u_{j-1}`` from the
 filter's input-disturbance state, and the decision is the change of the input deviation
 w_i = du_i - du_{i-1}; the applied input integrates outside the model
 (``u_app,k = u_app,k-1 + w_0 + u_k - u_{k-1}``), so a constant disturbance (a mass mismatch)
@@ -34,9 +35,10 @@ from dataclasses import dataclass, replace
 import time
 from typing import Optional
 
+import casadi as ca
 import numpy as np
 import proxsuite
-from scipy.linalg import block_diag, expm
+from scipy.linalg import block_diag
 
 from .augmented import dlqr, du_model
 from .commands import Command, Reference
@@ -53,6 +55,8 @@ __all__ = ['PlanTables', 'LTVMPCController', 'linearise_along', 'condense_along'
            'prepare_plan']
 
 _NZ = N_STATES + N_INPUTS
+#: RK4 steps per control period of the prediction model's discretisation.
+_RK4_STEPS = 4
 
 
 def linearise_along(vehicle: VehicleParams, x: np.ndarray, u: np.ndarray, ts: float,
@@ -65,7 +69,7 @@ def linearise_along(vehicle: VehicleParams, x: np.ndarray, u: np.ndarray, ts: fl
             followed by rest at the goal, where the model is at equilibrium).
         u: Absolute inputs (n, 3).
         ts: Sampling period [s].
-        method: 'zoh' (matrix exponential of the Jacobians) or 'euler' (I + ts A_c).
+        method: 'zoh' (Jacobians of the RK4 step over ts) or 'euler' (I + ts A_c).
 
     Returns:
         A (n, 14, 14), B (n, 14, 3), c (n, 14).
@@ -75,26 +79,31 @@ def linearise_along(vehicle: VehicleParams, x: np.ndarray, u: np.ndarray, ts: fl
     n = x.shape[0]
     check_shape('linearise_along x', x, (n, N_STATES))
     check_shape('linearise_along u', u, (n, N_INPUTS))
-    jac = jacobian_function(vehicle).map(n)
-    Ac, Bc = (np.array(m) for m in jac(x.T, u.T))
-    # CasADi's map stacks the Jacobians side by side: (14, 14 n) and (14, 3 n).
-    Ac = Ac.reshape(N_STATES, n, N_STATES).transpose(1, 0, 2)
-    Bc = Bc.reshape(N_STATES, n, N_INPUTS).transpose(1, 0, 2)
-    A = np.empty_like(Ac)
-    B = np.empty_like(Bc)
     if method == 'zoh':
-        big = np.zeros((_NZ, _NZ))
-        for j in range(n):
-            big[:N_STATES, :N_STATES] = Ac[j]
-            big[:N_STATES, N_STATES:] = Bc[j]
-            e = expm(big * ts)
-            A[j], B[j] = e[:N_STATES, :N_STATES], e[:N_STATES, N_STATES:]
+        # The Jacobians of the RK4 step itself (input held over ts): the discretisation of the
+        # nonlinear model, linearised. The matrix exponential of the continuous Jacobians at
+        # the start of the step is not: along an aggressive plan the attitude turns within
+        # 10 ms, and exp(A_c ts) then misses entries of the flow's Jacobian by up to 40 %
+        # (vertical speed against the attitude states; measured against finite differences).
+        # At hover both are the exact ZOH of Eq. 2-30 (to 1e-10, RK4's error over 2.5 ms).
+        xs, us = ca.SX.sym('x', N_STATES), ca.SX.sym('u', N_INPUTS)
+        xn = rk4_function(vehicle, _RK4_STEPS)(xs, us, ts)
+        jac = ca.Function('slungload_step_jac', [xs, us],
+                          [ca.jacobian(xn, xs), ca.jacobian(xn, us)]).map(n)
+        A, B = (np.array(m) for m in jac(x.T, u.T))
+        A = A.reshape(N_STATES, n, N_STATES).transpose(1, 0, 2)
+        B = B.reshape(N_STATES, n, N_INPUTS).transpose(1, 0, 2)
     elif method == 'euler':
-        A[:] = np.eye(N_STATES) + ts * Ac
-        B[:] = ts * Bc
+        jac = jacobian_function(vehicle).map(n)
+        Ac, Bc = (np.array(m) for m in jac(x.T, u.T))
+        # CasADi's map stacks the Jacobians side by side: (14, 14 n) and (14, 3 n).
+        Ac = Ac.reshape(N_STATES, n, N_STATES).transpose(1, 0, 2)
+        Bc = Bc.reshape(N_STATES, n, N_INPUTS).transpose(1, 0, 2)
+        A = np.eye(N_STATES) + ts * Ac
+        B = ts * Bc
     else:
         raise ParameterError(f'controller.discretisation: expected zoh or euler, got {method!r}')
-    step = rk4_function(vehicle, 4).map(n)
+    step = rk4_function(vehicle, _RK4_STEPS).map(n)
     nxt = np.array(step(x.T, u.T, ts)).T
     c = np.zeros((n, N_STATES))
     c[:-1] = nxt[:-1] - x[1:]

@@ -257,14 +257,15 @@ class TrajectoryPlanner:
         defects = Fm(X[:, :N], U, ca.repmat(h, 1, N)) - X[:, 1:]
         # The swing bound at the nodes alone lets the swing peak between them: it is also
         # imposed halfway through each interval, and both at _SWING_TIGHTENING of the bound,
-        # which measured keeps the samples in between within it.
+        # which measured keeps the samples in between within it. The position box
+        # (geofence, altitude band) is imposed halfway as well.
         mid = Fm(X[:, :N], U, ca.repmat(0.5 * h, 1, N))
         cable = ca.horzcat(ca.cos(X[3, 1:]) * ca.cos(X[4, 1:]),
                            ca.cos(mid[3, :]) * ca.cos(mid[4, :]))
         dU = (U[:, 1:] - U[:, :-1]) * ca.repmat(ca.DM(scale), 1, N - 1)
         cost = T + self._rate * ca.sumsqr(dU)
         z = ca.vertcat(ca.vec(X), ca.vec(U), T)
-        g = ca.vertcat(ca.vec(defects), ca.vec(cable))
+        g = ca.vertcat(ca.vec(defects), ca.vec(cable), ca.vec(mid[0:3, :]))
         self._n_defects = nx * N
         nlp = {'x': z, 'f': cost, 'g': g, 'p': self._rate}
         self._opts = {'ipopt.print_level': 0, 'print_time': False, 'ipopt.sb': 'yes',
@@ -300,6 +301,7 @@ class TrajectoryPlanner:
         ubX[2, :] = np.minimum(ubX[2, :], max(x0[2], goal[2]) + band)
         lbX[3:5, :] = -params.swing_max_rad
         ubX[3:5, :] = params.swing_max_rad
+        box_lo, box_hi = lbX[0:3, 0:1].copy(), ubX[0:3, 0:1].copy()
         lbX[:, 0] = ubX[:, 0] = x0
         lbX[:, N] = ubX[:, N] = hover_state(goal)
         k = params.bound_margin
@@ -310,8 +312,10 @@ class TrajectoryPlanner:
         ubz = np.concatenate([ubX.ravel(order='F'), np.tile(hi_u, N), [t_bounds[1]]])
         lbg = np.concatenate([np.zeros(self._n_defects),
                               np.full(2 * N, math.cos(_SWING_TIGHTENING
-                                                      * params.swing_max_rad))])
-        ubg = np.concatenate([np.zeros(self._n_defects), np.full(2 * N, np.inf)])
+                                                      * params.swing_max_rad)),
+                              np.tile(box_lo, (1, N)).ravel(order='F')])
+        ubg = np.concatenate([np.zeros(self._n_defects), np.full(2 * N, np.inf),
+                              np.tile(box_hi, (1, N)).ravel(order='F')])
         return lbz, ubz, lbg, ubg
 
     def _guess(self, x0: np.ndarray, goal: np.ndarray, params: PlannerParams) -> np.ndarray:
@@ -332,8 +336,9 @@ class TrajectoryPlanner:
         r = solver(x0=np.clip(z0, lbz, ubz), lbx=lbz, ubx=ubz, lbg=lbg, ubg=ubg,
                    p=params.rate_weight)
         st = solver.stats()
-        return np.array(r['x']).ravel(), bool(st['success']), str(st['return_status']), \
-            int(st.get('iter_count', 0))
+        # Ipopt relaxes each bound by 1e-8 of its value; project back onto the bounds.
+        z = np.clip(np.array(r['x']).ravel(), lbz, ubz)
+        return z, bool(st['success']), str(st['return_status']), int(st.get('iter_count', 0))
 
     def plan(self, start, goal, params: PlannerParams) -> Plan:
         """The plan from ``start`` to rest at ``goal`` (see the module docstring).
