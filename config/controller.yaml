@@ -33,6 +33,27 @@ controller:
       integral_hold:
         zone_m: 0.05             # an axis that moved integrates again within this [m]; 0 = off
         max_hold_s: 3.0          # ... or at the latest this long after its set point stopped [s]
+      # Time-optimal transport (thesis Sec. 5-3, issue 16; docs/design.md "Time-optimal
+      # transport"): ltv_mpc flies a plan of core/trajectory_planner.py with MPC-du
+      # linearised along it. The other controllers ignore these keys.
+      planner:
+        swing_max_rad: 0.1745329252  # cable angle along the plan <= 10 deg (the thesis's goal)
+        intervals: 40            # multiple-shooting intervals per leg
+        duration_s: 0.0          # 0: minimum time; longer: that duration (never shorter)
+        bound_margin: 0.85       # the plan tilts to 85 % of the bound; the rest is feedback's
+        thrust_band: 0.15        # plan thrust within +-15 % of hover (tilts, does not climb)
+        altitude_band_m: 0.05    # plan altitude within 5 cm of the start's and goal's
+        rate_weight: 0.01        # smoothness beside the time [s]
+        time_limit_s: 1.0        # Ipopt over this: the leg falls back to minimum-jerk shaping
+        max_iter: 300
+      aggressive:
+        # ltv_mpc's tilt bound (phi_ref, theta_ref) in place of bounds.angle_max_rad: 20 deg,
+        # against the 5 deg the thesis flew. Its achieved tilt is lower (the identified
+        # attitude loops' DC gains are 0.73 roll, 0.55 pitch).
+        angle_max_rad: 0.3490658504
+      ltv:
+        swing_slack_weight: 1000.0   # exact penalty of the soft swing bound [1/rad]
+        swing_margin_rad: 0.0        # soft swing bound = planner.swing_max_rad + this
     solver:
       eps_abs: 1.0e-6
       max_iter: 200

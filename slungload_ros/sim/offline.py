@@ -75,6 +75,7 @@ class Trace:
     u_max: np.ndarray
     u_eq: np.ndarray = None  # the model's hover input (3,)
     step_ms: np.ndarray = None  # wall time of each whole controller step [ms]
+    step_cpu_ms: np.ndarray = None  # its thread CPU time [ms] (what preemption leaves out)
 
 
 def _p(p, key, default):
@@ -181,7 +182,8 @@ def run_closed_loop(p: dict, scenario: Scenario, kind: str = None, feedback: str
         if integral_hold is not None and integral_hold.enabled else None
     ctrl.reset(u) if ctrl.kind in ('mpc_du', 'ltv_mpc') else ctrl.reset()
     n_ctrl = int(round(scenario.duration_s * control_hz))
-    rec = {k: [] for k in ('t', 'x', 'load', 'att', 'u', 'uh', 'xh', 'ref', 'd', 'step_ms')}
+    rec = {k: [] for k in ('t', 'x', 'load', 'att', 'u', 'uh', 'xh', 'ref', 'd', 'step_ms',
+                           'step_cpu_ms')}
 
     # Mocap frames on their way to the filter: (arrival time, stamp, values).
     frames = deque()
@@ -222,9 +224,10 @@ def run_closed_loop(p: dict, scenario: Scenario, kind: str = None, feedback: str
         ref = Reference(sp, vehicle.yaw, held)
         if scenario.on_step is not None:
             scenario.on_step(t, ctrl)
-        t_ctrl = time.perf_counter()
+        t_ctrl, c_ctrl = time.perf_counter(), time.thread_time()
         cmd = ctrl.compute(est, ref)
         rec['step_ms'].append((time.perf_counter() - t_ctrl) * 1e3)
+        rec['step_cpu_ms'].append((time.thread_time() - c_ctrl) * 1e3)
         u = cmd.u
         sent.append((t, u.copy()))
         d_now = scenario.input_offset(t) if scenario.input_offset else np.zeros(3)
@@ -256,7 +259,7 @@ def run_closed_loop(p: dict, scenario: Scenario, kind: str = None, feedback: str
                  np.asarray(rec['att']), np.asarray(rec['u']), np.asarray(rec['uh']),
                  np.asarray(rec['xh']), np.asarray(rec['ref']), np.asarray(rec['d']),
                  solve, ctrl.stats.fallbacks, wall, vehicle.u_min, vehicle.u_max, vehicle.u_eq,
-                 np.asarray(rec['step_ms']))
+                 np.asarray(rec['step_ms']), np.asarray(rec['step_cpu_ms']))
 
 
 def summarise(trace: Trace, scenario: Scenario, metrics: Optional[MetricsParams] = None,

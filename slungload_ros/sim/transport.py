@@ -16,9 +16,11 @@ the swing below ``metrics.arrival_swing_deg``, and staying) from the start of th
 ``max_swing_deg`` and ``residual_swing_deg`` are its transport and residual swings;
 ``max_tilt_deg`` is the largest achieved tilt of the plant, acos(cos phi cos theta);
 ``bound_violations`` counts the commands outside the controller's input bounds (the
-aggressive tilt bound for ltv_mpc); ``solve_time_ms`` is the wall time of each whole controller
-step; ``min_time_bound_s`` is the planner's minimum time under the controller's full bounds
-(no ``bound_margin``), the limit every transport time can be read against.
+aggressive tilt bound for ltv_mpc); ``solve_time_ms`` is the wall time of each whole
+controller step from the start of the move (``step_cpu_ms`` its thread CPU time, which a busy
+host's preemption does not inflate; ``qp_time_ms`` the QP's share); ``min_time_bound_s`` is
+the planner's minimum time under the controller's full bounds (no ``bound_margin``), the
+limit every transport time can be read against.
 """
 
 from dataclasses import replace
@@ -178,6 +180,7 @@ def summarise_transport(trace: Trace, scenario: Scenario, metrics: MetricsParams
     fig = transport_figures(t, trace.x[:, 0:3], angle, [leg], metrics)
     moving = t >= t_move
     step = percentiles(trace.step_ms[moving]) if trace.step_ms is not None else None
+    cpu = percentiles(trace.step_cpu_ms[moving]) if trace.step_cpu_ms is not None else None
     out = {
         'scenario': 'transport', 'controller': ctrl.kind,
         'distance_m': float(scenario.info['distance']),
@@ -197,6 +200,7 @@ def summarise_transport(trace: Trace, scenario: Scenario, metrics: MetricsParams
         'plan_optimal': None if plan is None else bool(plan.optimal),
         'prepare_ms': prepare_ms,
         'solve_time_ms': step,
+        'step_cpu_ms': cpu,
         'qp_time_ms': percentiles(trace.solve_ms),
         'delivery_error_m': fig.delivery_error_m,
         'altitude_max_deviation_m': fig.altitude.max_deviation_m,

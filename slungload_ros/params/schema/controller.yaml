@@ -169,8 +169,8 @@ controller:
           bounds<>: [1.0e-09, 1000000000000.0]
       swing_margin_rad:
         type: double
-        default_value: 0.0349065850
-        description: 'ltv_mpc: the soft swing bound lies this far outside the plan''s swing bound (2 deg)
+        default_value: 0.0
+        description: 'ltv_mpc: the soft swing bound lies this far outside the swing bound of the plan
           [rad]'
         validation:
           bounds<>: [0.0, 1.0]
