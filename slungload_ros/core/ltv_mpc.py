@@ -42,7 +42,7 @@ from scipy.linalg import block_diag
 
 from .augmented import dlqr, du_model
 from .commands import Command, Reference
-from .errors import ParameterError, SlungLoadError, check_shape
+from .errors import ParameterError, SlungLoadError, SolverError, check_shape
 from .estimator import StateEstimate
 from .linear import LinearModel
 from .model import N_INPUTS, N_STATES, hover_state
@@ -279,10 +279,21 @@ class _LTVQP(CondensedQP):
     """:class:`~.mpc.CondensedQP` whose Hessian and constraint rows change every step."""
 
     def solve_with(self, H, C, g, l, u, x_guess):
-        """Update H, C, g, l, u and solve; returns (x, ok, status, ms, iterations)."""
+        """Update H, C, g, l, u and solve; returns (x, ok, status, ms, iterations).
+
+        Raises:
+            SolverError: Recording the QPs (``record``, for ``slungload bench solver``) while
+                H or C differ from the first: the record keeps g, l and u only, which holds
+                at rest (no plan), not along a plan.
+        """
+        if self.record is not None:
+            if not (np.array_equal(H, self.H) and np.array_equal(C, self.C)):
+                raise SolverError(f'ltv_mpc: the QP record keeps g, l, u only, but H '
+                                  f'{H.shape} and C {C.shape} changed (a plan is flown)')
+            self.record.append((g, l, u, x_guess))
         t0 = time.perf_counter()
         c0 = time.thread_time()
-        self.qp.update(H=H, g=g, C=C, l=l, u=u)
+        self.qp.update(H=H, g=g, C=C, l=l, u=u, update_preconditioner=False)
         if self.warm and x_guess is not None:
             self.qp.results.x[:] = x_guess
         self.qp.solve()
@@ -357,13 +368,21 @@ class LTVMPCController(_MPCBase):
         return prepare_plan(plan, veh, self.params, self.model.A, self.model.B)
 
     def _matrices(self, tb: PlanTables, k: int):
-        N = self.N
-        H = block_diag(tb.H[k], 2.0 * np.eye(2))
-        Gk = tb.G[k]
-        C = np.vstack([np.hstack([np.eye(3 * N), np.zeros((3 * N, 2))]),
-                       np.hstack([Gk, -self._E]), np.hstack([Gk, self._E]),
-                       self._slack_rows])
-        return H, C
+        """(H, C) of the QP from sample k, written into arrays allocated once."""
+        n = 3 * self.N
+        if not hasattr(self, '_H'):
+            self._H = np.zeros((n + 2, n + 2))
+            self._H[n:, n:] = 2.0 * np.eye(2)
+            rows = 3 * n // 3 + 4 * self.N + 2
+            self._C = np.zeros((rows, n + 2))
+            self._C[:n, :n] = np.eye(n)
+            self._C[n:n + 2 * self.N, n:] = -self._E
+            self._C[n + 2 * self.N:n + 4 * self.N, n:] = self._E
+            self._C[n + 4 * self.N:, :] = self._slack_rows
+        self._H[:n, :n] = tb.H[k]
+        self._C[n:n + 2 * self.N, :n] = tb.G[k]
+        self._C[n + 2 * self.N:n + 4 * self.N, :n] = tb.G[k]
+        return self._H, self._C
 
     def reset(self, u_applied: Optional[np.ndarray] = None) -> None:
         """Restart Eq. 3-18 from the input currently applied (u_eq if unknown)."""
