@@ -45,6 +45,9 @@ setup(
         'numpy',
         'scipy',
         'proxsuite',
+        # The trajectory planner and the LTV MPC's Jacobians (core/trajectory_planner.py,
+        # core/model_casadi.py): CasADi with its bundled Ipopt.
+        'casadi',
         'pymavlink',
         'pyyaml',
         'matplotlib',
