@@ -28,7 +28,8 @@ controller:
       # Trajectory generation (thesis Sec. 5-3; not in the thesis's flights): in Auto and Manual
       # the set point moves to each new mission/reference target along a minimum-jerk path
       # this fast at most, instead of stepping. On the default plan's 1.8 m leg it halves the
-      # swing of a step (9.5 -> 4 deg) for ~1.5 s more to arrival. Both 0: the thesis's steps.
+      # swing of a step (MPC-du 8.1 -> 3.5 deg) for ~1 s more to arrival. Both 0: the
+      # thesis's steps.
       shaping:
         max_speed_mps: 1.0       # peak set-point speed [m/s]
         max_accel_mps2: 1.2      # peak set-point acceleration [m/s^2] (atan(a/g) = 7 deg)

@@ -47,7 +47,7 @@ def test_evaluate_shaping_lowers_the_swing_of_the_step():
              '--set', 'evaluate.step.duration_s=12', '--json')
     step = json.loads(run('evaluate', *still).stdout)
     shaped = json.loads(run('evaluate', '--shaping', *still).stdout)
-    assert step['max_swing_deg'] > 8.0
+    assert step['max_swing_deg'] > 6.0       # a step swings the load (6.8 deg with MPC-du)
     assert shaped['max_swing_deg'] < 0.6 * step['max_swing_deg']
     assert shaped['rise_time_s'] > step['rise_time_s']
     off = run('evaluate', '--shaping', '--set', 'controller.shaping.max_speed_mps=0', '--set',
