@@ -45,6 +45,8 @@ setup(
         'numpy',
         'scipy',
         'proxsuite',
+        # The offline loop's compiled plant (slungload_ros/sim/compiled_model.py).
+        'numba',
         'pymavlink',
         'pyyaml',
         'matplotlib',

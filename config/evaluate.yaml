@@ -5,6 +5,7 @@ evaluate:
   ros__parameters:
     evaluate:
       plant_hz: 1000.0           # RK4 integration of the nonlinear plant
+      plant_kernel: compiled     # or python: core/model.py's steps (the same numbers, slower)
       mocap_noise_m: 0.001       # std of each mocap marker position [m]
       attitude_noise_rad: 0.001  # std of roll/pitch telemetry [rad]
       seed: 1

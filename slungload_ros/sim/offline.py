@@ -19,7 +19,7 @@ from ..core.estimator import ATTITUDE, MOCAP
 from ..core.factory import build_controller, build_estimator, build_model
 from ..core.kinematics import swing_angles
 from ..core.metrics import cable_angle, percentiles, step_metrics, windup_overshoot
-from ..core.model import Disturbance, SlungLoadModel, hover_state
+from ..core.model import N_STATES, Disturbance, SlungLoadModel, hover_state
 from ..core.params import ControllerParams, EstimatorParams, VehicleParams, rates
 from ..core.integral_hold import IntegralHold, IntegralHoldParams
 from ..core.reference_shaping import ReferenceShaper, ShapingParams
@@ -165,6 +165,24 @@ def run_closed_loop(p: dict, scenario: Scenario, kind: str = None, feedback: str
     dist = Disturbance(pivot_offset=np.asarray(mis.pivot_offset_m, dtype=float))
     plant = SlungLoadModel(mis.plant_vehicle(vehicle.with_masses(m_q=vehicle.m_q * (1.0 + mm))),
                            dist)
+    kernel = str(_p(p, 'evaluate.plant_kernel', 'compiled'))
+    if kernel == 'compiled':
+        # Imported here: numba's import costs about 0.4 s, which no other command should pay.
+        from .compiled_model import CompiledModel
+        compiled = CompiledModel(plant)
+
+        def step_plant(x0, us, offs):
+            return compiled.steps(x0, us, dt, offs)
+    elif kernel == 'python':
+        def step_plant(x0, us, offs):
+            xs = np.empty((us.shape[0], N_STATES))
+            for j in range(us.shape[0]):
+                if scenario.input_offset is not None:
+                    dist.input_offset = offs[j].copy()
+                x0 = xs[j] = plant.step(x0, us[j], dt)
+            return xs
+    else:
+        raise ParameterError(f'evaluate.plant_kernel: compiled or python, got {kernel!r}')
 
     x = scenario.x0.copy()
     u = vehicle.u_eq.copy()
@@ -177,7 +195,24 @@ def run_closed_loop(p: dict, scenario: Scenario, kind: str = None, feedback: str
         if integral_hold is not None and integral_hold.enabled else None
     ctrl.reset(u) if ctrl.kind == 'mpc_du' else ctrl.reset()
     n_ctrl = int(round(scenario.duration_s * control_hz))
-    rec = {k: [] for k in ('t', 'x', 'load', 'att', 'u', 'uh', 'xh', 'ref', 'd')}
+    rec_t = np.empty(n_ctrl)
+    rec_x = np.empty((n_ctrl, N_STATES))
+    rec_load = np.empty((n_ctrl, 3))
+    rec_att = np.empty((n_ctrl, 2))
+    rec_u = np.empty((n_ctrl, 3))
+    rec_uh = np.full((n_ctrl, 3), np.nan)
+    rec_xh = np.empty((n_ctrl, N_STATES))
+    rec_ref = np.empty((n_ctrl, 3))
+    rec_d = np.zeros((n_ctrl, 3))
+
+    # The measurement noise of the whole run, drawn at once in the order the samples are
+    # taken (per plant step: the mocap frame's 3 + 3, then the attitude's 2), which is the
+    # sequence rng.normal(0, sigma, n) per sample gave: normal is loc + scale * z.
+    lat = mis.mocap_latency_s
+    n_plant = n_ctrl * sub
+    n_draws = 6 * (n_plant // mocap_every + 1 + (lat > 0.0)) + 2 * (n_plant // att_every + 1)
+    noise = rng.standard_normal(n_draws)
+    cursor = [0]
 
     # Mocap frames on their way to the filter: (arrival time, stamp, values).
     frames = deque()
@@ -185,26 +220,33 @@ def run_closed_loop(p: dict, scenario: Scenario, kind: str = None, feedback: str
     # sent at least command_delay_s ago.
     sent = deque([(-np.inf, u.copy())])
 
-    def measure(tp, mocap=True, attitude=True):
-        # What the motion capture and the attitude telemetry report of the plant at tp.
+    def measure(tp, xp, mocap=True, attitude=True):
+        # What the motion capture and the attitude telemetry report of the plant state xp
+        # at tp.
+        k = cursor[0]
         if mocap:
-            pq = x[0:3] + rng.normal(0.0, sig_m, 3)
-            pl = plant.load_position(x) + rng.normal(0.0, sig_m, 3)
+            pq = xp[0:3] + sig_m * noise[k:k + 3]
+            pl = plant.load_position(xp) + sig_m * noise[k + 3:k + 6]
+            k += 6
             th, ph = swing_angles(pq, pl)
-            frames.append((tp + mis.mocap_latency_s, tp, [pq[0], pq[1], pq[2], th, ph]))
+            frames.append((tp + lat, tp, [pq[0], pq[1], pq[2], th, ph]))
         while frames and frames[0][0] <= tp + 1e-12:
             _, stamp, values = frames.popleft()
             kf.add_measurement(MOCAP, stamp, values)
         if attitude:
             kf.add_measurement(ATTITUDE, tp,
-                               np.asarray(plant.attitude(x)) + rng.normal(0.0, sig_a, 2))
+                               np.asarray(plant.attitude(xp)) + sig_a * noise[k:k + 2])
+            k += 2
+        cursor[0] = k
     # As the estimator node does, the filter starts from the first measurements (here those
     # of the state the loop starts in, as though the vehicle had been there before), not
     # from zero, which put it 1 m below its estimate and the first commands at the bound.
-    if mis.mocap_latency_s > 0.0:
+    if lat > 0.0:
         # The frame that reaches the filter at the start was taken mocap_latency_s earlier.
-        measure(-mis.mocap_latency_s, attitude=False)
-    measure(0.0)
+        measure(-lat, x, attitude=False)
+    measure(0.0, x)
+    us = np.empty((sub, 3))
+    offs = np.zeros((sub, 3))
     wall0 = time.perf_counter()
     i_plant = 0
     for k in range(n_ctrl):
@@ -219,35 +261,40 @@ def run_closed_loop(p: dict, scenario: Scenario, kind: str = None, feedback: str
         cmd = ctrl.compute(est, ref)
         u = cmd.u
         sent.append((t, u.copy()))
-        d_now = scenario.input_offset(t) if scenario.input_offset else np.zeros(3)
-        rec['t'].append(t)
-        rec['x'].append(x.copy())
-        rec['load'].append(plant.load_position(x))
-        rec['att'].append(plant.attitude(x))
-        rec['u'].append(u.copy())
-        rec['uh'].append(est.u_hat if est.u_hat is not None else np.full(3, np.nan))
-        rec['xh'].append(est.xi.copy())
-        rec['ref'].append(ref.position.copy())
-        rec['d'].append(d_now)
-        for _ in range(sub):
-            tp = i_plant * dt
+        rec_t[k] = t
+        rec_x[k] = x
+        rec_load[k] = plant.load_position(x)
+        rec_att[k] = plant.attitude(x)
+        rec_u[k] = u
+        if est.u_hat is not None:
+            rec_uh[k] = est.u_hat
+        rec_xh[k] = est.xi
+        rec_ref[k] = ref.position
+        if scenario.input_offset is not None:
+            rec_d[k] = scenario.input_offset(t)
+        # The inputs (and input offsets) of the plant steps up to the next control step.
+        for j in range(sub):
+            tp = (i_plant + j) * dt
             if scenario.input_offset is not None:
-                dist.input_offset = scenario.input_offset(tp)
+                offs[j] = scenario.input_offset(tp)
             while len(sent) > 1 and sent[1][0] <= tp - mis.command_delay_s + 1e-12:
                 sent.popleft()
-            x = plant.step(x, sent[0][1], dt)
+            us[j] = sent[0][1]
+        if scenario.input_offset is not None:
+            dist.input_offset = offs[-1].copy()
+        xs = step_plant(x, us, offs)
+        for j in range(sub):
             i_plant += 1
-            measure(i_plant * dt, i_plant % mocap_every == 0, i_plant % att_every == 0)
+            measure(i_plant * dt, xs[j], i_plant % mocap_every == 0, i_plant % att_every == 0)
+        x = xs[-1].copy()
         if progress is not None and k % max(1, n_ctrl // 20) == 0:
             progress(k / n_ctrl)
     wall = time.perf_counter() - wall0
     if progress is not None:
         progress(1.0)
     solve = np.asarray(ctrl.stats.solve_times_ms, dtype=float)
-    return Trace(np.asarray(rec['t']), np.asarray(rec['x']), np.asarray(rec['load']),
-                 np.asarray(rec['att']), np.asarray(rec['u']), np.asarray(rec['uh']),
-                 np.asarray(rec['xh']), np.asarray(rec['ref']), np.asarray(rec['d']),
-                 solve, ctrl.stats.fallbacks, wall, vehicle.u_min, vehicle.u_max, vehicle.u_eq)
+    return Trace(rec_t, rec_x, rec_load, rec_att, rec_u, rec_uh, rec_xh, rec_ref, rec_d, solve,
+                 ctrl.stats.fallbacks, wall, vehicle.u_min, vehicle.u_max, vehicle.u_eq)
 
 
 def summarise(trace: Trace, scenario: Scenario, metrics: Optional[MetricsParams] = None,

@@ -7,6 +7,12 @@ evaluate:
       description: RK4 integration rate of the nonlinear plant [Hz]
       validation:
         bounds<>: [1.0, 1000000.0]
+    plant_kernel:
+      type: string
+      default_value: compiled
+      description: 'How the plant steps are run: compiled (numba, sim/compiled_model.py) or python (core/model.py, the reference; the same numbers, about 30 times slower)'
+      validation:
+        one_of<>: [[compiled, python]]
     mocap_noise_m:
       type: double
       default_value: 0.001
