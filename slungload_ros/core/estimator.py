@@ -137,6 +137,8 @@ class DualRateKalman:
             A[N_STATES:, N_STATES:] = np.eye(N_INPUTS)
             Q[N_STATES:, N_STATES:] = params.Qd
         self.A, self.B, self.C, self.Q, self.R = A, B, C, Q, params.R
+        self._eye = np.eye(n)
+        self._groups = {}
         self._steady = None
         if params.gain == 'steady_state':
             self._steady = self._steady_state_gains()
@@ -236,7 +238,7 @@ class DualRateKalman:
         expected = 5 if kind == MOCAP else 2
         if kind not in _ROWS:
             raise ShapeError(f'measurement kind must be {MOCAP!r} or {ATTITUDE!r}, got {kind!r}')
-        if v.shape != (expected,) or not np.all(np.isfinite(v)):
+        if v.shape != (expected,) or not np.isfinite(v).all():
             self.stats.rejected_invalid += 1
             return False
         if stamp <= self._last_stamp[kind]:
@@ -315,26 +317,25 @@ class DualRateKalman:
             else:
                 self.stats.gate_rejections_in_row = 0
                 self._mocap_used_stamp = self._pending_mocap_stamp
-        kinds = [k for k in (MOCAP, ATTITUDE) if k in self._pending]
+        kinds = tuple(k for k in (MOCAP, ATTITUDE) if k in self._pending)
         if not kinds:
             return False, False
         y = np.concatenate([self._pending[k] for k in kinds])
-        rows = np.concatenate([np.arange(7)[_ROWS[k]] for k in kinds])
-        C = self.C[rows]
+        C, R = self._group_rows(kinds)
         innov = y - C @ self.x
         if self._steady is not None:
             key = 'both' if len(kinds) == 2 else kinds[0]
             K, S = self._steady[key]
             self.x = self.x + K @ innov
         else:
-            S = C @ self.P @ C.T + self.R[np.ix_(rows, rows)]
+            S = C @ self.P @ C.T + R
             K = np.linalg.solve(S, C @ self.P).T
             self.x = self.x + K @ innov
         # Joseph form: keeps P symmetric and positive over long runs, and is right for any
         # gain, so with the steady-state gains P still grows while motion capture is missing
         # (it equals P_steady on the nominal measurement pattern).
-        ikc = np.eye(self.n) - K @ C
-        self.P = ikc @ self.P @ ikc.T + K @ self.R[np.ix_(rows, rows)] @ K.T
+        ikc = self._eye - K @ C
+        self.P = ikc @ self.P @ ikc.T + K @ R @ K.T
         offset = 0
         for k in kinds:
             n = 5 if k == MOCAP else 2
@@ -353,6 +354,20 @@ class DualRateKalman:
         self.stats.nis_mocap_mean = self._nis[MOCAP][1]
         self.stats.nis_attitude_mean = self._nis[ATTITUDE][1]
         return m, a
+
+    def _group_rows(self, kinds: tuple) -> tuple:
+        """(rows of C, block of R) of the measurement groups ``kinds``.
+
+        Built once per combination of groups, not in every step (the fancy indexing cost
+        more than the products); rebuilt when C or R is another matrix (adopt).
+        """
+        hit = self._groups.get(kinds)
+        if hit is not None and hit[0] is self.C and hit[1] is self.R:
+            return hit[2], hit[3]
+        rows = np.concatenate([np.arange(7)[_ROWS[k]] for k in kinds])
+        C, R = self.C[rows], self.R[np.ix_(rows, rows)]
+        self._groups[kinds] = (self.C, self.R, C, R)
+        return C, R
 
     def step(self, stamp: float, u_applied) -> StateEstimate:
         """Predict with the input applied since the last step, then correct with what is new."""
