@@ -156,3 +156,58 @@ def test_warm_start_is_used(vehicle, cp):
         assert ok
         iters[warm] = n
     assert iters[True] <= 1 < iters[False]
+
+
+def _stacked_qp_vectors(mpc, est, ref):
+    """MPC-du's (g, l, u, x_guess) from the stacked expressions (Eq. 3-16 to 3-18 in applied
+    offsets), which the controller writes into preallocated vectors instead."""
+    veh, N = mpc.vehicle, mpc.N
+    n = 3 * N
+    inf = 1e20
+    x0 = np.concatenate([est.xi - ref.xi_ref(), est.u_hat - veh.u_eq])
+    g = mpc.F @ x0
+    lo = np.tile(veh.u_min - mpc.u_app, N)
+    hi = np.tile(veh.u_max - mpc.u_app, N)
+    x = mpc.qp.x
+    v = x[:n]
+    xg = np.concatenate([v[3:], v[-3:]]) - np.tile(v[:3], N)
+    if mpc.slack:
+        g = np.concatenate([g, mpc.g_slack])
+        ls = [lo, np.full(n, -inf), np.zeros(3)]
+        us = [np.full(n, inf), hi, np.full(3, inf)]
+        xg = np.concatenate([xg, x[n:]])
+    elif mpc.soft:
+        ls, us = [lo], [hi]
+    else:
+        off = np.tile(est.u_hat - mpc.u_app, N - 1)
+        ls, us = [lo[3:] - off], [hi[3:] - off]
+    if mpc.slew:
+        ls.append(mpc.slew_lo)
+        us.append(mpc.slew_hi)
+    return g, np.concatenate(ls), np.concatenate(us), xg
+
+
+@pytest.mark.parametrize('constraint,du_max', [('soft', None), ('soft', [0.05, 0.005, 0.005]),
+                                               ('first_step', None),
+                                               ('first_step', [0.05, 0.005, 0.005])])
+def test_mpc_du_qp_vectors_are_the_stacked_ones(vehicle, cp, constraint, du_max):
+    p = dataclasses.replace(cp, du_constraint=constraint)
+    if du_max is not None:
+        p = dataclasses.replace(p, du_max=np.array(du_max))
+    mpc = build_controller(vehicle, p)
+    mpc.reset(vehicle.u_eq)
+    mpc.qp.record = []
+    rng = np.random.default_rng(5)
+    moved = 0
+    for _ in range(25):
+        xi = np.zeros(14)
+        xi[0:5] = rng.normal(0.0, [0.5, 0.5, 0.2, 0.2, 0.2])
+        u_hat = vehicle.u_eq + rng.normal(0.0, [0.2, 0.02, 0.02])
+        est, ref = _est(xi, u_hat), Reference(np.array([1.0, -1.0, 1.0]))
+        want = _stacked_qp_vectors(mpc, est, ref)
+        mpc.compute(est, ref)
+        for got, w in zip(mpc.qp.record[-1], want):
+            np.testing.assert_array_equal(got, w)
+        moved += int(np.any(want[3] != 0.0))
+    # The shifted plans are not all zero, so the guess was compared, too.
+    assert moved > 20

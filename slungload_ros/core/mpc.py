@@ -109,7 +109,9 @@ class CondensedQP:
     def solve(self, g, l, u, x_guess=None):
         """Update g, l, u and solve; returns (x, ok, status, ms, iterations)."""
         if self.record is not None:
-            self.record.append((g, l, u, x_guess))
+            # Copies: the controllers pass the same buffers every step.
+            self.record.append((g.copy(), l.copy(), u.copy(),
+                                None if x_guess is None else x_guess.copy()))
         t0 = time.perf_counter()
         c0 = time.thread_time()
         self.qp.update(g=g, l=l, u=u)
@@ -283,6 +285,20 @@ class MPCDuController(_MPCBase):
         self.qp = CondensedQP(H, C, np.full(C.shape[0], -_INF), np.full(C.shape[0], _INF),
                               params.solver)
         self.u_app = vehicle.u_eq.copy()
+        # The QP's vectors, filled in place every step; the parts that never change are
+        # written here once (see compute for the layout).
+        self._g = np.zeros(nz)
+        self._xg = np.zeros(nz)
+        self._l = np.full(C.shape[0], -_INF)
+        self._u = np.full(C.shape[0], _INF)
+        rows_u = n if self.soft else n - 3
+        if self.slack:
+            self._g[n:] = self.g_slack
+            self._l[2 * n:2 * n + 3] = 0.0
+            rows_u = 2 * n + 3
+        if self.slew:
+            self._l[rows_u:] = self.slew_lo
+            self._u[rows_u:] = self.slew_hi
 
     def reset(self, u_applied: Optional[np.ndarray] = None) -> None:
         """Restart Eq. 3-18 from the input currently applied (u_eq if unknown)."""
@@ -299,28 +315,32 @@ class MPCDuController(_MPCBase):
         x0 = np.concatenate([est.xi - ref.xi_ref(), est.u_hat - veh.u_eq])
         N = self.N
         n = 3 * N
-        g = self.F @ x0
-        lo = np.tile(veh.u_min - self.u_app, N)
-        hi = np.tile(veh.u_max - self.u_app, N)
-        x = self.qp.x
-        # Shift: the previous plan relative to the input it would have applied first.
-        v = x[:n]
-        xg = shift(v) - np.tile(v[:3], N)
+        # Written into the preallocated vectors, element for element what the stacked
+        # expressions in the comments give, without building them every step.
+        g, l, u, xg = self._g, self._l, self._u, self._xg
+        np.matmul(self.F, x0, out=g[:n])                  # g = [F x0; g_slack]
+        lo = veh.u_min - self.u_app
+        hi = veh.u_max - self.u_app
         if self.slack:
-            g = np.concatenate([g, self.g_slack])
-            ls = [lo, np.full(n, -_INF), np.zeros(3)]
-            us = [np.full(n, _INF), hi, np.full(3, _INF)]
-            xg = np.concatenate([xg, x[n:]])
+            # l = [tile(lo); -inf; 0; slew], u = [inf; tile(hi); inf; slew]
+            l[:n].reshape(N, 3)[:] = lo
+            u[n:2 * n].reshape(N, 3)[:] = hi
         elif self.soft:
-            ls, us = [lo], [hi]
+            l[:n].reshape(N, 3)[:] = lo
+            u[:n].reshape(N, 3)[:] = hi
         else:
-            off = np.tile(est.u_hat - self.u_app, N - 1)
-            ls = [lo[3:] - off]
-            us = [hi[3:] - off]
-        if self.slew:
-            ls.append(self.slew_lo)
-            us.append(self.slew_hi)
-        Z, ok, status, ms, iters = self.qp.solve(g, np.concatenate(ls), np.concatenate(us), xg)
+            # Rows 1..N-1 of tile(lo) - tile(u_hat - u_app), and of hi.
+            off = est.u_hat - self.u_app
+            l[:n - 3].reshape(N - 1, 3)[:] = lo - off
+            u[:n - 3].reshape(N - 1, 3)[:] = hi - off
+        # Shift: the previous plan relative to the input it would have applied first,
+        # shift(v) - tile(v[:3]).
+        x = self.qp.x
+        v = x[:n]
+        xg[:n - 3].reshape(N - 1, 3)[:] = v[3:].reshape(N - 1, 3) - v[:3]
+        xg[n - 3:n] = v[n - 3:] - v[:3]
+        xg[n:] = x[n:]
+        Z, ok, status, ms, iters = self.qp.solve(g, l, u, xg)
         prev = self.u_app.copy()
 
         def fallback():
