@@ -98,9 +98,12 @@ class SlungLoadModel:
 
     def load_position(self, x: Sequence[float]) -> np.ndarray:
         """Load position, ENU [m], including the suspension-point offset."""
-        phi, theta = self.attitude(x)
-        rz, ry, _, _, rx, _, _ = rotation_factors(phi, theta, self.p.yaw)
-        pivot = np.asarray(x[0:3], dtype=float) + rz @ ry @ rx @ self.d.pivot_offset
+        pivot = np.asarray(x[0:3], dtype=float)
+        if self.d.pivot_offset.any():
+            # (Without an offset the rotation adds zeros: skipped, it took most of the time.)
+            phi, theta = self.attitude(x)
+            rz, ry, _, _, rx, _, _ = rotation_factors(phi, theta, self.p.yaw)
+            pivot = pivot + rz @ ry @ rx @ self.d.pivot_offset
         ct = math.cos(x[3])
         l = self.p.l
         return pivot + np.array([l * ct * math.sin(x[4]), l * math.sin(x[3]),

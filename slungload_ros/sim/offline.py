@@ -220,9 +220,11 @@ def run_closed_loop(p: dict, scenario: Scenario, kind: str = None, feedback: str
     # sent at least command_delay_s ago.
     sent = deque([(-np.inf, u.copy())])
 
-    def measure(tp, xp, mocap=True, attitude=True):
+    def measure(tp, xp, mocap=True, attitude=True, newest=True):
         # What the motion capture and the attitude telemetry report of the plant state xp
-        # at tp.
+        # at tp. An attitude sample that is not the newest before the next filter step is
+        # drawn but not handed over: the filter keeps only the newest of each kind
+        # (DualRateKalman.add_measurement), so it would be replaced unread.
         k = cursor[0]
         if mocap:
             pq = xp[0:3] + sig_m * noise[k:k + 3]
@@ -234,8 +236,9 @@ def run_closed_loop(p: dict, scenario: Scenario, kind: str = None, feedback: str
             _, stamp, values = frames.popleft()
             kf.add_measurement(MOCAP, stamp, values)
         if attitude:
-            kf.add_measurement(ATTITUDE, tp,
-                               np.asarray(plant.attitude(xp)) + sig_a * noise[k:k + 2])
+            if newest:
+                kf.add_measurement(ATTITUDE, tp,
+                                   np.asarray(plant.attitude(xp)) + sig_a * noise[k:k + 2])
             k += 2
         cursor[0] = k
     # As the estimator node does, the filter starts from the first measurements (here those
@@ -283,9 +286,12 @@ def run_closed_loop(p: dict, scenario: Scenario, kind: str = None, feedback: str
         if scenario.input_offset is not None:
             dist.input_offset = offs[-1].copy()
         xs = step_plant(x, us, offs)
+        i_end = i_plant + sub
+        i_att = i_end - i_end % att_every   # the newest attitude sample before the next step
         for j in range(sub):
             i_plant += 1
-            measure(i_plant * dt, xs[j], i_plant % mocap_every == 0, i_plant % att_every == 0)
+            measure(i_plant * dt, xs[j], i_plant % mocap_every == 0, i_plant % att_every == 0,
+                    i_plant == i_att)
         x = xs[-1].copy()
         if progress is not None and k % max(1, n_ctrl // 20) == 0:
             progress(k / n_ctrl)
