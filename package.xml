@@ -28,6 +28,7 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-pymavlink</exec_depend>
   <exec_depend>python3-numba</exec_depend>
+  <exec_depend>python3-threadpoolctl</exec_depend>
   <!-- proxsuite and rosbags have no rosdep keys yet; they come from pip (see README). -->
 
   <test_depend>ament_copyright</test_depend>

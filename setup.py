@@ -47,6 +47,8 @@ setup(
         'proxsuite',
         # The offline loop's compiled plant (slungload_ros/sim/compiled_model.py).
         'numba',
+        # One BLAS thread for the active-set QP solver (slungload_ros/core/box_qp.py).
+        'threadpoolctl',
         'pymavlink',
         'pyyaml',
         'matplotlib',

@@ -34,6 +34,7 @@ controller:
         zone_m: 0.05             # an axis that moved integrates again within this [m]; 0 = off
         max_hold_s: 3.0          # ... or at the latest this long after its set point stopped [s]
     solver:
+      qp: proxsuite              # or active_set: bounds only, for long horizons (docs/results.md)
       eps_abs: 1.0e-6
       max_iter: 200
       time_budget_ms: 8.0        # CPU time over this: counted as an overrun (WARN), still

@@ -17,6 +17,7 @@ import proxsuite
 from scipy.linalg import block_diag
 
 from .augmented import dlqr, du_model, integral_model
+from .box_qp import BoxQP
 from .commands import Command, ControllerStats, Reference
 from .errors import SlungLoadError
 from .estimator import StateEstimate
@@ -24,7 +25,7 @@ from .linear import LinearModel
 from .lqi import IntegralState
 from .params import ControllerParams, VehicleParams
 
-__all__ = ['CondensedQP', 'MPCIController', 'MPCDuController', 'condense']
+__all__ = ['CondensedQP', 'MPCIController', 'MPCDuController', 'condense', 'make_qp']
 
 _INF = 1e20
 _SOLVED = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
@@ -136,6 +137,18 @@ class CondensedQP:
         return np.array(r.x), ok, str(status).split('.')[-1], ms, int(r.info.iter)
 
 
+def make_qp(H: np.ndarray, C: np.ndarray, l: np.ndarray, u: np.ndarray, solver):
+    """The QP of ``solver.qp``: :class:`CondensedQP` (ProxSuite) or
+    :class:`~slungload_ros.core.box_qp.BoxQP` (bounds only), with the same interface.
+
+    Raises:
+        ParameterError: 'active_set' for a QP with rows that are not bounds.
+    """
+    if solver.qp == 'active_set':
+        return BoxQP(H, C, l, u, solver)
+    return CondensedQP(H, C, l, u, solver)
+
+
 class _MPCBase:
     kind = ''
 
@@ -205,7 +218,7 @@ class MPCIController(_MPCBase):
         H, self.F = self._condense(*integral_model(model), params.Qi)
         self.lo = np.tile(vehicle.u_min - vehicle.u_eq, self.N)
         self.hi = np.tile(vehicle.u_max - vehicle.u_eq, self.N)
-        self.qp = CondensedQP(H, np.eye(3 * self.N), self.lo, self.hi, params.solver)
+        self.qp = make_qp(H, np.eye(3 * self.N), self.lo, self.hi, params.solver)
         self.integral = IntegralState()
 
     def reset(self, u_applied: Optional[np.ndarray] = None) -> None:
@@ -282,8 +295,8 @@ class MPCDuController(_MPCBase):
             lim = np.where(params.du_max > 0, params.du_max, _INF)
             self.slew_lo, self.slew_hi = np.tile(-lim, N), np.tile(lim, N)
         C = np.vstack(rows)
-        self.qp = CondensedQP(H, C, np.full(C.shape[0], -_INF), np.full(C.shape[0], _INF),
-                              params.solver)
+        self.qp = make_qp(H, C, np.full(C.shape[0], -_INF), np.full(C.shape[0], _INF),
+                          params.solver)
         self.u_app = vehicle.u_eq.copy()
         # The QP's vectors, filled in place every step; the parts that never change are
         # written here once (see compute for the layout).

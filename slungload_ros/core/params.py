@@ -377,12 +377,21 @@ class EstimatorParams:
 
 @dataclass(frozen=True)
 class SolverParams:
-    """ProxSuite settings and the real-time budget of one solve."""
+    """QP solver, its settings and the real-time budget of one solve.
+
+    Attributes:
+        qp: 'proxsuite' or 'active_set' (:mod:`slungload_ros.core.box_qp`, bounds only).
+        eps_abs: ProxSuite's absolute tolerance.
+        max_iter: Iteration limit (ProxSuite's, or the active-set updates).
+        time_budget_ms: A solve over this CPU time is counted as an overrun [ms].
+        warm_start: Start from the shifted previous solution.
+    """
 
     eps_abs: float = default_of('solver.eps_abs')
     max_iter: int = default_of('solver.max_iter')
     time_budget_ms: float = default_of('solver.time_budget_ms')
     warm_start: bool = default_of('solver.warm_start')
+    qp: str = default_of('solver.qp')
 
     @classmethod
     def from_params(cls, p: dict) -> 'SolverParams':
@@ -390,7 +399,12 @@ class SolverParams:
                    max_iter=int(_float(p, 'solver.max_iter', lo=1)),
                    time_budget_ms=_float(p, 'solver.time_budget_ms', lo=0.0,
                                          strict_lo=True),
-                   warm_start=bool(_get(p, 'solver.warm_start')))
+                   warm_start=bool(_get(p, 'solver.warm_start')),
+                   qp=str(_get(p, 'solver.qp')))
+
+    def __post_init__(self):
+        if self.qp not in ('proxsuite', 'active_set'):
+            raise ParameterError(f'solver.qp: proxsuite or active_set, got {self.qp!r}')
 
 
 @dataclass(frozen=True)

@@ -4,9 +4,11 @@
 Each horizon runs the step scenario in closed loop with the configured MPC (MPC-du by default)
 and keeps every QP it solved. The identical sequence is then replayed on each solver, warm
 started the way each is meant to be: ProxSuite and DAQP from the shifted previous solution
-(primal and duals; DAQP takes its active set from it), OSQP with its own warm start of the
-previous solution after ``update``. Times are wall-clock around update + solve in this
-process, so they include the Python call overhead a node pays too.
+(primal and duals; DAQP takes its active set from it), the active-set solver of
+``controller.solver.qp: active_set`` (core/box_qp.py, bounds only) from the active set of the
+shifted previous solution, OSQP with its own warm start of the previous solution after
+``update``. Times are wall-clock around update + solve in this process, so they include the
+Python call overhead a node pays too.
 """
 
 import time
@@ -15,6 +17,7 @@ import numpy as np
 
 from ..core.errors import ParameterError
 from ..core.metrics import percentiles
+from ..core.box_qp import BoxQP, box_rows
 from ..core.mpc import CondensedQP
 from ..core.params import SolverParams, VehicleParams
 from ..core.registry import controller_kinds
@@ -29,7 +32,8 @@ _BIG = 1e20
 
 def register(sub) -> None:
     p = sub.add_parser('bench', help='benchmarks that print figures',
-                       description='solver: ProxSuite, OSQP and DAQP on closed-loop QPs. '
+                       description='solver: ProxSuite, the active-set solver, OSQP and DAQP '
+                       'on closed-loop QPs. '
                        'host: the timing floor of this machine (the graph\'s hops, no work). '
                        'graph: a simulated flight\'s latency and each node\'s CPU, wake-ups '
                        'and messages over Auto, between two host floors.')
@@ -41,7 +45,7 @@ def register(sub) -> None:
                    'graph: each host floor (10)')
     p.add_argument('--rate', type=float, default=100.0, help='host: send rate [Hz]')
     p.add_argument('--plot', default=None, metavar='PNG', help='host: plot the distributions')
-    p.add_argument('--solvers', default='proxsuite,osqp,daqp')
+    p.add_argument('--solvers', default='proxsuite,active_set,osqp,daqp')
     p.add_argument('--json', action='store_true')
     p.add_argument('--domain-id', type=int, default=None, metavar='ID',
                    help='graph: ROS_DOMAIN_ID of the flight (default: $ROS_DOMAIN_ID or 0)')
@@ -64,17 +68,21 @@ def record_qps(p, kind, horizon, seconds, progress=None):
     q['evaluate.step.duration_s'] = seconds
     vehicle = VehicleParams.from_params(q)
     holder = {}
-    original = CondensedQP.__init__
+    originals = {cls: cls.__init__ for cls in (CondensedQP, BoxQP)}
 
-    def init(self, *a, **kw):
-        original(self, *a, **kw)
-        self.record = []
-        holder['qp'] = self
-    CondensedQP.__init__ = init
+    def recording(original):
+        def init(self, *a, **kw):
+            original(self, *a, **kw)
+            self.record = []
+            holder['qp'] = self
+        return init
+    for cls, original in originals.items():
+        cls.__init__ = recording(original)
     try:
         run_closed_loop(q, step_scenario(q, vehicle), kind, None, None, progress)
     finally:
-        CondensedQP.__init__ = original
+        for cls, original in originals.items():
+            cls.__init__ = original
     qp = holder['qp']
     return qp.H, qp.C, qp.record
 
@@ -87,6 +95,22 @@ def _proxsuite(H, C, seq, solver):
         times.append(ms)
         xs.append(x)
     return times, xs
+
+
+def _active_set(H, C, seq, solver):
+    if box_rows(C) is None:
+        raise _NotApplicable('bounds only; this QP has general rows (du_max)')
+    qp = BoxQP(H, C, np.full(C.shape[0], -_BIG), np.full(C.shape[0], _BIG), solver)
+    times, xs = [], []
+    for g, l, u, xg in seq:
+        x, ok, _, ms, _ = qp.solve(g, l, u, xg)
+        times.append(ms)
+        xs.append(x)
+    return times, xs
+
+
+class _NotApplicable(Exception):
+    """A solver that cannot take this QP (the reason is the message)."""
 
 
 def _osqp(H, C, seq, solver):
@@ -126,7 +150,8 @@ def _daqp(H, C, seq, solver):
     return times, xs
 
 
-_SOLVERS = {'proxsuite': _proxsuite, 'osqp': _osqp, 'daqp': _daqp}
+_SOLVERS = {'proxsuite': _proxsuite, 'active_set': _active_set, 'osqp': _osqp,
+            'daqp': _daqp}
 
 
 def time_solvers(H, C, seq, names, solver: SolverParams):
@@ -137,6 +162,8 @@ def time_solvers(H, C, seq, names, solver: SolverParams):
             out[name] = _SOLVERS[name](H, C, seq, solver)
         except ImportError as exc:
             skipped[name] = f'not installed ({exc.name}); pip install .[bench]'
+        except _NotApplicable as exc:
+            skipped[name] = str(exc)
     return out, skipped
 
 

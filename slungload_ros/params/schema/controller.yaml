@@ -89,6 +89,12 @@ controller:
         validation:
           bounds<>: [0.001, 60.0]
   solver:
+    qp:
+      type: string
+      default_value: proxsuite
+      description: 'QP solver of MPC-I and MPC-du: proxsuite (ProxSuite dense, any constraints) or active_set (core/box_qp.py: bounds only, no du_max; the same optimum to about eps_abs, and far faster at long horizons: docs/results.md)'
+      validation:
+        one_of<>: [[proxsuite, active_set]]
     eps_abs:
       type: double
       default_value: 1.0e-06
