@@ -126,15 +126,17 @@ class CondensedQP:
         self.last_cpu_ms = (time.thread_time() - c0) * 1e3
         r = self.qp.results
         status = r.info.status
-        ok = status == _SOLVED and bool(np.all(np.isfinite(r.x)))
+        # One copy of the solution: each read of r.x converts it anew.
+        x = np.array(r.x)
+        ok = status == _SOLVED and bool(np.isfinite(x).all())
         if ok:
-            self.x = np.array(r.x)
+            self.x = x.copy()
         else:
             # Never warm-start from a failed solve.
             self.x = np.zeros(self.n)
             self.qp.results.x[:] = 0.0
             self.qp.results.z[:] = 0.0
-        return np.array(r.x), ok, str(status).split('.')[-1], ms, int(r.info.iter)
+        return x, ok, str(status).split('.')[-1], ms, int(r.info.iter)
 
 
 def make_qp(H: np.ndarray, C: np.ndarray, l: np.ndarray, u: np.ndarray, solver):
