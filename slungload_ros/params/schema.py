@@ -25,6 +25,10 @@ from typing import Any, Dict, FrozenSet, Iterable, List, Mapping, Optional, Sequ
 
 import yaml
 
+# libyaml's parser where PyYAML has it (the wheels do): the same documents, parsed about
+# 9 times faster; the schema alone took 0.5 s of every command's and node's start.
+_YAML_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
+
 __all__ = ['ParamDef', 'NodeSpec', 'Schema', 'load_schema', 'default_of', 'defaults_of',
            'resolve', 'check_files', 'file_problems', 'read_sections', 'read_yaml_mapping',
            'flatten', 'nearest', 'TYPES', 'IGNORED_NAMES']
@@ -250,14 +254,14 @@ def load_schema(folder: str = SCHEMA_DIR) -> Schema:
         if not fname.endswith('.yaml') or fname == 'nodes.yaml':
             continue
         with open(os.path.join(folder, fname)) as fh:
-            doc = yaml.safe_load(fh) or {}
+            doc = yaml.load(fh, Loader=_YAML_LOADER) or {}
         for group, tree in doc.items():
             for name, body in _leaves(tree, ''):
                 if name in defs:
                     raise ValueError(f'{name}: declared twice ({defs[name].group}, {group})')
                 defs[name] = _param(name, body, group)
     with open(os.path.join(folder, 'nodes.yaml')) as fh:
-        node_doc = yaml.safe_load(fh)
+        node_doc = yaml.load(fh, Loader=_YAML_LOADER)
     nodes = {}
     for name, body in node_doc.items():
         keys = tuple(k for k in defs if any(_matches(k, p) for p in body['keys']))
@@ -332,7 +336,7 @@ def read_yaml_mapping(path: str, where: Optional[str] = None, what: str = 'param
     where = path if where is None else where
     try:
         with open(path) as fh:
-            doc = yaml.safe_load(fh) or {}
+            doc = yaml.load(fh, Loader=_YAML_LOADER) or {}
     except (OSError, yaml.YAMLError) as exc:
         raise _error(f'{where}: cannot read {what}: {exc}') from exc
     if not isinstance(doc, Mapping):
