@@ -159,6 +159,9 @@ class _MPCBase:
         self.params = params
         self.N = params.horizon
         self.stats = ControllerStats()
+        # The vehicle is frozen; its bounds are properties that build new arrays per read.
+        self._u_eq, self._u_min, self._u_max = vehicle.u_eq, vehicle.u_min, vehicle.u_max
+        self._u_lo_tol, self._u_hi_tol = self._u_min - 1e-6, self._u_max + 1e-6
 
     def _condense(self, A: np.ndarray, B: np.ndarray, q_extra: np.ndarray):
         """Fallback gain and condensed cost of an augmented model, weights blockdiag(Q, q_extra).
@@ -198,7 +201,7 @@ class _MPCBase:
             u_abs = fallback_u()
             fallback = True
             status = f'fallback:{reason}'
-        if np.any(u_abs < self.vehicle.u_min - 1e-6) or np.any(u_abs > self.vehicle.u_max + 1e-6):
+        if (u_abs < self._u_lo_tol).any() or (u_abs > self._u_hi_tol).any():
             self.stats.bound_violations += 1
         return Command(float(u_abs[0]), float(u_abs[1]), float(u_abs[2]), ref.yaw, est.stamp,
                        ms, iters, fallback, status)
@@ -326,16 +329,15 @@ class MPCDuController(_MPCBase):
         if est.u_hat is None:
             raise SlungLoadError('MPC-du needs u_hat from an estimator with disturbance states '
                                  '(DualRateKalman(..., disturbance_states=True))')
-        veh = self.vehicle
-        x0 = np.concatenate([est.xi - ref.xi_ref(), est.u_hat - veh.u_eq])
+        x0 = np.concatenate([est.xi - ref.xi_ref(), est.u_hat - self._u_eq])
         N = self.N
         n = 3 * N
         # Written into the preallocated vectors, element for element what the stacked
         # expressions in the comments give, without building them every step.
         g, l, u, xg = self._g, self._l, self._u, self._xg
         np.matmul(self.F, x0, out=g[:n])                  # g = [F x0; g_slack]
-        lo = veh.u_min - self.u_app
-        hi = veh.u_max - self.u_app
+        lo = self._u_min - self.u_app
+        hi = self._u_max - self.u_app
         if self.slack:
             # l = [tile(lo); -inf; 0; slew], u = [inf; tile(hi); inf; slew]
             l[:n].reshape(N, 3)[:] = lo
@@ -359,7 +361,7 @@ class MPCDuController(_MPCBase):
         prev = self.u_app.copy()
 
         def fallback():
-            return np.clip(prev - self.K @ x0, veh.u_min, veh.u_max)
+            return np.clip(prev - self.K @ x0, self._u_min, self._u_max)
         cmd = self._finish(prev + Z[0:3], ok, status, ms, iters, fallback, est, ref)
         self.u_app = cmd.u
         return cmd
