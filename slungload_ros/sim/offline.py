@@ -276,13 +276,18 @@ def run_closed_loop(p: dict, scenario: Scenario, kind: str = None, feedback: str
         if scenario.input_offset is not None:
             rec_d[k] = scenario.input_offset(t)
         # The inputs (and input offsets) of the plant steps up to the next control step.
-        for j in range(sub):
-            tp = (i_plant + j) * dt
-            if scenario.input_offset is not None:
-                offs[j] = scenario.input_offset(tp)
-            while len(sent) > 1 and sent[1][0] <= tp - mis.command_delay_s + 1e-12:
-                sent.popleft()
-            us[j] = sent[0][1]
+        if mis.command_delay_s == 0.0 and scenario.input_offset is None:
+            # Without a delay the command sent at t applies from t on, to every step.
+            sent.popleft()
+            us[:] = u
+        else:
+            for j in range(sub):
+                tp = (i_plant + j) * dt
+                if scenario.input_offset is not None:
+                    offs[j] = scenario.input_offset(tp)
+                while len(sent) > 1 and sent[1][0] <= tp - mis.command_delay_s + 1e-12:
+                    sent.popleft()
+                us[j] = sent[0][1]
         if scenario.input_offset is not None:
             dist.input_offset = offs[-1].copy()
         xs = step_plant(x, us, offs)
@@ -290,8 +295,11 @@ def run_closed_loop(p: dict, scenario: Scenario, kind: str = None, feedback: str
         i_att = i_end - i_end % att_every   # the newest attitude sample before the next step
         for j in range(sub):
             i_plant += 1
-            measure(i_plant * dt, xs[j], i_plant % mocap_every == 0, i_plant % att_every == 0,
-                    i_plant == i_att)
+            mocap = i_plant % mocap_every == 0
+            if mocap or frames or i_plant == i_att:
+                measure(i_plant * dt, xs[j], mocap, i_plant % att_every == 0, i_plant == i_att)
+            elif i_plant % att_every == 0:
+                cursor[0] += 2   # an older attitude sample: its noise is drawn, not used
         x = xs[-1].copy()
         if progress is not None and k % max(1, n_ctrl // 20) == 0:
             progress(k / n_ctrl)
