@@ -328,8 +328,9 @@ class DualRateKalman:
             K, S = self._steady[key]
             self.x = self.x + K @ innov
         else:
-            S = C @ self.P @ C.T + R
-            K = np.linalg.solve(S, C @ self.P).T
+            CP = C @ self.P
+            S = CP @ C.T + R
+            K = np.linalg.solve(S, CP).T
             self.x = self.x + K @ innov
         # Joseph form: keeps P symmetric and positive over long runs, and is right for any
         # gain, so with the steady-state gains P still grows while motion capture is missing
