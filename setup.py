@@ -48,6 +48,10 @@ setup(
         # The trajectory planner and the LTV MPC's Jacobians (core/trajectory_planner.py,
         # core/model_casadi.py): CasADi with its bundled Ipopt.
         'casadi',
+        # The offline loop's compiled plant (slungload_ros/sim/compiled_model.py).
+        'numba',
+        # One BLAS thread for the active-set QP solver (slungload_ros/core/box_qp.py).
+        'threadpoolctl',
         'pymavlink',
         'pyyaml',
         'matplotlib',

@@ -61,6 +61,7 @@ controller:
         swing_slack_weight: 1000.0   # exact penalty of the soft swing bound [1/rad]
         swing_margin_rad: 0.0        # soft swing bound = planner.swing_max_rad + this
     solver:
+      qp: proxsuite              # or active_set: bounds only, for long horizons (docs/results.md)
       eps_abs: 1.0e-6
       max_iter: 200
       time_budget_ms: 8.0        # CPU time over this: counted as an overrun (WARN), still

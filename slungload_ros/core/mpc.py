@@ -17,6 +17,7 @@ import proxsuite
 from scipy.linalg import block_diag
 
 from .augmented import dlqr, du_model, integral_model
+from .box_qp import BoxQP
 from .commands import Command, ControllerStats, Reference
 from .errors import SlungLoadError
 from .estimator import StateEstimate
@@ -24,7 +25,7 @@ from .linear import LinearModel
 from .lqi import IntegralState
 from .params import ControllerParams, VehicleParams
 
-__all__ = ['CondensedQP', 'MPCIController', 'MPCDuController', 'condense']
+__all__ = ['CondensedQP', 'MPCIController', 'MPCDuController', 'condense', 'make_qp']
 
 _INF = 1e20
 _SOLVED = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
@@ -109,7 +110,9 @@ class CondensedQP:
     def solve(self, g, l, u, x_guess=None):
         """Update g, l, u and solve; returns (x, ok, status, ms, iterations)."""
         if self.record is not None:
-            self.record.append((g, l, u, x_guess))
+            # Copies: the controllers pass the same buffers every step.
+            self.record.append((g.copy(), l.copy(), u.copy(),
+                                None if x_guess is None else x_guess.copy()))
         t0 = time.perf_counter()
         c0 = time.thread_time()
         self.qp.update(g=g, l=l, u=u)
@@ -123,15 +126,29 @@ class CondensedQP:
         self.last_cpu_ms = (time.thread_time() - c0) * 1e3
         r = self.qp.results
         status = r.info.status
-        ok = status == _SOLVED and bool(np.all(np.isfinite(r.x)))
+        # One copy of the solution: each read of r.x converts it anew.
+        x = np.array(r.x)
+        ok = status == _SOLVED and bool(np.isfinite(x).all())
         if ok:
-            self.x = np.array(r.x)
+            self.x = x.copy()
         else:
             # Never warm-start from a failed solve.
             self.x = np.zeros(self.n)
             self.qp.results.x[:] = 0.0
             self.qp.results.z[:] = 0.0
-        return np.array(r.x), ok, str(status).split('.')[-1], ms, int(r.info.iter)
+        return x, ok, str(status).split('.')[-1], ms, int(r.info.iter)
+
+
+def make_qp(H: np.ndarray, C: np.ndarray, l: np.ndarray, u: np.ndarray, solver):
+    """The QP of ``solver.qp``: :class:`CondensedQP` (ProxSuite) or
+    :class:`~slungload_ros.core.box_qp.BoxQP` (bounds only), with the same interface.
+
+    Raises:
+        ParameterError: 'active_set' for a QP with rows that are not bounds.
+    """
+    if solver.qp == 'active_set':
+        return BoxQP(H, C, l, u, solver)
+    return CondensedQP(H, C, l, u, solver)
 
 
 class _MPCBase:
@@ -142,6 +159,9 @@ class _MPCBase:
         self.params = params
         self.N = params.horizon
         self.stats = ControllerStats()
+        # The vehicle is frozen; its bounds are properties that build new arrays per read.
+        self._u_eq, self._u_min, self._u_max = vehicle.u_eq, vehicle.u_min, vehicle.u_max
+        self._u_lo_tol, self._u_hi_tol = self._u_min - 1e-6, self._u_max + 1e-6
 
     def _condense(self, A: np.ndarray, B: np.ndarray, q_extra: np.ndarray):
         """Fallback gain and condensed cost of an augmented model, weights blockdiag(Q, q_extra).
@@ -181,7 +201,7 @@ class _MPCBase:
             u_abs = fallback_u()
             fallback = True
             status = f'fallback:{reason}'
-        if np.any(u_abs < self.vehicle.u_min - 1e-6) or np.any(u_abs > self.vehicle.u_max + 1e-6):
+        if (u_abs < self._u_lo_tol).any() or (u_abs > self._u_hi_tol).any():
             self.stats.bound_violations += 1
         return Command(float(u_abs[0]), float(u_abs[1]), float(u_abs[2]), ref.yaw, est.stamp,
                        ms, iters, fallback, status)
@@ -203,7 +223,7 @@ class MPCIController(_MPCBase):
         H, self.F = self._condense(*integral_model(model), params.Qi)
         self.lo = np.tile(vehicle.u_min - vehicle.u_eq, self.N)
         self.hi = np.tile(vehicle.u_max - vehicle.u_eq, self.N)
-        self.qp = CondensedQP(H, np.eye(3 * self.N), self.lo, self.hi, params.solver)
+        self.qp = make_qp(H, np.eye(3 * self.N), self.lo, self.hi, params.solver)
         self.integral = IntegralState()
 
     def reset(self, u_applied: Optional[np.ndarray] = None) -> None:
@@ -280,9 +300,23 @@ class MPCDuController(_MPCBase):
             lim = np.where(params.du_max > 0, params.du_max, _INF)
             self.slew_lo, self.slew_hi = np.tile(-lim, N), np.tile(lim, N)
         C = np.vstack(rows)
-        self.qp = CondensedQP(H, C, np.full(C.shape[0], -_INF), np.full(C.shape[0], _INF),
-                              params.solver)
+        self.qp = make_qp(H, C, np.full(C.shape[0], -_INF), np.full(C.shape[0], _INF),
+                          params.solver)
         self.u_app = vehicle.u_eq.copy()
+        # The QP's vectors, filled in place every step; the parts that never change are
+        # written here once (see compute for the layout).
+        self._g = np.zeros(nz)
+        self._xg = np.zeros(nz)
+        self._l = np.full(C.shape[0], -_INF)
+        self._u = np.full(C.shape[0], _INF)
+        rows_u = n if self.soft else n - 3
+        if self.slack:
+            self._g[n:] = self.g_slack
+            self._l[2 * n:2 * n + 3] = 0.0
+            rows_u = 2 * n + 3
+        if self.slew:
+            self._l[rows_u:] = self.slew_lo
+            self._u[rows_u:] = self.slew_hi
 
     def reset(self, u_applied: Optional[np.ndarray] = None) -> None:
         """Restart Eq. 3-18 from the input currently applied (u_eq if unknown)."""
@@ -295,36 +329,39 @@ class MPCDuController(_MPCBase):
         if est.u_hat is None:
             raise SlungLoadError('MPC-du needs u_hat from an estimator with disturbance states '
                                  '(DualRateKalman(..., disturbance_states=True))')
-        veh = self.vehicle
-        x0 = np.concatenate([est.xi - ref.xi_ref(), est.u_hat - veh.u_eq])
+        x0 = np.concatenate([est.xi - ref.xi_ref(), est.u_hat - self._u_eq])
         N = self.N
         n = 3 * N
-        g = self.F @ x0
-        lo = np.tile(veh.u_min - self.u_app, N)
-        hi = np.tile(veh.u_max - self.u_app, N)
-        x = self.qp.x
-        # Shift: the previous plan relative to the input it would have applied first.
-        v = x[:n]
-        xg = shift(v) - np.tile(v[:3], N)
+        # Written into the preallocated vectors, element for element what the stacked
+        # expressions in the comments give, without building them every step.
+        g, l, u, xg = self._g, self._l, self._u, self._xg
+        np.matmul(self.F, x0, out=g[:n])                  # g = [F x0; g_slack]
+        lo = self._u_min - self.u_app
+        hi = self._u_max - self.u_app
         if self.slack:
-            g = np.concatenate([g, self.g_slack])
-            ls = [lo, np.full(n, -_INF), np.zeros(3)]
-            us = [np.full(n, _INF), hi, np.full(3, _INF)]
-            xg = np.concatenate([xg, x[n:]])
+            # l = [tile(lo); -inf; 0; slew], u = [inf; tile(hi); inf; slew]
+            l[:n].reshape(N, 3)[:] = lo
+            u[n:2 * n].reshape(N, 3)[:] = hi
         elif self.soft:
-            ls, us = [lo], [hi]
+            l[:n].reshape(N, 3)[:] = lo
+            u[:n].reshape(N, 3)[:] = hi
         else:
-            off = np.tile(est.u_hat - self.u_app, N - 1)
-            ls = [lo[3:] - off]
-            us = [hi[3:] - off]
-        if self.slew:
-            ls.append(self.slew_lo)
-            us.append(self.slew_hi)
-        Z, ok, status, ms, iters = self.qp.solve(g, np.concatenate(ls), np.concatenate(us), xg)
+            # Rows 1..N-1 of tile(lo) - tile(u_hat - u_app), and of hi.
+            off = est.u_hat - self.u_app
+            l[:n - 3].reshape(N - 1, 3)[:] = lo - off
+            u[:n - 3].reshape(N - 1, 3)[:] = hi - off
+        # Shift: the previous plan relative to the input it would have applied first,
+        # shift(v) - tile(v[:3]).
+        x = self.qp.x
+        v = x[:n]
+        xg[:n - 3].reshape(N - 1, 3)[:] = v[3:].reshape(N - 1, 3) - v[:3]
+        xg[n - 3:n] = v[n - 3:] - v[:3]
+        xg[n:] = x[n:]
+        Z, ok, status, ms, iters = self.qp.solve(g, l, u, xg)
         prev = self.u_app.copy()
 
         def fallback():
-            return np.clip(prev - self.K @ x0, veh.u_min, veh.u_max)
+            return np.clip(prev - self.K @ x0, self._u_min, self._u_max)
         cmd = self._finish(prev + Z[0:3], ok, status, ms, iters, fallback, est, ref)
         self.u_app = cmd.u
         return cmd
