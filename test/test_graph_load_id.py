@@ -42,11 +42,8 @@ def test_an_unknown_load_is_identified_and_delivered(tmp_path, mass, cable):
     assert abs(load['load_mass_kg'] - mass) < 0.15 * mass
     assert proc.returncode == 0 and s['success'] is True, proc.stderr[-3000:]
     assert s['delivery_error_m'] < 0.02
-    # Issue 15 also asks for swing in transport <= 5 deg and a residual < 1 deg here. With
-    # the honest measures (core/transport_metrics) some flights meet both and some do not
-    # (docs/results.md: 7.2 deg on the 1.3 m cable, once no arrival under 1 deg with the
-    # heavy load): recorded as an expected failure with the figures, not as a pass.
-    swing, residual = s['max_swing_transport_deg'], s['residual_swing_deg']
-    if swing is None or swing > 5.0 or residual is None or residual >= 1.0:
-        pytest.xfail(f'issue 15 swing targets not met: swing in transport {swing} deg '
-                     f'(<= 5), residual {residual} deg (< 1), arrival {s["arrival_s"]} s')
+    # The swing bias learned in Hover (core/swing_bias.py) and MPC-du's swing-rate weight
+    # bring both loads to about 3.4-3.7 deg in transport and 0.07-0.15 deg after arrival.
+    assert s['max_swing_transport_deg'] is not None and s['max_swing_transport_deg'] <= 5.0
+    assert s['residual_swing_deg'] is not None and s['residual_swing_deg'] < 1.0, \
+        (s['residual_swing_deg'], s['arrival_s'])
