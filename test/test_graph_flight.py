@@ -173,11 +173,8 @@ def check_bag(summary, log_dir, tmp_path):
     # One definition of the delivery (core/transport_metrics.py): the bag gives the figure
     # the probe's ground truth gave, to the millimetre.
     metrics = json.loads((out / 'metrics.json').read_text())
-    if metrics['delivery_error_m'] is None:
-        # Seen once in CI on this short plan: plot found no delivery leg in the bag that fly
-        # measured. Issue 15 is open on it; recorded as an expected failure, not a pass.
-        pytest.xfail(f'plot gave no delivery error where fly gave '
-                     f'{summary["delivery_error_m"]} m (metrics.json: {metrics})'[:800])
+    assert metrics['delivery_error_m'] is not None, \
+        (summary['delivery_error_m'], str(metrics)[:800], recorder_log[-800:])
     assert abs(metrics['delivery_error_m'] - summary['delivery_error_m']) < 1e-3
 
 
