@@ -6,6 +6,7 @@ import sys
 
 import pytest
 
+from slungload_ros.core.params import VehicleParams
 from slungload_ros.core.reference_shaping import ShapingParams
 from slungload_ros.sim.transport import run_transport, transport_scenario
 
@@ -19,9 +20,9 @@ def short(params):
     p = dict(params)
     p['evaluate.transport.duration_s'] = 6.0
     p['evaluate.transport.t_move_s'] = 0.5
-    # Without the pivot offset: the filter has no state for the swing-measurement bias it
-    # causes, which leaves a steady position offset near the 5 cm arrival band whatever the
-    # controller (docs/results.md); these tests are about the scenario's machinery.
+    # Without the pivot offset: the filter learns the swing-measurement bias it causes only
+    # while the load hangs still (core/swing_bias.py, a 4 s time constant), longer than
+    # this short hover; these tests are about the scenario's machinery.
     p['evaluate.transport.pivot_offset_m'] = [0.0, 0.0, 0.0]
     return p
 
@@ -48,10 +49,21 @@ def test_ltv_mpc_reports_the_transport_figures(short):
     assert s['transport_time_s'] > 0.5 * s['min_time_bound_s']
     assert s['max_swing_deg'] <= s['swing_limit_deg'] + 1.0
     json.dumps(s, allow_nan=False)
+    _no_start_up_spike(short, run.trace)
+
+
+def _no_start_up_spike(p, trace):
+    # As in the other scenarios (test_robust_evaluation.py): the filter starts from the first
+    # measurements, so the first commands stay near hover.
+    hover = VehicleParams.from_params(p).f_eq
+    early = trace.t < 0.1
+    assert early.sum() == 10 and trace.u[early, 0].max() < hover + 2.0
 
 
 def test_mpc_du_with_shaping_is_the_comparison(short):
-    s = run_transport(short, 'mpc_du', distance=0.6, shaping=ShapingParams(1.0, 1.2)).summary
+    run = run_transport(short, 'mpc_du', distance=0.6, shaping=ShapingParams(1.0, 1.2))
+    _no_start_up_spike(short, run.trace)
+    s = run.summary
     for key in KEYS:
         assert key in s, key
     assert s['planner_time_ms'] is None and s['angle_bound_deg'] == pytest.approx(5.0)
