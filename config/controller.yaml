@@ -11,7 +11,8 @@ controller:
     controller:
       feedback: error            # error (xi - xi_ref, Eq. 3-9) | position (xi)
       horizon: 20                # N (0.2 s at 100 Hz)
-      # State weights [x y z thL phL dx dy dz dthL dphL xphi1 xphi2 xth1 xth2] of LQI and MPC-I.
+      # State weights [x y z thL phL dx dy dz dthL dphL xphi1 xphi2 xth1 xth2] of LQI, MPC-I
+      # and the LTV MPC.
       q_diag: [50.0, 50.0, 10.0, 100.0, 100.0, 1.0, 1.0, 1.0, 10.0, 10.0, 1.0e-3, 1.0e-3, 1.0e-3, 1.0e-3]
       # MPC-du's: the thesis's, but 100 (not 10) on the swing rates. With 10 its swing after
       # settling is 2.6-2.8 deg with a faster attitude loop or a 20 % shorter cable; with 100

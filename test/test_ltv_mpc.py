@@ -140,9 +140,8 @@ def test_on_the_plan_the_command_is_the_planned_input(vehicle, leg, cp):
         cmd = ltv.compute(_est(2.0 + k * cp.ts, leg.x[k], u_prev), ref)
         worst = max(worst, float(np.abs(cmd.u - leg.u[k]).max()))
     # Exactly on the plan, only the plan's affine terms c_j (what its samples miss of the
-    # nonlinear model, < 1e-4) move the command off the planned input, through gains that
-    # MPC-du's weight of 100 on the swing rates makes larger (1.2e-3 with it, 0.7e-3 without).
-    assert worst < 2e-3
+    # nonlinear model, < 1e-4) move the command off the planned input.
+    assert worst < 1e-3
     assert ltv.stats.fallbacks == 0 and ltv.stats.bound_violations == 0
 
 

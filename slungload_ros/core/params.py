@@ -412,10 +412,6 @@ class SolverParams:
             raise ParameterError(f'solver.qp: proxsuite or active_set, got {self.qp!r}')
 
 
-#: The kinds whose state weight is ``controller.mpc_du_q_diag`` (MPC-du and its LTV form).
-MPC_DU_WEIGHTED = ('mpc_du', 'ltv_mpc')
-
-
 @dataclass(frozen=True)
 class ControllerParams:
     """Weights, horizon and formulation (Sec. 3-3, 3-4, 3-6).
@@ -424,8 +420,8 @@ class ControllerParams:
         kind: 'lqi', 'mpc_i' or 'mpc_du'.
         feedback: 'error' (feed xi - xi_ref, Eq. 3-9) or 'position' (feed xi).
         Q: State weight (14 x 14): ``controller.q_diag`` for LQI and MPC-I,
-            ``controller.mpc_du_q_diag`` for MPC-du and the LTV MPC. R: input weight (3 x 3).
-            Qi: integral weight (3 x 3).
+            ``controller.mpc_du_q_diag`` for MPC-du. R: input weight (3 x 3). Qi: integral
+            weight (3 x 3).
         Qu: Weight on the previous-input states of MPC-du (3 x 3).
         horizon: N, prediction steps.
         ts: Control period [s].
@@ -491,7 +487,7 @@ class ControllerParams:
         weights = {key: _weights(p, key, 14)
                    for key in ('controller.q_diag', 'controller.mpc_du_q_diag')}
         return cls(kind=kind, feedback=feedback,
-                   Q=weights['controller.mpc_du_q_diag' if kind in MPC_DU_WEIGHTED
+                   Q=weights['controller.mpc_du_q_diag' if kind == 'mpc_du'
                              else 'controller.q_diag'],
                    R=_weights(p, 'controller.r_diag', 3, positive=True),
                    Qi=_weights(p, 'controller.qi_diag', 3),

@@ -30,7 +30,7 @@ controller:
       type: double_array
       default_value: [50.0, 50.0, 10.0, 100.0, 100.0, 1.0, 1.0, 1.0, 10.0, 10.0, 0.001, 0.001, 0.001,
         0.001]
-      description: State weight Q diagonal (14) or matrix (196) of LQI and MPC-I
+      description: State weight Q diagonal (14) or matrix (196) of LQI, MPC-I and the LTV MPC
     mpc_du_q_diag:
       type: double_array
       default_value: [50.0, 50.0, 10.0, 100.0, 100.0, 1.0, 1.0, 1.0, 100.0, 100.0, 0.001, 0.001, 0.001,
