@@ -37,7 +37,9 @@ controller:
       # transport"): ltv_mpc flies a plan of core/trajectory_planner.py with MPC-du
       # linearised along it. The other controllers ignore these keys.
       planner:
-        swing_max_rad: 0.1745329252  # cable angle along the plan <= 10 deg (the thesis's goal)
+        swing_max_rad: 0.1745329252  # the swing limit: cable angle <= 10 deg (the thesis's goal)
+        swing_margin_rad: 0.0087266463  # the plan keeps 0.5 deg inside it: the flown swing
+                                 # peaks ~0.4 deg above the plan under the mismatched plant
         intervals: 40            # multiple-shooting intervals per leg
         duration_s: 0.0          # 0: minimum time; longer: that duration (never shorter)
         bound_margin: 0.85       # the plan tilts to 85 % of the bound; the rest is feedback's

@@ -22,7 +22,10 @@ evaluate:
         start_m: [0.0, 0.0, 1.0]
         direction: [1.0, 1.0, 0.0]   # diagonal, as the step of Table 3-1
         distance_m: 1.8              # the default plan's longest leg
-        t_move_s: 1.0                # hover first, so the filter has converged
+        # Hover first, as a flight does between take-off and its first leg: the filter's
+        # thrust-disturbance estimate (estimator.qd_diag) takes ~10 s to take up the 10 %
+        # heavier quadrotor; moving after 1 s met it at 2 % of its value, 7-12 cm low.
+        t_move_s: 15.0
         duration_s: 12.0             # simulated after the move starts [s]
         pivot_offset_m: [0.02, 0.0, 0.0]  # body FLU, unknown to the controller
       disturbance:

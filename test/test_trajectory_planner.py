@@ -57,15 +57,18 @@ def test_the_sampled_plan_keeps_every_bound(leg, aggressive, pp):
     band = pp.thrust_band * aggressive.f_eq
     assert np.all(leg.u[:, 0] >= max(aggressive.f_min, aggressive.f_eq - band) - 1e-9)
     assert np.all(leg.u[:, 0] <= min(aggressive.f_max, aggressive.f_eq + band) + 1e-9)
-    # Every 10 ms sample, not only the shooting nodes, keeps the swing bound.
-    assert np.all(cable_angle(leg.x[:, 3], leg.x[:, 4]) <= pp.swing_max_rad)
+    # Every 10 ms sample, not only the shooting nodes, keeps the swing bound (the limit less
+    # the tracking room).
+    swing = pp.swing_max_rad - pp.swing_margin_rad
+    assert pp.swing_margin_rad > 0.0
+    assert np.all(cable_angle(leg.x[:, 3], leg.x[:, 4]) <= swing)
     assert np.all(leg.x[:, 0:3] >= np.asarray(pp.geofence_min_m))
     assert np.all(leg.x[:, 0:3] <= np.asarray(pp.geofence_max_m))
     # The altitude band (a shape of the plan, not a safety bound) holds at the nodes and
     # halfway through each interval; in between it may bulge by a fraction of a millimetre.
     assert np.all(np.abs(leg.x[:, 2] - 1.0) <= pp.altitude_band_m + 1e-3)
     # The swing bound is what limits this leg: the plan uses it.
-    assert cable_angle(leg.x[:, 3], leg.x[:, 4]).max() > 0.9 * pp.swing_max_rad
+    assert cable_angle(leg.x[:, 3], leg.x[:, 4]).max() > 0.95 * swing
 
 
 def test_the_plan_reaches_rest_at_the_goal(leg, aggressive):

@@ -9,11 +9,12 @@ nothing of the load. This planner solves, on the nonlinear model of Eq. 2-29
     s.t. x_{j+1} = RK4(x_j, u_j, T / N)                   (multiple shooting, j < N)
          x_0 = start,  x_N = goal at rest (no speed, no swing, level attitude states)
          |f_j - f_eq| <= b f_eq,  |phi_ref,j|, |theta_ref,j| <= a' (the tilt bounds)
-         cos(theta_L) cos(phi_L) >= cos(swing_max)   (the cable angle, at each node and
+         cos(theta_L) cos(phi_L) >= cos(s')          (the cable angle, at each node and
                                                        halfway through each interval)
          geofence_min <= p_Q,j <= geofence_max,  z_Q,j within the altitude band
 
-with the inputs piecewise constant over N intervals of a free length T/N. The tilt bound a'
+with the inputs piecewise constant over N intervals of a free length T/N. The swing bound s'
+is ``swing_max_rad`` less ``swing_margin_rad``, room for the tracking error. The tilt bound a'
 is ``bound_margin`` of the vehicle's: a plan on the bounds would leave the tracking
 controller no authority to correct the mismatch it meets. The thrust band b
 (``thrust_band``, within ``bounds.thrust_*``) keeps the plan from buying horizontal
@@ -73,7 +74,8 @@ class PlannerParams:
     """Settings of the planner (``controller.planner.*`` and ``geofence.*``).
 
     Attributes:
-        swing_max_rad: Bound on the cable angle from the vertical along the plan [rad].
+        swing_max_rad: The swing limit: bound on the cable angle from the vertical [rad].
+        swing_margin_rad: The plan keeps this far inside the limit (tracking room) [rad].
         intervals: Shooting intervals N of one leg.
         duration_s: Given duration [s]; 0: minimum time.
         bound_margin: Fraction of the tilt bound the plan uses [1].
@@ -89,6 +91,7 @@ class PlannerParams:
     """
 
     swing_max_rad: float
+    swing_margin_rad: float
     intervals: int
     duration_s: float
     bound_margin: float
@@ -299,8 +302,9 @@ class TrajectoryPlanner:
         band = params.altitude_band_m
         lbX[2, :] = np.maximum(lbX[2, :], min(x0[2], goal[2]) - band)
         ubX[2, :] = np.minimum(ubX[2, :], max(x0[2], goal[2]) + band)
-        lbX[3:5, :] = -params.swing_max_rad
-        ubX[3:5, :] = params.swing_max_rad
+        swing = params.swing_max_rad - params.swing_margin_rad
+        lbX[3:5, :] = -swing
+        ubX[3:5, :] = swing
         box_lo, box_hi = lbX[0:3, 0:1].copy(), ubX[0:3, 0:1].copy()
         lbX[:, 0] = ubX[:, 0] = x0
         lbX[:, N] = ubX[:, N] = hover_state(goal)
@@ -311,8 +315,7 @@ class TrajectoryPlanner:
         lbz = np.concatenate([lbX.ravel(order='F'), np.tile(lo_u, N), [t_bounds[0]]])
         ubz = np.concatenate([ubX.ravel(order='F'), np.tile(hi_u, N), [t_bounds[1]]])
         lbg = np.concatenate([np.zeros(self._n_defects),
-                              np.full(2 * N, math.cos(_SWING_TIGHTENING
-                                                      * params.swing_max_rad)),
+                              np.full(2 * N, math.cos(_SWING_TIGHTENING * swing)),
                               np.tile(box_lo, (1, N)).ravel(order='F')])
         ubg = np.concatenate([np.zeros(self._n_defects), np.full(2 * N, np.inf),
                               np.tile(box_hi, (1, N)).ravel(order='F')])

@@ -121,8 +121,12 @@ def run_transport(p: dict, kind: str, feedback: Optional[str] = None,
     bounded = _bounded(vehicle, ctrl_p)
     planner = TrajectoryPlanner(bounded, pp.intervals)
     planner.prepare(pp)
+    planner.prepare(replace(pp, time_limit_s=max(pp.time_limit_s, 20.0)))
     start, target = scenario.info['start'], scenario.info['target']
-    limit = planner.plan(start, target, replace(pp, bound_margin=1.0))
+    # The limit is a figure of the scenario, not of a flight: it gets time to converge on a
+    # busy host (a leg's own plan keeps the configured time limit).
+    limit = planner.plan(start, target, replace(pp, bound_margin=1.0,
+                                                time_limit_s=max(pp.time_limit_s, 20.0)))
     plan = None
     state = {}
     if kind == 'ltv_mpc':

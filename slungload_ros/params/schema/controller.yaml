@@ -97,6 +97,13 @@ controller:
           (10 deg) [rad]'
         validation:
           bounds<>: [0.001, 1.0]
+      swing_margin_rad:
+        type: double
+        default_value: 0.0087266463
+        description: 'Trajectory planner: the plan keeps this far inside swing_max_rad, room for the
+          tracking error (0.5 deg) [rad]'
+        validation:
+          bounds<>: [0.0, 0.5]
       intervals:
         type: int
         default_value: 40
@@ -170,7 +177,7 @@ controller:
       swing_margin_rad:
         type: double
         default_value: 0.0
-        description: 'ltv_mpc: the soft swing bound lies this far outside the swing bound of the plan
+        description: 'ltv_mpc: its soft swing bound lies this far outside controller.planner.swing_max_rad
           [rad]'
         validation:
           bounds<>: [0.0, 1.0]

@@ -89,8 +89,9 @@ evaluate:
           bounds<>: [0.01, 100.0]
       t_move_s:
         type: double
-        default_value: 1.0
-        description: 'transport scenario: hover before the move starts [s]'
+        default_value: 15.0
+        description: 'transport scenario: hover before the move starts, long enough for the input-disturbance
+          estimate to converge [s]'
         validation:
           bounds<>: [0.0, 100.0]
       duration_s:
