@@ -30,6 +30,9 @@ def plot_transport(run: TransportRun, outdir: str, title: str) -> list:
     else:
         pos, sw_plan, label = tr.ref, None, 'set point'
     swing = np.degrees(cable_angle(tr.x[:, 3], tr.x[:, 4]))
+    # The time plots show the move: from a second before it to 8 s after it starts.
+    t_move = run.scenario.info['t_move']
+    window = (max(float(t[0]), t_move - 1.0), min(float(t[-1]), t_move + 8.0))
 
     fig, axes = plt.subplots(2, 1, figsize=(8, 6))
     ax = axes[0]
@@ -46,6 +49,7 @@ def plot_transport(run: TransportRun, outdir: str, title: str) -> list:
     dist = np.linalg.norm(tr.x[:, 0:3] - tr.x[0, 0:3], axis=1)
     ax.plot(t, np.linalg.norm(pos - tr.x[0, 0:3], axis=1), '--', label=label)
     ax.plot(t, dist, label='flown')
+    ax.set_xlim(*window)
     _label_time_plot(ax, 'distance from start [m]', f'{title}: progress')
     save(fig, 'transport_path.png')
 
@@ -55,6 +59,7 @@ def plot_transport(run: TransportRun, outdir: str, title: str) -> list:
     ax.plot(t, swing, label='flown')
     ax.axhline(run.summary.get('swing_limit_deg') or 10.0, color='k', lw=0.8, ls=':',
                label='swing limit')
+    ax.set_xlim(*window)
     _label_time_plot(ax, 'cable angle [deg]', f'{title}: swing')
     save(fig, 'transport_swing.png')
     return save.paths
