@@ -46,7 +46,7 @@ from .errors import ParameterError, SlungLoadError, SolverError, check_shape
 from .estimator import StateEstimate
 from .linear import LinearModel
 from .model import N_INPUTS, N_STATES, hover_state
-from .model_casadi import jacobian_function, rk4_function
+from .model_casadi import jacobian_function, rk4_function, vehicle_key
 from .mpc import CondensedQP, _INF, _MPCBase, shift
 from .params import ControllerParams, VehicleParams
 from .trajectory_planner import Plan
@@ -86,16 +86,11 @@ def linearise_along(vehicle: VehicleParams, x: np.ndarray, u: np.ndarray, ts: fl
         # 10 ms, and exp(A_c ts) then misses entries of the flow's Jacobian by up to 40 %
         # (vertical speed against the attitude states; measured against finite differences).
         # At hover both are the exact ZOH of Eq. 2-30 (to 1e-10, RK4's error over 2.5 ms).
-        xs, us = ca.SX.sym('x', N_STATES), ca.SX.sym('u', N_INPUTS)
-        xn = rk4_function(vehicle, _RK4_STEPS)(xs, us, ts)
-        jac = ca.Function('slungload_step_jac', [xs, us],
-                          [ca.jacobian(xn, xs), ca.jacobian(xn, us)]).map(n)
-        A, B = (np.array(m) for m in jac(x.T, u.T))
+        A, B = (np.array(m) for m in _functions(vehicle, ts)[0].map(n)(x.T, u.T))
         A = A.reshape(N_STATES, n, N_STATES).transpose(1, 0, 2)
         B = B.reshape(N_STATES, n, N_INPUTS).transpose(1, 0, 2)
     elif method == 'euler':
-        jac = jacobian_function(vehicle).map(n)
-        Ac, Bc = (np.array(m) for m in jac(x.T, u.T))
+        Ac, Bc = (np.array(m) for m in _functions(vehicle, ts)[1].map(n)(x.T, u.T))
         # CasADi's map stacks the Jacobians side by side: (14, 14 n) and (14, 3 n).
         Ac = Ac.reshape(N_STATES, n, N_STATES).transpose(1, 0, 2)
         Bc = Bc.reshape(N_STATES, n, N_INPUTS).transpose(1, 0, 2)
@@ -103,11 +98,30 @@ def linearise_along(vehicle: VehicleParams, x: np.ndarray, u: np.ndarray, ts: fl
         B = ts * Bc
     else:
         raise ParameterError(f'controller.discretisation: expected zoh or euler, got {method!r}')
-    step = rk4_function(vehicle, _RK4_STEPS).map(n)
-    nxt = np.array(step(x.T, u.T, ts)).T
+    nxt = np.array(_functions(vehicle, ts)[2].map(n)(x.T, u.T)).T
     c = np.zeros((n, N_STATES))
     c[:-1] = nxt[:-1] - x[1:]
     return A, B, c
+
+
+_FUNCTIONS = {}
+
+
+def _functions(vehicle: VehicleParams, ts: float):
+    """(Jacobians of the RK4 step, continuous Jacobians, RK4 step) of ``vehicle`` over ``ts``
+    as CasADi functions of (x, u), built once: building them costs far more than calling
+    them."""
+    key = vehicle_key(vehicle) + (float(ts),)
+    if key not in _FUNCTIONS:
+        xs, us = ca.SX.sym('x', N_STATES), ca.SX.sym('u', N_INPUTS)
+        xn = rk4_function(vehicle, _RK4_STEPS)(xs, us, ts)
+        step_jac = ca.Function('slungload_step_jac', [xs, us],
+                               [ca.jacobian(xn, xs), ca.jacobian(xn, us)])
+        step = ca.Function('slungload_step', [xs, us], [xn])
+        if len(_FUNCTIONS) >= 4:
+            _FUNCTIONS.pop(next(iter(_FUNCTIONS)))
+        _FUNCTIONS[key] = (step_jac, jacobian_function(vehicle), step)
+    return _FUNCTIONS[key]
 
 
 def _augmented(A: np.ndarray, B: np.ndarray):
@@ -235,7 +249,8 @@ def condense_along(At, Bt, ct, x_ref, du_ff, Qt, R, P_term, N: int, starts: int)
 
 
 def prepare_plan(plan: Plan, vehicle: VehicleParams, params: ControllerParams,
-                 hover_A: np.ndarray, hover_B: np.ndarray) -> PlanTables:
+                 hover_A: np.ndarray, hover_B: np.ndarray,
+                 starts: Optional[int] = None) -> PlanTables:
     """Linearise along ``plan`` and condense the horizon of every step (off the control loop).
 
     Args:
@@ -244,6 +259,7 @@ def prepare_plan(plan: Plan, vehicle: VehicleParams, params: ControllerParams,
         params: Weights, horizon, discretisation.
         hover_A, hover_B: The controller's model at hover (its DARE is the terminal cost at the
             goal, so that after the plan the controller is MPC-du's).
+        starts: Condense the horizons of the first ``starts`` samples only (None: all).
 
     Raises:
         ParameterError: The plan is sampled at another period than ``params.ts``.
@@ -270,6 +286,8 @@ def prepare_plan(plan: Plan, vehicle: VehicleParams, params: ControllerParams,
     P, K = _riccati(At[:n + N], Bt[:n + N], Qt, params.R, P_end)
     u_prev = np.vstack([vehicle.u_eq, u[:-1]])
     du_ff = u - u_prev
+    if starts is not None:
+        n = min(int(starts), n)
     H, F, e, G, S, o = condense_along(At, Bt, ct, x, du_ff, Qt, params.R, P[N:n + N], N, n)
     return PlanTables(plan, H, F, e, G, S, o, K[:n], du_ff[:n], x[:n], u_prev[:n],
                       (time.perf_counter() - t0) * 1e3)
@@ -399,6 +417,17 @@ class LTVMPCController(_MPCBase):
     def prepare(self, plan: Plan) -> PlanTables:
         """:func:`prepare_plan` with this controller's vehicle, weights and hover model."""
         return prepare_plan(plan, self.vehicle, self.params, self.model.A, self.model.B)
+
+    def time_online_step(self, plan: Plan, k: int) -> float:
+        """Wall time [ms] that linearising and condensing the horizon of sample ``k`` alone
+        takes: what each control step would cost without the tables (measured, not used)."""
+        N = self.N
+        idx = np.minimum(np.arange(k, k + N + 1), plan.t.size - 1)
+        piece = Plan(plan.t[:N + 1], plan.x[idx], plan.u[idx], N * self.params.ts, True,
+                     'slice', 0.0)
+        t0 = time.perf_counter()
+        prepare_plan(piece, self.vehicle, self.params, self.model.A, self.model.B, starts=1)
+        return (time.perf_counter() - t0) * 1e3
 
     def _active(self, est: StateEstimate, ref: Reference):
         """(tables, start sample) for this step: the plan's, or rest at the reference."""

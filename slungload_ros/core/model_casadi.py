@@ -18,7 +18,8 @@ import numpy as np
 from .model import N_INPUTS, N_STATES
 from .params import VehicleParams
 
-__all__ = ['symbolic_rhs', 'dynamics_function', 'jacobian_function', 'rk4_function']
+__all__ = ['symbolic_rhs', 'dynamics_function', 'jacobian_function', 'rk4_function',
+           'vehicle_key']
 
 
 def symbolic_rhs(x, u, params: VehicleParams):
@@ -113,3 +114,12 @@ def rk4_function(params: VehicleParams, steps: int = 1) -> ca.Function:
         k4 = f(xk + dt * k3, u)
         xk = xk + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
     return ca.Function('slungload_rk4', [x, u, h], [xk])
+
+
+def vehicle_key(params: VehicleParams) -> tuple:
+    """The numbers the expressions are built from, as a hashable key (VehicleParams holds
+    arrays): for caches of compiled functions."""
+    att = tuple(float(a) for m in (params.roll, params.pitch)
+                for a in np.concatenate([m.A.ravel(), m.B, m.C]))
+    return (params.m_q, params.m_l, params.l, params.g, params.yaw, params.f_min,
+            params.f_max, params.angle_max, att)

@@ -51,7 +51,7 @@ import numpy as np
 from ..params.config import schema_defaults, schema_values
 from .errors import ParameterError, SolverError, check_shape
 from .model import N_INPUTS, N_STATES, hover_state
-from .model_casadi import rk4_function
+from .model_casadi import rk4_function, vehicle_key
 from .params import VehicleParams
 from .reference_shaping import MinJerkSegment, ShapingParams
 
@@ -431,11 +431,7 @@ _PLANNERS = {}
 
 
 def _planner(vehicle: VehicleParams, intervals: int) -> TrajectoryPlanner:
-    # VehicleParams holds arrays (not hashable): key on the numbers the NLP is built from.
-    att = tuple(float(a) for m in (vehicle.roll, vehicle.pitch)
-                for a in np.concatenate([m.A.ravel(), m.B, m.C]))
-    key = (vehicle.m_q, vehicle.m_l, vehicle.l, vehicle.g, vehicle.yaw, vehicle.f_min,
-           vehicle.f_max, vehicle.angle_max, att, int(intervals))
+    key = vehicle_key(vehicle) + (int(intervals),)
     if key not in _PLANNERS:
         if len(_PLANNERS) >= 4:
             _PLANNERS.pop(next(iter(_PLANNERS)))

@@ -20,7 +20,10 @@ aggressive tilt bound for ltv_mpc); ``solve_time_ms`` is the wall time of each w
 controller step from the start of the move (``step_cpu_ms`` its thread CPU time, which a busy
 host's preemption does not inflate; ``qp_time_ms`` the QP's share); ``min_time_bound_s`` is
 the planner's minimum time under the controller's full bounds (no ``bound_margin``), the
-limit every transport time can be read against.
+limit every transport time can be read against. ``prepare_ms`` is the time to linearise and
+condense along the whole plan when it is given; ``online_condense_ms`` what linearising and
+condensing one step's horizon alone costs (timed at ten samples of the plan), which each
+control step would pay without the tables.
 """
 
 from dataclasses import replace
@@ -139,6 +142,9 @@ def run_transport(p: dict, kind: str, feedback: Optional[str] = None,
             if 'tables' not in state:
                 state['tables'] = ctrl.prepare(plan)
                 ctrl.set_plan(state['tables'], t_move)
+                # What the tables save: one step's linearisation and condensing on line.
+                state['online'] = [ctrl.time_online_step(plan, k)
+                                   for k in range(0, plan.t.size, max(1, plan.t.size // 10))]
             state['ctrl'] = ctrl
     else:
         def on_step(t, ctrl):
@@ -149,10 +155,12 @@ def run_transport(p: dict, kind: str, feedback: Optional[str] = None,
     trace = run_closed_loop(p, scenario, kind, feedback, mass_mismatch, progress, shaping,
                             None, mismatch)
     ctrl = state['ctrl']
+    online = percentiles(state['online']) if 'online' in state else None
     summary = summarise_transport(trace, scenario, MetricsParams.from_params(p), ctrl, plan,
                                   limit if limit.optimal else None,
                                   state['tables'].prepare_ms if 'tables' in state else None,
                                   math.degrees(pp.swing_max_rad))
+    summary['online_condense_ms'] = online
     return TransportRun(trace, scenario, plan, summary)
 
 
