@@ -27,7 +27,8 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-pymavlink</exec_depend>
-  <!-- proxsuite and rosbags have no rosdep keys yet; they come from pip (see README). -->
+  <!-- proxsuite, rosbags and casadi (the trajectory planner and ltv_mpc; its wheel brings
+       Ipopt) have no rosdep keys yet; they come from pip (see README). -->
 
   <test_depend>ament_copyright</test_depend>
   <test_depend>ament_flake8</test_depend>

@@ -45,6 +45,9 @@ setup(
         'numpy',
         'scipy',
         'proxsuite',
+        # The trajectory planner and the LTV MPC (Ipopt comes in the wheel); imported by them
+        # only, so the other controllers run without it.
+        'casadi',
         'pymavlink',
         'pyyaml',
         'matplotlib',
