@@ -41,12 +41,13 @@ def needs_disturbance_states(kind: str) -> bool:
 
 
 def build_model(vehicle: VehicleParams, ctrl: ControllerParams) -> LinearModel:
-    """The discrete linear model at the control rate, with the configured discretisation."""
+    """The discrete linear model at hover at the control rate, with the configured
+    discretisation (ltv_mpc linearises along its plan itself, core/ltv_mpc.py)."""
     return discretise(linearise(vehicle), ctrl.ts, ctrl.discretisation)
 
 
 def build_controller(vehicle: VehicleParams, ctrl: ControllerParams, model: LinearModel = None):
-    """LQIController, MPCIController or MPCDuController per ``ctrl.kind``."""
+    """LQIController, MPCIController, MPCDuController or LTVMPCController per ``ctrl.kind``."""
     model = model or build_model(vehicle, ctrl)
     return controller_class(ctrl.kind)(vehicle, model, ctrl)
 

@@ -398,7 +398,7 @@ class ControllerParams:
     """Weights, horizon and formulation (Sec. 3-3, 3-4, 3-6).
 
     Attributes:
-        kind: 'lqi', 'mpc_i' or 'mpc_du'.
+        kind: 'lqi', 'mpc_i', 'mpc_du' or 'ltv_mpc'.
         feedback: 'error' (feed xi - xi_ref, Eq. 3-9) or 'position' (feed xi).
         Q: State weight (14 x 14). R: input weight (3 x 3). Qi: integral weight (3 x 3).
         Qu: Weight on the previous-input states of MPC-du (3 x 3).
