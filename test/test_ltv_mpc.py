@@ -145,6 +145,32 @@ def test_on_the_plan_the_command_is_the_planned_input(vehicle, leg, cp):
     assert ltv.stats.fallbacks == 0 and ltv.stats.bound_violations == 0
 
 
+def test_skipped_or_repeated_samples_keep_the_applied_input_on_the_plans(
+        vehicle, leg, cp):
+    # Estimates that skip, repeat or step back samples: the applied input still follows the
+    # plan's input, as closely as when every sample is flown (where the plan's affine terms
+    # alone move it, by millinewtons over the leg).
+    ref = Reference(GOAL.copy())
+
+    def worst(ks):
+        ltv = build_controller(vehicle, cp)
+        tables = ltv.prepare(leg)
+        ltv.set_plan(tables, 2.0)
+        ltv.reset(vehicle.u_eq)
+        out = 0.0
+        for k in ks:
+            cmd = ltv.compute(_est(2.0 + k * cp.ts, leg.x[k], tables.u_prev[k]), ref)
+            out = max(out, float(np.abs(cmd.u - leg.u[k]).max()))
+        return out
+
+    n = leg.t.size - 1
+    ks = list(range(0, 20)) + list(range(20, 60, 3)) + [60, 60, 61, 61, 62, 61, 62, 63] \
+        + list(range(64, n))
+    every = worst(range(n))
+    assert every < 0.1
+    assert worst(ks) < every + 2e-3
+
+
 def test_a_failed_solve_falls_back_to_the_time_varying_lq_law_and_is_counted(
         vehicle, leg, cp):
     weak = dataclasses.replace(cp, solver=SolverParams(eps_abs=1e-12, max_iter=1,

@@ -377,6 +377,8 @@ class LTVMPCController(_MPCBase):
         self.t_start = 0.0
         #: Wall time of each whole compute() [ms] (indexing, QP, fallback).
         self.step_times_ms = []
+        #: (tables, sample) of the last step, to catch up on skipped samples.
+        self._last_sample = None
 
     def _hover_tables(self, goal) -> PlanTables:
         """Tables of rest at ``goal``: MPC-du's condensed QP (one start sample)."""
@@ -407,6 +409,7 @@ class LTVMPCController(_MPCBase):
         self.u_app = self.vehicle.u_eq.copy() if u_applied is None else \
             np.asarray(u_applied, dtype=float).copy()
         self.qp.x = np.zeros(self.qp.n)
+        self._last_sample = None
 
     def set_plan(self, tables: Optional[PlanTables], t_start: float) -> None:
         """Track ``tables`` (:func:`prepare_plan`) from ``t_start`` [s, the estimates' clock];
@@ -459,6 +462,17 @@ class LTVMPCController(_MPCBase):
                                  'states (DualRateKalman(..., disturbance_states=True))')
         veh = self.vehicle
         tb, k = self._active(est, ref)
+        last = self._last_sample
+        if last is not None and last[0] is tb and k != last[1] + 1:
+            # Estimates are not one per sample: a lost or late one skips samples, two in one
+            # period repeat one, a mocap-corrected one steps back. The QP plans the applied
+            # input from the plan's input of the sample before this one: move it along the
+            # plan's input since the last step's sample first. Otherwise a skipped bang of
+            # the plan, or one taken twice, stays in u_app until u_hat corrects it (3 N of
+            # thrust, measured).
+            j = last[1]
+            self.u_app = self.u_app + tb.u_prev[k] - (tb.u_prev[j] + tb.du_ff[j])
+        self._last_sample = (tb, k)
         z0 = np.concatenate([est.xi - tb.x_ref[k], est.u_hat - tb.u_prev[k]])
         N = self.N
         n = 3 * N
