@@ -55,6 +55,13 @@ controller:
         rate_weight: 0.01        # smoothness beside the time [s]
         time_limit_s: 1.0        # Ipopt over this: the leg falls back to minimum-jerk shaping
         max_iter: 300
+      # In the graph the planning and condensing run in a process of their own
+      # (io/plan_worker.py): in a thread they stalled the 100 Hz loop by 8-13 ms.
+      plan_worker:
+        timeout_s: 3.0           # no plan this long after the request: the leg is shaped
+        nice: 5                  # the planning process (time-shared) yields to the nodes
+        min_distance_m: 0.05     # shorter moves go by the shaped set point, unplanned
+        path_period_s: 0.05      # pose spacing of control/plan [s]
       aggressive:
         # ltv_mpc's tilt bound (phi_ref, theta_ref) in place of bounds.angle_max_rad: 20 deg,
         # against the 5 deg the thesis flew. Its achieved tilt is lower (the identified

@@ -475,3 +475,84 @@ def test_land_from_auto_never_commands_idle_thrust_in_the_air(rig):
     rig.feed(0.2, hover_xi(1.0))
     assert law_of(rig) == 2
     assert all(int(m.position[4]) != 0 for m in rig.solver)
+
+
+def test_ltv_mpc_flies_a_plan_from_its_planning_process(ros, tmp_path):
+    # A target in Auto: the set point holds while the planning process plans, the plan comes
+    # as a nav_msgs/Path on control/plan, and the commands are the plan's inputs while the
+    # estimates follow it.
+    from nav_msgs.msg import Path
+    from slungload_ros.nodes.qos import LATCHED
+    path = kind_file(tmp_path, 'ltv_mpc')
+    with open(path, 'a') as fh:
+        # A busy host (the graph tests of another checkout) can starve the planning process:
+        # the test is of the hand-over, not of the host's speed.
+        fh.write('      plan_worker:\n        timeout_s: 30.0\n'
+                 '      planner:\n        time_limit_s: 30.0\n')
+    r = Rig(ros, '--params-file', path)
+    try:
+        assert r.node.sup.leg_params.timeout_s == 30.0
+        assert r.node.tracker.params.planner.time_limit_s == 30.0
+        paths = []
+        r.probe.create_subscription(Path, 'control/plan', paths.append, LATCHED)
+        worker = r.node.plan_worker
+        assert worker is not None and worker.wait_ready(60.0), worker.death_reason
+        u_eq = tuple(r.vehicle.u_eq)
+        start, goal = (0.0, 0.0, 1.0), (0.8, 0.0, 1.0)
+        r.mission('Hover', 'hovering', start)
+        r.feed(0.1, hover_xi(1.0), u_eq)
+        r.mission('Auto', 'waypoint 1/1', goal)
+        r.solver.clear()
+        r.cmds.clear()
+        legs = r.node.sup.legs
+        # One 100 Hz stream: at rest at the start until the plan is taken, then on the plan
+        # (the estimates' clock is the probe's, as the node's t_start is).
+        flown = None
+        end = time.monotonic() + 20.0
+        nxt = time.monotonic()
+        while time.monotonic() < end and (flown is None or time.monotonic() < flown):
+            if time.monotonic() >= nxt:
+                nxt += 0.01
+                ns = r.probe.get_clock().now().nanoseconds
+                if legs.tables is None:
+                    r.estimate(hover_xi(1.0), u_eq, ns=ns)
+                else:
+                    if flown is None:
+                        flown = time.monotonic() + 0.8
+                    plan, t0 = legs.tables.plan, legs.t_start
+                    k = plan.index(ns * 1e-9 - t0)
+                    r.estimate(plan.x[k], tuple(plan.u[k - 1] if k else u_eq), ns=ns)
+            r.beat()
+            r.ex.spin_once(timeout_sec=0.002)
+        assert legs.tables is not None, legs.last_failure
+        plan, t0 = legs.tables.plan, legs.t_start
+        r.spin_until(lambda: False, 0.05)
+        held = [m for m in r.solver if m.position[4] == 3 and stamp_of(m) * 1e-9 < t0]
+        assert len(held) > 20 and all(np.allclose(m.position[5:8], start) for m in held)
+        cmds = [m for _, m in r.cmds]
+        assert all(abs(m.position[2]) < 1e-3 for m in cmds if stamp_of(m) * 1e-9 < t0)
+        on = [m for m in cmds if stamp_of(m) * 1e-9 >= t0 + 0.02]
+        assert len(on) > 40
+        err = [np.abs(np.array(m.position[0:3])
+                      - plan.u[plan.index(stamp_of(m) * 1e-9 - t0)]).max() for m in on]
+        assert max(err) < 0.02, max(err)
+        assert max(m.position[2] for m in on) > 0.05  # pitched as the plan is
+        sp = np.array([m.position[5:8] for m in r.solver if stamp_of(m) * 1e-9 >= t0])
+        assert sp[-1, 0] > sp[0, 0] + 0.1  # the reported set point moves along the plan
+        assert r.spin_until(lambda: paths, 2.0)
+        path = paths[-1]
+        assert path.header.frame_id == 'map' and len(path.poses) >= 10
+        xyz = np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z]
+                        for p in path.poses])
+        np.testing.assert_allclose(xyz[0], start, atol=1e-3)
+        np.testing.assert_allclose(xyz[-1], goal, atol=1e-9)
+        # The plan's own positions (the quadrotor overshoots to bring the load to rest).
+        idx = [plan.index(round((i * 0.05) / plan.ts) * plan.ts) for i in range(len(xyz) - 1)]
+        np.testing.assert_allclose(xyz[:-1], plan.x[idx, 0:3], atol=1e-9)
+        r.spin_until(lambda: r.diag_values('solver')[1].get('plans_flown') == '1', 3.0)
+        vals = r.diag_values('solver')[1]
+        assert vals['plan_worker'] == 'ready' and vals['plans_flown'] == '1'
+        assert float(vals['plan_take_ms_max']) < 20.0
+    finally:
+        r.close()
+    assert worker.state == 'stopped'

@@ -506,20 +506,22 @@ class IdleLaw:
 
 def bumpless_start(controller, est: StateEstimate, ref: Reference,
                    u_last: Optional[Sequence[float]]) -> None:
-    """Reset an LQI/MPC-I/MPC-du controller so its first command equals ``u_last``.
+    """Reset an LQI/MPC-I/MPC-du/LTV MPC controller so its first command equals ``u_last``.
 
-    MPC-du restarts Eq. 3-18 from ``u_last``. LQI and MPC-I get the position integral v that
-    makes the (unconstrained) law return ``u_last`` at this estimate: ``K_v v = -(u_last -
-    u_eq) - K_xi x_fb``, where x_fb is ``xi - xi_ref`` (error feedback) or ``xi`` (position
-    feedback). v is stored one step of error early, because the next compute adds it.
+    MPC-du and the LTV MPC restart Eq. 3-18 from ``u_last``. LQI and MPC-I get the position
+    integral v that makes the (unconstrained) law return ``u_last`` at this estimate: ``K_v v =
+    -(u_last - u_eq) - K_xi x_fb``, where x_fb is ``xi - xi_ref`` (error feedback) or ``xi``
+    (position feedback). v is stored one step of error early, because the next compute adds it.
 
     Args:
-        controller: An ``LQIController``, ``MPCIController`` or ``MPCDuController``.
+        controller: An ``LQIController``, ``MPCIController``, ``MPCDuController`` or
+            ``LTVMPCController``.
         est: The estimate at the hand-over.
         ref: The reference at the hand-over.
         u_last: Last applied [f, phi_ref, theta_ref], or None (plain reset).
     """
-    if controller.kind == 'mpc_du':
+    if controller.kind in ('mpc_du', 'ltv_mpc'):
+        # Neither has an integral: the applied input they integrate restarts from u_last.
         controller.reset(None if u_last is None else np.asarray(u_last, dtype=float))
         return
     controller.reset()

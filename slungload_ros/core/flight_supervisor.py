@@ -8,9 +8,12 @@ began; Idle with phase 'landing' -> the landing law. Hover -> the hover law. Aut
 the configured tracking law (LQI, MPC-I, MPC-du), started bumplessly from the last applied
 command toward a set point shaped along a minimum-jerk path, with the integral held while the
 set point moves; on a solver error (or MPC-du without u_hat) it falls back to the hover law
-until the mission leaves Auto/Manual. The watchdog (:mod:`.upstream_watch`) stops commanding
-on a silent mission or a lost estimate in flight, or flies the open-loop descent
-(``landing.on_estimate_loss: open_loop``); in Idle without an estimate it keeps idle thrust.
+until the mission leaves Auto/Manual. The LTV MPC with a plan source
+(:meth:`FlightLawSupervisor.attach_planner`) flies each leg's plan instead of the shaped set
+point, holding until it comes and shaped when it does not (:mod:`.plan_legs`). The watchdog
+(:mod:`.upstream_watch`) stops commanding on a silent mission or a lost estimate in flight, or
+flies the open-loop descent (``landing.on_estimate_loss: open_loop``); in Idle without an
+estimate it keeps idle thrust.
 """
 
 from dataclasses import dataclass
@@ -28,6 +31,7 @@ from .flight_laws import (LAW_HOVER, LAW_IDLE, LAW_LAND, LAW_TRACK, HoverControl
                           HoverGains, IdleLaw, LandingController, LandingParams, bumpless_start)
 from .integral_hold import IntegralHold, IntegralHoldParams
 from .params import ControllerParams, VehicleParams
+from .plan_legs import PlanLegParams, PlanLegs
 from .reference_shaping import ReferenceShaper, ShapingParams
 from .upstream_watch import UpstreamWatch, WatchLimits
 
@@ -124,6 +128,20 @@ class FlightLawSupervisor:
         self._selected: Optional[str] = None
         self._last_est: Optional[StateEstimate] = None
         self._mismatch_logged = False
+        #: The LTV MPC's legs (:mod:`.plan_legs`) once a plan source is attached.
+        self.legs: Optional[PlanLegs] = None
+        self.leg_params = PlanLegParams.from_params(p) if self.cp.kind == 'ltv_mpc' else None
+
+    def attach_planner(self, client) -> None:
+        """Fly each leg of the LTV MPC on a plan from ``client`` (see :mod:`.plan_legs`).
+
+        Raises:
+            SlungLoadError: The tracking law is not the LTV MPC.
+        """
+        if self.cp.kind != 'ltv_mpc':
+            raise SlungLoadError(f'attach_planner: controller.type is {self.cp.kind}, plans '
+                                 f'are flown by ltv_mpc only')
+        self.legs = PlanLegs(client, self.tracker, self.shaper, self.leg_params, self._log)
 
     def _laws(self, vehicle: VehicleParams) -> None:
         self.hover = HoverController(vehicle, self.gains, self.ts, self.landing_params.ground_z_m)
@@ -150,6 +168,8 @@ class FlightLawSupervisor:
         old = self.hover
         df = vehicle.f_eq - self.vehicle.f_eq
         self.vehicle, self.tracker = vehicle, tracker
+        if self.legs is not None:
+            self.legs.tracker = tracker
         self._laws(vehicle)
         self.hover.z_sp, self.hover._last = old.z_sp, old._last
         self.hover.alt.reset(old.alt.integral - df)
@@ -246,9 +266,14 @@ class FlightLawSupervisor:
         elif mode == 'track':
             # The shaped set point starts where the vehicle is, so the law starts on zero
             # position error and the move to the target follows the minimum-jerk path.
-            self.shaper.reset(est.xi[0:3])
             self.integral_hold.reset()
-            sp = self.shaper.update(est.stamp, ref)
+            if self.legs is not None:
+                # The first target is a leg like any other: planned from here.
+                self.legs.reset(est.xi[0:3])
+                sp = est.xi[0:3].copy()
+            else:
+                self.shaper.reset(est.xi[0:3])
+                sp = self.shaper.update(est.stamp, ref)
             bumpless_start(self.tracker, est, Reference(sp, self.vehicle.yaw), self.u_last)
         self._log('info', f'flight law {self.mode} -> {mode}')
         self.mode = mode
@@ -271,12 +296,18 @@ class FlightLawSupervisor:
         return self._track(est, ref)
 
     def _track(self, est: StateEstimate, ref: np.ndarray):
-        self.set_point = self.shaper.update(est.stamp, ref)
         held = None
-        if self._holds:
-            held = self.integral_hold.update(est.stamp, self.set_point, est.xi[0:3],
-                                             self.shaper.moving)
-        r = Reference(self.set_point, self.vehicle.yaw, held)
+        if self.legs is not None and self.mode != 'track_fallback':
+            # The LTV MPC's reference is the plan's goal while it flies the plan (its
+            # tables hold the path), else the held or shaped set point.
+            self.set_point, position = self.legs.set_point(est, ref)
+            r = Reference(position, self.vehicle.yaw)
+        else:
+            self.set_point = self.shaper.update(est.stamp, ref)
+            if self._holds:
+                held = self.integral_hold.update(est.stamp, self.set_point, est.xi[0:3],
+                                                 self.shaper.moving)
+            r = Reference(self.set_point, self.vehicle.yaw, held)
         if self.mode == 'track_fallback':
             # Stays on the hover law until the mission leaves Auto/Manual: flipping back and
             # forth between laws would be worse than holding.

@@ -6,7 +6,9 @@ the interpreter lock for most of their time: in a thread of the controller they 
 100 Hz loop by 8-13 ms (measured). :class:`PlanWorker` therefore runs them in a child
 process, started with the 'spawn' context (a fork after ``rclpy.init`` would copy the
 middleware's threads and locks half-held), which builds the planner's NLP once and then
-serves one request at a time.
+serves one request at a time. It runs time-shared (SCHED_OTHER, ``nice`` above the
+controller) even when the controller runs real time, so it never holds a core against the
+control chain.
 
 The tables are about 25 MB. Pickled through a pipe they would cost the controller tens of
 milliseconds of unpickling under the lock, so the worker writes every array into one file
@@ -163,6 +165,14 @@ class _Latest:
 def _serve(conn, vehicle: VehicleParams, params: ControllerParams, prefix: str,
            nice: int) -> None:
     """The worker process: build the planner once, then plan and condense each request."""
+    if hasattr(os, 'sched_setscheduler'):
+        # A child inherits the controller's SCHED_FIFO (the graph's nodes run real time):
+        # at its priority the worker's second of work would hold a core against the 100 Hz
+        # chain. Time-shared, every real-time thread preempts it.
+        try:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        except OSError:
+            pass  # already time-shared where the policy cannot be read back
     if nice:
         os.nice(nice)
     t0 = time.perf_counter()

@@ -12,6 +12,12 @@ LQI and MPC-I hold the integral of an axis whose set point moves until the vehic
 (controller.integral_hold, core/integral_hold.py). The law runs once per new estimator/state
 and publishes control/attitude_thrust (header.stamp = the estimate's stamp) and control/solver.
 
+With controller.type ltv_mpc the node starts a planning process (io/plan_worker.py; planning
+and condensing in this process stalled the loop by 8-13 ms) and each leg flies its plan
+(core/plan_legs.py): the set point holds while the plan is made, the control loop takes it
+when it comes without waiting for it, and the planned path is published on control/plan
+(nav_msgs/Path, latched; an empty path when a leg's plan failed and the leg is shaped).
+
 A watchdog (control rate, same callback group, core/upstream_watch.py) covers the nodes
 before it. A silent mission (mission/heartbeat older than freshness.mission_timeout_s) in any
 state but Off, or a lost estimate while flying (none for freshness.estimate_timeout_s, or one
@@ -25,7 +31,8 @@ import threading
 from typing import Optional
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PointStamped
+from geometry_msgs.msg import PointStamped, PoseStamped
+from nav_msgs.msg import Path
 import numpy as np
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import SingleThreadedExecutor
@@ -37,6 +44,7 @@ from ..core.flight_supervisor import PENDING, PHASES, FlightLawSupervisor, LawOu
 from ..core.metrics import percentiles
 from ..io.load_id_feed import ControllerLoad
 from ..io.msg_layout import COMMAND_NAMES, SOLVER_NAMES
+from ..io.plan_worker import PlanWorker
 from ..io.rate import RateMeter
 from ..io.stamps import stamp_ns, time_from_ns
 from .graph_diagnostics import (ERROR, OK, WARN, DiagnosticThresholds, above_level,
@@ -97,6 +105,19 @@ class ControllerNode(SchemaNode):
         self.pub_cmd = self.create_publisher(JointState, 'control/attitude_thrust', STREAM)
         self.pub_solver = self.create_publisher(JointState, 'control/solver', STREAM)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', EVENTS)
+        self.plan_worker: Optional[PlanWorker] = None
+        self._plan_failed_seen = 0
+        if self.cp.kind == 'ltv_mpc':
+            lp = self.sup.leg_params
+            self.plan_worker = PlanWorker(self.tracker.vehicle, self.tracker.params,
+                                          lp.timeout_s, lp.nice)
+            self.sup.attach_planner(self.plan_worker)
+            self.pub_plan = self.create_publisher(Path, 'control/plan', LATCHED)
+            # Building the path message takes a fraction of a millisecond: not in the
+            # control step that takes the plan.
+            self.create_timer(0.1, self._on_plan_path, callback_group=self._mission_group)
+            self.get_logger().info(f'ltv_mpc: planning process started (pid '
+                                   f'{self.plan_worker.pid})')
         self.create_timer(self.ts, self._on_watchdog, callback_group=self._ctrl_group)
         th = DiagnosticThresholds.from_params(p)
         self.create_timer(th.period_s, self._on_diagnostics, callback_group=self._diag_group)
@@ -123,6 +144,8 @@ class ControllerNode(SchemaNode):
 
     def destroy_node(self):
         self.load.stop()
+        if self.plan_worker is not None:
+            self.plan_worker.stop()
         return super().destroy_node()
 
     # The supervisor's state, under the names the tier-2 tests and tools read.
@@ -197,6 +220,30 @@ class ControllerNode(SchemaNode):
         self.pub_solver.publish(s)
         self._meters['commands'].tick()
 
+    def _on_plan_path(self) -> None:
+        legs = self.sup.legs
+        plan, legs.new_path = legs.new_path, None
+        if plan is None:
+            return
+        m = Path()
+        m.header.stamp = self.get_clock().now().to_msg()
+        m.header.frame_id = self.world
+        if plan is not False:
+            step = max(1, int(round(self.sup.leg_params.path_period_s / max(plan.ts, 1e-9))))
+            idx = list(range(0, plan.t.size, step))
+            if idx[-1] != plan.t.size - 1:
+                idx.append(plan.t.size - 1)
+            t0 = self.get_clock().now().nanoseconds
+            for k in idx:
+                ps = PoseStamped()
+                ps.header.frame_id = self.world
+                ps.header.stamp = time_from_ns(t0 + int(plan.t[k] * 1e9))
+                x, y, z = (float(c) for c in plan.x[k, 0:3])
+                ps.pose.position.x, ps.pose.position.y, ps.pose.position.z = x, y, z
+                ps.pose.orientation.w = 1.0
+                m.poses.append(ps)
+        self.pub_plan.publish(m)
+
     # ------------------------------------------------------------ diagnostics
     def _on_diagnostics(self) -> None:
         th = self.diagnostic_thresholds()
@@ -260,6 +307,27 @@ class ControllerNode(SchemaNode):
                  'integral_hold_timeouts': self.integral_hold.timeouts}
         for k, n in sorted(self.tracker.stats.fallback_reasons.items()):
             svals[f'fallback_{k}'] = n
+        legs = self.sup.legs
+        if legs is not None:
+            w = self.plan_worker
+            take = percentiles(legs.take_ms, (50, 99))
+            svals.update({'plan_worker': w.state, 'plan_worker_starts': w.starts,
+                          'plan_leg': legs.mode or 'none', 'plans_flown': legs.planned,
+                          'plans_failed': legs.failed, 'plan_failure_last': legs.last_failure,
+                          'plan_take_ms_max': take['max'] or 0.0,
+                          'plan_take_cpu_ms_max': max(legs.take_cpu_ms, default=0.0),
+                          'plan_wait_ms_last': legs.wait_ms[-1] if legs.wait_ms else 0.0})
+            if legs.tables is not None:
+                plan = legs.tables.plan
+                svals.update({'plan_duration_s': plan.duration_s, 'plan_status': plan.status,
+                              'plan_planner_ms': plan.planner_time_ms,
+                              'plan_prepare_ms': legs.tables.prepare_ms})
+            d_plan_fail = legs.failed - self._plan_failed_seen
+            self._plan_failed_seen = legs.failed
+            if w.state == 'dead' or d_plan_fail:
+                lv_s = worst([lv_s, WARN])
+                msg_s = (f'{msg_s}; planning process {w.state}, {legs.failed} legs shaped '
+                         f'without a plan (last: {legs.last_failure or w.death_reason})')
         s_solver = make_status(f'{hw}: solver', hw, lv_s, msg_s, svals)
         self.pub_diag.publish(make_array(time_from_ns(now), [s_loop, s_solver]))
 

@@ -164,6 +164,37 @@ controller:
         description: 'Trajectory planner: Ipopt iteration limit [1]'
         validation:
           bounds<>: [1, 100000]
+    plan_worker:
+      timeout_s:
+        type: double
+        default_value: 3.0
+        description: 'ltv_mpc in the graph: a leg whose plan has not come from the planning process this
+          long after the request flies the minimum-jerk shaped set point instead; the set point holds
+          while it waits [s]'
+        validation:
+          bounds<>: [0.1, 60.0]
+      nice:
+        type: int
+        default_value: 5
+        description: 'ltv_mpc in the graph: niceness of the planning process, which runs time-shared
+          (SCHED_OTHER) even under a real-time controller, so that the 100 Hz nodes run first; higher
+          values starve it on a busy host and its legs time out [1]'
+        validation:
+          bounds<>: [0, 19]
+      min_distance_m:
+        type: double
+        default_value: 0.05
+        description: 'ltv_mpc in the graph: a new target closer than this to the set point is reached
+          along the minimum-jerk shaped set point, without a plan [m]'
+        validation:
+          bounds<>: [0.0, 100.0]
+      path_period_s:
+        type: double
+        default_value: 0.05
+        description: 'ltv_mpc in the graph: spacing of the poses of the planned path on control/plan
+          (the plan itself is sampled at the control period) [s]'
+        validation:
+          bounds<>: [0.01, 10.0]
     aggressive:
       angle_max_rad:
         type: double

@@ -1,0 +1,191 @@
+"""Which set point the LTV MPC tracks on each leg in the graph: its plan, a hold, or shaping.
+
+ROS-free; :class:`~.flight_supervisor.FlightLawSupervisor` calls :class:`PlanLegs` on each
+tracking step. The plans come from a client (in the graph ``io/plan_worker.py``, a process of
+its own: planning and condensing in the controller's process stalled its loop) with two
+calls that never block: ``request(start, goal, vehicle, params, A, B)`` returns a sequence
+number or a failed reply at once, and ``poll()`` returns a reply or None. A reply has ``seq``,
+``ok``, ``tables`` (:class:`~.ltv_mpc.PlanTables`), ``reason``, and the cost figures
+``take_ms``, ``take_cpu_ms``, ``wait_ms``.
+
+On a new target at least ``min_distance_m`` from the set point the set point holds where it
+is and a plan is requested from where the vehicle is (at rest there: the planner plans from
+rest) to the target. When the plan comes, the LTV MPC tracks it from that step
+(``set_plan(tables, t_start=est.stamp)``); the reported set point is the plan's position.
+When the request fails (the client's reason: worker dead, timed out, the planner raised or
+returned its minimum-jerk fallback instead of an optimal plan),
+the leg goes on the minimum-jerk shaped set point from the hold, as without a planner, and
+the reason is logged and kept. A shorter move is shaped at once.
+"""
+
+from dataclasses import dataclass
+from typing import Callable, List, Optional
+
+import numpy as np
+
+from ..params.config import schema_defaults, schema_values
+from .estimator import StateEstimate
+from .reference_shaping import ReferenceShaper
+
+__all__ = ['PlanLegParams', 'PlanLegs', 'HOLD', 'PLANNED', 'SHAPED']
+
+HOLD, PLANNED, SHAPED = 'hold', 'planned', 'shaped'
+
+
+@dataclass(frozen=True)
+@schema_defaults('controller.plan_worker.')
+class PlanLegParams:
+    """``controller.plan_worker.*``.
+
+    Attributes:
+        timeout_s: A plan not come this long after its request fails the leg [s].
+        nice: Niceness increment of the planning process [1].
+        min_distance_m: Shorter moves are shaped, not planned [m].
+        path_period_s: Pose spacing of the published path [s].
+    """
+
+    timeout_s: float
+    nice: int
+    min_distance_m: float
+    path_period_s: float
+
+    @classmethod
+    def from_params(cls, p: dict) -> 'PlanLegParams':
+        """From flat parameters (schema ranges; missing keys take the defaults)."""
+        return cls(**schema_values(cls, p))
+
+
+class PlanLegs:
+    """The leg state of the module docstring, for one LTV MPC.
+
+    Args:
+        client: The plan source (see the module docstring).
+        tracker: The :class:`~.ltv_mpc.LTVMPCController` (its vehicle, params and model
+            go with each request; ``set_plan`` takes the tables).
+        shaper: The supervisor's set-point shaper, used for the shaped legs.
+        params: Settings.
+        log: ``log(level, text)`` as the supervisor's.
+    """
+
+    def __init__(self, client, tracker, shaper: ReferenceShaper, params: PlanLegParams,
+                 log: Callable[[str, str], None]):
+        self.client = client
+        self.tracker = tracker
+        self.shaper = shaper
+        self.params = params
+        self._log = log
+        #: HOLD, PLANNED, SHAPED, or None before the first target.
+        self.mode: Optional[str] = None
+        self.target: Optional[np.ndarray] = None
+        self.hold = np.zeros(3)
+        self._seq: Optional[int] = None
+        self.tables = None
+        self.t_start = 0.0
+        #: Plans flown, legs shaped because their plan failed, and why the last one failed.
+        self.planned = 0
+        self.failed = 0
+        self.last_failure = ''
+        #: Controller-side cost of each plan taken: wall [ms], thread CPU [ms], and the wait
+        #: from request to plan [ms].
+        self.take_ms: List[float] = []
+        self.take_cpu_ms: List[float] = []
+        self.wait_ms: List[float] = []
+        #: A plan taken since the node last published one (the node clears it), or
+        #: False for a failed leg (the node clears the published path).
+        self.new_path = None
+
+    def reset(self, position) -> None:
+        """Tracking starts: the set point is at rest at ``position`` [m], no target yet."""
+        self.mode, self.target, self._seq = None, None, None
+        self.hold = np.asarray(position, dtype=float).copy()
+        self.shaper.reset(self.hold)
+        self.tracker.set_plan(None, 0.0)
+        self.tables = None
+
+    def set_point(self, est: StateEstimate, target: np.ndarray):
+        """(set point to report [m], reference position for the LTV MPC [m]) at this step."""
+        if self.target is None or not np.array_equal(target, self.target):
+            self._new_target(est, target)
+        if self.mode == HOLD:
+            self._poll(est)
+        if self.mode == HOLD:
+            return self.hold.copy(), self.hold
+        if self.mode == PLANNED:
+            plan = self.tables.plan
+            k = plan.index(est.stamp - self.t_start)
+            return plan.x[k, 0:3].copy(), self.target
+        sp = self.shaper.update(est.stamp, self.target)
+        return sp, sp
+
+    def _current(self, est: StateEstimate) -> np.ndarray:
+        """The set point now (before the new target)."""
+        if self.mode == PLANNED:
+            plan = self.tables.plan
+            return plan.x[plan.index(est.stamp - self.t_start), 0:3].copy()
+        if self.mode == SHAPED:
+            return self.shaper.update(est.stamp, self.target)
+        return self.hold.copy()
+
+    def _new_target(self, est: StateEstimate, target: np.ndarray) -> None:
+        now = self._current(est)
+        self.target = np.asarray(target, dtype=float).copy()
+        self.tracker.set_plan(None, 0.0)
+        self.tables = None
+        self.hold = now
+        self.shaper.reset(now)
+        if float(np.linalg.norm(self.target - now)) < self.params.min_distance_m:
+            self.mode = SHAPED
+            return
+        tr = self.tracker
+        out = self.client.request(est.xi[0:3].copy(), self.target, tr.vehicle, tr.params,
+                                  tr.model.A, tr.model.B)
+        self.mode = HOLD
+        if isinstance(out, int):
+            self._seq = out
+            self._log('info', f'leg to {np.round(self.target, 3).tolist()}: plan requested '
+                              f'(request {out}), holding the set point')
+        else:
+            self._fail(est, out.reason)
+
+    def _poll(self, est: StateEstimate) -> None:
+        r = self.client.poll()
+        if r is None or r.seq != self._seq:
+            return
+        self.wait_ms.append(r.wait_ms)
+        if not r.ok:
+            self._fail(est, r.reason)
+            return
+        if not r.tables.plan.optimal:
+            # The planner's own fallback (a failed or slow Ipopt solve) is a minimum-jerk path
+            # with quasi-static states, which the nonlinear model does not follow: tracked
+            # through its tables, the LTV MPC saturated (thrust at its minimum, the tilt at
+            # its bound, measured). The shaped set point flies that path with feedback.
+            self._fail(est, f'planner fell back ({r.tables.plan.status})')
+            return
+        goal = r.tables.plan.x[-1, 0:3]
+        if not np.allclose(goal, self.target, atol=1e-9, rtol=0.0):
+            self._fail(est, f'plan ends at {goal.tolist()}, not at the target')
+            return
+        self.take_ms.append(r.take_ms)
+        self.take_cpu_ms.append(r.take_cpu_ms)
+        self.tables, self.t_start = r.tables, float(est.stamp)
+        self.tracker.set_plan(r.tables, self.t_start)
+        self.mode = PLANNED
+        self.planned += 1
+        self.new_path = r.tables.plan
+        plan = r.tables.plan
+        self._log('info', f'leg to {np.round(self.target, 3).tolist()}: flying the plan '
+                          f'({plan.duration_s:.2f} s, {plan.status}, planned in '
+                          f'{plan.planner_time_ms:.0f} ms, condensed in '
+                          f'{r.tables.prepare_ms:.0f} ms, came after {r.wait_ms:.0f} ms, '
+                          f'taken in {r.take_ms:.2f} ms)')
+
+    def _fail(self, est: StateEstimate, reason: str) -> None:
+        self.failed += 1
+        self.last_failure = reason
+        self.mode = SHAPED
+        self._seq = None
+        self.new_path = False
+        # The shaped path starts at rest from the hold (reset there in _new_target).
+        self._log('warning', f'leg to {np.round(self.target, 3).tolist()}: no plan ({reason}): '
+                             f'flying the minimum-jerk shaped set point')

@@ -1,0 +1,196 @@
+"""Tier 1: the LTV MPC's legs in the supervisor (core/plan_legs.py), with a scripted client."""
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from slungload_ros.core.errors import SlungLoadError
+from slungload_ros.core.estimator import MEASURED, StateEstimate
+from slungload_ros.core.flight_supervisor import FlightLawSupervisor
+from slungload_ros.core.flight_laws import LAW_TRACK
+from slungload_ros.core.model import hover_state
+from slungload_ros.core.plan_legs import HOLD, PLANNED, SHAPED
+from slungload_ros.core.trajectory_planner import plan
+
+START = np.array([0.0, 0.0, 1.0])
+GOAL = np.array([0.6, 0.0, 1.0])
+
+
+class Client:
+    """Replies when the test says so; records the requests."""
+
+    def __init__(self):
+        self.requests, self.replies, self.refuse = [], [], None
+
+    def request(self, start, goal, vehicle, params, A, B):
+        if self.refuse:
+            return SimpleNamespace(seq=-1, ok=False, tables=None, reason=self.refuse)
+        self.requests.append((np.array(start), np.array(goal), vehicle, params))
+        return len(self.requests)
+
+    def poll(self):
+        return self.replies.pop(0) if self.replies else None
+
+
+def _reply(seq, tables=None, reason=''):
+    return SimpleNamespace(seq=seq, ok=tables is not None, tables=tables, reason=reason,
+                           take_ms=0.3, take_cpu_ms=0.3, wait_ms=900.0)
+
+
+@pytest.fixture(scope='module')
+def p():
+    from test_flight_supervisor import controller_params
+    return controller_params(**{'controller.type': 'ltv_mpc'})
+
+
+@pytest.fixture(scope='module')
+def tables(p):
+    sup = FlightLawSupervisor(p)
+    tr = sup.tracker
+    leg = plan(START, GOAL, tr.vehicle, tr.params.planner)
+    assert leg.optimal, leg.status
+    return tr.prepare(leg)
+
+
+def _est(stamp, xi=None, u_hat=None):
+    xi = hover_state(START) if xi is None else xi
+    return StateEstimate(stamp, np.asarray(xi, float), np.asarray(u_hat, float),
+                         np.zeros(3), np.zeros(14), mocap_age_s=0.0, health=MEASURED)
+
+
+def _step(sup, est):
+    sup.mission_heartbeat(est.stamp)
+    return sup.on_estimate(est, est.stamp)
+
+
+def _auto(p):
+    logs = []
+    sup = FlightLawSupervisor(p, lambda lv, t: logs.append((lv, t)))
+    client = Client()
+    sup.attach_planner(client)
+    sup.set_mission_state('Auto')
+    sup.set_mission_phase('waypoint 1/1')
+    sup.mission_heartbeat(0.0)
+    return sup, client, logs
+
+
+def test_a_leg_holds_until_its_plan_comes_then_flies_it(p, tables):
+    sup, client, logs = _auto(p)
+    u_eq = sup.vehicle.u_eq
+    sup.set_reference(GOAL)
+    out = _step(sup, _est(1.0, u_hat=u_eq))
+    # Requested from where the vehicle is; the set point holds there.
+    assert len(client.requests) == 1
+    np.testing.assert_allclose(client.requests[0][0], START)
+    np.testing.assert_allclose(client.requests[0][1], GOAL)
+    assert sup.legs.mode == HOLD and out.law == LAW_TRACK
+    np.testing.assert_allclose(out.set_point, START)
+    # Holding at hover: no tilt to speak of.
+    assert abs(out.command.theta_ref) < 1e-3
+    client.replies.append(_reply(1, tables))
+    out = _step(sup, _est(1.01, u_hat=u_eq))
+    assert sup.legs.mode == PLANNED and sup.tracker.tables is tables
+    assert sup.tracker.t_start == 1.01
+    np.testing.assert_allclose(out.command.u, tables.plan.u[0], atol=2e-3)
+    # Along the plan (the estimate on it): the planned inputs and the planned position.
+    k = 40
+    xi = tables.plan.x[k]
+    sup.tracker.reset(tables.plan.u[k - 1])
+    out = _step(sup, _est(1.01 + k * sup.ts, xi, tables.plan.u[k - 1]))
+    np.testing.assert_allclose(out.command.u, tables.plan.u[k], atol=5e-3)
+    np.testing.assert_allclose(out.set_point, tables.plan.x[k, 0:3])
+    assert out.command.theta_ref > 0.03  # not hover: the plan pitches toward +x
+    # Past its end: at the goal.
+    out = _step(sup, _est(1.01 + tables.plan.duration_s + 1.0, hover_state(GOAL), u_eq))
+    np.testing.assert_allclose(out.set_point, GOAL)
+    assert sup.legs.planned == 1 and sup.legs.take_ms == [0.3]
+    assert any('flying the plan' in t for _, t in logs)
+
+
+def test_a_failed_plan_shapes_the_leg_from_the_hold_and_says_why(p):
+    sup, client, logs = _auto(p)
+    u_eq = sup.vehicle.u_eq
+    sup.set_reference(GOAL)
+    _step(sup, _est(1.0, u_hat=u_eq))
+    client.replies.append(_reply(1, reason='plan worker died (exit code -9)'))
+    out = _step(sup, _est(1.5, u_hat=u_eq))
+    assert sup.legs.mode == SHAPED and sup.legs.failed == 1
+    assert sup.legs.last_failure == 'plan worker died (exit code -9)'
+    assert sup.legs.new_path is False
+    assert any(lv == 'warning' and 'exit code -9' in t for lv, t in logs)
+    # The minimum-jerk path starts at rest from the hold at the failure.
+    np.testing.assert_allclose(out.set_point, START, atol=1e-12)
+    T = sup.shaper.params.duration(0.6)
+    out = _step(sup, _est(1.5 + T / 2, u_hat=u_eq))
+    np.testing.assert_allclose(out.set_point, START + 0.5 * (GOAL - START), atol=1e-9)
+    out = _step(sup, _est(1.5 + T + 0.1, u_hat=u_eq))
+    np.testing.assert_allclose(out.set_point, GOAL)
+
+
+def test_the_planners_own_fallback_is_shaped_not_tracked(p, tables):
+    import dataclasses
+    sup, client, logs = _auto(p)
+    u_eq = sup.vehicle.u_eq
+    sup.set_reference(GOAL)
+    _step(sup, _est(1.0, u_hat=u_eq))
+    slow = dataclasses.replace(tables, plan=dataclasses.replace(
+        tables.plan, optimal=False, status='fallback:Maximum_WallTime_Exceeded'))
+    client.replies.append(_reply(1, slow))
+    _step(sup, _est(1.01, u_hat=u_eq))
+    assert sup.legs.mode == SHAPED and sup.tracker.tables is None
+    assert sup.legs.last_failure == 'planner fell back (fallback:Maximum_WallTime_Exceeded)'
+
+
+def test_a_refused_request_is_shaped_at_once(p):
+    sup, client, logs = _auto(p)
+    client.refuse = 'plan worker starting'
+    sup.set_reference(GOAL)
+    _step(sup, _est(1.0, u_hat=sup.vehicle.u_eq))
+    assert sup.legs.mode == SHAPED and sup.legs.last_failure == 'plan worker starting'
+
+
+def test_a_new_target_supersedes_the_pending_request_and_its_late_reply(p, tables):
+    sup, client, _ = _auto(p)
+    u_eq = sup.vehicle.u_eq
+    sup.set_reference(GOAL)
+    _step(sup, _est(1.0, u_hat=u_eq))
+    other = np.array([0.0, 0.6, 1.0])
+    sup.set_reference(other)
+    _step(sup, _est(1.01, u_hat=u_eq))
+    assert len(client.requests) == 2
+    client.replies.append(_reply(1, tables))
+    out = _step(sup, _est(1.02, u_hat=u_eq))
+    # The reply to the first request is not taken: still holding for the second.
+    assert sup.legs.mode == HOLD and sup.tracker.tables is None
+    np.testing.assert_allclose(out.set_point, START)
+
+
+def test_a_short_move_is_shaped_without_a_plan(p):
+    sup, client, _ = _auto(p)
+    sup.set_reference(START + np.array([0.01, 0.0, 0.0]))
+    _step(sup, _est(1.0, u_hat=sup.vehicle.u_eq))
+    assert client.requests == [] and sup.legs.mode == SHAPED
+
+
+def test_only_ltv_mpc_takes_a_planner(p):
+    sup = FlightLawSupervisor(dict(p, **{'controller.type': 'mpc_du'}))
+    with pytest.raises(SlungLoadError, match='ltv_mpc only'):
+        sup.attach_planner(Client())
+
+
+def test_ltv_mpc_takes_over_from_the_hover_law_bumplessly(p):
+    # The LTV MPC has no integral: it restarts from the last applied input, as MPC-du does
+    # (it used to meet LQI's integral hand-over and raise AttributeError).
+    sup, client, _ = _auto(p)
+    sup.set_mission_state('Hover')
+    sup.set_mission_phase('hovering')
+    sup.set_reference(START)
+    u_eq = sup.vehicle.u_eq
+    for i in range(5):
+        hover = _step(sup, _est(1.0 + 0.01 * i, u_hat=u_eq))
+    sup.set_mission_state('Auto')
+    sup.set_mission_phase('waypoint 1/1')
+    out = _step(sup, _est(1.06, u_hat=u_eq))
+    assert sup.mode == 'track' and out.law == LAW_TRACK
+    np.testing.assert_allclose(out.command.u, hover.command.u, atol=1e-3)
