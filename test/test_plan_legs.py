@@ -21,7 +21,10 @@ class Client:
     """Replies when the test says so; records the requests."""
 
     def __init__(self):
-        self.requests, self.replies, self.refuse = [], [], None
+        self.requests, self.replies, self.refuse, self.prepared = [], [], None, []
+
+    def prepare(self, vehicle, params):
+        self.prepared.append(vehicle)
 
     def request(self, start, goal, vehicle, params, A, B):
         if self.refuse:
@@ -194,3 +197,18 @@ def test_ltv_mpc_takes_over_from_the_hover_law_bumplessly(p):
     out = _step(sup, _est(1.06, u_hat=u_eq))
     assert sup.mode == 'track' and out.law == LAW_TRACK
     np.testing.assert_allclose(out.command.u, hover.command.u, atol=1e-3)
+
+
+def test_an_identified_load_has_the_planner_built_for_it_before_the_next_leg(p):
+    import dataclasses
+    from slungload_ros.core.factory import build_controller, build_model
+    sup, client, _ = _auto(p)
+    sup.set_mission_state('Hover')
+    sup.set_mission_phase('hovering')
+    sup.set_reference(START)
+    heavier = dataclasses.replace(sup.vehicle, m_l=sup.vehicle.m_l * 1.2)
+    tracker = build_controller(heavier, sup.cp, build_model(heavier, sup.cp))
+    sup.offer_model(heavier, tracker)
+    _step(sup, _est(1.0, u_hat=sup.vehicle.u_eq))
+    assert sup.tracker is tracker and sup.legs.tracker is tracker
+    assert client.prepared == [tracker.vehicle]

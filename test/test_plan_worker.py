@@ -151,3 +151,20 @@ def test_bad_settings_give_a_clear_error(params, vehicle):
     cp = ControllerParams.from_params(params, kind='ltv_mpc')
     with pytest.raises(ParameterError, match='timeout'):
         PlanWorker(vehicle, cp, 0.0, start=False)
+
+
+def test_a_new_vehicle_is_built_ahead_and_does_not_drop_a_request(worker, ltv):
+    heavier = dataclasses.replace(ltv.vehicle, m_l=ltv.vehicle.m_l * 1.2)
+    seq = _request(worker, ltv, START, GOAL)
+    worker.prepare(heavier, ltv.params)
+    r = _wait(worker)
+    assert r.ok and r.seq == seq, r.reason
+    # Built in the background: the next leg on the new vehicle is planned in the usual time.
+    time.sleep(4.0)
+    seq = worker.request(START, GOAL, heavier, ltv.params, ltv.model.A, ltv.model.B)
+    r = _wait(worker)
+    assert r.ok and r.seq == seq, r.reason
+    assert worker.notes == []
+    pp = ltv.params.planner
+    local = TrajectoryPlanner(heavier, pp.intervals).plan(START, GOAL, pp)
+    np.testing.assert_allclose(r.tables.plan.x, local.x, atol=1e-9, rtol=0.0)

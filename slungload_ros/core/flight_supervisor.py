@@ -169,7 +169,7 @@ class FlightLawSupervisor:
         df = vehicle.f_eq - self.vehicle.f_eq
         self.vehicle, self.tracker = vehicle, tracker
         if self.legs is not None:
-            self.legs.tracker = tracker
+            self.legs.set_tracker(tracker)
         self._laws(vehicle)
         self.hover.z_sp, self.hover._last = old.z_sp, old._last
         self.hover.alt.reset(old.alt.integral - df)

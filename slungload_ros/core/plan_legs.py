@@ -6,7 +6,8 @@ its own: planning and condensing in the controller's process stalled its loop) w
 calls that never block: ``request(start, goal, vehicle, params, A, B)`` returns a sequence
 number or a failed reply at once, and ``poll()`` returns a reply or None. A reply has ``seq``,
 ``ok``, ``tables`` (:class:`~.ltv_mpc.PlanTables`), ``reason``, and the cost figures
-``take_ms``, ``take_cpu_ms``, ``wait_ms``.
+``take_ms``, ``take_cpu_ms``, ``wait_ms``. A client may also have ``prepare(vehicle,
+params)``, called when the LTV MPC is rebuilt for an identified load.
 
 On a new target at least ``min_distance_m`` from the set point the set point holds where it
 is and a plan is requested from where the vehicle is (at rest there: the planner plans from
@@ -93,6 +94,14 @@ class PlanLegs:
         #: A plan taken since the node last published one (the node clears it), or
         #: False for a failed leg (the node clears the published path).
         self.new_path = None
+
+    def set_tracker(self, tracker) -> None:
+        """A rebuilt LTV MPC (an identified load): the client builds its planner for the new
+        vehicle now, if it can, rather than within the next leg's timeout."""
+        self.tracker = tracker
+        prepare = getattr(self.client, 'prepare', None)
+        if prepare is not None:
+            prepare(tracker.vehicle, tracker.params)
 
     def reset(self, position) -> None:
         """Tracking starts: the set point is at rest at ``position`` [m], no target yet."""

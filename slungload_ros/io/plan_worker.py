@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import mmap
 import multiprocessing
 import os
+import signal
 import tempfile
 import threading
 import time
@@ -124,11 +125,13 @@ def _unlink(path: str) -> None:
 
 
 class _Latest:
-    """The newest request waiting, filled by the worker's reader thread."""
+    """The newest request waiting, and the newest vehicle to build for, filled by the
+    worker's reader thread."""
 
     def __init__(self, conn):
         self.cv = threading.Condition()
         self.request = None
+        self.vehicle = None
         self.closed = False
         self._conn = conn
         threading.Thread(target=self._read, name='plan-requests', daemon=True).start()
@@ -142,6 +145,8 @@ class _Latest:
             with self.cv:
                 if msg is None or msg[0] == 'stop':
                     self.closed = True
+                elif msg[0] == 'vehicle':
+                    self.vehicle = msg
                 else:
                     self.request = msg
                 self.cv.notify()
@@ -154,17 +159,24 @@ class _Latest:
 
     def take(self):
         with self.cv:
-            while self.request is None and not self.closed:
+            while self.request is None and self.vehicle is None and not self.closed:
                 self.cv.wait()
             if self.closed:
                 return None
-            req, self.request = self.request, None
+            if self.request is None:
+                req, self.vehicle = self.vehicle, None
+            else:
+                # A request carries its own vehicle, sent after any vehicle waiting.
+                req, self.request, self.vehicle = self.request, None, None
             return req
 
 
 def _serve(conn, vehicle: VehicleParams, params: ControllerParams, prefix: str,
            nice: int) -> None:
     """The worker process: build the planner once, then plan and condense each request."""
+    # A Ctrl-C or a graph stop signals the whole process group: the controller stops the
+    # worker itself (and its end closes the pipe, which ends the worker too).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     if hasattr(os, 'sched_setscheduler'):
         # A child inherits the controller's SCHED_FIFO (the graph's nodes run real time):
         # at its priority the worker's second of work would hold a core against the 100 Hz
@@ -198,6 +210,12 @@ def _serve(conn, vehicle: VehicleParams, params: ControllerParams, prefix: str,
         req = latest.take()
         if req is None:
             return
+        if req[0] == 'vehicle':
+            try:
+                planner_for(req[2], req[3].planner)
+            except Exception as exc:  # noqa: BLE001 - the next request reports it again.
+                conn.send(('note', -1, f'planner build for a new vehicle: {exc}'))
+            continue
         _, seq, start, goal, veh, cp, hover_A, hover_B = req
         t1 = time.perf_counter()
         try:
@@ -268,6 +286,8 @@ class PlanWorker:
         self._pending: Optional[int] = None
         self._sent_at = 0.0
         self._abandoned = set()
+        #: What the worker reported outside any request (a failed build for a new vehicle).
+        self.notes = []
         if start:
             self.start()
 
@@ -369,6 +389,22 @@ class PlanWorker:
         self._sent_at = time.monotonic()
         return seq
 
+    def prepare(self, vehicle: VehicleParams, params: ControllerParams) -> None:
+        """Build the planner for a new vehicle (an identified load) now, not at the next leg:
+        the build takes seconds, which a leg's timeout would count. A request supersedes it
+        (and builds the same). Never blocks."""
+        self._check_alive()
+        if self.state == 'starting':
+            self.vehicle, self.params = vehicle, params
+            return
+        if self.state != 'ready':
+            return
+        try:
+            self._conn.send(('vehicle', -1, vehicle, params))
+        except (OSError, ValueError) as exc:
+            self._died(f'request failed: {exc}')
+        self.vehicle, self.params = vehicle, params
+
     def _check_alive(self) -> None:
         if self._proc is not None and self.state in ('starting', 'ready') \
                 and not self._proc.is_alive():
@@ -399,6 +435,9 @@ class PlanWorker:
             if kind == 'failed':
                 self._died(body)
                 break
+            if kind == 'note':
+                self.notes.append(body)
+                continue
             current = seq == self._pending
             if kind == 'plan' and not current:
                 _unlink(body[0])
