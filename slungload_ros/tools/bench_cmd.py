@@ -87,26 +87,26 @@ def record_qps(p, kind, horizon, seconds, progress=None):
     return qp.H, qp.C, qp.record
 
 
-def _proxsuite(H, C, seq, solver):
-    qp = CondensedQP(H, C, np.full(C.shape[0], -_BIG), np.full(C.shape[0], _BIG), solver)
+def _replay(qp, seq):
+    # The recorded (g, l, u, guess) sequence through one of the project's QP classes.
     times, xs = [], []
     for g, l, u, xg in seq:
         x, ok, _, ms, _ = qp.solve(g, l, u, xg)
         times.append(ms)
         xs.append(x)
     return times, xs
+
+
+def _proxsuite(H, C, seq, solver):
+    return _replay(CondensedQP(H, C, np.full(C.shape[0], -_BIG), np.full(C.shape[0], _BIG),
+                               solver), seq)
 
 
 def _active_set(H, C, seq, solver):
     if box_rows(C) is None:
         raise _NotApplicable('bounds only; this QP has general rows (du_max)')
-    qp = BoxQP(H, C, np.full(C.shape[0], -_BIG), np.full(C.shape[0], _BIG), solver)
-    times, xs = [], []
-    for g, l, u, xg in seq:
-        x, ok, _, ms, _ = qp.solve(g, l, u, xg)
-        times.append(ms)
-        xs.append(x)
-    return times, xs
+    return _replay(BoxQP(H, C, np.full(C.shape[0], -_BIG), np.full(C.shape[0], _BIG), solver),
+                   seq)
 
 
 class _NotApplicable(Exception):
