@@ -201,7 +201,10 @@ def _check_bounds(p: dict) -> None:
 
 def main(args=None) -> None:
     """Entry point of ``ros2 run slungload_ros drone_bridge``."""
-    run_node('drone_bridge', DroneBridge, lambda: GraphExecutor(num_threads=4), args)
+    # arm / kill / land services wait for the vehicle's ACK in a pool thread while the
+    # setpoint subscription keeps streaming: the single-threaded EventsExecutor is refused.
+    run_node('drone_bridge', DroneBridge, lambda: GraphExecutor(num_threads=4), args,
+             parallel=True)
 
 
 if __name__ == '__main__':

@@ -12,6 +12,11 @@ callback, so a queued callback is never yielded twice. Callback groups keep thei
 a slow callback in one group still runs in parallel with the others. Callbacks of an
 :class:`InlineCallbackGroup` (short, never blocking) run in the spinning thread itself,
 without the two thread hand-offs of the pool.
+
+:class:`BoundedEventsExecutor` (``scheduling.executor: events``) spins a node with rclpy's
+C++ ``EventsExecutor`` instead, which does not rebuild a wait set in Python at each wake-up.
+It is single threaded and ignores callback groups, so :func:`events_refusal` keeps it from
+the nodes whose design it would break.
 """
 
 import sys
@@ -31,9 +36,11 @@ from ..io.dds_transport import apply_graph_dds_environment
 from ..io.scheduling import SchedulingRequest, SchedulingResult, apply_scheduling
 from ..params.schema import load_schema
 from .params import descriptor, set_command_line
+from .polled import PolledGroup
 
-__all__ = ['GraphExecutor', 'InlineCallbackGroup', 'run_node', 'tune_interpreter',
-           'configure_scheduling', 'publish_unless_shut_down']
+__all__ = ['GraphExecutor', 'InlineCallbackGroup', 'BoundedEventsExecutor', 'run_node',
+           'tune_interpreter', 'configure_scheduling', 'publish_unless_shut_down',
+           'EXECUTORS', 'executor_choice', 'events_refusal']
 
 #: GIL switch interval of the graph's processes [s] (CPython's default is 5 ms).
 SWITCH_INTERVAL_S = 0.0005
@@ -59,8 +66,8 @@ def configure_scheduling(node, section: str) -> SchedulingResult:
     still works, but the log says why its timing is worse.
 
     Raises:
-        ParameterError: A value is invalid (unknown policy, priority outside 1..99 for a
-            real-time policy or not 0 for other, niceness outside -20..19).
+        ParameterError: A value is invalid (unknown policy or executor, priority outside
+            1..99 for a real-time policy or not 0 for other, niceness outside -20..19).
     """
     schema = load_schema()
     keys = [k for k in schema.node(section).keys if k.startswith('scheduling.')]
@@ -79,6 +86,128 @@ def configure_scheduling(node, section: str) -> SchedulingResult:
     else:
         node.get_logger().warning(result.summary())
     return result
+
+
+#: Values of ``scheduling.executor``: the node's own executor, or rclpy's EventsExecutor.
+EXECUTORS = ('default', 'events')
+
+#: Longest wait of one ``spin_once`` of :class:`BoundedEventsExecutor` [s]. Events end a wait
+#: at once; the bound only sets how soon a stop without a wake-up is seen.
+EVENTS_SLICE_S = 0.25
+
+
+class BoundedEventsExecutor:
+    """rclpy's C++ ``EventsExecutor`` (``rclpy.experimental``), never asked to wait unbounded.
+
+    In the Jazzy wheels (rclpy 7.1.5 / 7.1.6 here) ``EventsExecutor.spin()`` and
+    ``spin_once()`` without a timeout never dispatch anything and keep a core at 100 %
+    (measured: a 100 Hz timer fired 0 times in 1 s, the spinning thread loops in
+    ``pthread_cond_timedwait`` / ``clock_gettime``); with a timeout the same executor runs the
+    timer 100 times a second at 2 % of a core. So every wait here has a bound,
+    :data:`EVENTS_SLICE_S` unless the caller gives a shorter one; ``rclpy.spin(node, this)``
+    (a ``spin_once()`` loop while the context is ok) therefore works as with rclpy's own
+    executors.
+
+    The C++ executor is single threaded and ignores callback groups: a
+    :class:`~slungload_ros.nodes.polled.PolledGroup` subscription would be dispatched like
+    any other, and a blocking callback would hold up every other one. :func:`run_node` uses it
+    only for nodes that :func:`events_refusal` passes.
+
+    Args:
+        context: rclpy context (default: the global one).
+    """
+
+    def __init__(self, *, context=None):
+        from rclpy.experimental import EventsExecutor
+        self._context = rclpy.get_default_context() if context is None else context
+        self._executor = EventsExecutor(context=self._context)
+        self._stopped = False
+
+    @property
+    def context(self):
+        """The rclpy context the executor serves."""
+        return self._context
+
+    def add_node(self, node) -> bool:
+        """Add a node whose entities the executor waits on."""
+        return self._executor.add_node(node)
+
+    def remove_node(self, node) -> None:
+        """Remove a node (no callback of it runs afterwards)."""
+        self._executor.remove_node(node)
+
+    def get_nodes(self):
+        """The nodes added."""
+        return self._executor.get_nodes()
+
+    def wake(self) -> None:
+        """End the current wait (e.g. to see a stop)."""
+        self._executor.wake()
+
+    def spin_once(self, timeout_sec: Optional[float] = None) -> None:
+        """Run the ready callbacks, waiting for one at most ``timeout_sec`` [s].
+
+        Args:
+            timeout_sec: Longest wait; None or negative (rclpy's "forever") and anything
+                longer than :data:`EVENTS_SLICE_S` wait that long and then return.
+        """
+        if self._stopped:
+            return
+        slice_s = EVENTS_SLICE_S
+        if timeout_sec is not None and 0.0 <= timeout_sec < slice_s:
+            slice_s = timeout_sec
+        self._executor.spin_once(timeout_sec=slice_s)
+
+    def spin(self) -> None:
+        """Spin until the context is shut down or :meth:`shutdown` is called."""
+        while self._context.ok() and not self._stopped:
+            self._executor.spin_once(timeout_sec=EVENTS_SLICE_S)
+
+    def shutdown(self, timeout_sec: Optional[float] = None) -> bool:
+        """Stop running callbacks; True if the executor stopped in time.
+
+        Args:
+            timeout_sec: How long to wait [s]; None or negative: until it has stopped.
+        """
+        self._stopped = True
+        timeout = None if timeout_sec is None or timeout_sec < 0 else float(timeout_sec)
+        return bool(self._executor.shutdown(timeout_sec=timeout))
+
+
+def executor_choice(node) -> str:
+    """The node's ``scheduling.executor`` ('default' before :func:`configure_scheduling`).
+
+    Raises:
+        ParameterError: The value is not one of :data:`EXECUTORS`.
+    """
+    if not node.has_parameter('scheduling.executor'):
+        return 'default'
+    value = node.get_parameter('scheduling.executor').value
+    if value not in EXECUTORS:
+        raise ParameterError(f'scheduling.executor: {value!r} is not one of '
+                             f'{", ".join(EXECUTORS)}')
+    return str(value)
+
+
+def events_refusal(node, parallel: bool = False) -> Optional[str]:
+    """Why the node cannot be spun by :class:`BoundedEventsExecutor`, or None if it can.
+
+    Args:
+        node: The built node.
+        parallel: The node's design needs callbacks of different groups to run in parallel
+            (a blocking service beside a latency-critical subscription).
+    """
+    if parallel:
+        return ('its callback groups must run in parallel (a blocking callback would delay '
+                'the others), and the EventsExecutor is single threaded')
+    polled = [s.topic_name for s in node.subscriptions
+              if isinstance(s.callback_group, PolledGroup)]
+    if polled:
+        return (f'it polls {", ".join(polled)} (PolledGroup), and the EventsExecutor '
+                'ignores callback groups: it would run those callbacks itself')
+    if list(node.guards):
+        return 'it has guard conditions, which the EventsExecutor does not support'
+    return None
 
 
 class InlineCallbackGroup(MutuallyExclusiveCallbackGroup):
@@ -201,19 +330,22 @@ def publish_unless_shut_down(node: 'rclpy.node.Node', publisher, msg) -> bool:
 
 
 def run_node(name: str, make_node: Callable[[], 'rclpy.node.Node'],
-             make_executor: Callable[[], Executor], args: Optional[List[str]] = None) -> None:
+             make_executor: Callable[[], Executor], args: Optional[List[str]] = None,
+             parallel: bool = False) -> None:
     """The Jazzy-safe main of a node process (``ros2 run slungload_ros <name>``).
 
     ``rclpy.init``, then spin in ``try``; Ctrl-C and an external shutdown end it quietly; a
     :class:`SlungLoadError` while building or running the node (a bad parameter, a port in
-    use) is one line on stderr and exit status 1; ``finally`` the node is destroyed and
-    ``rclpy.try_shutdown`` called.
+    use, ``scheduling.executor: events`` for a node that refuses it) is one line on stderr
+    and exit status 1; ``finally`` the node is destroyed and ``rclpy.try_shutdown`` called.
 
     Args:
         name: Node name for the error line.
         make_node: Builds the node (after ``rclpy.init``).
-        make_executor: Builds the executor that spins it.
+        make_executor: Builds the node's own executor (``scheduling.executor: default``).
         args: Command-line arguments for ``rclpy.init`` (None: ``sys.argv``).
+        parallel: The node needs callback groups that run in parallel, so it refuses the
+            single-threaded EventsExecutor (see :func:`events_refusal`).
     """
     tune_interpreter()
     set_command_line(args)
@@ -226,7 +358,14 @@ def run_node(name: str, make_node: Callable[[], 'rclpy.node.Node'],
     try:
         node = make_node()
         configure_scheduling(node, name)
-        executor = make_executor()
+        if executor_choice(node) == 'events':
+            why = events_refusal(node, parallel)
+            if why is not None:
+                raise ParameterError(f'scheduling.executor: events is refused: {why}')
+            executor = BoundedEventsExecutor()
+            node.get_logger().info('spinning with the EventsExecutor (scheduling.executor)')
+        else:
+            executor = make_executor()
         rclpy.spin(node, executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -317,7 +317,10 @@ class MissionNode(SchemaNode):
 
 def main(args=None) -> None:
     """Entry point of ``ros2 run slungload_ros mission``."""
-    run_node('mission', MissionNode, lambda: GraphExecutor(num_threads=4), args)
+    # Its services wait on the drone bridge's (up to mission.drone_timeout_s) while the
+    # supervisor's timers go on: the single-threaded EventsExecutor is refused.
+    run_node('mission', MissionNode, lambda: GraphExecutor(num_threads=4), args,
+             parallel=True)
 
 
 if __name__ == '__main__':

@@ -190,6 +190,9 @@ def _pose_msg(stamp, position, quat) -> PoseStamped:
 
 def main(args=None) -> None:
     """Entry point of ``ros2 run slungload_ros mocap_bridge``."""
+    # Single threaded: the NatNet frames are published from the client's thread, the
+    # executor serves the diagnostics timer, the relay and the parameter services, so the
+    # single-threaded C++ EventsExecutor (scheduling.executor: events) can spin it.
     run_node('mocap_bridge', MocapBridge, SingleThreadedExecutor, args)
 
 

@@ -23,3 +23,12 @@ scheduling:
       read_only: true
       validation:
         bounds<>: [-20, 19]
+    executor:
+      type: string
+      default_value: default
+      description: 'Executor that spins the node: default (the node''s own rclpy executor, Python) or
+        events (rclpy''s C++ EventsExecutor, single threaded, far less CPU per wake-up; a node that
+        needs parallel callback groups, polls subscriptions or has guard conditions refuses it)'
+      read_only: true
+      validation:
+        one_of<>: [[default, events]]
