@@ -20,7 +20,7 @@ estimator:
     scheduling: {policy: fifo, priority: 50, nice: 0}
 controller:
   ros__parameters:
-    scheduling: {policy: fifo, priority: 50, nice: 0}
+    scheduling: {policy: fifo, priority: 50, nice: 0, executor: events}
 drone_bridge:
   ros__parameters:
     scheduling: {policy: fifo, priority: 50, nice: 0}

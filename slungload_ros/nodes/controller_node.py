@@ -268,9 +268,10 @@ def main(args=None) -> None:
     """Entry point of ``ros2 run slungload_ros controller``."""
     # Every callback here is short (an MPC solve is well under a millisecond), so one thread
     # serves them with the least hand-off latency; the groups keep their meaning if a
-    # multi-threaded executor is used instead. With scheduling.executor: events the C++
-    # EventsExecutor spins it: the Python executor's wait-set rebuild at each wake-up was
-    # 40 % of this process's samples.
+    # multi-threaded executor is used instead. By default (scheduling.executor: events in
+    # params/schema/nodes.yaml) the C++ EventsExecutor spins it: the Python executor's
+    # wait-set rebuild at each wake-up was 40 % of this process's samples, and bench graph
+    # measured the process at about half the CPU with it.
     run_node('controller', ControllerNode, SingleThreadedExecutor, args)
 
 

@@ -17,7 +17,7 @@ controller:
          diagnostics.rejected_, diagnostics.solver_, diagnostics.fallback_, scheduling.]
   dynamic: [diagnostics.rate_, diagnostics.rejected_, diagnostics.solver_,
             diagnostics.fallback_]
-  defaults: {scheduling.policy: fifo, scheduling.priority: 50}
+  defaults: {scheduling.policy: fifo, scheduling.priority: 50, scheduling.executor: events}
 mission:
   keys: [vehicle.cable_length_m, rates., frames.world, frames.base, freshness.,
          flight.landing_rate_mps, flight.ground_z_m, landing.touchdown_, landing.stall_error_m,
