@@ -1,5 +1,7 @@
-"""GraphExecutor in-process (tier 2): inline callbacks run in the spinning thread, and keep
-running while a blocking callback of another group holds a pool thread."""
+"""Executors in-process (tier 2): GraphExecutor's inline callbacks run in the spinning thread,
+and keep running while a blocking callback of another group holds a pool thread;
+BoundedEventsExecutor serves timers, subscriptions and services without ever waiting
+unbounded, and the nodes it would break refuse it."""
 
 import threading
 import time
@@ -168,7 +170,8 @@ def test_invalid_scheduling_values_are_a_parameter_error(ros):
     from slungload_ros.nodes.executors import configure_scheduling
     for values, words in (({'policy': 'fast'}, 'expected one of'),
                           ({'policy': 'fifo', 'priority': 0}, '1..99'),
-                          ({'nice': 40}, 'scheduling.nice')):
+                          ({'nice': 40}, 'scheduling.nice'),
+                          ({'executor': 'fast'}, 'expected one of default, events')):
         node = Node('probe_sched3', context=ros, parameter_overrides=[
             Parameter(f'scheduling.{k}', value=v) for k, v in values.items()])
         try:
@@ -176,4 +179,98 @@ def test_invalid_scheduling_values_are_a_parameter_error(ros):
                 configure_scheduling(node, 'teleop')
             assert 'scheduling.' in str(err.value) and words in str(err.value), err.value
         finally:
+            node.destroy_node()
+
+
+def test_bounded_events_executor_serves_timers_subscriptions_and_services(ros):
+    import rclpy
+    from std_msgs.msg import Int32
+    from std_srvs.srv import Trigger
+    from slungload_ros.nodes.executors import BoundedEventsExecutor
+    from slungload_ros.nodes.qos import EVENTS
+    node = rclpy.create_node('events_probe', namespace='/exec', context=ros)
+    executor = BoundedEventsExecutor(context=ros)
+    executor.add_node(node)
+    ticks, got, threads = [], [], set()
+
+    def on_call(_req, res):
+        res.success, res.message = True, 'served'
+        return res
+    node.create_timer(0.01, lambda: ticks.append(time.monotonic()))
+    node.create_subscription(Int32, 'events_value',
+                             lambda m: (got.append(m.data), threads.add(threading.get_ident())),
+                             EVENTS)
+    node.create_service(Trigger, 'events_slow', on_call)
+    pub = node.create_publisher(Int32, 'events_value', EVENTS)
+    client = node.create_client(Trigger, 'events_slow')
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    try:
+        assert client.wait_for_service(timeout_sec=5.0)
+        n0 = len(ticks)
+        time.sleep(1.0)
+        assert len(ticks) - n0 >= 70         # a 100 Hz timer, on a busy 2-core machine
+        for k in range(50):
+            pub.publish(Int32(data=k))
+            time.sleep(0.002)
+        future = client.call_async(Trigger.Request())
+        deadline = time.monotonic() + 5.0
+        while (len(got) < 50 or not future.done()) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert got == list(range(50))        # reliable, in order, none lost
+        assert threads == {spinner.ident}
+        assert future.done() and future.result().message == 'served'
+    finally:
+        t0 = time.monotonic()
+        assert executor.shutdown(timeout_sec=2.0) is True
+        spinner.join(timeout=5.0)
+        node.destroy_node()
+    assert not spinner.is_alive() and time.monotonic() - t0 < 2.0
+
+
+def test_bounded_events_executor_never_waits_unbounded_nor_busy(ros):
+    import rclpy
+    from slungload_ros.nodes.executors import EVENTS_SLICE_S, BoundedEventsExecutor
+    node = rclpy.create_node('events_idle_probe', namespace='/exec', context=ros)
+    executor = BoundedEventsExecutor(context=ros)
+    executor.add_node(node)
+    try:
+        # rclpy's "forever" (None): unbounded, the wheel's executor keeps a core busy and
+        # never returns; here it returns after a slice, having slept.
+        for timeout in (None, -1.0, 10.0):
+            w0, c0 = time.monotonic(), time.process_time()
+            executor.spin_once(timeout_sec=timeout)
+            wall, cpu = time.monotonic() - w0, time.process_time() - c0
+            assert wall < EVENTS_SLICE_S + 0.5, (timeout, wall)
+            assert cpu < 0.5 * max(wall, 0.01), (timeout, wall, cpu)
+        w0 = time.monotonic()
+        executor.spin_once(timeout_sec=0.01)
+        assert time.monotonic() - w0 < 0.2
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+
+
+def test_events_are_refused_by_polled_subscriptions_guard_conditions_and_parallel_nodes(ros):
+    import rclpy
+    from std_msgs.msg import Int32
+    from slungload_ros.nodes.executors import events_refusal
+    from slungload_ros.nodes.polled import POLLED, PolledGroup
+    from slungload_ros.nodes.qos import STREAM
+    plain = rclpy.create_node('refusal_plain', namespace='/exec', context=ros)
+    polled = rclpy.create_node('refusal_polled', namespace='/exec', context=ros)
+    guarded = rclpy.create_node('refusal_guard', namespace='/exec', context=ros)
+    try:
+        plain.create_subscription(Int32, 'streamed', lambda m: None, STREAM)
+        plain.create_timer(0.1, lambda: None)
+        assert events_refusal(plain) is None
+        assert 'parallel' in events_refusal(plain, parallel=True)
+        polled.create_subscription(Int32, 'sampled', lambda m: None, POLLED,
+                                   callback_group=PolledGroup())
+        why = events_refusal(polled)
+        assert '/exec/sampled' in why and 'PolledGroup' in why
+        guarded.create_guard_condition(lambda: None)
+        assert 'guard conditions' in events_refusal(guarded)
+    finally:
+        for node in (plain, polled, guarded):
             node.destroy_node()
