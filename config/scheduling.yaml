@@ -5,8 +5,7 @@
 #   nice: -20..19, for other (a positive value yields the cores to the others)
 #   executor: default (the node's own rclpy executor) | events (rclpy's C++ EventsExecutor:
 #     single threaded, less CPU per wake-up; refused by the drone bridge and the mission,
-#     whose blocking services need parallel callback groups, and by the estimator, whose
-#     polled subscriptions it would dispatch)
+#     whose blocking services need parallel callback groups)
 # The mocap -> estimator -> controller -> drone chain runs SCHED_FIFO so that a mocap frame is
 # processed as soon as it arrives, whatever else the ground station runs. That needs
 # CAP_SYS_NICE: root, `sudo setcap cap_sys_nice+ep` on the interpreter, or an rtprio limit

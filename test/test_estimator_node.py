@@ -24,7 +24,7 @@ class Rig:
 
     count = 0
 
-    def __init__(self, ctx, *extra_args):
+    def __init__(self, ctx, *extra_args, events=False, prepare=None):
         Rig.count += 1
         self.ns = f'/vehicle{Rig.count}'
         from geometry_msgs.msg import PoseStamped
@@ -33,12 +33,15 @@ class Rig:
         from sensor_msgs.msg import Imu, JointState
         from diagnostic_msgs.msg import DiagnosticArray
         from slungload_ros.nodes.estimator_node import EstimatorNode
-        from slungload_ros.nodes.executors import GraphExecutor
+        from slungload_ros.nodes.executors import BoundedEventsExecutor, GraphExecutor
         from slungload_ros.nodes.qos import EVENTS, STREAM
         self.node = EstimatorNode(context=ctx, namespace=self.ns,
                                   cli_args=params_args(*extra_args))
+        if prepare is not None:
+            prepare(self.node)
         self.probe = Node('probe', context=ctx, namespace=self.ns)
-        self.ex = GraphExecutor(num_threads=2, context=ctx)
+        self.ex = (BoundedEventsExecutor(context=ctx) if events
+                   else GraphExecutor(num_threads=2, context=ctx))
         self.ex.add_node(self.node)
         self.ex.add_node(self.probe)
         pr = self.probe
@@ -420,3 +423,27 @@ def test_a_pose_the_filter_cannot_explain_is_gated_and_counted(rig):
     assert max(abs(v - 1.0) for v in z) < 0.01
     assert rig.node.kf.stats.rejected_gate == 1
     assert rig.spin_until(lambda: rig.diag_values('filter')[1].get('rejected_gate') == '1', 2.5)
+
+
+def test_the_events_executor_steps_the_filter_and_leaves_polled_inputs_to_the_poller(ros):
+    """scheduling.executor events: the C++ executor ignores callback groups, so the polled
+    subscriptions must be hidden from it (PollingNode), or it would run their callbacks."""
+    dispatched = []
+
+    def spy(node):
+        # What an executor that dispatched the polled subscriptions would call.
+        node._att_sub.callback = dispatched.append
+        node._cmd_sub.callback = dispatched.append
+    r = Rig(ros, '-p', 'controller.type:=mpc_du', events=True, prepare=spy)
+    try:
+        quad = np.array([0.3, -0.2, 1.0])
+        before = r.node.received['attitude'], r.node.received['command']
+        r.stream(1.2, quad, quad + np.array([0.1, 0.05, -1.1]), u=(4.0, 0.0, 0.0))
+        assert r.spin_until(lambda: len(r.states) > 60, 1.0)
+        np.testing.assert_allclose(np.array(r.states[-1].position)[0:3], quad, atol=0.02)
+        assert dispatched == []
+        # 100 Hz attitude and commands for 1.2 s, taken by the filter steps / clock thread.
+        assert r.node.received['attitude'] - before[0] >= 80
+        assert r.node.received['command'] - before[1] >= 80
+    finally:
+        r.close()

@@ -1,6 +1,7 @@
 """scheduling.executor in node processes (tier 2): the controller really spins the
-EventsExecutor and serves its inputs and timers with it, stops cleanly on SIGINT and SIGTERM;
-a bad value, or events for a node that refuses it, is one line on stderr and exit status 1.
+EventsExecutor and serves its inputs and timers with it, stops cleanly on SIGINT and SIGTERM,
+the estimator takes it when asked; a bad value, or events for a node that refuses it (the
+mission), is one line on stderr and exit status 1.
 
 Each node runs in a child process (run_node owns rclpy.init and the signal handlers) on a
 domain of its own; the probe is this process's context on the same domain.
@@ -124,10 +125,20 @@ def test_the_controller_default_is_the_events_executor_and_default_is_honoured()
     assert proc.returncode == 0 and 'EventsExecutor' not in err, err[-2000:]
 
 
+def test_the_estimator_spins_the_events_executor_when_asked():
+    # Its polled subscriptions are hidden from the executor (PollingNode), so it may.
+    proc = _node('estimator_node', 'scheduling.executor:=events',
+                 files=('vehicle.yaml', 'estimator.yaml', 'controller.yaml'))
+    try:
+        assert proc.stdout.readline().strip() == 'spin: BoundedEventsExecutor EventsExecutor'
+    finally:
+        out, err = _stop(proc, signal.SIGTERM)
+    assert proc.returncode == 0 and 'Traceback' not in err, err[-2000:]
+
+
 @pytest.mark.parametrize('module, value, words', [
     ('controller_node', 'fast', "scheduling.executor: expected one of default, events, "
                                 "got 'fast'"),
-    ('estimator_node', 'events', 'scheduling.executor: events is refused: it polls '),
     ('mission_node', 'events', 'scheduling.executor: events is refused: its callback groups '
                                'must run in parallel'),
 ])

@@ -48,14 +48,14 @@ from .executors import run_node
 from .graph_diagnostics import (ERROR, OK, WARN, above_level, make_array, make_status,
                                 rate_level, ratio_level, worst)
 from .params import SchemaNode
-from .polled import POLLED, PolledGroup, receive_time_s, take_queued
+from .polled import POLLED, PolledGroup, PollingNode, receive_time_s, take_queued
 from .qos import EVENTS, STREAM
 from .state_codec import parse_command
 
 __all__ = ['EstimatorNode', 'STATE_FIELDS', 'COMMAND_NAMES', 'main']
 
 
-class EstimatorNode(SchemaNode):
+class EstimatorNode(PollingNode, SchemaNode):
     """Dual-rate KF node. Keyword arguments go to :class:`rclpy.node.Node`."""
 
     def __init__(self, **kwargs):

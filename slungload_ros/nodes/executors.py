@@ -151,17 +151,27 @@ class BoundedEventsExecutor:
             timeout_sec: Longest wait; None or negative (rclpy's "forever") and anything
                 longer than :data:`EVENTS_SLICE_S` wait that long and then return.
         """
-        if self._stopped:
-            return
         slice_s = EVENTS_SLICE_S
         if timeout_sec is not None and 0.0 <= timeout_sec < slice_s:
             slice_s = timeout_sec
-        self._executor.spin_once(timeout_sec=slice_s)
+        self._spin_slice(slice_s)
 
     def spin(self) -> None:
         """Spin until the context is shut down or :meth:`shutdown` is called."""
         while self._context.ok() and not self._stopped:
-            self._executor.spin_once(timeout_sec=EVENTS_SLICE_S)
+            self._spin_slice(EVENTS_SLICE_S)
+
+    def _spin_slice(self, slice_s: float) -> None:
+        if self._stopped or not self._context.ok():
+            return
+        try:
+            self._executor.spin_once(timeout_sec=slice_s)
+        except Exception:  # noqa: BLE001 - rclpy raises RCLError (private type)
+            # A signal shuts the context down from its handler, which can come between the
+            # check above and the wait: the executor then cannot build its wait set
+            # ("the given context is not valid"). That is the end of the spin, not an error.
+            if self._context.ok():
+                raise
 
     def shutdown(self, timeout_sec: Optional[float] = None) -> bool:
         """Stop running callbacks; True if the executor stopped in time.

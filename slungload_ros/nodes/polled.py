@@ -17,7 +17,8 @@ from rclpy.exceptions import InvalidHandle
 
 from .qos import profile
 
-__all__ = ['POLLED', 'POLLED_DEEP', 'PolledGroup', 'take_queued', 'receive_time_s']
+__all__ = ['POLLED', 'POLLED_DEEP', 'PolledGroup', 'PollingNode', 'take_queued',
+           'receive_time_s']
 
 #: A stream read by polling: best effort like STREAM (nodes/qos.py), with room for the samples
 #: of a few polling periods (100 = 0.2 s of 500 Hz telemetry).
@@ -43,6 +44,23 @@ class PolledGroup(CallbackGroup):
 
     def ending_execution(self, entity) -> None:
         pass
+
+
+class PollingNode:
+    """Mixin (before :class:`rclpy.node.Node`) that keeps polled subscriptions from executors.
+
+    rclpy's Python executors skip a :class:`PolledGroup` (``can_execute`` is False), but the
+    C++ EventsExecutor ignores callback groups and would dispatch every subscription that
+    :attr:`subscriptions` lists, 500 Hz telemetry included, in its own thread beside the
+    node's poller. Listing only the others there gives both kinds of executor the same view;
+    the node still owns and destroys all of them.
+    """
+
+    @property
+    def subscriptions(self):
+        """The node's subscriptions that an executor waits on (not the polled ones)."""
+        return (s for s in super().subscriptions
+                if not isinstance(s.callback_group, PolledGroup))
 
 
 def take_queued(subscription, limit: int = 1000) -> List[Tuple[Any, dict]]:
