@@ -274,3 +274,29 @@ def test_events_are_refused_by_polled_subscriptions_guard_conditions_and_paralle
     finally:
         for node in (plain, polled, guarded):
             node.destroy_node()
+
+
+def test_bounded_events_executor_shutdown_detaches_and_is_idempotent(ros):
+    import rclpy
+    from slungload_ros.nodes.executors import BoundedEventsExecutor
+    node = rclpy.create_node('events_shutdown_probe', namespace='/exec', context=ros)
+    executor = BoundedEventsExecutor(context=ros)
+    assert executor.add_node(node) is not False
+    assert list(executor.get_nodes()) == [node]
+    ticks = []
+    node.create_timer(0.01, lambda: ticks.append(1))
+    executor.spin_once(timeout_sec=0.05)
+    try:
+        # The C++ executor goes with the first shutdown, while the node still exists.
+        assert executor.shutdown(timeout_sec=1.0) is True
+        assert list(executor.get_nodes()) == []
+        assert executor.shutdown(timeout_sec=1.0) is True
+        assert executor.add_node(node) is False
+        executor.wake()
+        executor.remove_node(node)
+        n = len(ticks)
+        t0 = time.monotonic()
+        executor.spin_once(timeout_sec=0.2)
+        assert time.monotonic() - t0 < 0.1 and len(ticks) == n    # nothing runs any more
+    finally:
+        node.destroy_node()

@@ -19,6 +19,7 @@ It is single threaded and ignores callback groups, so :func:`events_refusal` kee
 the nodes whose design it would break.
 """
 
+import signal
 import sys
 import threading
 import time
@@ -129,20 +130,26 @@ class BoundedEventsExecutor:
         return self._context
 
     def add_node(self, node) -> bool:
-        """Add a node whose entities the executor waits on."""
-        return self._executor.add_node(node)
+        """Add a node whose entities the executor waits on (False after :meth:`shutdown`)."""
+        executor = self._executor
+        return False if executor is None else executor.add_node(node)
 
     def remove_node(self, node) -> None:
         """Remove a node (no callback of it runs afterwards)."""
-        self._executor.remove_node(node)
+        executor = self._executor
+        if executor is not None:
+            executor.remove_node(node)
 
     def get_nodes(self):
-        """The nodes added."""
-        return self._executor.get_nodes()
+        """The nodes added (none after :meth:`shutdown`)."""
+        executor = self._executor
+        return [] if executor is None else executor.get_nodes()
 
     def wake(self) -> None:
         """End the current wait (e.g. to see a stop)."""
-        self._executor.wake()
+        executor = self._executor
+        if executor is not None:
+            executor.wake()
 
     def spin_once(self, timeout_sec: Optional[float] = None) -> None:
         """Run the ready callbacks, waiting for one at most ``timeout_sec`` [s].
@@ -162,15 +169,17 @@ class BoundedEventsExecutor:
             self._spin_slice(EVENTS_SLICE_S)
 
     def _spin_slice(self, slice_s: float) -> None:
-        if self._stopped or not self._context.ok():
+        executor = self._executor      # shutdown() may drop it from another thread
+        if executor is None or self._stopped or not self._context.ok():
             return
         try:
-            self._executor.spin_once(timeout_sec=slice_s)
+            executor.spin_once(timeout_sec=slice_s)
         except Exception:  # noqa: BLE001 - rclpy raises RCLError (private type)
             # A signal shuts the context down from its handler, which can come between the
             # check above and the wait: the executor then cannot build its wait set
-            # ("the given context is not valid"). That is the end of the spin, not an error.
-            if self._context.ok():
+            # ("the given context is not valid"). That is the end of the spin, not an error;
+            # nor is a shutdown() from another thread in that same gap.
+            if self._context.ok() and not self._stopped:
                 raise
 
     def shutdown(self, timeout_sec: Optional[float] = None) -> bool:
@@ -180,8 +189,20 @@ class BoundedEventsExecutor:
             timeout_sec: How long to wait [s]; None or negative: until it has stopped.
         """
         self._stopped = True
+        executor = self._executor
+        if executor is None:
+            return True
         timeout = None if timeout_sec is None or timeout_sec < 0 else float(timeout_sec)
-        return bool(self._executor.shutdown(timeout_sec=timeout))
+        done = bool(executor.shutdown(timeout_sec=timeout))
+        # Detach the nodes first: their entities stop calling into the executor's queue.
+        for node in list(executor.get_nodes()):
+            executor.remove_node(node)
+        # The C++ executor is destroyed here, while its node still exists: left to the
+        # garbage collector after the node and the context are gone, its destructor aborts
+        # the process now and then (SIGABRT at exit after SIGTERM, 1 run in 12 measured).
+        self._executor = None
+        del executor
+        return done
 
 
 def executor_choice(node) -> str:
@@ -339,6 +360,24 @@ def publish_unless_shut_down(node: 'rclpy.node.Node', publisher, msg) -> bool:
     return True
 
 
+def _raise_interrupt(signum, _frame) -> None:
+    raise KeyboardInterrupt(signal.Signals(signum).name)
+
+
+def _stop_events_on_signals() -> None:
+    """End an EventsExecutor spin on SIGINT and SIGTERM without shutting the context down.
+
+    rclpy's own handlers shut the context down from the signal, while the C++ executor still
+    holds its entities; destroying that executor afterwards aborts the process now and then
+    (SIGABRT at exit, measured 4 times in 30 SIGTERMs to the estimator). This handler raises
+    KeyboardInterrupt in the spinning thread instead, at the end of the current bounded wait
+    (at most :data:`EVENTS_SLICE_S`), so :func:`run_node` tears down in order: executor, node,
+    then the context.
+    """
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _raise_interrupt)
+
+
 def run_node(name: str, make_node: Callable[[], 'rclpy.node.Node'],
              make_executor: Callable[[], Executor], args: Optional[List[str]] = None,
              parallel: bool = False) -> None:
@@ -373,6 +412,7 @@ def run_node(name: str, make_node: Callable[[], 'rclpy.node.Node'],
             if why is not None:
                 raise ParameterError(f'scheduling.executor: events is refused: {why}')
             executor = BoundedEventsExecutor()
+            _stop_events_on_signals()
             node.get_logger().info('spinning with the EventsExecutor (scheduling.executor)')
         else:
             executor = make_executor()
