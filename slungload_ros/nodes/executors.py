@@ -19,6 +19,7 @@ It is single threaded and ignores callback groups, so :func:`events_refusal` kee
 the nodes whose design it would break.
 """
 
+import ctypes
 import signal
 import sys
 import threading
@@ -197,12 +198,19 @@ class BoundedEventsExecutor:
         # Detach the nodes first: their entities stop calling into the executor's queue.
         for node in list(executor.get_nodes()):
             executor.remove_node(node)
-        # The C++ executor is destroyed here, while its node still exists: left to the
-        # garbage collector after the node and the context are gone, its destructor aborts
-        # the process now and then (SIGABRT at exit after SIGTERM, 1 run in 12 measured).
+        # The C++ executor is never destroyed: its destructor aborts the process now and
+        # then (SIGABRT, measured 1 in 12 exits when the garbage collector ran it after the
+        # context was gone, and still 1 in 80 when run here, nodes detached, context alive).
+        # It is retired instead: one idle object per executor the process made, reclaimed
+        # with the process.
+        _retire(executor)
         self._executor = None
-        del executor
         return done
+
+
+def _retire(obj) -> None:
+    """Keep ``obj`` alive for the rest of the process, interpreter finalisation included."""
+    ctypes.pythonapi.Py_IncRef(ctypes.py_object(obj))
 
 
 def executor_choice(node) -> str:
