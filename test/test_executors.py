@@ -6,6 +6,8 @@ unbounded, and the nodes it would break refuse it."""
 import threading
 import time
 
+import pytest
+
 ENV = {'ROS_DOMAIN_ID': '175', 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'OFF'}
 
 
@@ -299,4 +301,28 @@ def test_bounded_events_executor_shutdown_detaches_and_is_idempotent(ros):
         executor.spin_once(timeout_sec=0.2)
         assert time.monotonic() - t0 < 0.1 and len(ticks) == n    # nothing runs any more
     finally:
+        node.destroy_node()
+
+
+def test_a_requested_interrupt_ends_the_spin_after_the_running_callback(ros):
+    import rclpy
+    from slungload_ros.nodes.executors import EVENTS_SLICE_S, BoundedEventsExecutor
+    node = rclpy.create_node('events_interrupt_probe', namespace='/exec', context=ros)
+    executor = BoundedEventsExecutor(context=ros)
+    executor.add_node(node)
+    done = []
+
+    def tick():
+        # What a signal handler does when the signal lands in a callback.
+        executor.request_interrupt('SIGTERM')
+        done.append(time.monotonic())
+    node.create_timer(0.01, tick)
+    try:
+        t0 = time.monotonic()
+        with pytest.raises(KeyboardInterrupt, match='SIGTERM'):
+            executor.spin()
+        assert done and time.monotonic() - t0 < EVENTS_SLICE_S + 1.0
+        executor.spin_once(timeout_sec=0.0)     # asked once, raised once
+    finally:
+        executor.shutdown(timeout_sec=1.0)
         node.destroy_node()

@@ -108,7 +108,8 @@ def test_the_controller_spins_the_events_executor_and_serves_its_loop(ros, sig):
     assert len(stamps) >= 150, (len(stamps), err[-2000:])
     assert proc.returncode == 0, err[-2000:]
     assert 'spinning with the EventsExecutor' in err
-    assert 'Traceback' not in err, err[-2000:]
+    # A signal in a callback once surfaced as "[FATAL] Exception in 'timers' callback".
+    assert 'Traceback' not in err and 'FATAL' not in err, err[-2000:]
 
 
 def test_the_controller_default_is_the_events_executor_and_default_is_honoured():
@@ -133,7 +134,7 @@ def test_the_estimator_spins_the_events_executor_when_asked():
         assert proc.stdout.readline().strip() == 'spin: BoundedEventsExecutor EventsExecutor'
     finally:
         out, err = _stop(proc, signal.SIGTERM)
-    assert proc.returncode == 0 and 'Traceback' not in err, err[-2000:]
+    assert proc.returncode == 0 and 'Traceback' not in err and 'FATAL' not in err, err[-2000:]
 
 
 @pytest.mark.parametrize('module, value, words', [

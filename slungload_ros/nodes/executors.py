@@ -124,6 +124,7 @@ class BoundedEventsExecutor:
         self._context = rclpy.get_default_context() if context is None else context
         self._executor = EventsExecutor(context=self._context)
         self._stopped = False
+        self._interrupt: Optional[str] = None
 
     @property
     def context(self):
@@ -152,6 +153,16 @@ class BoundedEventsExecutor:
         if executor is not None:
             executor.wake()
 
+    def request_interrupt(self, why: str) -> None:
+        """Make the spin raise KeyboardInterrupt(why) after the current wait (signal-safe)."""
+        self._interrupt = why
+
+    def interrupt_pending(self) -> None:
+        """Raise the KeyboardInterrupt that :meth:`request_interrupt` asked for, if any."""
+        why, self._interrupt = self._interrupt, None
+        if why is not None:
+            raise KeyboardInterrupt(why)
+
     def spin_once(self, timeout_sec: Optional[float] = None) -> None:
         """Run the ready callbacks, waiting for one at most ``timeout_sec`` [s].
 
@@ -170,6 +181,7 @@ class BoundedEventsExecutor:
             self._spin_slice(EVENTS_SLICE_S)
 
     def _spin_slice(self, slice_s: float) -> None:
+        self.interrupt_pending()
         executor = self._executor      # shutdown() may drop it from another thread
         if executor is None or self._stopped or not self._context.ok():
             return
@@ -182,6 +194,7 @@ class BoundedEventsExecutor:
             # nor is a shutdown() from another thread in that same gap.
             if self._context.ok() and not self._stopped:
                 raise
+        self.interrupt_pending()
 
     def shutdown(self, timeout_sec: Optional[float] = None) -> bool:
         """Stop running callbacks; True if the executor stopped in time.
@@ -368,22 +381,23 @@ def publish_unless_shut_down(node: 'rclpy.node.Node', publisher, msg) -> bool:
     return True
 
 
-def _raise_interrupt(signum, _frame) -> None:
-    raise KeyboardInterrupt(signal.Signals(signum).name)
-
-
-def _stop_events_on_signals() -> None:
+def _stop_events_on_signals(executor: BoundedEventsExecutor) -> None:
     """End an EventsExecutor spin on SIGINT and SIGTERM without shutting the context down.
 
     rclpy's own handlers shut the context down from the signal, while the C++ executor still
-    holds its entities; destroying that executor afterwards aborts the process now and then
-    (SIGABRT at exit, measured 4 times in 30 SIGTERMs to the estimator). This handler raises
-    KeyboardInterrupt in the spinning thread instead, at the end of the current bounded wait
-    (at most :data:`EVENTS_SLICE_S`), so :func:`run_node` tears down in order: executor, node,
-    then the context.
+    holds its entities (measured: SIGABRT at exit, 4 times in 30 SIGTERMs to the estimator).
+    Raising KeyboardInterrupt from the handler is no better: the handler runs in whatever
+    Python code the spinning thread is in, often a callback, where the C++ executor catches
+    the exception, logs it as FATAL and spins on. So the handler only asks for the stop;
+    :meth:`BoundedEventsExecutor.interrupt_pending` turns it into KeyboardInterrupt between two
+    waits (at most :data:`EVENTS_SLICE_S` later), and :func:`run_node` tears down in order:
+    executor, node, then the context.
     """
+    def on_signal(signum, _frame):
+        executor.request_interrupt(signal.Signals(signum).name)
+
     for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, _raise_interrupt)
+        signal.signal(sig, on_signal)
 
 
 def run_node(name: str, make_node: Callable[[], 'rclpy.node.Node'],
@@ -420,7 +434,7 @@ def run_node(name: str, make_node: Callable[[], 'rclpy.node.Node'],
             if why is not None:
                 raise ParameterError(f'scheduling.executor: events is refused: {why}')
             executor = BoundedEventsExecutor()
-            _stop_events_on_signals()
+            _stop_events_on_signals(executor)
             node.get_logger().info('spinning with the EventsExecutor (scheduling.executor)')
         else:
             executor = make_executor()
