@@ -65,6 +65,11 @@ def test_summary_definitions_on_a_synthetic_record():
     # The largest over the 2 s after arrival, not the 0.2 deg of its last sample.
     assert s['residual_swing_deg'] == pytest.approx(1.5)
     assert s['altitude_max_deviation_m'] == 0.0 and s['altitude_recovery_s'] == 0.0
+    # Each leg's transport time: leg 1 starts at its waypoint, leg 2 arrives 5.84 s after its
+    # start (11.84 s), leg 3 (its holding included, until Auto ends) never comes back.
+    assert s['legs'] == [{'waypoint': 1, 'length_s': 1.0, 'transport_time_s': 0.0},
+                         {'waypoint': 2, 'length_s': 14.0, 'transport_time_s': 5.84},
+                         {'waypoint': 3, 'length_s': 10.0, 'transport_time_s': None}]
     # 10 of the 2501 commands of Auto (5 s to 30 s) at the pitch bound.
     assert s['input_at_bound_pct'] == {'thrust': 0.0, 'roll': 0.0,
                                        'pitch': round(1000 / 2501, 3),

@@ -63,6 +63,12 @@ def test_short_mission_through_the_graph(tmp_path):
     assert 0.0 <= summary['max_swing_transport_deg'] < 20.0
     assert summary['residual_swing_deg'] is None or summary['residual_swing_deg'] < 5.0
     assert summary['delivery_waypoint'] == 2
+    # One entry per waypoint; the delivery leg's transport time is the arrival.
+    legs = summary['legs']
+    assert [leg['waypoint'] for leg in legs] == [1, 2]
+    assert legs[1]['transport_time_s'] == pytest.approx(summary['arrival_s'], abs=1e-3)
+    assert all(leg['transport_time_s'] is None or 0.0 <= leg['transport_time_s'] <=
+               leg['length_s'] for leg in legs)
     assert 5.0 < summary['control_period_ms']['p50'] < 20.0
     sim = node_parameters('sim', config_files())
     assert summary['mocap_period_ms']['p50'] == pytest.approx(1e3 / sim['sim.natnet.rate_hz'],

@@ -13,13 +13,14 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from ..core.metrics import percentiles
-from ..core.transport_metrics import (MetricsParams, TransportFigures, TransportLeg, bound_dict,
-                                      bound_share, figures_dict, transport_figures,
-                                      waypoint_phases)
+from ..core.transport_metrics import (MetricsParams, TransportFigures, TransportLeg,
+                                      arrival_time as leg_arrival, bound_dict, bound_share,
+                                      figures_dict, transport_figures, waypoint_phases)
 from .flight_probe import FlightRecord
 
 __all__ = ['summarise_flight', 'mocap_periods', 'diagnostics_seen', 'touchdown_speed',
-           'arrival_time', 'flight_legs', 'transport_of', 'unmeasured_figure']
+           'arrival_time', 'flight_legs', 'leg_transport_times', 'transport_of',
+           'unmeasured_figure']
 
 
 def mocap_periods(frames: Sequence[Tuple[int, float]], lo: float = -math.inf,
@@ -79,6 +80,32 @@ def transport_of(rec: FlightRecord, waypoints: np.ndarray, metrics: MetricsParam
     return legs, transport_figures(t, pos, angle, [leg for _, leg in legs], metrics, chosen)
 
 
+def leg_transport_times(rec: FlightRecord, legs: Sequence[Tuple[int, TransportLeg]],
+                        metrics: MetricsParams) -> List[Dict[str, object]]:
+    """Each leg's waypoint (1-based), length and transport time, on the ground truth.
+
+    The transport time of a leg is its arrival (``metrics.arrival_tolerance_m`` of its
+    waypoint with the swing below ``metrics.arrival_swing_deg``, staying within the tolerance
+    until the leg ends; :func:`~slungload_ros.core.transport_metrics.arrival_time`) from the
+    leg's start [s], as ``transport_time_s`` of ``slungload evaluate --scenario transport``;
+    None without an arrival. A leg that is still flying has ``length_s`` None.
+    """
+    if not rec.truth:
+        return [{'waypoint': i, 'length_s': None, 'transport_time_s': None} for i, _ in legs]
+    t = np.array([s[0] for s in rec.truth], dtype=float)
+    pos = np.array([s[1] for s in rec.truth], dtype=float)
+    angle = np.array([s[2] for s in rec.truth], dtype=float)
+    out = []
+    for i, leg in legs:
+        arrived = leg_arrival(t, pos, angle, leg.target, leg.t_start, leg.t_end, metrics)
+        out.append({'waypoint': i,
+                    'length_s': round(leg.t_end - leg.t_start, 3)
+                    if math.isfinite(leg.t_end) else None,
+                    'transport_time_s': None if arrived is None
+                    else round(arrived - leg.t_start, 4)})
+    return out
+
+
 def summarise_flight(rec: FlightRecord, waypoints: np.ndarray, metrics: MetricsParams,
                      delivery: Optional[int], success: bool, duration_s: float,
                      bounds: Optional[Tuple[Sequence[float], Sequence[float]]] = None
@@ -133,6 +160,7 @@ def summarise_flight(rec: FlightRecord, waypoints: np.ndarray, metrics: MetricsP
         'residual_swing_deg': figures['residual_swing_deg'],
         'altitude_max_deviation_m': figures['altitude_max_deviation_m'],
         'altitude_recovery_s': figures['altitude_recovery_s'],
+        'legs': leg_transport_times(rec, legs, metrics),
         'input_at_bound_pct': inputs,
         'latency_ms': _percentiles_ms(latencies),
         'control_period_ms': _percentiles_ms(gaps(rec.command_times)),

@@ -83,7 +83,7 @@ __all__ = ['register', 'run', 'SUMMARY_KEYS', 'FlightRecord', 'summarise_flight'
 SUMMARY_KEYS = ('success', 'states_visited', 'delivery_waypoint', 'delivery_error_m',
                 'initial_swing_deg', 'max_swing_transport_deg', 'arrival_s',
                 'residual_swing_deg', 'altitude_max_deviation_m', 'altitude_recovery_s',
-                'input_at_bound_pct', 'latency_ms', 'control_period_ms',
+                'legs', 'input_at_bound_pct', 'latency_ms', 'control_period_ms',
                 'estimate_period_ms', 'mocap_period_ms', 'fallbacks', 'touchdown_speed_mps',
                 'duration_s', 'diagnostics', 'bag', 'scheduling', 'churn', 'load')
 #: The state sequence of a complete flight (graph contract).
@@ -590,6 +590,9 @@ def _print_summary(s: dict, log_dir: str) -> None:
         f"residual swing:          {fmt(s['residual_swing_deg'], ' deg')}",
         f"altitude max deviation:  {fmt(s['altitude_max_deviation_m'], ' m')} (recovered "
         f"in {fmt(s['altitude_recovery_s'], ' s')})",
+        'transport time per leg:  ' + (', '.join(
+            f"{leg['waypoint']}: {fmt(leg['transport_time_s'], ' s')}" for leg in s['legs'])
+            or 'none'),
         'commands at a bound:     ' + ', '.join(
             f"{k} {fmt(v, ' %')}" for k, v in s['input_at_bound_pct'].items()),
         f"latency p50 / p99:       {fmt(s['latency_ms']['p50'])} / "
