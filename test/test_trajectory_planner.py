@@ -6,9 +6,11 @@ import math
 import numpy as np
 import pytest
 
+from slungload_ros.core.errors import ParameterError
 from slungload_ros.core.metrics import cable_angle
 from slungload_ros.core.model import SlungLoadModel, hover_state
-from slungload_ros.core.model_casadi import dynamics_function
+from slungload_ros.core.model_casadi import (dynamics_function, load_values,
+                                             parametric_rk4_function, rk4_function)
 from slungload_ros.core.trajectory_planner import (PlannerParams, PlanningError,
                                                    TrajectoryPlanner, plan)
 
@@ -119,3 +121,32 @@ def test_a_planner_out_of_time_falls_back_to_minimum_jerk(aggressive, pp):
 def test_a_goal_outside_the_geofence_is_refused(aggressive, pp):
     with pytest.raises(PlanningError, match='outside the geofence'):
         plan(START, [3.0, 0.0, 1.0], aggressive, pp)
+
+
+def test_the_parametric_integrator_is_the_constant_one(vehicle):
+    heavy = dataclasses.replace(vehicle, m_l=0.15, l=0.8)
+    F, Fq = rk4_function(heavy, 2), parametric_rk4_function(vehicle, 2)
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        x = rng.normal(0.0, 0.3, 14)
+        u = heavy.u_eq + rng.normal(0.0, 0.2, 3)
+        assert np.allclose(np.array(Fq(x, u, 0.02, load_values(heavy))).ravel(),
+                           np.array(F(x, u, 0.02)).ravel(), atol=1e-12, rtol=1e-12)
+
+
+def test_one_planner_plans_for_another_load_as_one_built_for_it(aggressive, pp):
+    # An identified load (0.15 kg on 0.8 m where the files say 0.045 kg on 1.12 m) needs no
+    # new Ipopt build: the masses and the cable length are parameters of the NLP.
+    heavy = dataclasses.replace(aggressive, m_l=0.15, l=0.8)
+    nominal = TrajectoryPlanner(aggressive, pp.intervals)
+    own = TrajectoryPlanner(heavy, pp.intervals).plan(START, GOAL, pp)
+    other = nominal.plan(START, GOAL, pp, heavy)
+    assert other.optimal and own.optimal
+    assert other.duration_s == pytest.approx(own.duration_s, rel=1e-6)
+    assert np.allclose(other.x, own.x, atol=1e-6) and np.allclose(other.u, own.u, atol=1e-6)
+    # It is a plan for the heavy load, not the nominal one: the pendulum is another.
+    assert abs(other.duration_s - nominal.plan(START, GOAL, pp).duration_s) > 1e-3
+    assert np.allclose(other.u[-1], heavy.u_eq)
+    # Anything but the load is another vehicle, for which the planner was not built.
+    with pytest.raises(ParameterError, match='another vehicle'):
+        nominal.plan(START, GOAL, pp, dataclasses.replace(aggressive, angle_max=0.1))

@@ -19,10 +19,10 @@ from .model import N_INPUTS, N_STATES
 from .params import VehicleParams
 
 __all__ = ['symbolic_rhs', 'dynamics_function', 'jacobian_function', 'rk4_function',
-           'vehicle_key']
+           'parametric_rk4_function', 'load_values', 'vehicle_key', 'structure_key']
 
 
-def symbolic_rhs(x, u, params: VehicleParams):
+def symbolic_rhs(x, u, params: VehicleParams, load=None):
     """dx/dt (14,) of Eq. 2-29 for CasADi state x (14,) and absolute input u (3,).
 
     Args:
@@ -30,12 +30,16 @@ def symbolic_rhs(x, u, params: VehicleParams):
             x_th1 x_th2]`` (CasADi SX or MX, 14 entries).
         u: ``[f, phi_ref, theta_ref]`` [N, rad, rad].
         params: Masses, cable length, gravity, yaw and the attitude models.
+        load: None, or ``(m_q, m_l, l)`` [kg, kg, m] as CasADi symbols in place of
+            ``params``'s (:func:`parametric_rk4_function`).
 
     Returns:
         A CasADi column (14, 1).
     """
     p = params
     m_q, m_l, l, g = p.m_q, p.m_l, p.l, p.g
+    if load is not None:
+        m_q, m_l, l = load[0], load[1], load[2]
     m_t = m_q + m_l
     f, phi_ref, th_ref = u[0], u[1], u[2]
     a, b = p.roll.A, p.roll.B
@@ -123,3 +127,34 @@ def vehicle_key(params: VehicleParams) -> tuple:
                 for a in np.concatenate([m.A.ravel(), m.B, m.C]))
     return (params.m_q, params.m_l, params.l, params.g, params.yaw, params.f_min,
             params.f_max, params.angle_max, att)
+
+
+def parametric_rk4_function(params: VehicleParams, steps: int = 1) -> ca.Function:
+    """CasADi ``F(x, u, h, q) -> x(h)``: :func:`rk4_function` with ``q = (m_q, m_l, l)``
+    [kg, kg, m] an input instead of a constant, so that one function (and the solver built
+    on it) serves every load of the same vehicle (an identified load needs no rebuild).
+    """
+    x, u = _symbols()
+    h = ca.SX.sym('h')
+    q = ca.SX.sym('q', 3)
+    f = ca.Function('slungload_fq', [x, u, q], [symbolic_rhs(x, u, params, (q[0], q[1], q[2]))])
+    dt = h / steps
+    xk = x
+    for _ in range(steps):
+        k1 = f(xk, u, q)
+        k2 = f(xk + 0.5 * dt * k1, u, q)
+        k3 = f(xk + 0.5 * dt * k2, u, q)
+        k4 = f(xk + dt * k3, u, q)
+        xk = xk + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return ca.Function('slungload_rk4q', [x, u, h, q], [xk])
+
+
+def load_values(params: VehicleParams) -> np.ndarray:
+    """``q = (m_q, m_l, l)`` [kg, kg, m] of :func:`parametric_rk4_function`, shape (3,)."""
+    return np.array([params.m_q, params.m_l, params.l], dtype=float)
+
+
+def structure_key(params: VehicleParams) -> tuple:
+    """:func:`vehicle_key` without the masses and the cable length: the numbers a
+    :func:`parametric_rk4_function` is built from."""
+    return vehicle_key(params)[3:]

@@ -51,7 +51,7 @@ import numpy as np
 from ..params.config import schema_defaults, schema_values
 from .errors import ParameterError, SolverError, check_shape
 from .model import N_INPUTS, N_STATES, hover_state
-from .model_casadi import rk4_function, vehicle_key
+from .model_casadi import load_values, parametric_rk4_function, structure_key
 from .params import VehicleParams
 from .reference_shaping import MinJerkSegment, ShapingParams
 
@@ -238,6 +238,10 @@ class TrajectoryPlanner:
     Thread use: :meth:`plan` holds no state between calls except the compiled solver, so a
     node may call it from a worker thread, off the control loop (one call at a time).
 
+    The masses and the cable length are parameters of the NLP, not constants: one planner
+    (one Ipopt build, 2-3 s) plans for every load of the vehicle (``plan(..., vehicle=)``),
+    so a load identified in flight is planned for at once.
+
     Args:
         vehicle: Model parameters and the bounds to plan within (``angle_max``, thrust).
         intervals: Shooting intervals N.
@@ -247,22 +251,25 @@ class TrajectoryPlanner:
         if intervals < 2:
             raise ParameterError(f'controller.planner.intervals: must be >= 2, got {intervals}')
         self.vehicle = vehicle
+        self.key = structure_key(vehicle)
         self.N = int(intervals)
         N, nx, nu = self.N, N_STATES, N_INPUTS
-        F = rk4_function(vehicle, 1)
+        F = parametric_rk4_function(vehicle, 1)
         X = ca.SX.sym('X', nx, N + 1)
         U = ca.SX.sym('U', nu, N)
         T = ca.SX.sym('T')
+        q = ca.SX.sym('q', 3)
         self._rate = ca.SX.sym('w')
         scale = np.array([1.0, 1.0 / vehicle.angle_max, 1.0 / vehicle.angle_max])
         h = T / N
         Fm = F.map(N)
-        defects = Fm(X[:, :N], U, ca.repmat(h, 1, N)) - X[:, 1:]
+        Q = ca.repmat(q, 1, N)
+        defects = Fm(X[:, :N], U, ca.repmat(h, 1, N), Q) - X[:, 1:]
         # The swing bound at the nodes alone lets the swing peak between them: it is also
         # imposed halfway through each interval, and both at _SWING_TIGHTENING of the bound,
         # which measured keeps the samples in between within it. The position box
         # (geofence, altitude band) is imposed halfway as well.
-        mid = Fm(X[:, :N], U, ca.repmat(0.5 * h, 1, N))
+        mid = Fm(X[:, :N], U, ca.repmat(0.5 * h, 1, N), Q)
         cable = ca.horzcat(ca.cos(X[3, 1:]) * ca.cos(X[4, 1:]),
                            ca.cos(mid[3, :]) * ca.cos(mid[4, :]))
         dU = (U[:, 1:] - U[:, :-1]) * ca.repmat(ca.DM(scale), 1, N - 1)
@@ -270,7 +277,7 @@ class TrajectoryPlanner:
         z = ca.vertcat(ca.vec(X), ca.vec(U), T)
         g = ca.vertcat(ca.vec(defects), ca.vec(cable), ca.vec(mid[0:3, :]))
         self._n_defects = nx * N
-        nlp = {'x': z, 'f': cost, 'g': g, 'p': self._rate}
+        nlp = {'x': z, 'f': cost, 'g': g, 'p': ca.vertcat(self._rate, q)}
         self._opts = {'ipopt.print_level': 0, 'print_time': False, 'ipopt.sb': 'yes',
                       'ipopt.tol': 1e-6, 'ipopt.acceptable_tol': 1e-4,
                       'ipopt.mu_strategy': 'adaptive', 'expand': True}
@@ -292,8 +299,7 @@ class TrajectoryPlanner:
         return self._solvers[key]
 
     def _bounds(self, x0: np.ndarray, goal: np.ndarray, params: PlannerParams,
-                t_bounds: Tuple[float, float]):
-        v = self.vehicle
+                t_bounds: Tuple[float, float], v: VehicleParams):
         N, nx = self.N, N_STATES
         lbX = np.full((nx, N + 1), -np.inf)
         ubX = np.full((nx, N + 1), np.inf)
@@ -321,35 +327,39 @@ class TrajectoryPlanner:
                               np.tile(box_hi, (1, N)).ravel(order='F')])
         return lbz, ubz, lbg, ubg
 
-    def _guess(self, x0: np.ndarray, goal: np.ndarray, params: PlannerParams) -> np.ndarray:
+    def _guess(self, x0: np.ndarray, goal: np.ndarray, params: PlannerParams,
+               v: VehicleParams) -> np.ndarray:
         N = self.N
         dist = float(np.linalg.norm(goal - x0[0:3]))
-        T = max(ShapingParams(0.0, _accel_guess(self.vehicle, params)).duration(dist), 0.2)
+        T = max(ShapingParams(0.0, _accel_guess(v, params)).duration(dist), 0.2)
         seg = MinJerkSegment(0.0, x0[0:3], np.zeros(3), np.zeros(3), goal, T)
         t = np.linspace(0.0, T, N + 1)
         pos, vel, acc = (np.array(a) for a in zip(*(seg.sample(s) for s in t)))
-        x, u = _quasi_static(self.vehicle, pos, vel, acc)
+        x, u = _quasi_static(v, pos, vel, acc)
         x[0] = x0
         x[-1] = hover_state(goal)
         return np.concatenate([x.ravel(), u[:N].ravel(), [T]])
 
-    def _solve(self, x0, goal, params: PlannerParams, t_bounds, z0, budget_s):
-        lbz, ubz, lbg, ubg = self._bounds(x0, goal, params, t_bounds)
+    def _solve(self, x0, goal, params: PlannerParams, t_bounds, z0, budget_s, v):
+        lbz, ubz, lbg, ubg = self._bounds(x0, goal, params, t_bounds, v)
         solver = self._solver(params.max_iter, params.time_limit_s)
         r = solver(x0=np.clip(z0, lbz, ubz), lbx=lbz, ubx=ubz, lbg=lbg, ubg=ubg,
-                   p=params.rate_weight)
+                   p=np.concatenate([[params.rate_weight], load_values(v)]))
         st = solver.stats()
         # Ipopt relaxes each bound by 1e-8 of its value; project back onto the bounds.
         z = np.clip(np.array(r['x']).ravel(), lbz, ubz)
         return z, bool(st['success']), str(st['return_status']), int(st.get('iter_count', 0))
 
-    def plan(self, start, goal, params: PlannerParams) -> Plan:
+    def plan(self, start, goal, params: PlannerParams,
+             vehicle: Optional[VehicleParams] = None) -> Plan:
         """The plan from ``start`` to rest at ``goal`` (see the module docstring).
 
         Args:
             start: Start position [m] (3,) (at rest, no swing), or a full 14-state at rest.
             goal: Goal position [m] (3,).
             params: Planner settings; ``intervals`` must be this planner's N.
+            vehicle: The vehicle to plan for (None: the planner's own); its masses and cable
+                length may differ from the planner's, nothing else (:func:`structure_key`).
 
         Returns:
             The optimal plan, or the minimum-jerk fallback (``optimal`` False) when Ipopt
@@ -359,6 +369,10 @@ class TrajectoryPlanner:
             PlanningError: Start or goal outside the geofence, or not finite.
         """
         t0 = time.perf_counter()
+        v = self.vehicle if vehicle is None else vehicle
+        if v is not self.vehicle and structure_key(v) != self.key:
+            raise ParameterError('this planner was built for another vehicle: only the masses '
+                                 'and the cable length may differ')
         if params.intervals != self.N:
             raise ParameterError(f'controller.planner.intervals: this planner has N = {self.N}, '
                                  f'got {params.intervals}')
@@ -372,32 +386,33 @@ class TrajectoryPlanner:
                 raise PlanningError(f'{name} {p.tolist()} is outside the geofence '
                                     f'{lo.tolist()} .. {hi.tolist()}')
         if float(np.linalg.norm(goal - x0[0:3])) < 1e-6 and not np.any(x0[3:]):
-            return min_jerk_plan(x0[0:3], goal, self.vehicle, params, 'at_goal')
+            return min_jerk_plan(x0[0:3], goal, v, params, 'at_goal')
 
         def spent():
             return time.perf_counter() - t0
 
-        z0 = self._guess(x0, goal, params)
+        z0 = self._guess(x0, goal, params, v)
         z, ok, status, iters = self._solve(x0, goal, params, (0.05, 600.0), z0,
-                                           params.time_limit_s - spent())
+                                           params.time_limit_s - spent(), v)
         if not ok:
-            return min_jerk_plan(x0[0:3], goal, self.vehicle, params,
+            return min_jerk_plan(x0[0:3], goal, v, params,
                                  f'fallback:{status}', spent() * 1e3)
         t_min = float(z[-1])
         if params.duration_s > t_min:
             # Minimum time came first; the given duration is met with the smoothest inputs.
             z2, ok2, status2, it2 = self._solve(
                 x0, goal, params, (params.duration_s, params.duration_s), z,
-                params.time_limit_s - spent())
+                params.time_limit_s - spent(), v)
             iters += it2
             if not ok2:
-                return min_jerk_plan(x0[0:3], goal, self.vehicle, params,
+                return min_jerk_plan(x0[0:3], goal, v, params,
                                      f'fallback:{status2}', spent() * 1e3)
             z, status = z2, status2
-        plan = self._sampled(z, goal, params, status, iters, t_min)
+        plan = self._sampled(z, goal, params, status, iters, t_min, v)
         return replace(plan, planner_time_ms=spent() * 1e3)
 
-    def _sampled(self, z, goal, params: PlannerParams, status, iters, t_min) -> Plan:
+    def _sampled(self, z, goal, params: PlannerParams, status, iters, t_min,
+                 v: VehicleParams) -> Plan:
         N, nx, nu = self.N, N_STATES, N_INPUTS
         X = z[:nx * (N + 1)].reshape(N + 1, nx)
         U = z[nx * (N + 1):nx * (N + 1) + nu * N].reshape(N, nu)
@@ -410,16 +425,17 @@ class TrajectoryPlanner:
         tau = t - j * h
         inside = t < T - 1e-9
         xs = np.tile(hover_state(goal), (n, 1))
-        us = np.tile(self.vehicle.u_eq, (n, 1))
+        us = np.tile(v.u_eq, (n, 1))
         if inside.any():
             ji = j[inside]
             Fm = self._F.map(int(inside.sum()))
-            xs[inside] = np.array(Fm(X[ji].T, U[ji].T, tau[inside][None, :])).T
+            q = np.tile(load_values(v)[:, None], (1, int(inside.sum())))
+            xs[inside] = np.array(Fm(X[ji].T, U[ji].T, tau[inside][None, :], q)).T
             # Each sample holds the plan's mean input over its period: a sample that straddles
             # a node (or the end) then misses the plan's next sample by a second-order term
             # only, where the input at its start would miss it by the whole input step.
             edges = np.append(np.arange(N + 1) * h, np.inf)
-            uext = np.vstack([U, self.vehicle.u_eq])
+            uext = np.vstack([U, v.u_eq])
             for k in np.nonzero(inside)[0]:
                 a, b = t[k], t[k] + ts
                 w = np.clip(np.minimum(edges[1:], b) - np.maximum(edges[:-1], a), 0.0, None)
@@ -431,7 +447,7 @@ _PLANNERS = {}
 
 
 def _planner(vehicle: VehicleParams, intervals: int) -> TrajectoryPlanner:
-    key = vehicle_key(vehicle) + (int(intervals),)
+    key = structure_key(vehicle) + (int(intervals),)
     if key not in _PLANNERS:
         if len(_PLANNERS) >= 4:
             _PLANNERS.pop(next(iter(_PLANNERS)))
@@ -442,5 +458,5 @@ def _planner(vehicle: VehicleParams, intervals: int) -> TrajectoryPlanner:
 def plan(start: Sequence[float], goal: Sequence[float], vehicle: VehicleParams,
          params: PlannerParams) -> Plan:
     """One leg from ``start`` to rest at ``goal`` (:meth:`TrajectoryPlanner.plan`), with the
-    NLP compiled once per vehicle and node count and reused."""
-    return _planner(vehicle, params.intervals).plan(start, goal, params)
+    NLP compiled once per vehicle (whatever its load) and node count and reused."""
+    return _planner(vehicle, params.intervals).plan(start, goal, params, vehicle)

@@ -40,7 +40,7 @@ import numpy as np
 from ..core.errors import ParameterError
 from ..core.ltv_mpc import PlanTables, prepare_plan
 from ..core.params import ControllerParams, VehicleParams
-from ..core.model_casadi import vehicle_key
+from ..core.model_casadi import structure_key
 from ..core.trajectory_planner import Plan, TrajectoryPlanner
 
 __all__ = ['PlanReply', 'PlanWorker', 'SHM_DIR']
@@ -191,7 +191,9 @@ def _serve(conn, vehicle: VehicleParams, params: ControllerParams, prefix: str,
     planners = {}
 
     def planner_for(veh: VehicleParams, pp) -> TrajectoryPlanner:
-        key = vehicle_key(veh) + (pp.intervals,)
+        # One build serves every load of the vehicle (the masses and the cable length are
+        # NLP parameters): an identified load costs no rebuild.
+        key = structure_key(veh) + (pp.intervals,)
         if key not in planners:
             planners.clear()
             pl = TrajectoryPlanner(veh, pp.intervals)
@@ -219,7 +221,7 @@ def _serve(conn, vehicle: VehicleParams, params: ControllerParams, prefix: str,
         _, seq, start, goal, veh, cp, hover_A, hover_B = req
         t1 = time.perf_counter()
         try:
-            plan = planner_for(veh, cp.planner).plan(start, goal, cp.planner)
+            plan = planner_for(veh, cp.planner).plan(start, goal, cp.planner, veh)
             if latest.newer_than(seq):
                 conn.send(('dropped', seq, 'superseded while planning'))
                 continue
