@@ -4,8 +4,14 @@
 /**:
   ros__parameters:
     controller:
-      type: mpc_du               # lqi | mpc_i | mpc_du
+      type: mpc_du               # lqi | mpc_i | mpc_du | ltv_mpc
       discretisation: zoh        # zoh (exact) | euler (the thesis's I + Ts Ac)
+      aggressive:
+        # ltv_mpc's tilt bound (phi_ref, theta_ref) in place of bounds.angle_max_rad: 20 deg,
+        # against the 5 deg the thesis flew. Its achieved tilt is lower (the identified
+        # attitude loops' DC gains are 0.73 roll, 0.55 pitch). Here for the drone bridge as
+        # well: under ltv_mpc it clamps the commands to this bound, not to bounds.*.
+        angle_max_rad: 0.3490658504
 controller:
   ros__parameters:
     controller:
@@ -53,20 +59,21 @@ controller:
         thrust_band: 0.15        # plan thrust within +-15 % of hover (tilts, does not climb)
         altitude_band_m: 0.05    # plan altitude within 5 cm of the start's and goal's
         rate_weight: 0.01        # smoothness beside the time [s]
-        time_limit_s: 1.0        # Ipopt over this: the leg falls back to minimum-jerk shaping
+        # Ipopt over this: the leg falls back to minimum-jerk shaping. Offline (evaluate) a
+        # leg plans in 0.2-0.4 s within the schema's 1 s; in the graph the planning process
+        # gets what the real-time nodes leave, on the 2-core station with the simulator
+        # 25-40 % of a core, and the same solve took 0.65-1.7 s (measured).
+        time_limit_s: 4.0
         max_iter: 300
       # In the graph the planning and condensing run in a process of their own
-      # (io/plan_worker.py): in a thread they stalled the 100 Hz loop by 8-13 ms.
+      # (io/plan_worker.py): in a thread they stalled the 100 Hz loop by 8-13 ms. Starved as
+      # above, a plan came 2.1-3.9 s after its request (the set point holds meanwhile).
       plan_worker:
-        timeout_s: 3.0           # no plan this long after the request: the leg is shaped
-        nice: 5                  # the planning process (time-shared) yields to the nodes
+        timeout_s: 10.0          # no plan this long after the request: the leg is shaped
+        nice: 0                  # time-shared: every real-time node preempts it anyway; at
+                                 # nice 5 it timed out beside the recorder (nice 10)
         min_distance_m: 0.05     # shorter moves go by the shaped set point, unplanned
         path_period_s: 0.05      # pose spacing of control/plan [s]
-      aggressive:
-        # ltv_mpc's tilt bound (phi_ref, theta_ref) in place of bounds.angle_max_rad: 20 deg,
-        # against the 5 deg the thesis flew. Its achieved tilt is lower (the identified
-        # attitude loops' DC gains are 0.73 roll, 0.55 pitch).
-        angle_max_rad: 0.3490658504
       ltv:
         swing_slack_weight: 1000.0   # exact penalty of the soft swing bound [1/rad]
         swing_margin_rad: 0.0        # soft swing bound = planner.swing_max_rad + this

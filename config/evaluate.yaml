@@ -46,6 +46,11 @@ evaluate:
         cable_length_factors: [0.8, 1.2]        # plant cable 20 % shorter, 20 % longer
         load_mass_factor: 2.0                   # plant load twice the model's
         pivot_offset_m: [0.02, 0.02, -0.05]     # suspension point off the centre of mass
+    controller:
+      planner:
+        # The offline target: a leg plans within 1 s on this machine (the graph's
+        # controller allows 4 s: its planning process gets what the real-time nodes leave).
+        time_limit_s: 1.0
     metrics:
       # The definitions of the transport figures (slungload_ros/core/transport_metrics.py).
       residual_window_s: 2.0     # residual swing: largest cable angle this long after arrival

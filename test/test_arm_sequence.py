@@ -3,9 +3,12 @@
 import threading
 import time
 
+import pytest
+
 from slungload_ros.links.arm_sequence import ArmSequence, epoch_ms
 from slungload_ros.links.drone_link import COMMAND_NAMES as LINK_COMMAND_NAMES
-from slungload_ros.links.drone_link import clamp_command, link_status, validate_command
+from slungload_ros.links.drone_link import (clamp_command, command_angle_bound, link_status,
+                                            validate_command)
 from slungload_ros.links.mavlink_messages import AttitudeSetpoint
 from slungload_ros.io.msg_layout import COMMAND_NAMES
 
@@ -185,3 +188,18 @@ def test_command_checks_and_status_are_plain_logic():
         level, message, values = link_status(ep.vehicle_status(), float('inf'), 0.5, 20, 'px4')
         assert (level, message) == (1, 'no ATTITUDE')
         assert values['link'] == 'up' and values['attitude_age_s'] == 'inf'
+
+
+def test_the_bridge_clamps_to_the_flying_controllers_tilt_bound():
+    from slungload_ros.tools.graph import config_files, node_parameters
+    p = node_parameters('drone_bridge', config_files())
+    # From config/controller.yaml's /** block, the one the controller reads too.
+    assert p['controller.type'] == 'mpc_du'
+    assert command_angle_bound(p) == p['bounds.angle_max_rad'] == pytest.approx(0.0872664626)
+    ltv = node_parameters('drone_bridge', config_files(), {'controller.type': 'ltv_mpc'})
+    ctrl = node_parameters('controller', config_files(), {'controller.type': 'ltv_mpc'})
+    # ltv_mpc plans and flies to 20 deg: a 15 deg command passes, a 25 deg one is clamped.
+    bound = command_angle_bound(ltv)
+    assert bound == ctrl['controller.aggressive.angle_max_rad'] == pytest.approx(0.3490658504)
+    assert not clamp_command((4.9, 0.26, -0.26, 0.0), 0.4, 8.0, bound).clamped
+    assert clamp_command((4.9, 0.44, 0.0, 0.0), 0.4, 8.0, bound).phi == bound

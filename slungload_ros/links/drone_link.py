@@ -21,8 +21,8 @@ from .mavlink_messages import AttitudeSample, AttitudeSetpoint, MavlinkStats, Ve
 from .mavlink_safety import command_loss_reason, land_and_confirm, unsigned_link_warning
 
 __all__ = ['DroneLink', 'COMMAND_NAMES', 'CommandCounters', 'ClampedCommand', 'validate_command',
-           'clamp_command', 'link_status', 'link_diagnostics', 'OK', 'WARN', 'ERROR',
-           'ENDPOINT_COUNTERS']
+           'clamp_command', 'command_angle_bound', 'link_status', 'link_diagnostics', 'OK',
+           'WARN', 'ERROR', 'ENDPOINT_COUNTERS']
 
 #: diagnostic_msgs/DiagnosticStatus levels.
 OK, WARN, ERROR = 0, 1, 2
@@ -70,6 +70,19 @@ class ClampedCommand:
     theta: float
     psi: float
     clamped: bool
+
+
+def command_angle_bound(p: dict) -> float:
+    """The tilt bound [rad] the bridge clamps |phi|, |theta| to: the flying controller's.
+
+    ``bounds.angle_max_rad`` (the thesis's 5 deg), or ``controller.aggressive.angle_max_rad``
+    when ``controller.type`` is ``ltv_mpc``, whose plans use that bound: clamped to 5 deg,
+    its 17-20 deg commands left the vehicle unable to follow the plan, and the LTV MPC
+    saturated thrust between its bounds (altitude 0.7 m off, measured in the graph).
+    """
+    if p.get('controller.type') == 'ltv_mpc':
+        return float(p['controller.aggressive.angle_max_rad'])
+    return float(p['bounds.angle_max_rad'])
 
 
 def clamp_command(values: Tuple[float, float, float, float], thrust_min_n: float,
@@ -310,7 +323,7 @@ class DroneLink:
         """
         p = self._params()
         c = clamp_command(values, float(p['bounds.thrust_min_n']),
-                          float(p['bounds.thrust_max_n']), float(p['bounds.angle_max_rad']))
+                          float(p['bounds.thrust_max_n']), command_angle_bound(p))
         self.endpoint.set_setpoint(AttitudeSetpoint(c.phi, c.theta, c.psi, c.thrust_n,
                                                     stamp=stamp_s), stamp_ms)
         streaming = self.endpoint.vehicle_status().streaming

@@ -153,9 +153,10 @@ controller:
           bounds<>: [0.0, 1000.0]
       time_limit_s:
         type: double
-        default_value: 1.0
+        default_value: 4.0
         description: 'Trajectory planner: wall-time limit of one solve; over it the leg falls back to
-          minimum-jerk shaping [s]'
+          minimum-jerk shaping (config/evaluate.yaml: 1 s offline; the graph allows more, its
+          planning process gets what the real-time nodes leave) [s]'
         validation:
           bounds<>: [0.01, 60.0]
       max_iter:
@@ -167,7 +168,7 @@ controller:
     plan_worker:
       timeout_s:
         type: double
-        default_value: 3.0
+        default_value: 10.0
         description: 'ltv_mpc in the graph: a leg whose plan has not come from the planning process this
           long after the request flies the minimum-jerk shaped set point instead; the set point holds
           while it waits [s]'
@@ -175,7 +176,7 @@ controller:
           bounds<>: [0.1, 60.0]
       nice:
         type: int
-        default_value: 5
+        default_value: 0
         description: 'ltv_mpc in the graph: niceness of the planning process, which runs time-shared
           (SCHED_OTHER) even under a real-time controller, so that the 100 Hz nodes run first; higher
           values starve it on a busy host and its legs time out [1]'

@@ -27,7 +27,8 @@ mission:
   defaults: {scheduling.policy: fifo, scheduling.priority: 30}
 drone_bridge:
   keys: [mavlink., thrust_map., bounds., vehicle.yaw_rad, rates.attitude_hz, bridge., status.,
-         diagnostics.period_s, diagnostics.rate_warn_ratio, scheduling.]
+         diagnostics.period_s, diagnostics.rate_warn_ratio, controller.type,
+         controller.aggressive.angle_max_rad, scheduling.]
   dynamic: [bounds., rates.attitude_hz, bridge.arm_timeout_s, bridge.idle_hold_s,
             bridge.land_confirm_timeout_s, bridge.command_loss_s, status.attitude_timeout_s,
             status.battery_warn_pct, diagnostics.rate_warn_ratio]
