@@ -1,7 +1,7 @@
 """The graph of one vehicle, as scripts/start_graph.sh starts it (msg_docs/bridges.md).
 
     ros2 launch slungload_ros flight.launch.py [sim:=true|false] [namespace:=uav1]
-        [controller:=lqi|mpc_i|mpc_du] [port_offset:=N] [config_dir:=DIR] [params_dir:=DIR]
+        [controller:=lqi|mpc_i|mpc_du|ltv_mpc] [port_offset:=N] [config_dir:=DIR] [params_dir:=DIR]
         [viz:=true|false] [record:=true|false] [set:='KEY=VALUE;...'] [sim_set:='KEY=VALUE;...']
 
 The parameter files are generated as start_graph.sh generates them (one per node, under
