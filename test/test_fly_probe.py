@@ -111,3 +111,50 @@ def test_ground_truth_bursts_are_paired_whole(env):
         probe.close()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
+
+
+def test_the_graph_is_not_ready_until_the_mission_has_every_stream(env):
+    """The probe seeing the estimate is not the mission seeing it: a take-off called in between
+    was refused ("state estimate: never received", a CI run); the mission's links status says
+    what it has received."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from slungload_ros.nodes.qos import EVENTS
+    from slungload_ros.tools.fly_cmd import _Probe
+
+    ctx = rclpy.Context()
+    rclpy.init(args=[], context=ctx, domain_id=int(ENV['ROS_DOMAIN_ID']))
+    node = rclpy.create_node('mission', context=ctx, namespace='/probe_links')
+    pub = node.create_publisher(DiagnosticArray, '/diagnostics', EVENTS)
+    probe = _Probe(int(ENV['ROS_DOMAIN_ID']), '/probe_links')
+
+    def links(estimate_age):
+        ages = {'quad': 0.01, 'load': 0.01, 'attitude': 0.002, 'estimate': estimate_age}
+        st = DiagnosticStatus(name='/probe_links/mission: links', message='x',
+                              hardware_id='/probe_links/mission',
+                              values=[KeyValue(key=f'{k}_age_s', value=str(v))
+                                      for k, v in ages.items()])
+        pub.publish(DiagnosticArray(status=[st]))
+
+    def mission_lacks(timeout_s=5.0, until=None):
+        end = time.monotonic() + timeout_s
+        while True:
+            lacks = [m for m in probe.missing() if 'mission' in m and 'service' not in m
+                     and m != 'mission/state']
+            if until is None or until(lacks) or time.monotonic() > end:
+                return lacks
+            time.sleep(0.05)
+    try:
+        assert mission_lacks() == ['/probe_links/mission: links on /diagnostics']
+        end = time.monotonic() + 10.0
+        while time.monotonic() < end and pub.get_subscription_count() == 0:
+            time.sleep(0.05)
+        links(-1.0)
+        assert mission_lacks(until=lambda m: m and 'on /diagnostics' not in m[0]) == [
+            'mission: estimate stream never received']
+        links(0.008)
+        assert mission_lacks(until=lambda m: not m) == []
+    finally:
+        probe.close()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)

@@ -15,6 +15,7 @@ import time
 from typing import Dict, List, Optional, Tuple
 
 from ..core.metrics import cable_angle
+from ..io.mission_monitor import STREAMS as MISSION_STREAMS
 from ..io.msg_layout import COMMAND_NAMES
 from ..io.stamps import header_ns
 from ..links.attitude_frames import quaternion_to_matrix
@@ -109,6 +110,9 @@ class FlightProbe:
         self.link_up = False
         self.telemetry_up = False
         self.seen = {'mocap': False, 'estimate': False, 'truth': False}
+        ns = (namespace or '').strip('/')
+        #: The mission's links status on /diagnostics (its name is the node's FQN).
+        self._mission_links = f"/{ns + '/' if ns else ''}mission: links"
         n = self.node
         # Latched, and deep: a probe that ran late must still see every change (one phase
         # lost once put the delivery's end at the landing, 1.8 m away).
@@ -334,6 +338,29 @@ class FlightProbe:
             out.append('drone/status attitude telemetry')
         out += [{'mocap': 'mocap/quad/pose', 'estimate': 'estimator/state',
                  'truth': 'sim ground truth'}[k] for k, v in self.seen.items() if not v]
+        out += self._mission_never_received()
+        return out
+
+    def _mission_never_received(self) -> List[str]:
+        """The streams the mission itself has not received yet, from its links status.
+
+        The probe seeing a stream does not mean the mission does: discovery matches each pair
+        of participants on its own, and a take-off called in between is refused ("state
+        estimate: never received"). The mission reports each stream's age, -1 before the
+        first sample, every ``diagnostics.period_s``.
+        """
+        with self.lock:
+            values = self.rec.diagnostic_values.get(self._mission_links)
+        if values is None:
+            return [f'{self._mission_links} on /diagnostics']
+        out = []
+        for k in MISSION_STREAMS:
+            try:
+                age = float(values.get(f'{k}_age_s', '-1'))
+            except ValueError:
+                age = -1.0
+            if age < 0.0:
+                out.append(f'mission: {k} stream never received')
         return out
 
     def call(self, event: str, timeout_s: float) -> Tuple[bool, str]:
