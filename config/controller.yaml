@@ -70,8 +70,8 @@ controller:
       # above, a plan came 2.1-3.9 s after its request (the set point holds meanwhile).
       plan_worker:
         timeout_s: 10.0          # no plan this long after the request: the leg is shaped
-        nice: 0                  # time-shared: every real-time node preempts it anyway; at
-                                 # nice 5 it timed out beside the recorder (nice 10)
+        nice: 0                  # time-shared, so every real-time node preempts it; nice 0
+                                 # puts it ahead of the recorder (nice 10)
         min_distance_m: 0.05     # shorter moves go by the shaped set point, unplanned
         path_period_s: 0.05      # pose spacing of control/plan [s]
       ltv:

@@ -101,6 +101,19 @@ def jacobian_function(params: VehicleParams) -> ca.Function:
     return ca.Function('slungload_jac', [x, u], [ca.jacobian(f, x), ca.jacobian(f, u)])
 
 
+def _rk4(f, x, h, steps: int):
+    """``steps`` RK4 steps of dx/dt = f(x) over h, as CasADi expressions."""
+    dt = h / steps
+    xk = x
+    for _ in range(steps):
+        k1 = f(xk)
+        k2 = f(xk + 0.5 * dt * k1)
+        k3 = f(xk + 0.5 * dt * k2)
+        k4 = f(xk + dt * k3)
+        xk = xk + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return xk
+
+
 def rk4_function(params: VehicleParams, steps: int = 1) -> ca.Function:
     """CasADi ``F(x, u, h) -> x(h)``: ``steps`` RK4 steps over h [s] with u held (ZOH).
 
@@ -109,15 +122,7 @@ def rk4_function(params: VehicleParams, steps: int = 1) -> ca.Function:
     x, u = _symbols()
     h = ca.SX.sym('h')
     f = dynamics_function(params)
-    dt = h / steps
-    xk = x
-    for _ in range(steps):
-        k1 = f(xk, u)
-        k2 = f(xk + 0.5 * dt * k1, u)
-        k3 = f(xk + 0.5 * dt * k2, u)
-        k4 = f(xk + dt * k3, u)
-        xk = xk + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    return ca.Function('slungload_rk4', [x, u, h], [xk])
+    return ca.Function('slungload_rk4', [x, u, h], [_rk4(lambda xk: f(xk, u), x, h, steps)])
 
 
 def vehicle_key(params: VehicleParams) -> tuple:
@@ -138,15 +143,8 @@ def parametric_rk4_function(params: VehicleParams, steps: int = 1) -> ca.Functio
     h = ca.SX.sym('h')
     q = ca.SX.sym('q', 3)
     f = ca.Function('slungload_fq', [x, u, q], [symbolic_rhs(x, u, params, (q[0], q[1], q[2]))])
-    dt = h / steps
-    xk = x
-    for _ in range(steps):
-        k1 = f(xk, u, q)
-        k2 = f(xk + 0.5 * dt * k1, u, q)
-        k3 = f(xk + 0.5 * dt * k2, u, q)
-        k4 = f(xk + dt * k3, u, q)
-        xk = xk + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    return ca.Function('slungload_rk4q', [x, u, h, q], [xk])
+    return ca.Function('slungload_rk4q', [x, u, h, q],
+                       [_rk4(lambda xk: f(xk, u, q), x, h, steps)])
 
 
 def load_values(params: VehicleParams) -> np.ndarray:

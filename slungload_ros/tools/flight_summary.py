@@ -74,10 +74,17 @@ def transport_of(rec: FlightRecord, waypoints: np.ndarray, metrics: MetricsParam
         chosen = next((k for k, (i, _) in enumerate(legs) if i == delivery + 1), None)
         if chosen is None:
             return legs, None
+    return legs, transport_figures(*_truth_arrays(rec), [leg for _, leg in legs], metrics,
+                                   chosen)
+
+
+def _truth_arrays(rec: FlightRecord) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The ground truth as arrays: times [s] (n,), quadrotor positions [m] (n, 3), cable
+    angles [rad] (n,)."""
     t = np.array([s[0] for s in rec.truth], dtype=float)
     pos = np.array([s[1] for s in rec.truth], dtype=float)
     angle = np.array([s[2] for s in rec.truth], dtype=float)
-    return legs, transport_figures(t, pos, angle, [leg for _, leg in legs], metrics, chosen)
+    return t, pos, angle
 
 
 def leg_transport_times(rec: FlightRecord, legs: Sequence[Tuple[int, TransportLeg]],
@@ -92,9 +99,7 @@ def leg_transport_times(rec: FlightRecord, legs: Sequence[Tuple[int, TransportLe
     """
     if not rec.truth:
         return [{'waypoint': i, 'length_s': None, 'transport_time_s': None} for i, _ in legs]
-    t = np.array([s[0] for s in rec.truth], dtype=float)
-    pos = np.array([s[1] for s in rec.truth], dtype=float)
-    angle = np.array([s[2] for s in rec.truth], dtype=float)
+    t, pos, angle = _truth_arrays(rec)
     out = []
     for i, leg in legs:
         arrived = leg_arrival(t, pos, angle, leg.target, leg.t_start, leg.t_end, metrics)
