@@ -74,6 +74,8 @@ controller:
                                  # puts it ahead of the recorder (nice 10)
         min_distance_m: 0.05     # shorter moves go by the shaped set point, unplanned
         path_period_s: 0.05      # pose spacing of control/plan [s]
+        plan_ahead: true         # plan the next leg of mission/plan during the hover or dwell
+        ahead_max_offset_m: 0.1  # ... flown only if the leg starts this close to its start
       ltv:
         swing_slack_weight: 1000.0   # exact penalty of the soft swing bound [1/rad]
         swing_margin_rad: 0.0        # soft swing bound = planner.swing_max_rad + this

@@ -30,6 +30,7 @@ recorder:
       - estimator/load:sensor_msgs/msg/JointState:latched   # the identified load (core/load_id.py)
       - mission/state:std_msgs/msg/String:latched
       - mission/phase:std_msgs/msg/String:latched
+      - mission/transitions:diagnostic_msgs/msg/DiagnosticArray:latched   # every change, stamped
       - mission/reference:geometry_msgs/msg/PointStamped:latched
       - mission/goal:geometry_msgs/msg/PointStamped:events
       - mission/heartbeat:std_msgs/msg/String:stream

@@ -556,3 +556,53 @@ def test_ltv_mpc_flies_a_plan_from_its_planning_process(ros, tmp_path):
     finally:
         r.close()
     assert worker.state == 'stopped'
+
+
+def test_ltv_mpc_plans_the_next_leg_of_mission_plan_during_the_hover(ros, tmp_path):
+    """mission/plan gives the route: the leg after the hover point is planned while the
+    vehicle hovers, and its target is flown on that plan at once. A plan in another frame is
+    refused with the reason."""
+    from nav_msgs.msg import Path
+    from geometry_msgs.msg import PoseStamped
+    from slungload_ros.nodes.qos import LATCHED
+    path = kind_file(tmp_path, 'ltv_mpc')
+    with open(path, 'a') as fh:
+        fh.write('      plan_worker:\n        timeout_s: 30.0\n'
+                 '      planner:\n        time_limit_s: 30.0\n')
+    r = Rig(ros, '--params-file', path)
+    try:
+        worker = r.node.plan_worker
+        assert worker is not None and worker.wait_ready(60.0), worker.death_reason
+        pub = r.probe.create_publisher(Path, 'mission/plan', LATCHED)
+        start, goal = (0.0, 0.0, 1.0), (0.8, 0.0, 1.0)
+
+        def route(frame):
+            m = Path()
+            m.header.frame_id = frame
+            for p in (start, goal):
+                ps = PoseStamped()
+                ps.pose.position.x, ps.pose.position.y, ps.pose.position.z = p
+                m.poses.append(ps)
+            return m
+        pub.publish(route('odom'))
+        assert r.spin_until(lambda: r.node.rejected.get('plan'), 3.0)
+        assert r.node.sup.route == []
+        pub.publish(route('map'))
+        assert r.spin_until(lambda: len(r.node.sup.route) == 2, 3.0)
+        u_eq = tuple(r.vehicle.u_eq)
+        r.mission('Hover', 'hovering', start)
+        legs = r.node.sup.legs
+        end = time.monotonic() + 40.0
+        while time.monotonic() < end and not legs._ready:
+            r.feed(0.1, hover_xi(1.0), u_eq)
+        assert legs._ready, legs.ahead_failed
+        r.mission('Auto', 'waypoint 1/2', start)
+        r.feed(0.1, hover_xi(1.0), u_eq)
+        r.mission('Auto', 'waypoint 2/2', goal)
+        r.feed(0.05, hover_xi(1.0), u_eq)
+        assert legs.mode == 'planned' and legs.ahead_flown == 1
+        np.testing.assert_allclose(legs.tables.plan.x[-1, 0:3], goal, atol=1e-9)
+        r.spin_until(lambda: r.diag_values('solver')[1].get('plans_ahead_flown') == '1', 3.0)
+        assert r.diag_values('solver')[1]['plans_ahead_flown'] == '1'
+    finally:
+        r.close()

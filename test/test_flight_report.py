@@ -425,3 +425,81 @@ def test_waypoint_phases_make_the_legs_when_the_bag_has_them():
     assert m.legs[0].target == (0.0, 0.0, 1.0) and math.isnan(m.legs[0].overshoot_pct)
     assert m.delivery_leg == 2
     assert m.delivery_error_m == flight_metrics(data).delivery_error_m
+
+
+def _messages_of(t, quad, load, changes, lost_phases=()):
+    """The bag of :func:`_two_leg_flight` as read_bag gives it: ground truth, set points, the
+    latched state and phase topics (less ``lost_phases``) and mission/transitions, whose
+    ``changes`` are (t [s from T0], state, phase)."""
+    from slungload_ros.io.transition_msg import STATUS_NAME, transition_values
+    store = jazzy_typestore()
+    T = store.types
+    header, point, _pose, odom, _joint, _imu = _msgs(store)
+    at = [T0 + _ns(ti) - _ns(0) for ti in t]
+    msgs = {'/sim/ground_truth': [(a, odom(a, q, 'quad')) for a, q in zip(at, quad)],
+            '/sim/ground_truth/load': [(a, odom(a, q, 'load')) for a, q in zip(at, load)]}
+    msgs['/mission/reference'] = [
+        (T0 + _ns(tr) - _ns(0), T['geometry_msgs/msg/PointStamped'](
+            header=header(T0 + _ns(tr) - _ns(0)), point=point(p)))
+        for tr, p in ((0.0, (0.0, 0.0, 1.0)), (2.0, (2.0, 0.0, 1.0)), (10.0, (0.5, 0.0, 1.0)))]
+    msgs['/mission/state'], msgs['/mission/phase'], msgs['/mission/transitions'] = [], [], []
+    last = (None, None)
+    for tc, state, phase in changes:
+        # The recorder receives a replayed transition when it joins (at T0 at the earliest).
+        t_rx = T0 + max(_ns(tc) - _ns(0), 0) + 3_000_000
+        if state != last[0]:
+            msgs['/mission/state'].append((t_rx, T['std_msgs/msg/String'](data=state)))
+        if phase != last[1] and phase not in lost_phases:
+            msgs['/mission/phase'].append((t_rx, T['std_msgs/msg/String'](data=phase)))
+        last = (state, phase)
+        status = T['diagnostic_msgs/msg/DiagnosticStatus'](
+            level=0, name=STATUS_NAME, message=f'{state}: {phase}', hardware_id='',
+            values=[T['diagnostic_msgs/msg/KeyValue'](key=k, value=v)
+                    for k, v in transition_values(state, phase)])
+        msgs['/mission/transitions'].append((t_rx, T['diagnostic_msgs/msg/DiagnosticArray'](
+            header=header(T0 + _ns(tc) - _ns(0), ''), status=[status])))
+    return msgs
+
+
+def test_the_legs_come_from_the_transitions_when_a_latched_phase_was_lost():
+    """A CI bag lost the 'waypoint 2/2' sample of the depth-1 mission/phase (the writer had
+    replaced it before the repair): its report measured the delivery 0.42 m off. The stamped
+    transitions (a deep writer) keep every change; replayed ones from before the recording
+    count as its first state."""
+    t, quad, load, _data = _two_leg_flight()
+    changes = [(-80.0, 'Hover', 'hovering'), (-70.0, 'Idle', 'landed'),
+               (-60.0, 'Off', 'off'), (0.0, 'Hover', 'hovering'),
+               (1.0, 'Auto', 'waypoint 1/3'), (2.0, 'Auto', 'waypoint 2/3'),
+               (10.0, 'Auto', 'waypoint 3/3'), (15.0, 'Auto', 'holding'),
+               (19.0, 'Idle', 'landed')]
+    msgs = _messages_of(t, quad, load, changes, lost_phases=('waypoint 3/3',))
+    got = flight_from_messages(msgs)
+    assert got.sources['states'] == '/mission/transitions'
+    assert [s for s, _, _ in got.states] == ['Off', 'Hover', 'Auto', 'Idle']
+    assert got.states[0][1] == 0.0 and got.states[2][1:] == pytest.approx((1.0, 19.0))
+    assert [p for _, p in got.phases] == ['off', 'hovering', 'waypoint 1/3', 'waypoint 2/3',
+                                          'waypoint 3/3', 'holding', 'landed']
+    m = flight_metrics(got)
+    assert [(round(leg.t_start, 6), round(leg.t_end, 6)) for leg in m.legs] == [
+        (1.0, 2.0), (2.0, 10.0), (10.0, 19.0)]
+    assert m.delivery_leg == 2
+    tail = (t >= 9.0) & (t < 10.0)
+    assert m.delivery_error_m == pytest.approx(
+        np.linalg.norm(quad[tail].mean(axis=0) - [2.0, 0.0, 1.0]), abs=1e-9)
+    # The latched topics alone (a bag without the transitions) give the lossy legs.
+    del msgs['/mission/transitions']
+    lossy = flight_from_messages(msgs)
+    assert lossy.sources['states'] == '/mission/state'
+    assert 'waypoint 3/3' not in [p for _, p in lossy.phases]
+
+
+def test_a_malformed_transition_is_left_out_with_a_warning():
+    t, quad, load, _data = _two_leg_flight()
+    changes = [(0.0, 'Hover', 'hovering'), (1.0, 'Auto', 'waypoint 1/1'), (19.0, 'Idle', 'landed')]
+    msgs = _messages_of(t, quad, load, changes)
+    bad = msgs['/mission/transitions'][1][1]
+    bad.status[0].values = bad.status[0].values[:1]
+    with pytest.warns(UserWarning, match=r"mission/transitions: message at 1\.003 s left out: "
+                                         r".*missing \['phase'\]"):
+        got = flight_from_messages(msgs)
+    assert [s for s, _, _ in got.states] == ['Hover', 'Idle']

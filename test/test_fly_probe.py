@@ -1,8 +1,8 @@
 """Tier 2: the `slungload fly` probe times mission events by their publication, not its receipt.
 
 The probe runs time-shared; behind two real-time graphs it received a phase change two seconds
-late, and the delivery error it then reported (1.4 m) came from the return leg. A latched
-phase read a second after it was published must carry the publication time.
+late, and the delivery error it then reported (1.4 m) came from the return leg. A transition
+read a second after it was published must carry the publication time, and none is lost.
 """
 
 import os
@@ -25,34 +25,71 @@ def env():
             os.environ[k] = v
 
 
-def test_a_late_read_phase_keeps_its_publication_time(env):
+def _transition(node, state, phase):
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from slungload_ros.io.transition_msg import STATUS_NAME, transition_values
+    msg = DiagnosticArray()
+    msg.header.stamp = node.get_clock().now().to_msg()
+    msg.status = [DiagnosticStatus(name=STATUS_NAME, message=f'{state}: {phase}', values=[
+        KeyValue(key=k, value=v) for k, v in transition_values(state, phase)])]
+    return msg
+
+
+def test_a_late_read_transition_keeps_its_publication_time(env):
+    """mission/transitions as the mission node publishes it (its QoS, its message): a probe
+    that joins a second late gets the newest transition of before its start, at its stamp,
+    and then every change, however close together; a deep late reader (the recorder) gets
+    every one in order."""
     import rclpy
-    from std_msgs.msg import String
-    from slungload_ros.nodes.qos import LATCHED
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.executors import SingleThreadedExecutor
+    from slungload_ros.nodes.qos import TRANSITIONS, profile
     from slungload_ros.tools.fly_cmd import _Probe
 
     ctx = rclpy.Context()
     rclpy.init(args=[], context=ctx, domain_id=int(ENV['ROS_DOMAIN_ID']))
     node = rclpy.create_node('mission', context=ctx, namespace='/probe_test')
-    pub_state = node.create_publisher(String, 'mission/state', LATCHED)
-    pub_phase = node.create_publisher(String, 'mission/phase', LATCHED)
+    pub = node.create_publisher(DiagnosticArray, 'mission/transitions', TRANSITIONS)
     probe = None
     try:
+        before = [('Off', 'off'), ('Idle', 'landed'), ('Hover', 'hovering')]
+        for state, phase in before:
+            pub.publish(_transition(node, state, phase))
         t_pub = time.time()
-        pub_state.publish(String(data='Auto'))
-        pub_phase.publish(String(data='waypoint 2/3'))
+        pub.publish(_transition(node, 'Auto', 'waypoint 2/3'))
         time.sleep(1.0)
         probe = _Probe(int(ENV['ROS_DOMAIN_ID']), '/probe_test')
+        got = []
+        deep = node.create_subscription(
+            DiagnosticArray, 'mission/transitions', lambda m: got.append(m.status[0].message),
+            profile(1000, reliable=True, latched=True))
+        executor = SingleThreadedExecutor(context=ctx)
+        executor.add_node(node)
         end = time.monotonic() + 10.0
-        while time.monotonic() < end and not (probe.rec.phases and probe.rec.states):
-            time.sleep(0.02)
+        while time.monotonic() < end and not (probe.rec.phases and probe.rec.states
+                                              and len(got) == 4):
+            executor.spin_once(timeout_sec=0.05)
         t_read = time.time()
-        assert probe.rec.phases and probe.rec.states, 'the latched messages never arrived'
+        assert probe.rec.phases and probe.rec.states, 'the latched transitions never arrived'
         (t_phase, phase), = probe.rec.phases
         (t_state, state), = probe.rec.states
         assert (phase, state) == ('waypoint 2/3', 'Auto')
         assert t_read - t_pub > 1.0
         assert abs(t_phase - t_pub) < 0.1 and abs(t_state - t_pub) < 0.1
+        assert got == ['Off: off', 'Idle: landed', 'Hover: hovering', 'Auto: waypoint 2/3']
+        # A burst: the probe keeps every change, and the state only when it changes.
+        after = [('Auto', 'waypoint 3/3'), ('Auto', 'holding'), ('Idle', 'landing'),
+                 ('Idle', 'landed')]
+        for state, phase in after:
+            pub.publish(_transition(node, state, phase))
+        end = time.monotonic() + 10.0
+        while time.monotonic() < end and len(probe.rec.phases) < 5:
+            time.sleep(0.02)
+        assert [p for _, p in probe.rec.phases] == ['waypoint 2/3', 'waypoint 3/3', 'holding',
+                                                    'landing', 'landed']
+        assert [s for _, s in probe.rec.states] == ['Auto', 'Idle']
+        assert (probe.state, probe.phase) == ('Idle', 'landed')
+        node.destroy_subscription(deep)
     finally:
         if probe is not None:
             probe.close()
@@ -140,7 +177,7 @@ def test_the_graph_is_not_ready_until_the_mission_has_every_stream(env):
         end = time.monotonic() + timeout_s
         while True:
             lacks = [m for m in probe.missing() if 'mission' in m and 'service' not in m
-                     and m != 'mission/state']
+                     and m != 'mission/transitions']
             if until is None or until(lacks) or time.monotonic() > end:
                 return lacks
             time.sleep(0.05)

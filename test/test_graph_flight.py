@@ -125,6 +125,7 @@ EXPECTED_TYPES = {
     '/estimator/swing': 'sensor_msgs/msg/JointState',
     '/mission/state': 'std_msgs/msg/String',
     '/mission/phase': 'std_msgs/msg/String',
+    '/mission/transitions': 'diagnostic_msgs/msg/DiagnosticArray',
     '/mission/reference': 'geometry_msgs/msg/PointStamped',
     '/sim/ground_truth': 'nav_msgs/msg/Odometry',
     '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
@@ -146,12 +147,15 @@ def check_bag(summary, log_dir, tmp_path):
         commands = []
         for conn, t_ns, raw in reader.messages():
             counts[conn.topic] = counts.get(conn.topic, 0) + 1
-            if conn.topic == '/mission/state':
-                states.append(reader.deserialize(raw, conn.msgtype).data)
+            if conn.topic == '/mission/transitions':
+                values = {kv.key: kv.value
+                          for kv in reader.deserialize(raw, conn.msgtype).status[0].values}
+                states.append(values['state'])
             elif conn.topic == '/control/attitude_thrust':
                 msg = reader.deserialize(raw, conn.msgtype)
                 commands.append((list(msg.name), list(msg.position)))
-    # The latched state topic holds every transition, in order.
+    # The transitions topic holds every change, in order (the depth-1 latched mission/state
+    # cannot repair a sample lost on the wire once the next one has replaced it).
     assert [s for i, s in enumerate(states) if i == 0 or s != states[i - 1]] == EXPECTED_STATES
     # Full rates: mocap at 50 Hz, telemetry at 500 Hz, state and command at 100 Hz, over the
     # same stretch of time (the recorder ran from before take-off to after the kill).

@@ -71,6 +71,12 @@ class Rig:
                                LATCHED)
         pr.create_subscription(PointStamped, 'mission/reference', self.refs.append, LATCHED)
         pr.create_subscription(DiagnosticArray, '/diagnostics', self.diag.append, EVENTS)
+        from nav_msgs.msg import Path
+        from slungload_ros.nodes.qos import TRANSITIONS
+        self.plans, self.transitions = [], []
+        pr.create_subscription(Path, 'mission/plan', self.plans.append, LATCHED)
+        pr.create_subscription(DiagnosticArray, 'mission/transitions', self.transitions.append,
+                               TRANSITIONS)
         # The drone bridge's services: answers are configurable, calls are recorded.
         self.drone = {'arm': (True, 'armed, OFFBOARD'), 'disarm': (True, 'disarmed'),
                       'kill': (True, 'motors stopped'),
@@ -368,6 +374,18 @@ def test_automatic_plan_progresses(rig):
     assert rig.spin_until(lambda: rig.phases[-1] == 'holding', 1.0)
     assert [p for p in rig.phases if p.startswith('waypoint')] == \
         ['waypoint 1/3', 'waypoint 2/3', 'waypoint 3/3']
+    # Every change on mission/transitions too, stamped in order, the pair at each one.
+    assert rig.spin_until(lambda: rig.transitions[-1].status[0].message == 'Auto: holding', 1.0)
+    pairs = [{kv.key: kv.value for kv in m.status[0].values} for m in rig.transitions]
+    tail = [(v['state'], v['phase']) for v in pairs if v['state'] == 'Auto']
+    assert tail == [('Auto', 'waypoint 1/3'), ('Auto', 'waypoint 2/3'), ('Auto', 'waypoint 3/3'),
+                    ('Auto', 'holding')]
+    stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in rig.transitions]
+    assert stamps == sorted(stamps) and rig.transitions[-1].status[0].message == 'Auto: holding'
+    # The plan, latched: the waypoints in order, in the world frame.
+    assert rig.plans and rig.plans[-1].header.frame_id == 'map'
+    got = [[p.pose.position.x, p.pose.position.y, p.pose.position.z] for p in rig.plans[-1].poses]
+    np.testing.assert_allclose(got, [wp.position for wp in rig.node.core.plan.waypoints])
 
 
 def test_mocap_loss_hands_the_vehicle_to_the_autopilot(rig):

@@ -212,3 +212,125 @@ def test_an_identified_load_has_the_planner_built_for_it_before_the_next_leg(p):
     _step(sup, _est(1.0, u_hat=sup.vehicle.u_eq))
     assert sup.tracker is tracker and sup.legs.tracker is tracker
     assert client.prepared == [tracker.vehicle]
+
+
+ROUTE = [START, GOAL, START]
+
+
+def _hover_with_route(p, **overrides):
+    logs = []
+    sup = FlightLawSupervisor(dict(p, **overrides), lambda lv, t: logs.append((lv, t)))
+    client = Client()
+    sup.attach_planner(client)
+    sup.set_route(ROUTE)
+    sup.set_mission_state('Hover')
+    sup.set_mission_phase('hovering')
+    sup.set_reference(START)
+    return sup, client, logs
+
+
+def _to(sup, index, t):
+    """The mission moves on to waypoint ``index`` (0-based) of ROUTE at ``t``."""
+    sup.set_mission_state('Auto')
+    sup.set_mission_phase(f'waypoint {index + 1}/{len(ROUTE)}')
+    sup.set_reference(ROUTE[index])
+    return _step(sup, _est(t, u_hat=sup.vehicle.u_eq))
+
+
+def test_the_next_leg_of_the_route_is_planned_during_the_hover_and_flown_at_once(p, tables):
+    """The default plan's shape: the first waypoint is the hover point (shaped, no plan), so the
+    leg planned in Hover is the second; the third is planned while the second flies."""
+    sup, client, logs = _hover_with_route(p)
+    u_eq = sup.vehicle.u_eq
+    for i in range(3):
+        _step(sup, _est(1.0 + 0.01 * i, u_hat=u_eq))
+    # One request, for the leg after the zero-length one; not repeated at every step.
+    assert len(client.requests) == 1
+    np.testing.assert_allclose(client.requests[0][0], START)
+    np.testing.assert_allclose(client.requests[0][1], GOAL)
+    client.replies.append(_reply(1, tables))
+    _step(sup, _est(1.03, u_hat=u_eq))
+    assert any('plan made ahead is ready' in t for _, t in logs)
+    _to(sup, 0, 2.0)
+    assert sup.legs.mode == SHAPED and len(client.requests) == 1
+    out = _to(sup, 1, 9.0)
+    # Flown from the step its target came, without a request or a wait.
+    assert sup.legs.mode == PLANNED and sup.tracker.tables is tables
+    assert sup.tracker.t_start == 9.0 and sup.legs.ahead_flown == 1
+    np.testing.assert_allclose(out.command.u, tables.plan.u[0], atol=2e-3)
+    # Now the leg back is planned ahead, from the second waypoint.
+    _step(sup, _est(9.01, u_hat=u_eq))
+    assert len(client.requests) == 2
+    np.testing.assert_allclose(client.requests[1][0], GOAL)
+    np.testing.assert_allclose(client.requests[1][1], START)
+
+
+def test_a_leg_waits_for_its_plan_made_ahead_rather_than_asking_again(p, tables):
+    sup, client, _ = _hover_with_route(p)
+    u_eq = sup.vehicle.u_eq
+    _step(sup, _est(1.0, u_hat=u_eq))
+    _to(sup, 0, 2.0)
+    _to(sup, 1, 2.5)
+    assert len(client.requests) == 1 and sup.legs.mode == HOLD
+    client.replies.append(_reply(1, tables))
+    _step(sup, _est(2.6, u_hat=u_eq))
+    assert sup.legs.mode == PLANNED and sup.legs.ahead_flown == 1
+
+
+def test_a_plan_made_ahead_is_not_flown_from_too_far_from_its_start(p, tables):
+    sup, client, logs = _hover_with_route(p)
+    u_eq = sup.vehicle.u_eq
+    _step(sup, _est(1.0, u_hat=u_eq))
+    client.replies.append(_reply(1, tables))
+    _step(sup, _est(1.01, u_hat=u_eq))
+    _to(sup, 0, 2.0)
+    sup.set_mission_phase('waypoint 2/3')
+    sup.set_reference(GOAL)
+    away = hover_state(START + np.array([0.0, 0.15, 0.0]))
+    _step(sup, _est(3.0, away, u_eq))
+    # 0.15 m from the plan's start (over ahead_max_offset_m, 0.1 m): planned from here.
+    assert len(client.requests) == 2 and sup.legs.mode == HOLD
+    np.testing.assert_allclose(client.requests[1][0], away[0:3])
+    assert sup.legs.ahead_flown == 0
+
+
+def test_a_failed_plan_ahead_is_not_asked_again_and_the_leg_plans_when_it_starts(p):
+    sup, client, logs = _hover_with_route(p)
+    u_eq = sup.vehicle.u_eq
+    _step(sup, _est(1.0, u_hat=u_eq))
+    client.replies.append(_reply(1, reason='plan worker timed out after 10 s'))
+    for i in range(3):
+        _step(sup, _est(1.01 + 0.01 * i, u_hat=u_eq))
+    assert len(client.requests) == 1 and sup.legs.ahead_failed == 1
+    assert any(lv == 'warning' and 'no plan ahead (plan worker timed out' in t
+               for lv, t in logs)
+    _to(sup, 0, 2.0)
+    _to(sup, 1, 3.0)
+    assert len(client.requests) == 2 and sup.legs.mode == HOLD
+
+
+def test_an_identified_load_drops_the_plans_made_for_the_old_one(p, tables):
+    import dataclasses
+    from slungload_ros.core.factory import build_controller, build_model
+    sup, client, _ = _hover_with_route(p)
+    u_eq = sup.vehicle.u_eq
+    _step(sup, _est(1.0, u_hat=u_eq))
+    client.replies.append(_reply(1, tables))
+    _step(sup, _est(1.01, u_hat=u_eq))
+    heavier = dataclasses.replace(sup.vehicle, m_l=sup.vehicle.m_l * 1.2)
+    tracker = build_controller(heavier, sup.cp, build_model(heavier, sup.cp))
+    sup.offer_model(heavier, tracker)
+    _step(sup, _est(1.02, u_hat=u_eq))
+    # Asked again, for the new vehicle.
+    assert sup.tracker is tracker and len(client.requests) == 2
+    assert client.requests[1][2] is tracker.vehicle
+    _to(sup, 0, 2.0)
+    _to(sup, 1, 3.0)
+    assert sup.legs.mode == HOLD and sup.legs.ahead_flown == 0
+
+
+def test_planning_ahead_can_be_switched_off(p):
+    sup, client, _ = _hover_with_route(p, **{'controller.plan_worker.plan_ahead': False})
+    for i in range(3):
+        _step(sup, _est(1.0 + 0.01 * i, u_hat=sup.vehicle.u_eq))
+    assert client.requests == []

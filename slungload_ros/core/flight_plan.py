@@ -7,6 +7,7 @@ the waypoint's dwell time: the load is delivered, not just the vehicle.
 
 from dataclasses import dataclass, field
 import math
+import re
 from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
@@ -14,7 +15,21 @@ import numpy as np
 from .errors import ParameterError
 from .metrics import cable_angle
 
-__all__ = ['Waypoint', 'FlightPlan', 'ArrivalTest', 'PlanProgress', 'Geofence']
+__all__ = ['Waypoint', 'FlightPlan', 'ArrivalTest', 'PlanProgress', 'Geofence',
+           'waypoint_phase', 'waypoint_index']
+
+_WAYPOINT = re.compile(r'^waypoint (\d+)/(\d+)$')
+
+
+def waypoint_phase(index: int, count: int) -> str:
+    """The mission's phase while it flies to waypoint ``index`` (0-based) of ``count``."""
+    return f'waypoint {index + 1}/{count}'
+
+
+def waypoint_index(phase: str) -> Optional[Tuple[int, int]]:
+    """(index, 0-based; count) of a :func:`waypoint_phase`, or None for another phase."""
+    m = _WAYPOINT.match(str(phase))
+    return None if m is None else (int(m.group(1)) - 1, int(m.group(2)))
 
 
 def _finite_vector(p: dict, key: str, default, n: Optional[int] = None) -> np.ndarray:
@@ -215,7 +230,7 @@ class PlanProgress:
     def phase(self) -> str:
         if self.done:
             return 'holding'
-        return f'waypoint {self.index + 1}/{len(self.plan)}'
+        return waypoint_phase(self.index, len(self.plan))
 
     def update(self, now: float, position: Sequence[float], theta_l: float,
                phi_l: float) -> bool:

@@ -19,7 +19,7 @@ estimate it keeps idle thrust.
 from dataclasses import dataclass
 import math
 import threading
-from typing import Callable, Dict, Optional
+from typing import Callable, Dict, List, Optional
 
 import numpy as np
 
@@ -29,6 +29,7 @@ from .estimator import LOST, StateEstimate
 from .factory import build_controller, build_model
 from .flight_laws import (LAW_HOVER, LAW_IDLE, LAW_LAND, LAW_TRACK, HoverController,
                           HoverGains, IdleLaw, LandingController, LandingParams, bumpless_start)
+from .flight_plan import waypoint_index
 from .integral_hold import IntegralHold, IntegralHoldParams
 from .params import ControllerParams, VehicleParams
 from .plan_legs import PlanLegParams, PlanLegs
@@ -131,6 +132,8 @@ class FlightLawSupervisor:
         #: The LTV MPC's legs (:mod:`.plan_legs`) once a plan source is attached.
         self.legs: Optional[PlanLegs] = None
         self.leg_params = PlanLegParams.from_params(p) if self.cp.kind == 'ltv_mpc' else None
+        #: The mission's waypoints (:meth:`set_route`).
+        self.route: List[np.ndarray] = []
 
     def attach_planner(self, client) -> None:
         """Fly each leg of the LTV MPC on a plan from ``client`` (see :mod:`.plan_legs`).
@@ -142,6 +145,39 @@ class FlightLawSupervisor:
             raise SlungLoadError(f'attach_planner: controller.type is {self.cp.kind}, plans '
                                  f'are flown by ltv_mpc only')
         self.legs = PlanLegs(client, self.tracker, self.shaper, self.leg_params, self._log)
+
+    def set_route(self, waypoints) -> None:
+        """The mission's plan (mission/plan), waypoints (n, 3) in flight order [m]; checked
+        finite by the caller. The LTV MPC plans its next leg ahead from it."""
+        with self._lock:
+            self.route = [np.asarray(w, dtype=float).copy() for w in waypoints]
+
+    def next_leg(self, ref: Optional[np.ndarray]):
+        """(start, goal) [m] of the mission's next leg of the route, or None.
+
+        In Hover the next leg starts at the hover reference and goes to the first waypoint;
+        in Auto, on phase 'waypoint i/n' (and a route of n waypoints), from waypoint i to
+        waypoint i + 1. Legs shorter than ``controller.plan_worker.min_distance_m`` are
+        shaped, not planned: the next leg is then the one after.
+        """
+        with self._lock:
+            state, phase, route = self.mission_state, self.mission_phase, self.route
+        if not route or self.leg_params is None:
+            return None
+        if state == 'Hover' and ref is not None:
+            i, start = 0, np.asarray(ref, dtype=float)
+        elif state == 'Auto':
+            w = waypoint_index(phase or '')
+            if w is None or w[1] != len(route):
+                return None
+            i, start = w[0] + 1, route[w[0]]
+        else:
+            return None
+        while i < len(route):
+            if float(np.linalg.norm(route[i] - start)) >= self.leg_params.min_distance_m:
+                return start, route[i]
+            start, i = route[i], i + 1
+        return None
 
     def _laws(self, vehicle: VehicleParams) -> None:
         self.hover = HoverController(vehicle, self.gains, self.ts, self.landing_params.ground_z_m)
@@ -279,6 +315,11 @@ class FlightLawSupervisor:
         self.mode = mode
 
     def _run(self, mode: str, est: StateEstimate, ref: Optional[np.ndarray]):
+        planning = mode in ('hover', 'track') and self.mode != 'track_fallback'
+        if self.legs is not None and planning:
+            ahead = self.next_leg(ref)
+            if ahead is not None:
+                self.legs.plan_ahead(*ahead)
         if ref is None:
             # No reference yet (a mission that has not taken off): hold where the vehicle is.
             ref = est.xi[0:3].copy()

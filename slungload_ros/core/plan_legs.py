@@ -17,10 +17,20 @@ When the request fails (the client's reason: worker dead, timed out, the planner
 returned its minimum-jerk fallback instead of an optimal plan),
 the leg goes on the minimum-jerk shaped set point from the hold, as without a planner, and
 the reason is logged and kept. A shorter move is shaped at once.
+
+Planning ahead (``plan_ahead``): the caller names the next leg of the mission's plan
+(:meth:`PlanLegs.plan_ahead`, from rest at its start to its goal) while the vehicle hovers or
+dwells at a waypoint, and the client plans it while nothing else is asked of it (one request
+at a time: a request supersedes the one before, so a leg's own request always wins). When
+that leg's target comes and the vehicle is within ``ahead_max_offset_m`` of the plan's start,
+the leg flies the plan at once; a plan made ahead that is still being made is waited for
+rather than asked again. Planned from the target's own start, not from where the vehicle
+will be, the plan starts that far off: the arrival radius of the mission bounds it. A
+rebuilt LTV MPC (an identified load) drops the plans made for the old one.
 """
 
 from dataclasses import dataclass
-from typing import Callable, List, Optional
+from typing import Callable, List, Optional, Tuple
 
 import numpy as np
 
@@ -31,6 +41,14 @@ from .reference_shaping import ReferenceShaper
 __all__ = ['PlanLegParams', 'PlanLegs', 'HOLD', 'PLANNED', 'SHAPED']
 
 HOLD, PLANNED, SHAPED = 'hold', 'planned', 'shaped'
+#: Plans made ahead kept at once: the next leg's, and the one after it when the mission's
+#: phase comes before its reference.
+_READY_MAX = 2
+Leg = Tuple[np.ndarray, np.ndarray]
+
+
+def _same(a: np.ndarray, b: np.ndarray) -> bool:
+    return bool(np.allclose(a, b, atol=1e-9, rtol=0.0))
 
 
 @dataclass(frozen=True)
@@ -43,12 +61,16 @@ class PlanLegParams:
         nice: Niceness increment of the planning process [1].
         min_distance_m: Shorter moves are shaped, not planned [m].
         path_period_s: Pose spacing of the published path [s].
+        plan_ahead: Plan the next leg before it starts (:meth:`PlanLegs.plan_ahead`).
+        ahead_max_offset_m: A plan made ahead flies only from this close to its start [m].
     """
 
     timeout_s: float
     nice: int
     min_distance_m: float
     path_period_s: float
+    plan_ahead: bool
+    ahead_max_offset_m: float
 
     @classmethod
     def from_params(cls, p: dict) -> 'PlanLegParams':
@@ -94,11 +116,22 @@ class PlanLegs:
         #: A plan taken since the node last published one (the node clears it), or
         #: False for a failed leg (the node clears the published path).
         self.new_path = None
+        #: Legs flown on a plan made ahead, and plans made ahead that failed.
+        self.ahead_flown = 0
+        self.ahead_failed = 0
+        self._ahead_seq: Optional[int] = None
+        self._ahead_leg: Optional[Leg] = None
+        self._ahead_refused: Optional[Leg] = None
+        #: (start, goal, reply) of plans made ahead, oldest first.
+        self._ready: List[Tuple[np.ndarray, np.ndarray, object]] = []
+        self._seq_ahead = False
 
     def set_tracker(self, tracker) -> None:
         """A rebuilt LTV MPC (an identified load): the client builds its planner for the new
         vehicle now, if it can, rather than within the next leg's timeout."""
         self.tracker = tracker
+        self._ready.clear()
+        self._ahead_seq = self._ahead_leg = self._ahead_refused = None
         prepare = getattr(self.client, 'prepare', None)
         if prepare is not None:
             prepare(tracker.vehicle, tracker.params)
@@ -111,8 +144,76 @@ class PlanLegs:
         self.tracker.set_plan(None, 0.0)
         self.tables = None
 
+    def plan_ahead(self, start, goal) -> None:
+        """Have the leg from rest at ``start`` to ``goal`` [m] planned now, for when it starts.
+
+        Idempotent: call it at every step with the mission's next leg. Nothing is asked
+        while the current leg waits for its plan, for a leg already planned, being planned or
+        refused, or for the leg being flown.
+        """
+        self._poll_ahead()
+        if not self.params.plan_ahead or self._seq is not None:
+            return
+        start = np.asarray(start, dtype=float)
+        goal = np.asarray(goal, dtype=float)
+        if float(np.linalg.norm(goal - start)) < self.params.min_distance_m:
+            return
+        if self.target is not None and _same(goal, self.target):
+            return
+        for leg in [self._ahead_leg, self._ahead_refused] + [r[:2] for r in self._ready]:
+            if leg is not None and _same(leg[0], start) and _same(leg[1], goal):
+                return
+        tr = self.tracker
+        out = self.client.request(start.copy(), goal.copy(), tr.vehicle, tr.params,
+                                  tr.model.A, tr.model.B)
+        if isinstance(out, int):
+            self._ahead_seq, self._ahead_leg = out, (start.copy(), goal.copy())
+            self._log('info', f'leg from {np.round(start, 3).tolist()} to '
+                              f'{np.round(goal, 3).tolist()}: planned ahead (request {out})')
+        else:
+            self._refuse_ahead((start.copy(), goal.copy()), out.reason)
+
+    def _refuse_ahead(self, leg: Leg, reason: str) -> None:
+        self.ahead_failed += 1
+        self._ahead_refused = leg
+        self._log('warning', f'leg to {np.round(leg[1], 3).tolist()}: no plan ahead '
+                             f'({reason}): it is planned when it starts')
+
+    def _poll_ahead(self) -> None:
+        """Take the reply to a plan made ahead, if it has come (never the leg's own)."""
+        if self._ahead_seq is None or self._seq is not None:
+            return
+        r = self.client.poll()
+        if r is None or r.seq != self._ahead_seq:
+            return
+        leg, self._ahead_seq, self._ahead_leg = self._ahead_leg, None, None
+        why = self._unusable(r, leg[1])
+        if why:
+            self._refuse_ahead(leg, why)
+            return
+        self._ready = (self._ready + [(leg[0], leg[1], r)])[-_READY_MAX:]
+        self._log('info', f'leg to {np.round(leg[1], 3).tolist()}: plan made ahead is ready '
+                          f'({r.tables.plan.duration_s:.2f} s, came after {r.wait_ms:.0f} ms)')
+
+    @staticmethod
+    def _unusable(r, goal: np.ndarray) -> str:
+        """Why reply ``r`` cannot be flown to ``goal``, or ''."""
+        if not r.ok:
+            return r.reason
+        if not r.tables.plan.optimal:
+            # The planner's own fallback (a failed or slow Ipopt solve) is a minimum-jerk path
+            # with quasi-static states, which the nonlinear model does not follow: tracked
+            # through its tables, the LTV MPC saturated (thrust at its minimum, the tilt at
+            # its bound, measured). The shaped set point flies that path with feedback.
+            return f'planner fell back ({r.tables.plan.status})'
+        end = r.tables.plan.x[-1, 0:3]
+        if not _same(end, goal):
+            return f'plan ends at {end.tolist()}, not at the target'
+        return ''
+
     def set_point(self, est: StateEstimate, target: np.ndarray):
         """(set point to report [m], reference position for the LTV MPC [m]) at this step."""
+        self._poll_ahead()
         if self.target is None or not np.array_equal(target, self.target):
             self._new_target(est, target)
         if self.mode == HOLD:
@@ -137,6 +238,8 @@ class PlanLegs:
 
     def _new_target(self, est: StateEstimate, target: np.ndarray) -> None:
         now = self._current(est)
+        # A request of the leg before is superseded by this one's (or dropped if unread).
+        self._seq = None
         self.target = np.asarray(target, dtype=float).copy()
         self.tracker.set_plan(None, 0.0)
         self.tables = None
@@ -145,9 +248,30 @@ class PlanLegs:
         if float(np.linalg.norm(self.target - now)) < self.params.min_distance_m:
             self.mode = SHAPED
             return
+        here = est.xi[0:3]
+        near = self.params.ahead_max_offset_m
+        for i, (start, goal, r) in enumerate(self._ready):
+            if _same(goal, self.target) and float(np.linalg.norm(here - start)) <= near:
+                del self._ready[i]
+                self.ahead_flown += 1
+                self._fly(est, r, f'made ahead from {float(np.linalg.norm(here - start)):.3f} '
+                                  f'm away')
+                return
+        leg = self._ahead_leg
+        if leg is not None and _same(leg[1], self.target) and \
+                float(np.linalg.norm(here - leg[0])) <= near:
+            # Being planned ahead: wait for it rather than ask again.
+            self._seq, self._ahead_seq, self._ahead_leg = self._ahead_seq, None, None
+            self._seq_ahead = True
+            self.mode = HOLD
+            self._log('info', f'leg to {np.round(self.target, 3).tolist()}: waiting for its '
+                              f'plan made ahead (request {self._seq}), holding the set point')
+            return
         tr = self.tracker
-        out = self.client.request(est.xi[0:3].copy(), self.target, tr.vehicle, tr.params,
+        out = self.client.request(here.copy(), self.target, tr.vehicle, tr.params,
                                   tr.model.A, tr.model.B)
+        self._ahead_seq = self._ahead_leg = None
+        self._seq_ahead = False
         self.mode = HOLD
         if isinstance(out, int):
             self._seq = out
@@ -161,20 +285,17 @@ class PlanLegs:
         if r is None or r.seq != self._seq:
             return
         self.wait_ms.append(r.wait_ms)
-        if not r.ok:
-            self._fail(est, r.reason)
+        why = self._unusable(r, self.target)
+        if why:
+            self._fail(est, why)
             return
-        if not r.tables.plan.optimal:
-            # The planner's own fallback (a failed or slow Ipopt solve) is a minimum-jerk path
-            # with quasi-static states, which the nonlinear model does not follow: tracked
-            # through its tables, the LTV MPC saturated (thrust at its minimum, the tilt at
-            # its bound, measured). The shaped set point flies that path with feedback.
-            self._fail(est, f'planner fell back ({r.tables.plan.status})')
-            return
-        goal = r.tables.plan.x[-1, 0:3]
-        if not np.allclose(goal, self.target, atol=1e-9, rtol=0.0):
-            self._fail(est, f'plan ends at {goal.tolist()}, not at the target')
-            return
+        if self._seq_ahead:
+            self.ahead_flown += 1
+        self._fly(est, r, f'came after {r.wait_ms:.0f} ms')
+
+    def _fly(self, est: StateEstimate, r, how: str) -> None:
+        """Fly the plan of reply ``r`` from this step."""
+        self._seq = None
         self.take_ms.append(r.take_ms)
         self.take_cpu_ms.append(r.take_cpu_ms)
         self.tables, self.t_start = r.tables, float(est.stamp)
@@ -186,8 +307,7 @@ class PlanLegs:
         self._log('info', f'leg to {np.round(self.target, 3).tolist()}: flying the plan '
                           f'({plan.duration_s:.2f} s, {plan.status}, planned in '
                           f'{plan.planner_time_ms:.0f} ms, condensed in '
-                          f'{r.tables.prepare_ms:.0f} ms, came after {r.wait_ms:.0f} ms, '
-                          f'taken in {r.take_ms:.2f} ms)')
+                          f'{r.tables.prepare_ms:.0f} ms, {how}, taken in {r.take_ms:.2f} ms)')
 
     def _fail(self, est: StateEstimate, reason: str) -> None:
         self.failed += 1

@@ -42,12 +42,12 @@ metrics.cable_angle`); the figures are in degrees.
 
 from dataclasses import dataclass
 import math
-import re
 from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
 from .errors import ParameterError, ShapeError
+from .flight_plan import waypoint_index
 from ..params.config import schema_defaults, schema_values
 
 __all__ = ['MetricsParams', 'TransportLeg', 'AltitudeFigures', 'BoundShare',
@@ -55,8 +55,6 @@ __all__ = ['MetricsParams', 'TransportLeg', 'AltitudeFigures', 'BoundShare',
            'transport_max_swing', 'residual_swing', 'delivery_error', 'altitude_figures',
            'bound_share', 'transport_figures', 'figures_dict', 'bound_dict',
            'waypoint_phases']
-
-_WAYPOINT = re.compile(r'^waypoint (\d+)/(\d+)$')
 
 
 @dataclass(frozen=True)
@@ -194,9 +192,9 @@ def waypoint_phases(phases: Sequence[Tuple[float, str]], t_from: float, t_to: fl
     """
     starts = []
     for t, phase in phases:
-        m = _WAYPOINT.match(str(phase))
-        if m and t_from - lead_s <= t < t_to and (not starts or starts[-1][0] != int(m.group(1))):
-            starts.append((int(m.group(1)), float(t)))
+        w = waypoint_index(phase)
+        if w and t_from - lead_s <= t < t_to and (not starts or starts[-1][0] != w[0] + 1):
+            starts.append((w[0] + 1, float(t)))
     return [(i, t0, starts[j + 1][1] if j + 1 < len(starts) else float(t_to))
             for j, (i, t0) in enumerate(starts)]
 

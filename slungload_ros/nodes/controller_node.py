@@ -97,6 +97,8 @@ class ControllerNode(SchemaNode):
                                  STREAM, callback_group=self._mission_group)
         self.create_subscription(PointStamped, 'mission/reference', self._on_reference,
                                  LATCHED, callback_group=self._mission_group)
+        self.create_subscription(Path, 'mission/plan', self._on_route, LATCHED,
+                                 callback_group=self._mission_group)
         # The identified load: the tracker is rebuilt in a thread of its own.
         self.load = ControllerLoad(self.sup, self._log)
         self.create_subscription(JointState, 'estimator/load',
@@ -166,6 +168,16 @@ class ControllerNode(SchemaNode):
             self._reject('reference', f'frame {msg.header.frame_id!r}, point {pt.tolist()}')
             return
         self.sup.set_reference(pt)
+
+    def _on_route(self, msg: Path) -> None:
+        pts = np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z]
+                        for p in msg.poses], dtype=float).reshape(-1, 3)
+        if msg.header.frame_id != self.world or not np.all(np.isfinite(pts)):
+            self._reject('plan', f'mission/plan: frame {msg.header.frame_id!r}, '
+                                 f'{len(pts)} waypoints, finite: {bool(np.all(np.isfinite(pts)))}')
+            return
+        self.sup.set_route(pts)
+        self.get_logger().info(f'mission/plan: {len(pts)} waypoints')
 
     def _reject(self, reason: str, detail: str) -> None:
         with self._lock:
@@ -314,6 +326,8 @@ class ControllerNode(SchemaNode):
             svals.update({'plan_worker': w.state, 'plan_worker_starts': w.starts,
                           'plan_leg': legs.mode or 'none', 'plans_flown': legs.planned,
                           'plans_failed': legs.failed, 'plan_failure_last': legs.last_failure,
+                          'plans_ahead_flown': legs.ahead_flown,
+                          'plans_ahead_failed': legs.ahead_failed,
                           'plan_take_ms_max': take['max'] or 0.0,
                           'plan_take_cpu_ms_max': max(legs.take_cpu_ms, default=0.0),
                           'plan_wait_ms_last': legs.wait_ms[-1] if legs.wait_ms else 0.0})

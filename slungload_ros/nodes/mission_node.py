@@ -7,7 +7,9 @@ only if the drone bridge says yes within mission.drone_timeout_s; kill goes to O
 The drone calls run in a reentrant callback group on a MultiThreadedExecutor, so waiting for
 the bridge never blocks the freshness checks or the other services.
 
-Publishes mission/state, mission/phase and mission/reference (latched) on every change;
+Publishes its flight plan on mission/plan (nav_msgs/Path, latched, once), mission/state,
+mission/phase and mission/reference (latched) on every change, and
+each change of the (state, phase) pair, stamped, on mission/transitions (io/transition_msg.py);
 subscribes mission/goal (Manual set points, refused outside the geofence), the mocap poses,
 drone/attitude and estimator/state (freshness for the link-loss landing, take-off completion
 and waypoint arrival) and drone/status (a disarm reported by the vehicle, or the vehicle
@@ -26,8 +28,9 @@ thread of its own, so the update and the heartbeat go on) and logs its answer.
 import threading
 from typing import Optional, Tuple
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, PoseStamped
+from nav_msgs.msg import Path
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import String
@@ -44,11 +47,12 @@ from ..io.mission_inputs import (attitude_problem, pose_problem, read_drone_stat
 from ..io.load_msg import load_from_fields
 from ..io.mission_monitor import MissionMonitor
 from ..io.stamps import stamp_ns, time_from_ns
+from ..io.transition_msg import STATUS_NAME, transition_values
 from .executors import GraphExecutor, run_node
 from .graph_diagnostics import ERROR, OK, WARN, make_array, make_status, rate_level, worst
 from .params import SchemaNode
 from .polled import POLLED, PolledGroup, receive_time_s, take_queued
-from .qos import EVENTS, LATCHED, STREAM
+from .qos import EVENTS, LATCHED, STREAM, TRANSITIONS
 
 __all__ = ['MissionNode', 'main']
 
@@ -89,7 +93,13 @@ class MissionNode(SchemaNode):
         self.pub_state = self.create_publisher(String, 'mission/state', LATCHED)
         self.pub_phase = self.create_publisher(String, 'mission/phase', LATCHED)
         self.pub_ref = self.create_publisher(PointStamped, 'mission/reference', LATCHED)
+        self.pub_transitions = self.create_publisher(DiagnosticArray, 'mission/transitions',
+                                                     TRANSITIONS)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', EVENTS)
+        # The whole plan, once (it is fixed at start-up): the controller plans the next leg
+        # ahead from it, and RViz draws it.
+        self.pub_plan = self.create_publisher(Path, 'mission/plan', LATCHED)
+        self.pub_plan.publish(self._plan_path())
         self.pub_heartbeat = self.create_publisher(String, 'mission/heartbeat', STREAM)
         self._heartbeat_period = 1.0 / float(p['mission.heartbeat_hz'])
         self._next_heartbeat = 0.0
@@ -130,6 +140,11 @@ class MissionNode(SchemaNode):
             c = self.core
             ref = None if c.reference is None else tuple(float(v) for v in c.reference)
             state, phase, ref = self._latch.changes(c.state.value, c.phase, ref)
+            transition = None
+            if state is not None or phase is not None:
+                # Stamped under the lock: two threads that publish may reach the middleware
+                # in either order, and readers order the transitions by their stamps.
+                transition = self._transition(c.state.value, c.phase)
         # Phase first: a subscriber that acts on the state then finds the phase that goes
         # with it (the controller also waits for a consistent pair).
         if phase is not None:
@@ -142,6 +157,30 @@ class MissionNode(SchemaNode):
             m.header.frame_id = self.world
             m.point.x, m.point.y, m.point.z = ref
             self.pub_ref.publish(m)
+        if transition is not None:
+            self.pub_transitions.publish(transition)
+
+    def _plan_path(self) -> Path:
+        msg = Path()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.frame_id = self.world
+        for wp in self.core.plan.waypoints:
+            ps = PoseStamped()
+            ps.header = msg.header
+            ps.pose.position.x, ps.pose.position.y, ps.pose.position.z = (
+                float(c) for c in wp.position)
+            ps.pose.orientation.w = 1.0
+            msg.poses.append(ps)
+        return msg
+
+    def _transition(self, state: str, phase: str) -> DiagnosticArray:
+        msg = DiagnosticArray()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        status = DiagnosticStatus(level=DiagnosticStatus.OK, name=STATUS_NAME,
+                                  message=f'{state}: {phase}')
+        status.values = [KeyValue(key=k, value=v) for k, v in transition_values(state, phase)]
+        msg.status = [status]
+        return msg
 
     def _log_notices(self, notices) -> None:
         for n in notices:

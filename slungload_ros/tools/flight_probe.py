@@ -17,6 +17,7 @@ from typing import Dict, List, Optional, Tuple
 from ..core.metrics import cable_angle
 from ..io.mission_monitor import STREAMS as MISSION_STREAMS
 from ..io.msg_layout import COMMAND_NAMES
+from ..io.transition_msg import transition_from_values
 from ..io.stamps import header_ns
 from ..links.attitude_frames import quaternion_to_matrix
 
@@ -91,10 +92,10 @@ class FlightProbe:
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
         from sensor_msgs.msg import JointState
-        from std_msgs.msg import Float64MultiArray, String
+        from std_msgs.msg import Float64MultiArray
         from std_srvs.srv import Trigger
         from ..nodes.polled import POLLED_DEEP, PolledGroup, take_queued
-        from ..nodes.qos import EVENTS, LATCHED, profile
+        from ..nodes.qos import EVENTS, LATCHED, TRANSITIONS, profile
 
         self._rclpy = rclpy
         self._Trigger = Trigger
@@ -114,11 +115,12 @@ class FlightProbe:
         #: The mission's links status on /diagnostics (its name is the node's FQN).
         self._mission_links = f"/{ns + '/' if ns else ''}mission: links"
         n = self.node
-        # Latched, and deep: a probe that ran late must still see every change (one phase
-        # lost once put the delivery's end at the landing, 1.8 m away).
-        every_change = profile(50, reliable=True, latched=True)
-        n.create_subscription(String, 'mission/state', self._on_state, every_change)
-        n.create_subscription(String, 'mission/phase', self._on_phase, every_change)
+        # Every change, from the mission's deep writer (io/transition_msg.py): one phase lost
+        # once put the delivery's end at the landing, 1.8 m away. Changes from before the
+        # probe started (an earlier flight of the same mission) count as the latched value.
+        self._t_start = time.time()
+        n.create_subscription(DiagnosticArray, 'mission/transitions', self._on_transition,
+                              profile(TRANSITIONS.depth, reliable=True, latched=True))
         n.create_subscription(DiagnosticStatus, 'drone/status', self._on_status, LATCHED)
         n.create_subscription(JointState, 'estimator/load', self._on_load, LATCHED)
         # Absolute: the graph's nodes publish their diagnostics on /diagnostics.
@@ -186,28 +188,37 @@ class FlightProbe:
     def _seen(self, what: str) -> None:
         self.seen[what] = True
 
-    @staticmethod
-    def _published_s(info) -> float:
-        """When the mission published a message [s]: its middleware source timestamp.
+    def _on_transition(self, msg) -> None:
+        """A change of the mission's (state, phase), at the mission's stamp.
 
-        The probe runs time-shared: behind two real-time graphs it was seen to receive a
-        phase change two seconds late, and the delivery sample, taken at the receive time,
-        then lay 1.4 m into the return leg. Latched messages keep their source timestamp for
-        a late-joining reader as well. (The callbacks take ``info`` without a default: rclpy
-        passes it only to callbacks that cannot be called with the message alone.)
+        Not at the receive time: the probe runs time-shared, and behind two real-time graphs
+        it was seen to receive a phase change two seconds late; the delivery sample, taken at
+        the receive time, then lay 1.4 m into the return leg.
         """
-        src = int(info.get('source_timestamp') or 0) if isinstance(info, dict) else 0
-        return src * 1e-9 if src > 0 else time.time()
-
-    def _on_state(self, msg, info) -> None:
+        status = list(msg.status)
+        got, why = (None, 'no status') if not status else transition_from_values(
+            (kv.key, kv.value) for kv in status[0].values)
+        if got is None:
+            self.node.get_logger().warning(f'mission/transitions: message left out: {why}')
+            return
+        state, phase = got
+        stamp = header_ns(msg) * 1e-9
+        t = stamp if stamp > 0.0 else time.time()
         with self.lock:
-            self.state = msg.data
-            self.rec.states.append((self._published_s(info), msg.data))
+            self._record(self.rec.states, t, state, self.state)
+            self._record(self.rec.phases, t, phase, self.phase)
+            self.state, self.phase = state, phase
 
-    def _on_phase(self, msg, info) -> None:
-        with self.lock:
-            self.phase = msg.data
-            self.rec.phases.append((self._published_s(info), msg.data))
+    def _record(self, changes: List[Tuple[float, str]], t: float, value: str,
+                last: Optional[str]) -> None:
+        """Append a change of ``value`` at ``t``; before the probe started, only the newest
+        counts (it replaces the one before)."""
+        if value == last and changes:
+            return
+        if t < self._t_start and changes and changes[-1][0] < self._t_start:
+            changes[-1] = (t, value)
+        else:
+            changes.append((t, value))
 
     def _on_status(self, msg) -> None:
         values = {kv.key: kv.value for kv in msg.values}
@@ -331,7 +342,7 @@ class FlightProbe:
         out = [f'service mission/{e}' for e, c in self.clients.items()
                if not c.service_is_ready()]
         if self.state is None:
-            out.append('mission/state')
+            out.append('mission/transitions')
         if not self.link_up:
             out.append('drone/status link up')
         elif not self.telemetry_up:

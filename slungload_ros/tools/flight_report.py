@@ -15,10 +15,10 @@ swing angles from ``sim/ground_truth/swing``, else from the two positions (inver
 Metric definitions (:func:`flight_metrics`):
 
 * A *transport leg* is what :func:`~slungload_ros.core.transport_metrics.waypoint_phases`
-  makes of ``mission/phase`` in Auto, as ``slungload fly`` does: each ``waypoint i/n`` phase
-  starts one, which ends at the next or when Auto is left; its target is
-  ``mission/reference`` in the middle of the leg. A bag without waypoint phases: a leg starts
-  when ``mission/reference`` changes by more than ``min_step_m`` while the mission state is
+  makes of the mission's phases in Auto (``mission/transitions``), as ``slungload fly`` does:
+  each ``waypoint i/n`` phase starts one, which ends at the next or when Auto is left; its
+  target is ``mission/reference`` in the middle of the leg. A bag without waypoint phases: a
+  leg starts when ``mission/reference`` changes by more than ``min_step_m`` while the state is
   Auto (or up to ``lead_s`` before Auto is entered), and ends at the next change or when
   Auto is left. Overshoot, rise and settling time (2 % band) of a leg are
   :func:`~slungload_ros.core.metrics.step_metrics` of the quadrotor position projected on
@@ -42,6 +42,7 @@ import json
 import math
 import os
 from typing import Dict, List, Optional, Sequence, Tuple
+import warnings
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -52,6 +53,7 @@ from ..core.transport_metrics import (MetricsParams, TransportLeg, bound_dict, b
 from ..io.msg_layout import COMMAND_NAMES, SOLVER_NAMES
 from ..io.bag import BagError, Messages, read_bag
 from ..io.stamps import header_ns
+from ..io.transition_msg import transition_from_values
 from .common import json_safe
 
 __all__ = ['Series', 'FlightData', 'Leg', 'FlightMetrics', 'load_flight', 'flight_from_messages',
@@ -90,8 +92,9 @@ class FlightData:
         swing: (theta_L, phi_L) [rad]; swing_est: the estimator's, if recorded.
         reference: Set points (n, 3) [m], each held until the next, at their header stamps
             (their receive times if unstamped).
-        states: (state, t_start, t_end) intervals of mission/state.
-        phases: (t, phase) of mission/phase.
+        states: (state, t_start, t_end) intervals of the mission's state, from the stamps
+            of mission/transitions (else the receive times of mission/state).
+        phases: (t, phase) of each phase change, the same way.
         attitude: (roll, pitch) [rad].
         command: (thrust_n, phi_ref, theta_ref, yaw_ref); command_stamp_ns their stamps.
         solver: SOLVER_NAMES columns.
@@ -255,6 +258,31 @@ def _joint(items, t0_ns: int, names: Sequence[str], stamped: bool = False) -> Se
     return _series(items, t0_ns, np.array(rows, dtype=float), stamped)
 
 
+def _transitions(items, t0_ns: int) -> List[Tuple[float, str, str]]:
+    """(t, state, phase) of mission/transitions, at the mission's stamps, in order.
+
+    A recorder that joined late got the earlier transitions too (io/transition_msg.py); as
+    with a latched topic, the bag starts in the last of those, at its start. A message that
+    is not a transition is left out with a warning: the latched topics then still tell the
+    states (see the caller).
+    """
+    out = []
+    for t, m in items:
+        status = list(getattr(m, 'status', []) or [])
+        got, why = (None, 'no status') if not status else transition_from_values(
+            (kv.key, kv.value) for kv in status[0].values)
+        if got is None:
+            warnings.warn(f'mission/transitions: message at {(t - t0_ns) * 1e-9:.3f} s '
+                          f'left out: {why}', stacklevel=2)
+            continue
+        stamp = header_ns(m)
+        out.append((((stamp if stamp > 0 else t) - t0_ns) * 1e-9,) + got)
+    out.sort(key=lambda c: c[0])
+    before = [c for c in out if c[0] < 0.0]
+    after = [c for c in out if c[0] >= 0.0]
+    return ([(0.0,) + before[-1][1:]] if before else []) + after
+
+
 def _latency_ms(items) -> np.ndarray:
     return np.array([(t - header_ns(m)) * 1e-6 for t, m in items if header_ns(m) > 0])
 
@@ -308,13 +336,23 @@ def flight_from_messages(messages: Messages, ns: str = '') -> FlightData:
     ref_items = items('mission/reference')
     reference = _points(ref_items, t0, lambda m: m.point, True)
     sources['reference'] = src('mission/reference') or ''
-    state_items = items('mission/state')
+    changes = _transitions(items('mission/transitions'), t0)
+    if changes:
+        sources['states'] = src('mission/transitions')
+        state_changes = [(t, state) for i, (t, state, _) in enumerate(changes)
+                         if i == 0 or state != changes[i - 1][1]]
+        phases = [(t, phase) for i, (t, _, phase) in enumerate(changes)
+                  if i == 0 or phase != changes[i - 1][2]]
+    else:
+        # A bag without mission/transitions (older, or recorded with other topics): the
+        # latched topics, at their receive times.
+        sources['states'] = src('mission/state') or ''
+        state_changes = [((t - t0) * 1e-9, str(m.data)) for t, m in items('mission/state')]
+        phases = [((t - t0) * 1e-9, str(m.data)) for t, m in items('mission/phase')]
     states = []
-    for i, (t, m) in enumerate(state_items):
-        t1 = state_items[i + 1][0] if i + 1 < len(state_items) else None
-        states.append((str(m.data), (t - t0) * 1e-9,
-                       t_end if t1 is None else (t1 - t0) * 1e-9))
-    phases = [((t - t0) * 1e-9, str(m.data)) for t, m in items('mission/phase')]
+    for i, (t, state) in enumerate(state_changes):
+        t1 = state_changes[i + 1][0] if i + 1 < len(state_changes) else t_end
+        states.append((state, t, t1))
 
     att_items = items('drone/attitude')
     if att_items:

@@ -196,6 +196,20 @@ controller:
           (the plan itself is sampled at the control period) [s]'
         validation:
           bounds<>: [0.01, 10.0]
+      plan_ahead:
+        type: bool
+        default_value: true
+        description: 'ltv_mpc in the graph: plan the next leg of the mission''s plan (mission/plan)
+          while the vehicle hovers or dwells at a waypoint, so that the leg starts on its plan
+          without waiting for the planner'
+      ahead_max_offset_m:
+        type: double
+        default_value: 0.1
+        description: 'ltv_mpc in the graph: a plan made ahead is flown only when the vehicle is
+          this close to the point it plans from (the plan starts at rest there) when its leg starts;
+          else the leg is planned from where the vehicle is [m]'
+        validation:
+          bounds<>: [0.0, 1.0]
     aggressive:
       angle_max_rad:
         type: double
