@@ -76,6 +76,8 @@ controller:
         path_period_s: 0.05      # pose spacing of control/plan [s]
         plan_ahead: true         # plan the next leg of mission/plan during the hover or dwell
         ahead_max_offset_m: 0.1  # ... flown only if the leg starts this close to its start
+        ahead_keep_mass_ratio: 0.02  # an identified load this close to the one planned for
+        ahead_keep_cable_m: 0.01     # keeps the plans made ahead (else they are made again)
       ltv:
         swing_slack_weight: 1000.0   # exact penalty of the soft swing bound [1/rad]
         swing_margin_rad: 0.0        # soft swing bound = planner.swing_max_rad + this

@@ -334,3 +334,38 @@ def test_planning_ahead_can_be_switched_off(p):
     for i in range(3):
         _step(sup, _est(1.0 + 0.01 * i, u_hat=sup.vehicle.u_eq))
     assert client.requests == []
+
+
+def test_a_request_the_client_cannot_take_yet_is_asked_again_a_second_later(p):
+    sup, client, logs = _hover_with_route(p)
+    u_eq = sup.vehicle.u_eq
+    client.refuse = 'plan worker starting'
+    _step(sup, _est(1.0, u_hat=u_eq))
+    client.refuse = None
+    _step(sup, _est(1.5, u_hat=u_eq))
+    assert client.requests == []
+    _step(sup, _est(2.01, u_hat=u_eq))
+    assert len(client.requests) == 1 and sup.legs.ahead_failed == 0
+    assert sum('plan ahead not taken yet (plan worker starting)' in t for _, t in logs) == 1
+
+
+def test_an_identified_load_close_to_the_planned_one_keeps_the_plans(p, tables):
+    """45.1 g identified for the configured 45 g (the simulator's flight): replanning would
+    only delay the first leg."""
+    import dataclasses
+    from slungload_ros.core.factory import build_controller, build_model
+    sup, client, logs = _hover_with_route(p)
+    u_eq = sup.vehicle.u_eq
+    _step(sup, _est(1.0, u_hat=u_eq))
+    client.replies.append(_reply(1, tables))
+    _step(sup, _est(1.01, u_hat=u_eq))
+    close = dataclasses.replace(sup.vehicle, m_l=sup.vehicle.m_l * 1.005,
+                                l=sup.vehicle.l + 0.004)
+    tracker = build_controller(close, sup.cp, build_model(close, sup.cp))
+    sup.offer_model(close, tracker)
+    _step(sup, _est(1.02, u_hat=u_eq))
+    assert sup.tracker is tracker and len(client.requests) == 1
+    assert any('plans made ahead kept' in t for _, t in logs)
+    _to(sup, 0, 2.0)
+    _to(sup, 1, 3.0)
+    assert sup.legs.mode == PLANNED and sup.legs.ahead_flown == 1

@@ -319,7 +319,7 @@ class FlightLawSupervisor:
         if self.legs is not None and planning:
             ahead = self.next_leg(ref)
             if ahead is not None:
-                self.legs.plan_ahead(*ahead)
+                self.legs.plan_ahead(*ahead, est.stamp)
         if ref is None:
             # No reference yet (a mission that has not taken off): hold where the vehicle is.
             ref = est.xi[0:3].copy()

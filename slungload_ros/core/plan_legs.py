@@ -26,7 +26,10 @@ that leg's target comes and the vehicle is within ``ahead_max_offset_m`` of the 
 the leg flies the plan at once; a plan made ahead that is still being made is waited for
 rather than asked again. Planned from the target's own start, not from where the vehicle
 will be, the plan starts that far off: the arrival radius of the mission bounds it. A
-rebuilt LTV MPC (an identified load) drops the plans made for the old one.
+rebuilt LTV MPC (an identified load) drops the plans made for the old one, unless its masses
+and cable are within ``ahead_keep_mass_ratio`` and ``ahead_keep_cable_m`` of theirs. A request
+the client cannot take (its process is starting) is asked again a second later; a plan that
+failed is not asked again, and its leg is planned when it starts.
 """
 
 from dataclasses import dataclass
@@ -44,6 +47,8 @@ HOLD, PLANNED, SHAPED = 'hold', 'planned', 'shaped'
 #: Plans made ahead kept at once: the next leg's, and the one after it when the mission's
 #: phase comes before its reference.
 _READY_MAX = 2
+#: A request to plan ahead that the client did not take is asked again after this [s].
+_AHEAD_RETRY_S = 1.0
 Leg = Tuple[np.ndarray, np.ndarray]
 
 
@@ -63,6 +68,9 @@ class PlanLegParams:
         path_period_s: Pose spacing of the published path [s].
         plan_ahead: Plan the next leg before it starts (:meth:`PlanLegs.plan_ahead`).
         ahead_max_offset_m: A plan made ahead flies only from this close to its start [m].
+        ahead_keep_mass_ratio: A rebuilt LTV MPC keeps the plans made ahead if its masses
+            differ by less than this fraction [1] ...
+        ahead_keep_cable_m: ... and its cable by less than this [m].
     """
 
     timeout_s: float
@@ -71,6 +79,8 @@ class PlanLegParams:
     path_period_s: float
     plan_ahead: bool
     ahead_max_offset_m: float
+    ahead_keep_mass_ratio: float
+    ahead_keep_cable_m: float
 
     @classmethod
     def from_params(cls, p: dict) -> 'PlanLegParams':
@@ -121,7 +131,9 @@ class PlanLegs:
         self.ahead_failed = 0
         self._ahead_seq: Optional[int] = None
         self._ahead_leg: Optional[Leg] = None
-        self._ahead_refused: Optional[Leg] = None
+        #: The leg whose plan ahead failed or was not taken, and when to ask again (None:
+        #: never, a failed plan).
+        self._ahead_refused: Optional[Tuple[Leg, Optional[float]]] = None
         #: (start, goal, reply) of plans made ahead, oldest first.
         self._ready: List[Tuple[np.ndarray, np.ndarray, object]] = []
         self._seq_ahead = False
@@ -129,9 +141,16 @@ class PlanLegs:
     def set_tracker(self, tracker) -> None:
         """A rebuilt LTV MPC (an identified load): the client builds its planner for the new
         vehicle now, if it can, rather than within the next leg's timeout."""
-        self.tracker = tracker
-        self._ready.clear()
-        self._ahead_seq = self._ahead_leg = self._ahead_refused = None
+        old, self.tracker = self.tracker.vehicle, tracker
+        if self._same_load(old, tracker.vehicle):
+            if self._ready or self._ahead_leg is not None:
+                self._log('info', 'plans made ahead kept: the identified load is within '
+                                  f'{self.params.ahead_keep_mass_ratio:.0%} of the masses and '
+                                  f'{self.params.ahead_keep_cable_m:g} m of the cable they '
+                                  f'were made for')
+        else:
+            self._ready.clear()
+            self._ahead_seq = self._ahead_leg = self._ahead_refused = None
         prepare = getattr(self.client, 'prepare', None)
         if prepare is not None:
             prepare(tracker.vehicle, tracker.params)
@@ -144,12 +163,19 @@ class PlanLegs:
         self.tracker.set_plan(None, 0.0)
         self.tables = None
 
-    def plan_ahead(self, start, goal) -> None:
+    def _same_load(self, a, b) -> bool:
+        """Whether plans for vehicle ``a`` fly ``b`` (masses and cable within the keep
+        tolerances: closer than an identification's own spread)."""
+        r = self.params.ahead_keep_mass_ratio
+        return (abs(b.m_q - a.m_q) <= r * a.m_q and abs(b.m_l - a.m_l) <= r * a.m_l
+                and abs(b.l - a.l) <= self.params.ahead_keep_cable_m)
+
+    def plan_ahead(self, start, goal, now: float) -> None:
         """Have the leg from rest at ``start`` to ``goal`` [m] planned now, for when it starts.
 
-        Idempotent: call it at every step with the mission's next leg. Nothing is asked
-        while the current leg waits for its plan, for a leg already planned, being planned or
-        refused, or for the leg being flown.
+        Idempotent: call it at every step with the mission's next leg and the time ``now``
+        [s]. Nothing is asked while the current leg waits for its plan, for a leg already
+        planned, being planned or failed, or for the leg being flown.
         """
         self._poll_ahead()
         if not self.params.plan_ahead or self._seq is not None:
@@ -160,22 +186,35 @@ class PlanLegs:
             return
         if self.target is not None and _same(goal, self.target):
             return
-        for leg in [self._ahead_leg, self._ahead_refused] + [r[:2] for r in self._ready]:
-            if leg is not None and _same(leg[0], start) and _same(leg[1], goal):
+
+        def same(leg):
+            return leg is not None and _same(leg[0], start) and _same(leg[1], goal)
+        if any(same(leg) for leg in [self._ahead_leg] + [r[:2] for r in self._ready]):
+            return
+        if self._ahead_refused is not None and same(self._ahead_refused[0]):
+            retry = self._ahead_refused[1]
+            if retry is None or now < retry:
                 return
         tr = self.tracker
         out = self.client.request(start.copy(), goal.copy(), tr.vehicle, tr.params,
                                   tr.model.A, tr.model.B)
+        leg = (start.copy(), goal.copy())
         if isinstance(out, int):
-            self._ahead_seq, self._ahead_leg = out, (start.copy(), goal.copy())
+            self._ahead_seq, self._ahead_leg = out, leg
             self._log('info', f'leg from {np.round(start, 3).tolist()} to '
                               f'{np.round(goal, 3).tolist()}: planned ahead (request {out})')
-        else:
-            self._refuse_ahead((start.copy(), goal.copy()), out.reason)
+            return
+        # Not taken (the planning process is starting or was restarted): again in a second;
+        # said once per leg.
+        first = self._ahead_refused is None or not same(self._ahead_refused[0])
+        self._ahead_refused = (leg, now + _AHEAD_RETRY_S)
+        if first:
+            self._log('info', f'leg to {np.round(goal, 3).tolist()}: plan ahead not taken yet '
+                              f'({out.reason}); asking again every {_AHEAD_RETRY_S:g} s')
 
     def _refuse_ahead(self, leg: Leg, reason: str) -> None:
         self.ahead_failed += 1
-        self._ahead_refused = leg
+        self._ahead_refused = (leg, None)
         self._log('warning', f'leg to {np.round(leg[1], 3).tolist()}: no plan ahead '
                              f'({reason}): it is planned when it starts')
 

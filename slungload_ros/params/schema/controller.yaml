@@ -210,6 +210,21 @@ controller:
           else the leg is planned from where the vehicle is [m]'
         validation:
           bounds<>: [0.0, 1.0]
+      ahead_keep_mass_ratio:
+        type: double
+        default_value: 0.02
+        description: 'ltv_mpc in the graph: plans made ahead are kept when the load is identified
+          (the LTV MPC is rebuilt) if the quadrotor and load masses differ from those planned for by
+          less than this fraction and the cable by less than ahead_keep_cable_m; else they are made
+          again for the identified load [1]'
+        validation:
+          bounds<>: [0.0, 0.5]
+      ahead_keep_cable_m:
+        type: double
+        default_value: 0.01
+        description: 'ltv_mpc in the graph: see ahead_keep_mass_ratio [m]'
+        validation:
+          bounds<>: [0.0, 0.5]
     aggressive:
       angle_max_rad:
         type: double
