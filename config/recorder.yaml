@@ -31,6 +31,8 @@ recorder:
       - mission/state:std_msgs/msg/String:latched
       - mission/phase:std_msgs/msg/String:latched
       - mission/transitions:diagnostic_msgs/msg/DiagnosticArray:latched   # every change, stamped
+      - mission/plan:nav_msgs/msg/Path:latched     # the flight plan's waypoints
+      - control/plan:nav_msgs/msg/Path:latched     # ltv_mpc: each leg's planned path
       - mission/reference:geometry_msgs/msg/PointStamped:latched
       - mission/goal:geometry_msgs/msg/PointStamped:events
       - mission/heartbeat:std_msgs/msg/String:stream

@@ -47,10 +47,13 @@ def test_the_rviz_config_shows_what_the_viz_node_publishes():
     vm = doc['Visualization Manager']
     assert vm['Global Options']['Fixed Frame'] == load_schema().default('frames.world')
     topics = {d['Topic']['Value'] for d in vm['Displays'] if 'Topic' in d}
-    assert topics == {'/viz/markers', '/viz/flown_path', '/viz/reference_path'}
-    node = open(os.path.join(ROOT, 'slungload_ros', 'nodes', 'viz_node.py')).read()
-    for topic in topics:
-        assert f"'{topic[1:]}'" in node
+    publisher = {'/viz/markers': 'viz_node.py', '/viz/flown_path': 'viz_node.py',
+                 '/viz/reference_path': 'viz_node.py', '/mission/plan': 'mission_node.py',
+                 '/control/plan': 'controller_node.py'}
+    assert topics == set(publisher)
+    for topic, fname in publisher.items():
+        node = open(os.path.join(ROOT, 'slungload_ros', 'nodes', fname)).read()
+        assert f"'{topic[1:]}'" in node, (topic, fname)
     # The publishers latch; a reliable, transient-local display gets the last view at once.
     for d in vm['Displays']:
         if 'Topic' in d:

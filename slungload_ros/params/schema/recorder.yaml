@@ -21,6 +21,7 @@ recorder:
       'estimator/swing:sensor_msgs/msg/JointState:stream', 'estimator/load:sensor_msgs/msg/JointState:latched',
       'mission/state:std_msgs/msg/String:latched',
       'mission/phase:std_msgs/msg/String:latched', 'mission/transitions:diagnostic_msgs/msg/DiagnosticArray:latched',
+      'mission/plan:nav_msgs/msg/Path:latched', 'control/plan:nav_msgs/msg/Path:latched',
       'mission/reference:geometry_msgs/msg/PointStamped:latched',
       'mission/goal:geometry_msgs/msg/PointStamped:events', 'mission/heartbeat:std_msgs/msg/String:stream',
       '/diagnostics:diagnostic_msgs/msg/DiagnosticArray:events', 'sim/ground_truth:nav_msgs/msg/Odometry:stream',
