@@ -15,7 +15,8 @@ before the land call) it samples, per process of the graph:
   /diagnostics counters: NatNet frames in; MAVLink datagrams in, setpoints out). A topic with
   several publishers (``/diagnostics``) is shared among them equally. ``bag_kept_pct``
   says how many of the estimates that the harness's probe saw the bag holds: a recorder that
-  fell behind makes every rate short by as much.
+  fell behind makes every rate short by as much. Both read best effort: above 100 % the
+  probe missed estimates the bag holds.
 
 The latency (the simulator's samples, frame sent to setpoint received) and the control period
 (the controller's publish times) are taken over the same window. The ratios compare them with
