@@ -15,7 +15,7 @@ drone/attitude and estimator/state (freshness for the link-loss landing, take-of
 and waypoint arrival) and drone/status (a disarm reported by the vehicle, or the vehicle
 leaving offboard control for a pilot or its failsafe, means Off).
 The streams (mocap, attitude, estimate) are polled at mission.update_hz (nodes/polled.py)
-with their middleware receive times: the supervisor then wakes 50 times a second, not at
+with their middleware receive times: the supervisor then wakes 25 times a second, not at
 every frame, when the estimator and controller need the CPU.
 
 mission/heartbeat (String, the state) is published from the same update at

@@ -186,7 +186,7 @@ mission:
         bounds<>: [0.001, 10.0]
     update_hz:
       type: double
-      default_value: 50.0
+      default_value: 25.0
       description: State machine update and freshness check rate [Hz]
       validation:
         bounds<>: [1.0, 1000.0]
