@@ -67,9 +67,12 @@ def test_summary_definitions_on_a_synthetic_record():
     assert s['altitude_max_deviation_m'] == 0.0 and s['altitude_recovery_s'] == 0.0
     # Each leg's transport time: leg 1 starts at its waypoint, leg 2 arrives 5.84 s after its
     # start (11.84 s), leg 3 (its holding included, until Auto ends) never comes back.
-    assert s['legs'] == [{'waypoint': 1, 'length_s': 1.0, 'transport_time_s': 0.0},
-                         {'waypoint': 2, 'length_s': 14.0, 'transport_time_s': 5.84},
-                         {'waypoint': 3, 'length_s': 10.0, 'transport_time_s': None}]
+    level = {'altitude_max_deviation_m': 0.0, 'altitude_recovery_s': 0.0}
+    assert s['legs'] == [dict({'waypoint': 1, 'length_s': 1.0, 'transport_time_s': 0.0}, **level),
+                         dict({'waypoint': 2, 'length_s': 14.0, 'transport_time_s': 5.84},
+                              **level),
+                         dict({'waypoint': 3, 'length_s': 10.0, 'transport_time_s': None},
+                              **level)]
     # 10 of the 2501 commands of Auto (5 s to 30 s) at the pitch bound.
     assert s['input_at_bound_pct'] == {'thrust': 0.0, 'roll': 0.0,
                                        'pitch': round(1000 / 2501, 3),
@@ -110,3 +113,24 @@ def test_a_plan_that_does_not_start_at_take_off_delivers_at_the_farthest_from_ta
     s = summarise_flight(rec, wps, MetricsParams(), None, True, 40.0)
     assert s['delivery_waypoint'] == 2
     assert s['delivery_error_m'] == pytest.approx(0.002)
+
+
+def test_each_leg_has_its_own_altitude_dip_and_recovery():
+    """The flight's recovery runs until the altitude stays in the band for the rest of Auto,
+    so the return leg's dip counts in the outbound one's (10.5-11 s reported for ltv_mpc's
+    two 3.2 s legs); each leg's figures are its own."""
+    rec = _record()
+    truth = []
+    for t, (x, y, z), swing in rec.truth:
+        if 8.0 <= t < 9.0:
+            z = 0.94
+        elif 22.0 <= t < 22.5:
+            z = 0.95
+        truth.append((t, (x, y, z), swing))
+    rec.truth = truth
+    s = summarise_flight(rec, WPS, MetricsParams(), None, True, 41.0, BOUNDS)
+    assert s['altitude_max_deviation_m'] == pytest.approx(0.06)
+    assert s['altitude_recovery_s'] == pytest.approx(14.5)
+    legs = s['legs']
+    assert [leg['altitude_max_deviation_m'] for leg in legs] == pytest.approx([0.0, 0.06, 0.05])
+    assert [leg['altitude_recovery_s'] for leg in legs] == pytest.approx([0.0, 1.0, 0.5])

@@ -14,8 +14,9 @@ import numpy as np
 
 from ..core.metrics import percentiles
 from ..core.transport_metrics import (MetricsParams, TransportFigures, TransportLeg,
-                                      arrival_time as leg_arrival, bound_dict, bound_share,
-                                      figures_dict, transport_figures, waypoint_phases)
+                                      altitude_figures, arrival_time as leg_arrival,
+                                      bound_dict, bound_share, figures_dict,
+                                      transport_figures, waypoint_phases)
 from .flight_probe import FlightRecord
 
 __all__ = ['summarise_flight', 'mocap_periods', 'diagnostics_seen', 'touchdown_speed',
@@ -89,25 +90,39 @@ def _truth_arrays(rec: FlightRecord) -> Tuple[np.ndarray, np.ndarray, np.ndarray
 
 def leg_transport_times(rec: FlightRecord, legs: Sequence[Tuple[int, TransportLeg]],
                         metrics: MetricsParams) -> List[Dict[str, object]]:
-    """Each leg's waypoint (1-based), length and transport time, on the ground truth.
+    """Each leg's waypoint (1-based), length, transport time and altitude, on the ground truth.
 
     The transport time of a leg is its arrival (``metrics.arrival_tolerance_m`` of its
     waypoint with the swing below ``metrics.arrival_swing_deg``, staying within the tolerance
     until the leg ends; :func:`~slungload_ros.core.transport_metrics.arrival_time`) from the
     leg's start [s], as ``transport_time_s`` of ``slungload evaluate --scenario transport``;
-    None without an arrival. A leg that is still flying has ``length_s`` None.
+    None without an arrival. A leg that is still flying has ``length_s`` None. The altitude
+    figures are :func:`~slungload_ros.core.transport_metrics.altitude_figures` over the leg
+    alone, against its waypoint's altitude: the flight's own figure runs until the altitude
+    stays in the band for the rest of Auto, so a later leg's dip counts in an earlier one's
+    recovery.
     """
+    keys = ('transport_time_s', 'altitude_max_deviation_m', 'altitude_recovery_s')
     if not rec.truth:
-        return [{'waypoint': i, 'length_s': None, 'transport_time_s': None} for i, _ in legs]
+        return [dict({'waypoint': i, 'length_s': None}, **{k: None for k in keys})
+                for i, _ in legs]
     t, pos, angle = _truth_arrays(rec)
     out = []
     for i, leg in legs:
         arrived = leg_arrival(t, pos, angle, leg.target, leg.t_start, leg.t_end, metrics)
+        inside = (t >= leg.t_start) & (t < leg.t_end)
+        alt = altitude_figures(t[inside], pos[inside, 2],
+                               np.full(int(inside.sum()), float(leg.target[2])),
+                               metrics.altitude_band_m)
         out.append({'waypoint': i,
                     'length_s': round(leg.t_end - leg.t_start, 3)
                     if math.isfinite(leg.t_end) else None,
                     'transport_time_s': None if arrived is None
-                    else round(arrived - leg.t_start, 4)})
+                    else round(arrived - leg.t_start, 4),
+                    'altitude_max_deviation_m': None if alt.max_deviation_m is None
+                    else round(alt.max_deviation_m, 4),
+                    'altitude_recovery_s': None if alt.recovery_time_s is None
+                    else round(alt.recovery_time_s, 3)})
     return out
 
 

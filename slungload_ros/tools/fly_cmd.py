@@ -588,11 +588,14 @@ def _print_summary(s: dict, log_dir: str) -> None:
         f"max swing in transport:  {fmt(s['max_swing_transport_deg'], ' deg')}",
         f"arrival after leg start: {fmt(s['arrival_s'], ' s')}",
         f"residual swing:          {fmt(s['residual_swing_deg'], ' deg')}",
-        f"altitude max deviation:  {fmt(s['altitude_max_deviation_m'], ' m')} (recovered "
-        f"in {fmt(s['altitude_recovery_s'], ' s')})",
+        f"altitude max deviation:  {fmt(s['altitude_max_deviation_m'], ' m')} (staying within "
+        f"the band after {fmt(s['altitude_recovery_s'], ' s')})",
         'transport time per leg:  ' + (', '.join(
             f"{leg['waypoint']}: {fmt(leg['transport_time_s'], ' s')}" for leg in s['legs'])
             or 'none'),
+        'altitude dip per leg:    ' + (', '.join(
+            f"{leg['waypoint']}: {fmt(leg['altitude_max_deviation_m'], ' m')} "
+            f"({fmt(leg['altitude_recovery_s'], ' s')})" for leg in s['legs']) or 'none'),
         'commands at a bound:     ' + ', '.join(
             f"{k} {fmt(v, ' %')}" for k, v in s['input_at_bound_pct'].items()),
         f"latency p50 / p99:       {fmt(s['latency_ms']['p50'])} / "
