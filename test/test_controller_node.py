@@ -150,6 +150,17 @@ def kind_file(folder, kind):
     return path
 
 
+def ltv_mpc_file(folder):
+    """kind_file for ltv_mpc, with 30 s for the planner and the worker: a busy host (the
+    graph tests of another checkout) can starve the planning process, and the tests are of
+    the hand-over, not of the host's speed."""
+    path = kind_file(folder, 'ltv_mpc')
+    with open(path, 'a') as fh:
+        fh.write('      plan_worker:\n        timeout_s: 30.0\n'
+                 '      planner:\n        time_limit_s: 30.0\n')
+    return path
+
+
 @pytest.fixture(scope='module')
 def rig(ros, tmp_path_factory):
     r = Rig(ros, '--params-file', kind_file(tmp_path_factory.mktemp('lqi'), 'lqi'))
@@ -483,13 +494,7 @@ def test_ltv_mpc_flies_a_plan_from_its_planning_process(ros, tmp_path):
     # estimates follow it.
     from nav_msgs.msg import Path
     from slungload_ros.nodes.qos import LATCHED
-    path = kind_file(tmp_path, 'ltv_mpc')
-    with open(path, 'a') as fh:
-        # A busy host (the graph tests of another checkout) can starve the planning process:
-        # the test is of the hand-over, not of the host's speed.
-        fh.write('      plan_worker:\n        timeout_s: 30.0\n'
-                 '      planner:\n        time_limit_s: 30.0\n')
-    r = Rig(ros, '--params-file', path)
+    r = Rig(ros, '--params-file', ltv_mpc_file(tmp_path))
     try:
         assert r.node.sup.leg_params.timeout_s == 30.0
         assert r.node.tracker.params.planner.time_limit_s == 30.0
@@ -565,11 +570,7 @@ def test_ltv_mpc_plans_the_next_leg_of_mission_plan_during_the_hover(ros, tmp_pa
     from nav_msgs.msg import Path
     from geometry_msgs.msg import PoseStamped
     from slungload_ros.nodes.qos import LATCHED
-    path = kind_file(tmp_path, 'ltv_mpc')
-    with open(path, 'a') as fh:
-        fh.write('      plan_worker:\n        timeout_s: 30.0\n'
-                 '      planner:\n        time_limit_s: 30.0\n')
-    r = Rig(ros, '--params-file', path)
+    r = Rig(ros, '--params-file', ltv_mpc_file(tmp_path))
     try:
         worker = r.node.plan_worker
         assert worker is not None and worker.wait_ready(60.0), worker.death_reason

@@ -200,15 +200,11 @@ def test_ltv_mpc_takes_over_from_the_hover_law_bumplessly(p):
 
 
 def test_an_identified_load_has_the_planner_built_for_it_before_the_next_leg(p):
-    import dataclasses
-    from slungload_ros.core.factory import build_controller, build_model
     sup, client, _ = _auto(p)
     sup.set_mission_state('Hover')
     sup.set_mission_phase('hovering')
     sup.set_reference(START)
-    heavier = dataclasses.replace(sup.vehicle, m_l=sup.vehicle.m_l * 1.2)
-    tracker = build_controller(heavier, sup.cp, build_model(heavier, sup.cp))
-    sup.offer_model(heavier, tracker)
+    tracker = _offer_load(sup, m_l=sup.vehicle.m_l * 1.2)
     _step(sup, _est(1.0, u_hat=sup.vehicle.u_eq))
     assert sup.tracker is tracker and sup.legs.tracker is tracker
     assert client.prepared == [tracker.vehicle]
@@ -235,6 +231,26 @@ def _to(sup, index, t):
     sup.set_mission_phase(f'waypoint {index + 1}/{len(ROUTE)}')
     sup.set_reference(ROUTE[index])
     return _step(sup, _est(t, u_hat=sup.vehicle.u_eq))
+
+
+def _ready_in_hover(p, tables):
+    """In Hover, the leg START -> GOAL planned ahead and its plan come (request 1)."""
+    sup, client, logs = _hover_with_route(p)
+    _step(sup, _est(1.0, u_hat=sup.vehicle.u_eq))
+    client.replies.append(_reply(1, tables))
+    _step(sup, _est(1.01, u_hat=sup.vehicle.u_eq))
+    return sup, client, logs
+
+
+def _offer_load(sup, **changes):
+    """Offer the supervisor an identified vehicle (``changes`` of its VehicleParams) and its
+    tracker; returns the tracker."""
+    import dataclasses
+    from slungload_ros.core.factory import build_controller, build_model
+    vehicle = dataclasses.replace(sup.vehicle, **changes)
+    tracker = build_controller(vehicle, sup.cp, build_model(vehicle, sup.cp))
+    sup.offer_model(vehicle, tracker)
+    return tracker
 
 
 def test_the_next_leg_of_the_route_is_planned_during_the_hover_and_flown_at_once(p, tables):
@@ -278,11 +294,8 @@ def test_a_leg_waits_for_its_plan_made_ahead_rather_than_asking_again(p, tables)
 
 
 def test_a_plan_made_ahead_is_not_flown_from_too_far_from_its_start(p, tables):
-    sup, client, logs = _hover_with_route(p)
+    sup, client, logs = _ready_in_hover(p, tables)
     u_eq = sup.vehicle.u_eq
-    _step(sup, _est(1.0, u_hat=u_eq))
-    client.replies.append(_reply(1, tables))
-    _step(sup, _est(1.01, u_hat=u_eq))
     _to(sup, 0, 2.0)
     sup.set_mission_phase('waypoint 2/3')
     sup.set_reference(GOAL)
@@ -310,16 +323,9 @@ def test_a_failed_plan_ahead_is_not_asked_again_and_the_leg_plans_when_it_starts
 
 
 def test_an_identified_load_drops_the_plans_made_for_the_old_one(p, tables):
-    import dataclasses
-    from slungload_ros.core.factory import build_controller, build_model
-    sup, client, _ = _hover_with_route(p)
+    sup, client, _ = _ready_in_hover(p, tables)
     u_eq = sup.vehicle.u_eq
-    _step(sup, _est(1.0, u_hat=u_eq))
-    client.replies.append(_reply(1, tables))
-    _step(sup, _est(1.01, u_hat=u_eq))
-    heavier = dataclasses.replace(sup.vehicle, m_l=sup.vehicle.m_l * 1.2)
-    tracker = build_controller(heavier, sup.cp, build_model(heavier, sup.cp))
-    sup.offer_model(heavier, tracker)
+    tracker = _offer_load(sup, m_l=sup.vehicle.m_l * 1.2)
     _step(sup, _est(1.02, u_hat=u_eq))
     # Asked again, for the new vehicle.
     assert sup.tracker is tracker and len(client.requests) == 2
@@ -352,17 +358,9 @@ def test_a_request_the_client_cannot_take_yet_is_asked_again_a_second_later(p):
 def test_an_identified_load_close_to_the_planned_one_keeps_the_plans(p, tables):
     """45.1 g identified for the configured 45 g (the simulator's flight): replanning would
     only delay the first leg."""
-    import dataclasses
-    from slungload_ros.core.factory import build_controller, build_model
-    sup, client, logs = _hover_with_route(p)
+    sup, client, logs = _ready_in_hover(p, tables)
     u_eq = sup.vehicle.u_eq
-    _step(sup, _est(1.0, u_hat=u_eq))
-    client.replies.append(_reply(1, tables))
-    _step(sup, _est(1.01, u_hat=u_eq))
-    close = dataclasses.replace(sup.vehicle, m_l=sup.vehicle.m_l * 1.005,
-                                l=sup.vehicle.l + 0.004)
-    tracker = build_controller(close, sup.cp, build_model(close, sup.cp))
-    sup.offer_model(close, tracker)
+    tracker = _offer_load(sup, m_l=sup.vehicle.m_l * 1.005, l=sup.vehicle.l + 0.004)
     _step(sup, _est(1.02, u_hat=u_eq))
     assert sup.tracker is tracker and len(client.requests) == 1
     assert any('plans made ahead kept' in t for _, t in logs)

@@ -19,7 +19,7 @@ estimate it keeps idle thrust.
 from dataclasses import dataclass
 import math
 import threading
-from typing import Callable, Dict, List, Optional
+from typing import Callable, Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -132,8 +132,8 @@ class FlightLawSupervisor:
         #: The LTV MPC's legs (:mod:`.plan_legs`) once a plan source is attached.
         self.legs: Optional[PlanLegs] = None
         self.leg_params = PlanLegParams.from_params(p) if self.cp.kind == 'ltv_mpc' else None
-        #: The mission's waypoints (:meth:`set_route`).
-        self.route: List[np.ndarray] = []
+        #: The mission's waypoints (:meth:`set_route`), as (x, y, z) tuples [m].
+        self.route: List[Tuple[float, ...]] = []
 
     def attach_planner(self, client) -> None:
         """Fly each leg of the LTV MPC on a plan from ``client`` (see :mod:`.plan_legs`).
@@ -150,10 +150,10 @@ class FlightLawSupervisor:
         """The mission's plan (mission/plan), waypoints (n, 3) in flight order [m]; checked
         finite by the caller. The LTV MPC plans its next leg ahead from it."""
         with self._lock:
-            self.route = [np.asarray(w, dtype=float).copy() for w in waypoints]
+            self.route = [tuple(float(v) for v in w) for w in waypoints]
 
     def next_leg(self, ref: Optional[np.ndarray]):
-        """(start, goal) [m] of the mission's next leg of the route, or None.
+        """(start, goal) [m], as tuples, of the mission's next leg of the route, or None.
 
         In Hover the next leg starts at the hover reference and goes to the first waypoint;
         in Auto, on phase 'waypoint i/n' (and a route of n waypoints), from waypoint i to
@@ -165,7 +165,7 @@ class FlightLawSupervisor:
         if not route or self.leg_params is None:
             return None
         if state == 'Hover' and ref is not None:
-            i, start = 0, np.asarray(ref, dtype=float)
+            i, start = 0, tuple(float(v) for v in ref)
         elif state == 'Auto':
             w = waypoint_index(phase or '')
             if w is None or w[1] != len(route):
@@ -174,7 +174,7 @@ class FlightLawSupervisor:
         else:
             return None
         while i < len(route):
-            if float(np.linalg.norm(route[i] - start)) >= self.leg_params.min_distance_m:
+            if math.dist(route[i], start) >= self.leg_params.min_distance_m:
                 return start, route[i]
             start, i = route[i], i + 1
         return None

@@ -33,6 +33,7 @@ failed is not asked again, and its leg is planned when it starts.
 """
 
 from dataclasses import dataclass
+import math
 from typing import Callable, List, Optional, Tuple
 
 import numpy as np
@@ -49,11 +50,17 @@ HOLD, PLANNED, SHAPED = 'hold', 'planned', 'shaped'
 _READY_MAX = 2
 #: A request to plan ahead that the client did not take is asked again after this [s].
 _AHEAD_RETRY_S = 1.0
-Leg = Tuple[np.ndarray, np.ndarray]
+#: (start, goal) [m] of a leg planned ahead, as plain tuples: the same leg comes at every
+#: control step, and comparing tuples costs a fraction of comparing arrays.
+Leg = Tuple[Tuple[float, ...], Tuple[float, ...]]
 
 
 def _same(a: np.ndarray, b: np.ndarray) -> bool:
     return bool(np.allclose(a, b, atol=1e-9, rtol=0.0))
+
+
+def _rounded(point) -> list:
+    return [round(float(v), 3) for v in point]
 
 
 @dataclass(frozen=True)
@@ -134,8 +141,8 @@ class PlanLegs:
         #: The leg whose plan ahead failed or was not taken, and when to ask again (None:
         #: never, a failed plan).
         self._ahead_refused: Optional[Tuple[Leg, Optional[float]]] = None
-        #: (start, goal, reply) of plans made ahead, oldest first.
-        self._ready: List[Tuple[np.ndarray, np.ndarray, object]] = []
+        #: (leg, reply) of plans made ahead, oldest first.
+        self._ready: List[Tuple[Leg, object]] = []
         self._seq_ahead = False
 
     def set_tracker(self, tracker) -> None:
@@ -180,43 +187,36 @@ class PlanLegs:
         self._poll_ahead()
         if not self.params.plan_ahead or self._seq is not None:
             return
-        start = np.asarray(start, dtype=float)
-        goal = np.asarray(goal, dtype=float)
-        if float(np.linalg.norm(goal - start)) < self.params.min_distance_m:
+        leg = (tuple(float(v) for v in start), tuple(float(v) for v in goal))
+        if leg == self._ahead_leg or any(leg == done for done, _ in self._ready):
             return
-        if self.target is not None and _same(goal, self.target):
+        if math.dist(*leg) < self.params.min_distance_m:
             return
-
-        def same(leg):
-            return leg is not None and _same(leg[0], start) and _same(leg[1], goal)
-        if any(same(leg) for leg in [self._ahead_leg] + [r[:2] for r in self._ready]):
+        if self.target is not None and leg[1] == tuple(self.target.tolist()):
             return
-        if self._ahead_refused is not None and same(self._ahead_refused[0]):
-            retry = self._ahead_refused[1]
-            if retry is None or now < retry:
-                return
+        refused = self._ahead_refused is not None and self._ahead_refused[0] == leg
+        if refused and (self._ahead_refused[1] is None or now < self._ahead_refused[1]):
+            return
         tr = self.tracker
-        out = self.client.request(start.copy(), goal.copy(), tr.vehicle, tr.params,
+        out = self.client.request(np.array(leg[0]), np.array(leg[1]), tr.vehicle, tr.params,
                                   tr.model.A, tr.model.B)
-        leg = (start.copy(), goal.copy())
         if isinstance(out, int):
             self._ahead_seq, self._ahead_leg = out, leg
-            self._log('info', f'leg from {np.round(start, 3).tolist()} to '
-                              f'{np.round(goal, 3).tolist()}: planned ahead (request {out})')
+            self._log('info', f'leg from {_rounded(leg[0])} to {_rounded(leg[1])}: planned '
+                              f'ahead (request {out})')
             return
         # Not taken (the planning process is starting or was restarted): again in a second;
         # said once per leg.
-        first = self._ahead_refused is None or not same(self._ahead_refused[0])
         self._ahead_refused = (leg, now + _AHEAD_RETRY_S)
-        if first:
-            self._log('info', f'leg to {np.round(goal, 3).tolist()}: plan ahead not taken yet '
+        if not refused:
+            self._log('info', f'leg to {_rounded(leg[1])}: plan ahead not taken yet '
                               f'({out.reason}); asking again every {_AHEAD_RETRY_S:g} s')
 
     def _refuse_ahead(self, leg: Leg, reason: str) -> None:
         self.ahead_failed += 1
         self._ahead_refused = (leg, None)
-        self._log('warning', f'leg to {np.round(leg[1], 3).tolist()}: no plan ahead '
-                             f'({reason}): it is planned when it starts')
+        self._log('warning', f'leg to {_rounded(leg[1])}: no plan ahead ({reason}): it is '
+                             f'planned when it starts')
 
     def _poll_ahead(self) -> None:
         """Take the reply to a plan made ahead, if it has come (never the leg's own)."""
@@ -226,12 +226,12 @@ class PlanLegs:
         if r is None or r.seq != self._ahead_seq:
             return
         leg, self._ahead_seq, self._ahead_leg = self._ahead_leg, None, None
-        why = self._unusable(r, leg[1])
+        why = self._unusable(r, np.array(leg[1]))
         if why:
             self._refuse_ahead(leg, why)
             return
-        self._ready = (self._ready + [(leg[0], leg[1], r)])[-_READY_MAX:]
-        self._log('info', f'leg to {np.round(leg[1], 3).tolist()}: plan made ahead is ready '
+        self._ready = (self._ready + [(leg, r)])[-_READY_MAX:]
+        self._log('info', f'leg to {_rounded(leg[1])}: plan made ahead is ready '
                           f'({r.tables.plan.duration_s:.2f} s, came after {r.wait_ms:.0f} ms)')
 
     @staticmethod
@@ -289,16 +289,16 @@ class PlanLegs:
             return
         here = est.xi[0:3]
         near = self.params.ahead_max_offset_m
-        for i, (start, goal, r) in enumerate(self._ready):
-            if _same(goal, self.target) and float(np.linalg.norm(here - start)) <= near:
+        goal = tuple(self.target.tolist())
+        for i, ((start, end), r) in enumerate(self._ready):
+            away = math.dist(here, start)
+            if end == goal and away <= near:
                 del self._ready[i]
                 self.ahead_flown += 1
-                self._fly(est, r, f'made ahead from {float(np.linalg.norm(here - start)):.3f} '
-                                  f'm away')
+                self._fly(est, r, f'made ahead from {away:.3f} m away')
                 return
         leg = self._ahead_leg
-        if leg is not None and _same(leg[1], self.target) and \
-                float(np.linalg.norm(here - leg[0])) <= near:
+        if leg is not None and leg[1] == goal and math.dist(here, leg[0]) <= near:
             # Being planned ahead: wait for it rather than ask again.
             self._seq, self._ahead_seq, self._ahead_leg = self._ahead_seq, None, None
             self._seq_ahead = True

@@ -10,9 +10,9 @@ recorder and the probe of ``slungload fly``. One status per message, named
 :data:`STATUS_NAME`, with the keys of :data:`TRANSITION_KEYS`. No rclpy here.
 """
 
-from typing import Iterable, List, Optional, Tuple
+from typing import List, Optional, Tuple
 
-__all__ = ['STATUS_NAME', 'TRANSITION_KEYS', 'transition_values', 'transition_from_values']
+__all__ = ['STATUS_NAME', 'TRANSITION_KEYS', 'transition_values', 'transition_of']
 
 #: The name of the one status in a mission/transitions message.
 STATUS_NAME = 'mission transition'
@@ -25,16 +25,17 @@ def transition_values(state: str, phase: str) -> List[Tuple[str, str]]:
     return [('state', str(state)), ('phase', str(phase))]
 
 
-def transition_from_values(pairs: Iterable[Tuple[str, str]]
-                           ) -> Tuple[Optional[Tuple[str, str]], str]:
-    """A transition back: ((state, phase), '') or (None, why it is refused).
+def transition_of(msg) -> Tuple[Optional[Tuple[str, str]], str]:
+    """A mission/transitions message back: ((state, phase), '') or (None, why it is refused).
 
     Args:
-        pairs: The status's (key, value) pairs.
+        msg: A diagnostic_msgs/DiagnosticArray, of rclpy or of a bag reader (only ``status``
+            and its ``values``' ``key`` and ``value`` are read).
     """
-    values = {}
-    for key, value in pairs:
-        values[str(key)] = str(value)
+    status = list(getattr(msg, 'status', None) or [])
+    if not status:
+        return None, 'no status'
+    values = {str(kv.key): str(kv.value) for kv in status[0].values}
     missing = [k for k in TRANSITION_KEYS if k not in values]
     if missing:
         return None, f'keys {sorted(values)}, missing {missing}'

@@ -17,7 +17,7 @@ from typing import Dict, List, Optional, Tuple
 from ..core.metrics import cable_angle
 from ..io.mission_monitor import STREAMS as MISSION_STREAMS
 from ..io.msg_layout import COMMAND_NAMES
-from ..io.transition_msg import transition_from_values
+from ..io.transition_msg import transition_of
 from ..io.stamps import header_ns
 from ..links.attitude_frames import quaternion_to_matrix
 
@@ -195,9 +195,7 @@ class FlightProbe:
         it was seen to receive a phase change two seconds late; the delivery sample, taken at
         the receive time, then lay 1.4 m into the return leg.
         """
-        status = list(msg.status)
-        got, why = (None, 'no status') if not status else transition_from_values(
-            (kv.key, kv.value) for kv in status[0].values)
+        got, why = transition_of(msg)
         if got is None:
             self.node.get_logger().warning(f'mission/transitions: message left out: {why}')
             return

@@ -53,7 +53,7 @@ from ..core.transport_metrics import (MetricsParams, TransportLeg, bound_dict, b
 from ..io.msg_layout import COMMAND_NAMES, SOLVER_NAMES
 from ..io.bag import BagError, Messages, read_bag
 from ..io.stamps import header_ns
-from ..io.transition_msg import transition_from_values
+from ..io.transition_msg import transition_of
 from .common import json_safe
 
 __all__ = ['Series', 'FlightData', 'Leg', 'FlightMetrics', 'load_flight', 'flight_from_messages',
@@ -268,9 +268,7 @@ def _transitions(items, t0_ns: int) -> List[Tuple[float, str, str]]:
     """
     out = []
     for t, m in items:
-        status = list(getattr(m, 'status', []) or [])
-        got, why = (None, 'no status') if not status else transition_from_values(
-            (kv.key, kv.value) for kv in status[0].values)
+        got, why = transition_of(m)
         if got is None:
             warnings.warn(f'mission/transitions: message at {(t - t0_ns) * 1e-9:.3f} s '
                           f'left out: {why}', stacklevel=2)
