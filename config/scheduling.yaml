@@ -4,8 +4,9 @@
 #   priority: 1..99 for fifo / rr, 0 for other
 #   nice: -20..19, for other (a positive value yields the cores to the others)
 #   executor: default (the node's own rclpy executor) | events (rclpy's C++ EventsExecutor:
-#     single threaded, less CPU per wake-up; refused by the drone bridge and the mission,
-#     whose blocking services need parallel callback groups)
+#     single threaded, less CPU per wake-up; refused by the mission, whose blocking services
+#     need parallel callback groups. The drone bridge's blocking services are on a companion
+#     node of its process, which a multi-threaded executor spins beside it)
 # The mocap -> estimator -> controller -> drone chain runs SCHED_FIFO so that a mocap frame is
 # processed as soon as it arrives, whatever else the ground station runs. That needs
 # CAP_SYS_NICE: root, `sudo setcap cap_sys_nice+ep` on the interpreter, or an rtprio limit
@@ -22,7 +23,7 @@ controller:
     scheduling: {policy: fifo, priority: 50, nice: 0, executor: events}
 drone_bridge:
   ros__parameters:
-    scheduling: {policy: fifo, priority: 50, nice: 0}
+    scheduling: {policy: fifo, priority: 50, nice: 0, executor: events}
 # The simulated vehicle and mocap system stand in for hardware with its own clock: real time
 # below the chain keeps their 1 kHz loop and frame timing regular.
 sim:

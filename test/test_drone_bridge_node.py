@@ -1,8 +1,9 @@
 """drone_bridge node in-process against the simulated PX4-like MAVLink vehicle on loopback.
 
 The vehicle runs its poll/tick loop at 1 kHz in a thread. The bridge (udpin on an ephemeral
-port) spins in a multi-threaded executor in a background thread, as in its main(): its arm
-service blocks a worker thread during the warm-up. The probe node is spun with spin_once in
+port) spins in background threads as in its main(): the bridge on the EventsExecutor, its
+services' node on a multi-threaded executor, whose arm blocks a worker thread during the
+warm-up. The probe node is spun with spin_once in
 the test thread until a deadline. Everything runs on a private context and domain.
 """
 
@@ -121,17 +122,20 @@ def _call(ex, probe, name, timeout=8.0):
 
 
 class Running:
-    """The bridge spinning in a background thread on the executor its main() uses."""
+    """The bridge spinning in background threads on the executors its main() uses: the
+    EventsExecutor for the bridge, a multi-threaded one for its blocking services."""
 
     def __init__(self, context, bridge):
-        from slungload_ros.nodes.executors import GraphExecutor
+        from slungload_ros.nodes.executors import BoundedEventsExecutor, SideSpinner
         self.bridge = bridge
-        self.executor = GraphExecutor(num_threads=4, context=context)
+        self.executor = BoundedEventsExecutor(context=context)
         self.executor.add_node(bridge)
+        self.side = SideSpinner(bridge.side_nodes)
         self.thread = threading.Thread(target=self.executor.spin, name='bridge-spin')
         self.thread.start()
 
     def close(self):
+        self.side.stop(2.0)
         self.executor.shutdown()
         self.thread.join()
         self.bridge.destroy_node()
@@ -499,6 +503,40 @@ def test_command_loss_watchdog_hands_the_vehicle_to_the_autopilot(context, log_r
         _spin(ex, 1.0)
         assert bridge.command_loss_landings == 1  # tripped once, not at every tick
         assert _call(ex, probe, 'kill').success
+    finally:
+        ex.shutdown()
+        probe.node.destroy_node()
+        running.close()
+        vehicle.close()
+
+
+def test_kill_and_setpoints_are_served_while_arm_waits(context):
+    # The arm blocks a worker of the services' executor for the whole warm-up; the bridge's
+    # own executor (setpoints) and a kill must not wait for it.
+    bridge = DroneBridge(context=context, parameter_overrides=[
+        Parameter('mavlink.url', value='udpin:127.0.0.1:0')])
+    vehicle = VehicleLoop(bridge.endpoint.local_address[1], warmup_s=30.0)
+    running = Running(context, bridge)
+    probe = Probe(context)
+    ex = _probe_executor(context, probe)
+    try:
+        assert _spin(ex, 8.0, lambda: probe.status_values().get('link') == 'up')
+        assert _spin(ex, 3.0, probe.clients['arm'].service_is_ready)
+        arm = probe.clients['arm'].call_async(Trigger.Request())
+        _spin(ex, 0.5)
+        assert not arm.done(), 'arm answered before the warm-up could end'
+        received = bridge.command_counters().received
+        for _ in range(20):
+            probe.command(0.4, 0.0, 0.0)
+            _spin(ex, 0.02)
+        assert _spin(ex, 2.0, lambda: bridge.command_counters().received >= received + 15)
+        t0 = time.monotonic()
+        res = _call(ex, probe, 'kill', timeout=3.0)
+        assert res.success, res.message
+        assert time.monotonic() - t0 < 1.0, 'kill waited for the arm'
+        assert not vehicle.state().armed
+        assert _spin(ex, 5.0, arm.done)
+        assert not arm.result().success
     finally:
         ex.shutdown()
         probe.node.destroy_node()

@@ -2,8 +2,15 @@
 
 A thin node over :class:`~slungload_ros.links.drone_link.DroneLink`, whose endpoint threads
 (reader, streamer) and link thread hold the socket; executor callbacks never wait on it except
-the services (arm: :class:`~slungload_ros.links.arm_sequence.ArmSequence`), which run in a
-reentrant group on a multi-threaded executor, so a ``drone/kill`` is served mid-arm.
+the services (arm: :class:`~slungload_ros.links.arm_sequence.ArmSequence`), which wait for
+the vehicle's ACK.
+
+The services therefore live on a companion node in the same process,
+``<name>_services`` (:attr:`DroneBridge.service_node`), spun by a multi-threaded executor
+of its own in a reentrant group, so a ``drone/kill`` is served mid-arm. The bridge itself
+(setpoints, timers, parameters) has nothing that blocks and is spun by rclpy's C++
+EventsExecutor (``scheduling.executor: events``), which does not rebuild a wait set in
+Python at each of its 100-120 wake-ups a second (:func:`~.executors.run_node`).
 
 * Each valid command is sent at once (streamer keep-alive after ``1 / setpoint_rate_hz``);
   ``time_boot_ms`` carries the low 32 bits of its header.stamp in epoch ms (latency trace).
@@ -74,17 +81,28 @@ class DroneBridge(Node):
         # validates, stores and sends a datagram, and never blocks.
         self._cmd_group = InlineCallbackGroup()
         self._timer_group = MutuallyExclusiveCallbackGroup()
-        self._srv_group = ReentrantCallbackGroup()
         self.create_subscription(JointState, 'control/attitude_thrust', self._on_command,
                                  STREAM, callback_group=self._cmd_group)
+        #: The node that serves drone/arm, disarm, kill and land (blocking: spun apart).
+        self.service_node = self._make_service_node(kwargs.get('context'))
+        srv_group = ReentrantCallbackGroup()
         for name, cb in (('arm', self._on_arm), ('disarm', self._on_disarm),
                          ('kill', self._on_kill), ('land', self._on_land)):
-            self.create_service(Trigger, f'drone/{name}', cb, callback_group=self._srv_group)
+            self.service_node.create_service(Trigger, f'drone/{name}', cb,
+                                             callback_group=srv_group)
         self.create_timer(0.05, self._on_fast_timer, callback_group=self._timer_group)
         self.create_timer(float(p['diagnostics.period_s']), self._publish_diagnostics,
                           callback_group=self._timer_group)
         watch_parameters(self, self._params)
         self._link.start()
+
+    def _make_service_node(self, context) -> Node:
+        # Without the global arguments: a launch file's `-r __node:=NAME` would otherwise
+        # give both nodes one name. The namespace is the bridge's own, remapped or not, so
+        # the services keep their names (drone/arm in the vehicle's namespace).
+        return Node(f'{self.get_name()}_services', namespace=self.get_namespace(),
+                    context=context, use_global_arguments=False,
+                    start_parameter_services=False)
 
     # ---- public helpers (tests, harness) -----------------------------------------------
 
@@ -121,7 +139,7 @@ class DroneBridge(Node):
                 f'command clamped to bounds: thrust {thrust:.3f} N, phi {phi:.4f}, theta '
                 f'{theta:.4f} rad', throttle_duration_sec=1.0)
 
-    # ---- services (reentrant group, worker threads) ------------------------------------
+    # ---- services (service_node: reentrant group, worker threads) -----------------------
 
     def _answer(self, response, ok: bool, message: str):
         response.success = bool(ok)
@@ -187,9 +205,15 @@ class DroneBridge(Node):
         self._diag_pub.publish(make_array(self.get_clock().now().to_msg(),
                                           [self._status_msg(name, diag)]))
 
+    @property
+    def side_nodes(self):
+        """Nodes of this process that :func:`~.executors.run_node` spins apart (blocking)."""
+        return (self.service_node,)
+
     def destroy_node(self) -> None:
         """Stop the link threads and the endpoint (threads joined) before the publishers."""
         self._link.close()
+        self.service_node.destroy_node()
         super().destroy_node()
 
 
@@ -201,10 +225,9 @@ def _check_bounds(p: dict) -> None:
 
 def main(args=None) -> None:
     """Entry point of ``ros2 run slungload_ros drone_bridge``."""
-    # arm / kill / land services wait for the vehicle's ACK in a pool thread while the
-    # setpoint subscription keeps streaming: the single-threaded EventsExecutor is refused.
-    run_node('drone_bridge', DroneBridge, lambda: GraphExecutor(num_threads=4), args,
-             parallel=True)
+    # The arm / kill / land services wait for the vehicle's ACK: they are on service_node,
+    # which run_node spins on a multi-threaded executor of its own (side_nodes).
+    run_node('drone_bridge', DroneBridge, lambda: GraphExecutor(num_threads=4), args)
 
 
 if __name__ == '__main__':

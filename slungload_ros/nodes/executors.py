@@ -40,7 +40,8 @@ from ..params.schema import load_schema
 from .params import descriptor, set_command_line
 from .polled import PolledGroup
 
-__all__ = ['GraphExecutor', 'InlineCallbackGroup', 'BoundedEventsExecutor', 'run_node',
+__all__ = ['GraphExecutor', 'InlineCallbackGroup', 'BoundedEventsExecutor', 'SideSpinner',
+           'run_node',
            'tune_interpreter', 'configure_scheduling', 'publish_unless_shut_down',
            'EXECUTORS', 'executor_choice', 'events_refusal']
 
@@ -400,6 +401,48 @@ def _stop_events_on_signals(executor: BoundedEventsExecutor) -> None:
         signal.signal(sig, on_signal)
 
 
+class SideSpinner:
+    """Spin a node's blocking companions (``node.side_nodes``) on a :class:`GraphExecutor`
+    in a thread of their own, beside a :class:`BoundedEventsExecutor` in the main thread.
+
+    The EventsExecutor is single threaded: a service that waits for the vehicle (the drone
+    bridge's arm) would hold up every other callback. rclpy cannot hand one node's callback
+    groups to two executors, so the blocking services are on a second node of the process;
+    its executor sleeps in ``rcl_wait`` (no GIL held) until a request comes.
+
+    Args:
+        nodes: The companion nodes.
+        num_threads: Worker threads of their executor.
+    """
+
+    def __init__(self, nodes, num_threads: int = 4):
+        self.executor = GraphExecutor(num_threads=num_threads, context=nodes[0].context)
+        for n in nodes:
+            self.executor.add_node(n)
+        self._stopped = threading.Event()
+        self._thread = threading.Thread(target=self._spin, name='side-spin', daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        context = self.executor.context
+        while context.ok() and not self._stopped.is_set():
+            try:
+                self.executor.spin_once(timeout_sec=EVENTS_SLICE_S)
+            except (ExternalShutdownException, ShutdownException):
+                return
+            except Exception as exc:  # noqa: BLE001 - one failed callback must not end it
+                if not context.ok() or self._stopped.is_set():
+                    return
+                get_logger('executor').error(f'a side-node callback failed: {exc!r}')
+
+    def stop(self, timeout_s: float) -> None:
+        """Stop the thread and wait up to ``timeout_s`` for the running callbacks."""
+        self._stopped.set()
+        self.executor.wake()
+        self._thread.join(timeout_s)
+        self.executor.shutdown(timeout_sec=timeout_s)
+
+
 def run_node(name: str, make_node: Callable[[], 'rclpy.node.Node'],
              make_executor: Callable[[], Executor], args: Optional[List[str]] = None,
              parallel: bool = False) -> None:
@@ -425,10 +468,12 @@ def run_node(name: str, make_node: Callable[[], 'rclpy.node.Node'],
     rclpy.init(args=args)
     node = None
     executor = None
+    side = None
     failed = False
     try:
         node = make_node()
         configure_scheduling(node, name)
+        side_nodes = tuple(getattr(node, 'side_nodes', ()))
         if executor_choice(node) == 'events':
             why = events_refusal(node, parallel)
             if why is not None:
@@ -436,8 +481,12 @@ def run_node(name: str, make_node: Callable[[], 'rclpy.node.Node'],
             executor = BoundedEventsExecutor()
             _stop_events_on_signals(executor)
             node.get_logger().info('spinning with the EventsExecutor (scheduling.executor)')
+            if side_nodes:
+                side = SideSpinner(side_nodes)
         else:
             executor = make_executor()
+            for extra in side_nodes:
+                executor.add_node(extra)
         rclpy.spin(node, executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -445,6 +494,8 @@ def run_node(name: str, make_node: Callable[[], 'rclpy.node.Node'],
         print(f'{name}: {exc}', file=sys.stderr)
         failed = True
     finally:
+        if side is not None:
+            side.stop(_SHUTDOWN_WAIT_S)
         if executor is not None:
             # Callbacks still running in a pool must end before their node is destroyed.
             executor.shutdown(timeout_sec=_SHUTDOWN_WAIT_S)

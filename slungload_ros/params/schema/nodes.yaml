@@ -32,7 +32,7 @@ drone_bridge:
   dynamic: [bounds., rates.attitude_hz, bridge.arm_timeout_s, bridge.idle_hold_s,
             bridge.land_confirm_timeout_s, bridge.command_loss_s, status.attitude_timeout_s,
             status.battery_warn_pct, diagnostics.rate_warn_ratio]
-  defaults: {scheduling.policy: fifo, scheduling.priority: 50}
+  defaults: {scheduling.policy: fifo, scheduling.priority: 50, scheduling.executor: events}
 mocap_bridge:
   keys: [mocap., natnet., relay., rates.mocap_hz, diagnostics.period_s, diagnostics.rate_,
          diagnostics.drop_, diagnostics.stale_error_s, scheduling.]
