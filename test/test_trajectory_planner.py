@@ -12,7 +12,7 @@ from slungload_ros.core.model import SlungLoadModel, hover_state
 from slungload_ros.core.model_casadi import (dynamics_function, load_values,
                                              parametric_rk4_function, rk4_function)
 from slungload_ros.core.trajectory_planner import (PlannerParams, PlanningError,
-                                                   TrajectoryPlanner, plan)
+                                                   TrajectoryPlanner, bound_params, plan)
 
 START = np.array([0.0, 0.0, 1.0])
 GOAL = np.array([0.8, 0.6, 1.0])
@@ -105,6 +105,26 @@ def test_tighter_tilt_bounds_take_longer(leg, vehicle, pp):
     assert thesis.optimal
     assert thesis.duration_s > leg.duration_s
     assert np.all(np.abs(thesis.u[:, 1:]) <= pp.bound_margin * vehicle.angle_max + 1e-9)
+
+
+def test_the_limit_drops_every_margin_and_is_never_slower_than_a_plan(leg, aggressive, pp):
+    b = bound_params(pp)
+    assert (b.bound_margin, b.swing_margin_rad, b.rate_weight) == (1.0, 0.0, 0.0)
+    limit = plan(START, GOAL, aggressive, b)
+    assert limit.optimal, limit.status
+    # Fewer constraints and time alone as the cost: the limit is below the plan's time, and
+    # uses what the plan leaves (the whole tilt bound, or the whole swing limit).
+    assert limit.min_time_s < leg.min_time_s
+    tilt = np.abs(limit.u[:, 1:]).max()
+    swing = cable_angle(limit.x[:, 3], limit.x[:, 4]).max()
+    assert tilt <= aggressive.angle_max + 1e-9
+    assert tilt > pp.bound_margin * aggressive.angle_max or swing > pp.swing_max_rad - \
+        pp.swing_margin_rad
+    assert swing <= pp.swing_max_rad
+    # Thrust within the vehicle's bounds, not the plan's band.
+    assert np.all(limit.u[:, 0] >= aggressive.f_min - 1e-9)
+    assert np.all(limit.u[:, 0] <= aggressive.f_max + 1e-9)
+    assert np.array_equal(limit.x[-1], hover_state(GOAL))
 
 
 def test_a_planner_out_of_time_falls_back_to_minimum_jerk(aggressive, pp):

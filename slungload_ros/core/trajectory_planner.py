@@ -56,7 +56,7 @@ from .params import VehicleParams
 from .reference_shaping import MinJerkSegment, ShapingParams
 
 __all__ = ['PlannerParams', 'Plan', 'PlanningError', 'TrajectoryPlanner', 'plan',
-           'min_jerk_plan']
+           'min_jerk_plan', 'bound_params']
 
 
 #: Fraction of the swing bound imposed at the nodes and midpoints (see TrajectoryPlanner).
@@ -159,6 +159,25 @@ class Plan:
         if self.t.size < 2:
             return 0
         return int(min(max(math.floor(tau / self.ts + 1e-9), 0), self.t.size - 1))
+
+
+#: A thrust or altitude band this wide is no band: the thrust bounds and the geofence bind.
+_NO_BAND = 1.0e3
+
+
+def bound_params(params: PlannerParams) -> PlannerParams:
+    """The settings whose minimum time is the limit of a leg under the flight's bounds.
+
+    A plan flies within the planner's own restrictions: a fraction of the tilt bound
+    (``bound_margin``), a swing margin, a thrust band and an altitude band, and a smoothness
+    term that trades time for calm inputs. None of these is a bound of the vehicle or of the
+    task, and each makes the plan slower. The limit a transport time is read against drops
+    them all: tilt and thrust up to ``bounds.*`` (the aggressive tilt for ltv_mpc), the cable
+    up to ``swing_max_rad`` itself, anywhere in the geofence, and time alone as the cost.
+    No controller flying those bounds can arrive sooner, except within the arrival band.
+    """
+    return replace(params, bound_margin=1.0, swing_margin_rad=0.0, rate_weight=0.0,
+                   thrust_band=_NO_BAND, altitude_band_m=_NO_BAND)
 
 
 def _check_point(name: str, p, size: int = 3) -> np.ndarray:

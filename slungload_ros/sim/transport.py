@@ -19,8 +19,9 @@ the swing below ``metrics.arrival_swing_deg``, and staying) from the start of th
 aggressive tilt bound for ltv_mpc); ``solve_time_ms`` is the wall time of each whole
 controller step from the start of the move (``step_cpu_ms`` its thread CPU time, which a busy
 host's preemption does not inflate; ``qp_time_ms`` the QP's share); ``min_time_bound_s`` is
-the planner's minimum time under the controller's full bounds (no ``bound_margin``), the
-limit every transport time can be read against. ``prepare_ms`` is the time to linearise and
+the planner's minimum time under the controller's bounds alone (:func:`bound_params`: none of
+the plan's own margins, bands or smoothing), the limit every transport time can be read
+against. ``prepare_ms`` is the time to linearise and
 condense along the whole plan when it is given; ``online_condense_ms`` what linearising and
 condensing one step's horizon alone costs (timed at ten samples of the plan), which each
 control step would pay without the tables.
@@ -36,7 +37,7 @@ from ..core.errors import ParameterError
 from ..core.metrics import cable_angle, percentiles
 from ..core.model import hover_state
 from ..core.params import ControllerParams, VehicleParams
-from ..core.trajectory_planner import Plan, PlannerParams, TrajectoryPlanner
+from ..core.trajectory_planner import Plan, PlannerParams, TrajectoryPlanner, bound_params
 from ..core.transport_metrics import MetricsParams, TransportLeg, transport_figures
 from ..params.schema import load_schema
 from .offline import Scenario, Trace, run_closed_loop
@@ -128,7 +129,7 @@ def run_transport(p: dict, kind: str, feedback: Optional[str] = None,
     start, target = scenario.info['start'], scenario.info['target']
     # The limit is a figure of the scenario, not of a flight: it gets time to converge on a
     # busy host (a leg's own plan keeps the configured time limit).
-    limit = planner.plan(start, target, replace(pp, bound_margin=1.0,
+    limit = planner.plan(start, target, replace(bound_params(pp),
                                                 time_limit_s=max(pp.time_limit_s, 20.0)))
     plan = None
     state = {}
