@@ -4,9 +4,9 @@
 #   priority: 1..99 for fifo / rr, 0 for other
 #   nice: -20..19, for other (a positive value yields the cores to the others)
 #   executor: default (the node's own rclpy executor) | events (rclpy's C++ EventsExecutor:
-#     single threaded, less CPU per wake-up; refused by the mission, whose blocking services
-#     need parallel callback groups. The drone bridge's blocking services are on a companion
-#     node of its process, which a multi-threaded executor spins beside it)
+#     single threaded, less CPU per wake-up). The drone bridge's and the mission's blocking
+#     services are on a companion node of their process, which a multi-threaded executor
+#     spins beside it)
 # The mocap -> estimator -> controller -> drone chain runs SCHED_FIFO so that a mocap frame is
 # processed as soon as it arrives, whatever else the ground station runs. That needs
 # CAP_SYS_NICE: root, `sudo setcap cap_sys_nice+ep` on the interpreter, or an rtprio limit
@@ -34,7 +34,7 @@ sim:
 # time below the others, so it runs on time but never delays the chain (about 5 % of a core).
 mission:
   ros__parameters:
-    scheduling: {policy: fifo, priority: 30, nice: 0}
+    scheduling: {policy: fifo, priority: 30, nice: 0, executor: events}
 # Logging buffers its input (deep histories, receive timestamps) and may run late.
 recorder:
   ros__parameters:

@@ -253,7 +253,7 @@ def test_bounded_events_executor_never_waits_unbounded_nor_busy(ros):
         node.destroy_node()
 
 
-def test_events_are_refused_by_polled_subscriptions_guard_conditions_and_parallel_nodes(ros):
+def test_events_are_refused_by_polled_subscriptions_and_guard_conditions(ros):
     import rclpy
     from std_msgs.msg import Int32
     from slungload_ros.nodes.executors import events_refusal
@@ -266,7 +266,6 @@ def test_events_are_refused_by_polled_subscriptions_guard_conditions_and_paralle
         plain.create_subscription(Int32, 'streamed', lambda m: None, STREAM)
         plain.create_timer(0.1, lambda: None)
         assert events_refusal(plain) is None
-        assert 'parallel' in events_refusal(plain, parallel=True)
         polled.create_subscription(Int32, 'sampled', lambda m: None, POLLED,
                                    callback_group=PolledGroup())
         why = events_refusal(polled)

@@ -43,7 +43,7 @@ class Rig:
         from sensor_msgs.msg import Imu, JointState
         from std_msgs.msg import String
         from std_srvs.srv import Trigger
-        from slungload_ros.nodes.executors import GraphExecutor
+        from slungload_ros.nodes.executors import BoundedEventsExecutor, GraphExecutor, SideSpinner
         from slungload_ros.nodes.mission_node import MissionNode
         from slungload_ros.nodes.qos import EVENTS, LATCHED, STREAM
         ctx, over = ros
@@ -55,8 +55,14 @@ class Rig:
             args += ['--params-file', f]
         self.node = MissionNode(context=ctx, namespace=self.ns, cli_args=args)
         self.probe = Node('probe', context=ctx, namespace=self.ns)
+        # The mission on the executors of its main(): the EventsExecutor in a thread, its
+        # services' node on a multi-threaded one; the probe spun from the test's thread.
+        self.node_ex = BoundedEventsExecutor(context=ctx)
+        self.node_ex.add_node(self.node)
+        self.side = SideSpinner(self.node.side_nodes)
+        self.node_thread = threading.Thread(target=self.node_ex.spin, name='mission-spin')
+        self.node_thread.start()
         self.ex = GraphExecutor(num_threads=6, context=ctx)
-        self.ex.add_node(self.node)
         self.ex.add_node(self.probe)
         pr = self.probe
         self.pub_quad = pr.create_publisher(PoseStamped, 'mocap/quad/pose', STREAM)
@@ -114,6 +120,9 @@ class Rig:
 
     def close(self):
         self._closing.set()
+        self.side.stop(5.0)
+        self.node_ex.shutdown()
+        self.node_thread.join()
         self.ex.shutdown(timeout_sec=5.0)
         self.node.destroy_node()
         self.probe.destroy_node()

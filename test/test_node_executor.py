@@ -1,7 +1,7 @@
 """scheduling.executor in node processes (tier 2): the controller really spins the
 EventsExecutor and serves its inputs and timers with it, stops cleanly on SIGINT and SIGTERM,
-the estimator takes it when asked; a bad value, or events for a node that refuses it (the
-mission), is one line on stderr and exit status 1.
+the estimator takes it when asked; the mission spins it by default and serves its services
+from its companion node; a bad value is one line on stderr and exit status 1.
 
 Each node runs in a child process (run_node owns rclpy.init and the signal handlers) on a
 domain of its own; the probe is this process's context on the same domain.
@@ -137,11 +137,52 @@ def test_the_estimator_spins_the_events_executor_when_asked():
     assert proc.returncode == 0 and 'Traceback' not in err and 'FATAL' not in err, err[-2000:]
 
 
+def test_the_mission_spins_the_events_executor_and_its_services_answer(ros):
+    # The services wait on drone/kill (absent here: refused after its 1 s wait) on the
+    # companion node's executor; the heartbeat comes from the update on the EventsExecutor.
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from std_msgs.msg import String
+    from std_srvs.srv import Trigger
+    from slungload_ros.nodes.qos import STREAM
+    proc = _node('mission_node')
+    probe = Node('exec_mission_probe', namespace='/exectest', context=ros)
+    ex = SingleThreadedExecutor(context=ros)
+    ex.add_node(probe)
+    beats = []
+    probe.create_subscription(String, 'mission/heartbeat',
+                              lambda m: beats.append((time.monotonic(), m.data)), STREAM)
+    client = probe.create_client(Trigger, 'mission/kill')
+    try:
+        assert proc.stdout.readline().strip() == 'spin: BoundedEventsExecutor EventsExecutor'
+        end = time.monotonic() + 20.0
+        while time.monotonic() < end and not client.service_is_ready():
+            ex.spin_once(timeout_sec=0.05)
+        assert client.service_is_ready(), 'mission/kill is not served'
+        t_call = time.monotonic()
+        future = client.call_async(Trigger.Request())
+        end = time.monotonic() + 10.0
+        while time.monotonic() < end and not future.done():
+            ex.spin_once(timeout_sec=0.05)
+        assert future.done(), 'mission/kill did not answer'
+        res = future.result()
+        assert not res.success and 'drone/kill is not available' in res.message, res.message
+        # The update went on while kill waited (1 s) for the absent bridge.
+        during = [b for t, b in beats if t_call + 0.2 < t < t_call + 0.8]
+        assert len(during) >= 3 and set(during) == {'Off'}, (during, beats[-5:])
+    finally:
+        ex.shutdown()
+        probe.destroy_node()
+        out, err = _stop(proc, signal.SIGINT)
+    assert proc.returncode == 0, err[-2000:]
+    assert 'Traceback' not in err and 'FATAL' not in err, err[-2000:]
+
+
 @pytest.mark.parametrize('module, value, words', [
     ('controller_node', 'fast', "scheduling.executor: expected one of default, events, "
                                 "got 'fast'"),
-    ('mission_node', 'events', 'scheduling.executor: events is refused: its callback groups '
-                               'must run in parallel'),
+    ('mission_node', 'fast', "scheduling.executor: expected one of default, events, "
+                             "got 'fast'"),
 ])
 def test_a_bad_or_refused_executor_is_one_line_and_exit_status_1(module, value, words):
     files = ('vehicle.yaml', 'estimator.yaml', 'controller.yaml', 'mission.yaml')

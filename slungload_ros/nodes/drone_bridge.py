@@ -42,7 +42,7 @@ from ..io.msg_layout import COMMAND_NAMES
 from ..io.stamps import stamp_ms32, stamp_seconds, time_from_ns
 from .executors import GraphExecutor, InlineCallbackGroup, publish_unless_shut_down, run_node
 from .graph_diagnostics import make_array, make_status
-from .node_hooks import declare_static, level_log, watch_parameters
+from .node_hooks import declare_static, level_log, service_node, watch_parameters
 from .qos import EVENTS, LATCHED, STREAM
 
 __all__ = ['DroneBridge', 'CommandCounters', 'COMMAND_NAMES', 'validate_command', 'main']
@@ -84,7 +84,7 @@ class DroneBridge(Node):
         self.create_subscription(JointState, 'control/attitude_thrust', self._on_command,
                                  STREAM, callback_group=self._cmd_group)
         #: The node that serves drone/arm, disarm, kill and land (blocking: spun apart).
-        self.service_node = self._make_service_node(kwargs.get('context'))
+        self.service_node = service_node(self, kwargs.get('context'))
         srv_group = ReentrantCallbackGroup()
         for name, cb in (('arm', self._on_arm), ('disarm', self._on_disarm),
                          ('kill', self._on_kill), ('land', self._on_land)):
@@ -95,14 +95,6 @@ class DroneBridge(Node):
                           callback_group=self._timer_group)
         watch_parameters(self, self._params)
         self._link.start()
-
-    def _make_service_node(self, context) -> Node:
-        # Without the global arguments: a launch file's `-r __node:=NAME` would otherwise
-        # give both nodes one name. The namespace is the bridge's own, remapped or not, so
-        # the services keep their names (drone/arm in the vehicle's namespace).
-        return Node(f'{self.get_name()}_services', namespace=self.get_namespace(),
-                    context=context, use_global_arguments=False,
-                    start_parameter_services=False)
 
     # ---- public helpers (tests, harness) -----------------------------------------------
 

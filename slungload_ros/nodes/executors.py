@@ -242,17 +242,15 @@ def executor_choice(node) -> str:
     return str(value)
 
 
-def events_refusal(node, parallel: bool = False) -> Optional[str]:
+def events_refusal(node) -> Optional[str]:
     """Why the node cannot be spun by :class:`BoundedEventsExecutor`, or None if it can.
+
+    A node whose callbacks block (a service that waits for the vehicle) keeps them on a
+    companion node (``side_nodes``, :class:`SideSpinner`), so that is not a reason here.
 
     Args:
         node: The built node.
-        parallel: The node's design needs callbacks of different groups to run in parallel
-            (a blocking service beside a latency-critical subscription).
     """
-    if parallel:
-        return ('its callback groups must run in parallel (a blocking callback would delay '
-                'the others), and the EventsExecutor is single threaded')
     polled = [s.topic_name for s in node.subscriptions
               if isinstance(s.callback_group, PolledGroup)]
     if polled:
@@ -444,8 +442,7 @@ class SideSpinner:
 
 
 def run_node(name: str, make_node: Callable[[], 'rclpy.node.Node'],
-             make_executor: Callable[[], Executor], args: Optional[List[str]] = None,
-             parallel: bool = False) -> None:
+             make_executor: Callable[[], Executor], args: Optional[List[str]] = None) -> None:
     """The Jazzy-safe main of a node process (``ros2 run slungload_ros <name>``).
 
     ``rclpy.init``, then spin in ``try``; Ctrl-C and an external shutdown end it quietly; a
@@ -458,8 +455,10 @@ def run_node(name: str, make_node: Callable[[], 'rclpy.node.Node'],
         make_node: Builds the node (after ``rclpy.init``).
         make_executor: Builds the node's own executor (``scheduling.executor: default``).
         args: Command-line arguments for ``rclpy.init`` (None: ``sys.argv``).
-        parallel: The node needs callback groups that run in parallel, so it refuses the
-            single-threaded EventsExecutor (see :func:`events_refusal`).
+
+    A node's ``side_nodes`` (its blocking services' node, :func:`.node_hooks.service_node`)
+    are spun on a :class:`SideSpinner` beside the EventsExecutor, or added to the node's own
+    executor.
     """
     tune_interpreter()
     set_command_line(args)
@@ -475,7 +474,7 @@ def run_node(name: str, make_node: Callable[[], 'rclpy.node.Node'],
         configure_scheduling(node, name)
         side_nodes = tuple(getattr(node, 'side_nodes', ()))
         if executor_choice(node) == 'events':
-            why = events_refusal(node, parallel)
+            why = events_refusal(node)
             if why is not None:
                 raise ParameterError(f'scheduling.executor: events is refused: {why}')
             executor = BoundedEventsExecutor()

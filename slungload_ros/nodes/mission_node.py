@@ -4,8 +4,13 @@ Services mission/init, takeoff, manual, automatic, land, kill answer success=fal
 reason for a refused event and change nothing. init calls drone/arm and changes Off -> Idle
 only if the drone bridge says yes within mission.drone_timeout_s; kill goes to Off at once
 (the controller stops commanding) and then calls drone/kill, whose answer decides success.
-The drone calls run in a reentrant callback group on a MultiThreadedExecutor, so waiting for
-the bridge never blocks the freshness checks or the other services.
+The services and the drone calls wait on the bridge, so they live on a companion node,
+``<name>_services`` (:attr:`MissionNode.service_node`), in a reentrant callback group on a
+multi-threaded executor of its own: waiting for the bridge never blocks the freshness checks
+or the other services. The supervisor itself (its update and diagnostics timers, the latched
+inputs, the publishers, the parameters) never waits, and is spun by rclpy's C++
+EventsExecutor (``scheduling.executor: events``), which does not rebuild a wait set in Python
+at each wake-up; its polled streams are hidden from executors (``PollingNode``).
 
 Publishes its flight plan on mission/plan (nav_msgs/Path, latched, once), mission/state,
 mission/phase and mission/reference (latched) on every change, and
@@ -50,14 +55,15 @@ from ..io.stamps import stamp_ns, time_from_ns
 from ..io.transition_msg import STATUS_NAME, transition_values
 from .executors import GraphExecutor, run_node
 from .graph_diagnostics import ERROR, OK, WARN, make_array, make_status, rate_level, worst
+from .node_hooks import service_node
 from .params import SchemaNode
-from .polled import POLLED, PolledGroup, receive_time_s, take_queued
+from .polled import POLLED, PolledGroup, PollingNode, receive_time_s, take_queued
 from .qos import EVENTS, LATCHED, STREAM, TRANSITIONS
 
 __all__ = ['MissionNode', 'main']
 
 
-class MissionNode(SchemaNode):
+class MissionNode(PollingNode, SchemaNode):
     """Mission state-machine node. Keyword arguments go to :class:`rclpy.node.Node`."""
 
     def __init__(self, **kwargs):
@@ -83,10 +89,14 @@ class MissionNode(SchemaNode):
         self._client_group = ReentrantCallbackGroup()
         self._input_group = MutuallyExclusiveCallbackGroup()
         self._diag_group = MutuallyExclusiveCallbackGroup()
+        #: The node of the blocking services and the drone clients (spun apart).
+        self.service_node = service_node(self, kwargs.get('context'))
         for event in Event:
-            self.create_service(Trigger, f'mission/{event.value}', self._handler(event),
-                                callback_group=self._service_group)
-        self._drone = {name: self.create_client(Trigger, name, callback_group=self._client_group)
+            self.service_node.create_service(Trigger, f'mission/{event.value}',
+                                             self._handler(event),
+                                             callback_group=self._service_group)
+        self._drone = {name: self.service_node.create_client(
+                           Trigger, name, callback_group=self._client_group)
                        for name in ('drone/arm', 'drone/disarm', 'drone/kill', 'drone/land')}
         self.service_events = MissionServices(self.core, self._lock, self._call_drone,
                                               self._now, self._publish)
@@ -353,13 +363,22 @@ class MissionNode(SchemaNode):
         s_links = make_status(f'{hw}: links', hw, lv, msg, w.link_values)
         self.pub_diag.publish(make_array(time_from_ns(int(now * 1e9)), [s_state, s_links]))
 
+    @property
+    def side_nodes(self):
+        """Nodes of this process that :func:`~.executors.run_node` spins apart (blocking)."""
+        return (self.service_node,)
+
+    def destroy_node(self) -> None:
+        """Destroy the services' node with this one."""
+        self.service_node.destroy_node()
+        super().destroy_node()
+
 
 def main(args=None) -> None:
     """Entry point of ``ros2 run slungload_ros mission``."""
-    # Its services wait on the drone bridge's (up to mission.drone_timeout_s) while the
-    # supervisor's timers go on: the single-threaded EventsExecutor is refused.
-    run_node('mission', MissionNode, lambda: GraphExecutor(num_threads=4), args,
-             parallel=True)
+    # Its services wait on the drone bridge's (up to mission.drone_timeout_s): they are on
+    # service_node, which run_node spins on a multi-threaded executor of its own.
+    run_node('mission', MissionNode, lambda: GraphExecutor(num_threads=4), args)
 
 
 if __name__ == '__main__':

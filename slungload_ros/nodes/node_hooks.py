@@ -6,16 +6,19 @@
   :class:`~slungload_ros.io.live_params.LiveParams` check; a refusal carries its reason.
 * :func:`level_log`: the ``log(level, text)`` callback that the ROS-free classes of the
   links and io layers take, on the node's logger.
+* :func:`service_node`: the companion node that holds a node's blocking services, spun apart
+  (:class:`~slungload_ros.nodes.executors.SideSpinner`).
 """
 
 from typing import Callable, Optional, Sequence
 
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
 
 from ..io.live_params import LiveParams
 from .params import declare_from_schema, reject_runtime_changes, static_keys
 
-__all__ = ['declare_static', 'watch_parameters', 'level_log', 'LOG_LEVELS']
+__all__ = ['declare_static', 'watch_parameters', 'level_log', 'service_node', 'LOG_LEVELS']
 
 #: The levels :func:`level_log` knows; any other level logs as an error.
 LOG_LEVELS = ('info', 'warning', 'warning_throttled', 'error', 'error_throttled')
@@ -73,3 +76,22 @@ def level_log(node, throttle_s: float) -> Callable[[str, str], None]:
         else:
             call(node.get_logger(), text)
     return log
+
+
+def service_node(node, context=None) -> Node:
+    """A node ``<name>_services`` in ``node``'s namespace for its blocking services and clients.
+
+    rclpy cannot give one node's callback groups to two executors, so a node that must run on
+    the single-threaded EventsExecutor puts its services that wait (on the vehicle, on
+    another node) here, and lists it in ``side_nodes`` for
+    :func:`~slungload_ros.nodes.executors.run_node` to spin on a multi-threaded executor.
+    It ignores the process's global arguments: a ``-r __node:=NAME`` remap would otherwise
+    name both nodes alike. It takes the node's namespace, remapped or not, so the service
+    names do not change, and has no parameters of its own.
+
+    Args:
+        node: The node whose services these are.
+        context: Its rclpy context (None: the default one).
+    """
+    return Node(f'{node.get_name()}_services', namespace=node.get_namespace(),
+                context=context, use_global_arguments=False, start_parameter_services=False)

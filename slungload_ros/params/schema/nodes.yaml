@@ -24,7 +24,7 @@ mission:
          landing.open_loop_max_s, landing.ground_check_m, diagnostics.period_s,
          diagnostics.rate_, mission., plan., geofence., scheduling.]
   dynamic: [diagnostics.rate_]
-  defaults: {scheduling.policy: fifo, scheduling.priority: 30}
+  defaults: {scheduling.policy: fifo, scheduling.priority: 30, scheduling.executor: events}
 drone_bridge:
   keys: [mavlink., thrust_map., bounds., vehicle.yaw_rad, rates.attitude_hz, bridge., status.,
          diagnostics.period_s, diagnostics.rate_warn_ratio, controller.type,

@@ -28,7 +28,8 @@ scheduling:
       default_value: default
       description: 'Executor that spins the node: default (the node''s own rclpy executor, Python) or
         events (rclpy''s C++ EventsExecutor, single threaded, far less CPU per wake-up; a node that
-        needs parallel callback groups, polls subscriptions or has guard conditions refuses it)'
+        polls subscriptions without hiding them or has guard conditions refuses it; blocking
+        services stay on a companion node with a multi-threaded executor of its own)'
       read_only: true
       validation:
         one_of<>: [[default, events]]
