@@ -17,7 +17,7 @@ mocap_bridge:
     scheduling: {policy: fifo, priority: 50, nice: 0}
 estimator:
   ros__parameters:
-    scheduling: {policy: fifo, priority: 50, nice: 0}
+    scheduling: {policy: fifo, priority: 50, nice: 0, executor: events}
 controller:
   ros__parameters:
     scheduling: {policy: fifo, priority: 50, nice: 0, executor: events}

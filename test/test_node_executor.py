@@ -1,6 +1,6 @@
 """scheduling.executor in node processes (tier 2): the controller really spins the
 EventsExecutor and serves its inputs and timers with it, stops cleanly on SIGINT and SIGTERM,
-the estimator takes it when asked; the mission spins it by default and serves its services
+the estimator and the mission spin it by default, the mission and serves its services
 from its companion node; a bad value is one line on stderr and exit status 1.
 
 Each node runs in a child process (run_node owns rclpy.init and the signal handlers) on a
@@ -126,10 +126,9 @@ def test_the_controller_default_is_the_events_executor_and_default_is_honoured()
     assert proc.returncode == 0 and 'EventsExecutor' not in err, err[-2000:]
 
 
-def test_the_estimator_spins_the_events_executor_when_asked():
+def test_the_estimator_spins_the_events_executor_by_default():
     # Its polled subscriptions are hidden from the executor (PollingNode), so it may.
-    proc = _node('estimator_node', 'scheduling.executor:=events',
-                 files=('vehicle.yaml', 'estimator.yaml', 'controller.yaml'))
+    proc = _node('estimator_node', files=('vehicle.yaml', 'estimator.yaml', 'controller.yaml'))
     try:
         assert proc.stdout.readline().strip() == 'spin: BoundedEventsExecutor EventsExecutor'
     finally:

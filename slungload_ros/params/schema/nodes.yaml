@@ -9,7 +9,7 @@ estimator:
          diagnostics.period_s, diagnostics.rate_, diagnostics.rejected_, diagnostics.nis_,
          scheduling.]
   dynamic: [diagnostics.rate_, diagnostics.rejected_, diagnostics.nis_]
-  defaults: {scheduling.policy: fifo, scheduling.priority: 50}
+  defaults: {scheduling.policy: fifo, scheduling.priority: 50, scheduling.executor: events}
 controller:
   keys: [vehicle., attitude., bounds., rates.control_hz, thrust_map., controller., solver.,
          frames.world, freshness.estimate_timeout_s, freshness.mission_timeout_s, flight.,
