@@ -7,6 +7,7 @@ warm-up. The probe node is spun with spin_once in
 the test thread until a deadline. Everything runs on a private context and domain.
 """
 
+import contextlib
 import math
 import threading
 import time
@@ -294,17 +295,30 @@ def test_arm_refusal_changes_nothing(rig):
     assert res.success, res.message
 
 
-def test_arm_waits_for_a_vehicle_whose_warm_up_takes_longer(context):
-    # The vehicle's clock (a loaded simulator) makes OFFBOARD need 1.6 s of stream, not 1 s:
-    # the bridge keeps streaming and asks again instead of failing the arm.
+@contextlib.contextmanager
+def _warming_up(context, warmup_s):
+    """(bridge, vehicle, probe, probe executor) with a vehicle whose OFFBOARD needs
+    ``warmup_s`` of setpoint stream, the link up."""
     bridge = DroneBridge(context=context, parameter_overrides=[
         Parameter('mavlink.url', value='udpin:127.0.0.1:0')])
-    vehicle = VehicleLoop(bridge.endpoint.local_address[1], warmup_s=1.6)
+    vehicle = VehicleLoop(bridge.endpoint.local_address[1], warmup_s=warmup_s)
     running = Running(context, bridge)
     probe = Probe(context)
     ex = _probe_executor(context, probe)
     try:
         assert _spin(ex, 8.0, lambda: probe.status_values().get('link') == 'up')
+        yield bridge, vehicle, probe, ex
+    finally:
+        ex.shutdown()
+        probe.node.destroy_node()
+        running.close()
+        vehicle.close()
+
+
+def test_arm_waits_for_a_vehicle_whose_warm_up_takes_longer(context):
+    # The vehicle's clock (a loaded simulator) makes OFFBOARD need 1.6 s of stream, not 1 s:
+    # the bridge keeps streaming and asks again instead of failing the arm.
+    with _warming_up(context, 1.6) as (bridge, vehicle, probe, ex):
         t0 = time.monotonic()
         res = _call(ex, probe, 'arm')
         assert res.success, res.message
@@ -312,11 +326,6 @@ def test_arm_waits_for_a_vehicle_whose_warm_up_takes_longer(context):
         st = vehicle.state()
         assert st.armed and st.mode == 'OFFBOARD'
         assert _call(ex, probe, 'kill').success
-    finally:
-        ex.shutdown()
-        probe.node.destroy_node()
-        running.close()
-        vehicle.close()
 
 
 def test_arm_refused_without_link(context):
@@ -513,14 +522,7 @@ def test_command_loss_watchdog_hands_the_vehicle_to_the_autopilot(context, log_r
 def test_kill_and_setpoints_are_served_while_arm_waits(context):
     # The arm blocks a worker of the services' executor for the whole warm-up; the bridge's
     # own executor (setpoints) and a kill must not wait for it.
-    bridge = DroneBridge(context=context, parameter_overrides=[
-        Parameter('mavlink.url', value='udpin:127.0.0.1:0')])
-    vehicle = VehicleLoop(bridge.endpoint.local_address[1], warmup_s=30.0)
-    running = Running(context, bridge)
-    probe = Probe(context)
-    ex = _probe_executor(context, probe)
-    try:
-        assert _spin(ex, 8.0, lambda: probe.status_values().get('link') == 'up')
+    with _warming_up(context, 30.0) as (bridge, vehicle, probe, ex):
         assert _spin(ex, 3.0, probe.clients['arm'].service_is_ready)
         arm = probe.clients['arm'].call_async(Trigger.Request())
         _spin(ex, 0.5)
@@ -537,8 +539,3 @@ def test_kill_and_setpoints_are_served_while_arm_waits(context):
         assert not vehicle.state().armed
         assert _spin(ex, 5.0, arm.done)
         assert not arm.result().success
-    finally:
-        ex.shutdown()
-        probe.node.destroy_node()
-        running.close()
-        vehicle.close()
