@@ -104,9 +104,8 @@ mission:
       cable_taut_ratio: 0.9      # taut: measured quad-load distance >= ratio * cable length
       takeoff_timeout_s: 30.0    # land if the take-off has not completed by then [s]
       drone_timeout_s: 5.0       # wait this long for drone/arm and drone/kill [s]
-      # 25 Hz: 40 ms against link timeouts of 0.3-0.5 s. Each update wakes the mission's
-      # multi-threaded executor, whose Python wait-set rebuild is most of its CPU: 50 Hz cost
-      # it 17.4 % of a core where 25 Hz cost 11.6-12.8 % (bench graph, same hour).
+      # 25 Hz: 40 ms against link timeouts of 0.3-0.5 s; each update is a wake-up of the
+      # mission and a pass over its polled streams, so a faster one buys nothing but CPU.
       update_hz: 25.0            # state machine update and freshness checks [Hz]
       heartbeat_hz: 10.0         # mission/heartbeat from that update (controller watches it) [Hz]
       # A disarm reported over an unsigned MAVLink link while the vehicle flies is believed

@@ -6,7 +6,7 @@
 #   executor: default (the node's own rclpy executor) | events (rclpy's C++ EventsExecutor:
 #     single threaded, less CPU per wake-up). The drone bridge's and the mission's blocking
 #     services are on a companion node of their process, which a multi-threaded executor
-#     spins beside it)
+#     spins beside it.
 # The mocap -> estimator -> controller -> drone chain runs SCHED_FIFO so that a mocap frame is
 # processed as soon as it arrives, whatever else the ground station runs. That needs
 # CAP_SYS_NICE: root, `sudo setcap cap_sys_nice+ep` on the interpreter, or an rtprio limit

@@ -42,13 +42,13 @@ from ..io.msg_layout import COMMAND_NAMES
 from ..io.stamps import stamp_ms32, stamp_seconds, time_from_ns
 from .executors import GraphExecutor, InlineCallbackGroup, publish_unless_shut_down, run_node
 from .graph_diagnostics import make_array, make_status
-from .node_hooks import declare_static, level_log, service_node, watch_parameters
+from .node_hooks import ServiceNodeMixin, declare_static, level_log, watch_parameters
 from .qos import EVENTS, LATCHED, STREAM
 
 __all__ = ['DroneBridge', 'CommandCounters', 'COMMAND_NAMES', 'validate_command', 'main']
 
 
-class DroneBridge(Node):
+class DroneBridge(ServiceNodeMixin, Node):
     """The drone_bridge node (module docstring, msg_docs/bridges.md).
 
     Messages in, calls of :class:`~slungload_ros.links.drone_link.DroneLink` (which holds the
@@ -83,13 +83,12 @@ class DroneBridge(Node):
         self._timer_group = MutuallyExclusiveCallbackGroup()
         self.create_subscription(JointState, 'control/attitude_thrust', self._on_command,
                                  STREAM, callback_group=self._cmd_group)
-        #: The node that serves drone/arm, disarm, kill and land (blocking: spun apart).
-        self.service_node = service_node(self, kwargs.get('context'))
+        # drone/arm, disarm, kill and land block: on the companion node, spun apart.
+        services = self.add_service_node()
         srv_group = ReentrantCallbackGroup()
         for name, cb in (('arm', self._on_arm), ('disarm', self._on_disarm),
                          ('kill', self._on_kill), ('land', self._on_land)):
-            self.service_node.create_service(Trigger, f'drone/{name}', cb,
-                                             callback_group=srv_group)
+            services.create_service(Trigger, f'drone/{name}', cb, callback_group=srv_group)
         self.create_timer(0.05, self._on_fast_timer, callback_group=self._timer_group)
         self.create_timer(float(p['diagnostics.period_s']), self._publish_diagnostics,
                           callback_group=self._timer_group)
@@ -197,15 +196,9 @@ class DroneBridge(Node):
         self._diag_pub.publish(make_array(self.get_clock().now().to_msg(),
                                           [self._status_msg(name, diag)]))
 
-    @property
-    def side_nodes(self):
-        """Nodes of this process that :func:`~.executors.run_node` spins apart (blocking)."""
-        return (self.service_node,)
-
     def destroy_node(self) -> None:
         """Stop the link threads and the endpoint (threads joined) before the publishers."""
         self._link.close()
-        self.service_node.destroy_node()
         super().destroy_node()
 
 

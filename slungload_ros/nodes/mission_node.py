@@ -55,7 +55,7 @@ from ..io.stamps import stamp_ns, time_from_ns
 from ..io.transition_msg import STATUS_NAME, transition_values
 from .executors import GraphExecutor, run_node
 from .graph_diagnostics import ERROR, OK, WARN, make_array, make_status, rate_level, worst
-from .node_hooks import service_node
+from .node_hooks import ServiceNodeMixin
 from .params import SchemaNode
 from .polled import POLLED, PolledGroup, PollingNode, receive_time_s, take_queued
 from .qos import EVENTS, LATCHED, STREAM, TRANSITIONS
@@ -63,7 +63,7 @@ from .qos import EVENTS, LATCHED, STREAM, TRANSITIONS
 __all__ = ['MissionNode', 'main']
 
 
-class MissionNode(PollingNode, SchemaNode):
+class MissionNode(PollingNode, ServiceNodeMixin, SchemaNode):
     """Mission state-machine node. Keyword arguments go to :class:`rclpy.node.Node`."""
 
     def __init__(self, **kwargs):
@@ -89,14 +89,13 @@ class MissionNode(PollingNode, SchemaNode):
         self._client_group = ReentrantCallbackGroup()
         self._input_group = MutuallyExclusiveCallbackGroup()
         self._diag_group = MutuallyExclusiveCallbackGroup()
-        #: The node of the blocking services and the drone clients (spun apart).
-        self.service_node = service_node(self, kwargs.get('context'))
+        # The services and the drone clients wait: on the companion node, spun apart.
+        services = self.add_service_node()
         for event in Event:
-            self.service_node.create_service(Trigger, f'mission/{event.value}',
-                                             self._handler(event),
-                                             callback_group=self._service_group)
-        self._drone = {name: self.service_node.create_client(
-                           Trigger, name, callback_group=self._client_group)
+            services.create_service(Trigger, f'mission/{event.value}', self._handler(event),
+                                    callback_group=self._service_group)
+        self._drone = {name: services.create_client(Trigger, name,
+                                                    callback_group=self._client_group)
                        for name in ('drone/arm', 'drone/disarm', 'drone/kill', 'drone/land')}
         self.service_events = MissionServices(self.core, self._lock, self._call_drone,
                                               self._now, self._publish)
@@ -362,16 +361,6 @@ class MissionNode(PollingNode, SchemaNode):
         msg = 'links nominal' if lv == OK else (w.why or 'stream rates below expected')
         s_links = make_status(f'{hw}: links', hw, lv, msg, w.link_values)
         self.pub_diag.publish(make_array(time_from_ns(int(now * 1e9)), [s_state, s_links]))
-
-    @property
-    def side_nodes(self):
-        """Nodes of this process that :func:`~.executors.run_node` spins apart (blocking)."""
-        return (self.service_node,)
-
-    def destroy_node(self) -> None:
-        """Destroy the services' node with this one."""
-        self.service_node.destroy_node()
-        super().destroy_node()
 
 
 def main(args=None) -> None:

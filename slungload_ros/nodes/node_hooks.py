@@ -6,8 +6,8 @@
   :class:`~slungload_ros.io.live_params.LiveParams` check; a refusal carries its reason.
 * :func:`level_log`: the ``log(level, text)`` callback that the ROS-free classes of the
   links and io layers take, on the node's logger.
-* :func:`service_node`: the companion node that holds a node's blocking services, spun apart
-  (:class:`~slungload_ros.nodes.executors.SideSpinner`).
+* :class:`ServiceNodeMixin`: the companion node that holds a node's blocking services,
+  spun apart (:class:`~slungload_ros.nodes.executors.SideSpinner`).
 """
 
 from typing import Callable, Optional, Sequence
@@ -18,7 +18,8 @@ from rclpy.node import Node
 from ..io.live_params import LiveParams
 from .params import declare_from_schema, reject_runtime_changes, static_keys
 
-__all__ = ['declare_static', 'watch_parameters', 'level_log', 'service_node', 'LOG_LEVELS']
+__all__ = ['declare_static', 'watch_parameters', 'level_log', 'ServiceNodeMixin',
+           'LOG_LEVELS']
 
 #: The levels :func:`level_log` knows; any other level logs as an error.
 LOG_LEVELS = ('info', 'warning', 'warning_throttled', 'error', 'error_throttled')
@@ -78,20 +79,37 @@ def level_log(node, throttle_s: float) -> Callable[[str, str], None]:
     return log
 
 
-def service_node(node, context=None) -> Node:
-    """A node ``<name>_services`` in ``node``'s namespace for its blocking services and clients.
+class ServiceNodeMixin:
+    """Mixin (before :class:`rclpy.node.Node`) for a node whose blocking services and
+    clients live on a companion node, ``<name>_services``, made by :meth:`add_service_node`.
 
     rclpy cannot give one node's callback groups to two executors, so a node that must run on
     the single-threaded EventsExecutor puts its services that wait (on the vehicle, on
-    another node) here, and lists it in ``side_nodes`` for
-    :func:`~slungload_ros.nodes.executors.run_node` to spin on a multi-threaded executor.
-    It ignores the process's global arguments: a ``-r __node:=NAME`` remap would otherwise
-    name both nodes alike. It takes the node's namespace, remapped or not, so the service
-    names do not change, and has no parameters of its own.
-
-    Args:
-        node: The node whose services these are.
-        context: Its rclpy context (None: the default one).
+    another node) there; :attr:`side_nodes` lists it for
+    :func:`~slungload_ros.nodes.executors.run_node` to spin on a multi-threaded executor, and
+    :meth:`destroy_node` destroys it with the node. The companion ignores the process's
+    global arguments: a ``-r __node:=NAME`` remap would otherwise name both nodes alike. It
+    takes the node's namespace, remapped or not, so the service names do not change, and has
+    no parameters of its own.
     """
-    return Node(f'{node.get_name()}_services', namespace=node.get_namespace(),
-                context=context, use_global_arguments=False, start_parameter_services=False)
+
+    #: The companion node (None before :meth:`add_service_node`).
+    service_node: Optional[Node] = None
+
+    def add_service_node(self) -> Node:
+        """Make the companion node, in this node's namespace and context."""
+        self.service_node = Node(f'{self.get_name()}_services',
+                                 namespace=self.get_namespace(), context=self.context,
+                                 use_global_arguments=False, start_parameter_services=False)
+        return self.service_node
+
+    @property
+    def side_nodes(self):
+        """Nodes of this process that :func:`~.executors.run_node` spins apart (blocking)."""
+        return () if self.service_node is None else (self.service_node,)
+
+    def destroy_node(self) -> None:
+        """Destroy the companion node, then this one."""
+        if self.service_node is not None:
+            self.service_node.destroy_node()
+        super().destroy_node()
