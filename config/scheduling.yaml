@@ -14,7 +14,7 @@
 # and runs at normal priority; its latency then depends on the load of the machine.
 mocap_bridge:
   ros__parameters:
-    scheduling: {policy: fifo, priority: 50, nice: 0}
+    scheduling: {policy: fifo, priority: 50, nice: 0, executor: events}
 estimator:
   ros__parameters:
     scheduling: {policy: fifo, priority: 50, nice: 0, executor: events}

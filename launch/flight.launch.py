@@ -2,7 +2,8 @@
 
     ros2 launch slungload_ros flight.launch.py [sim:=true|false] [namespace:=uav1]
         [controller:=lqi|mpc_i|mpc_du|ltv_mpc] [port_offset:=N] [config_dir:=DIR] [params_dir:=DIR]
-        [viz:=true|false] [record:=true|false] [set:='KEY=VALUE;...'] [sim_set:='KEY=VALUE;...']
+        [viz:=true|false] [record:=true|false] [compose:=true|false]
+        [set:='KEY=VALUE;...'] [sim_set:='KEY=VALUE;...']
 
 The parameter files are generated as start_graph.sh generates them (one per node, under
 ``/**`` so that they apply in any namespace, checked against the schema: a key no node
@@ -30,6 +31,8 @@ ARGUMENTS = (
     ('params_dir', '', 'where the generated per-node files go (empty: a temporary folder)'),
     ('viz', 'false', 'also start the viz node (viz/markers and paths for RViz, Foxglove)'),
     ('record', 'false', 'also start the recorder (a rosbag2 of the graph topics)'),
+    ('compose', 'false', 'run mocap_bridge, drone_bridge, estimator and controller in one '
+     'process, the chain executable (start_graph.sh --compose)'),
     ('set', '', 'KEY=VALUE overrides for every node but the simulator, ; between them (--set)'),
     ('sim_set', '', 'KEY=VALUE overrides for the simulator, ; between them (--sim-set)'),
 )
@@ -38,7 +41,8 @@ ARGUMENTS = (
 def _nodes(context):
     from slungload_ros.core.registry import CONTROLLER_KINDS, GRAPH_ORDER
     from slungload_ros.tools.common import parse_set
-    from slungload_ros.tools.graph import config_files, port_offset_overrides, write_node_params
+    from slungload_ros.tools.graph import (config_files, graph_nodes, port_offset_overrides,
+                                           write_node_params)
 
     def arg(name):
         return LaunchConfiguration(name).perform(context)
@@ -59,13 +63,15 @@ def _nodes(context):
     node_ov.update(parse_set([a for a in arg('set').split(';') if a.strip()]))
     sim_ov.update(parse_set([a for a in arg('sim_set').split(';') if a.strip()]))
     out_dir = arg('params_dir') or tempfile.mkdtemp(prefix='slungload_launch_')
-    names = [n for n in GRAPH_ORDER if n != 'sim' or flag('sim')]
+    names = [n for n in graph_nodes(GRAPH_ORDER, flag('compose')) if n != 'sim' or flag('sim')]
     names += [n for n in ('viz', 'recorder') if flag({'viz': 'viz', 'recorder': 'record'}[n])]
     actions = []
     for name in names:
         path = write_node_params(name, files, os.path.join(out_dir, 'params', f'{name}.yaml'),
                                  sim_ov if name == 'sim' else node_ov)
-        actions.append(Node(package='slungload_ros', executable=name, name=name,
+        # The chain process holds four nodes: a name would remap every one of them to it.
+        named = {} if name == 'chain' else {'name': name}
+        actions.append(Node(package='slungload_ros', executable=name, **named,
                             namespace=arg('namespace'), parameters=[path], output='screen'))
     return actions
 

@@ -2,7 +2,8 @@
 # Start the simulator and every node of one vehicle as separate processes (msg_docs/bridges.md).
 #
 #   scripts/start_graph.sh [--ns NAME] [--controller KIND] [--log-dir DIR]
-#                          [--port-offset N] [--no-sim] [--set KEY=VALUE]... [--sim-set KEY=VALUE]...
+#                          [--port-offset N] [--no-sim] [--compose]
+#                          [--set KEY=VALUE]... [--sim-set KEY=VALUE]...
 #
 # Each node runs in its own session/process group (setsid), so scripts/stop_graph.sh can stop
 # it together with any child. Nodes start with `ros2 run slungload_ros <node>` when the ros2 CLI
@@ -12,6 +13,8 @@
 # under `/**`, so they apply in any namespace). PIDs go to DIR/graph.pids ("name pid pgid").
 # The nodes, their start order and the controller kinds (lqi, mpc_i, mpc_du) come from the
 # package (slungload_ros/core/registry.py, through `python -m slungload_ros.tools.graph`).
+# --compose starts the `chain` executable in place of mocap_bridge, drone_bridge, estimator and
+# controller: the same four nodes in one process (one fault domain; docs/design.md).
 set -euo pipefail
 
 NS=''
@@ -19,9 +22,10 @@ CONTROLLER=''
 LOG_DIR=''
 PORT_OFFSET=0
 WITH_SIM=1
+COMPOSE=()
 SETS=()
 SIM_SETS=()
-usage() { sed -n '2,14p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,17p' "$0" | sed 's/^# \{0,1\}//'; }
 while [ $# -gt 0 ]; do
   case "$1" in
     --ns) NS="${2:?--ns needs a name}"; shift 2 ;;
@@ -29,6 +33,7 @@ while [ $# -gt 0 ]; do
     --log-dir) LOG_DIR="${2:?--log-dir needs a directory}"; shift 2 ;;
     --port-offset) PORT_OFFSET="${2:?--port-offset needs a number}"; shift 2 ;;
     --no-sim) WITH_SIM=0; shift ;;
+    --compose) COMPOSE=(--compose); shift ;;
     --set) SETS+=(--set "${2:?--set needs KEY=VALUE}"); shift 2 ;;
     --sim-set) SIM_SETS+=(--sim-set "${2:?--sim-set needs KEY=VALUE}"); shift 2 ;;
     -h|--help) usage; exit 0 ;;
@@ -71,7 +76,8 @@ fi
 : > "$PID_FILE"
 
 "$PYTHON" -m slungload_ros.tools.graph write-params "$LOG_DIR/params" --config-dir "$CONFIG_DIR" \
-  --port-offset "$PORT_OFFSET" ${SETS[@]+"${SETS[@]}"} ${SIM_SETS[@]+"${SIM_SETS[@]}"} > /dev/null
+  --port-offset "$PORT_OFFSET" ${COMPOSE[@]+"${COMPOSE[@]}"} ${SETS[@]+"${SETS[@]}"} \
+  ${SIM_SETS[@]+"${SIM_SETS[@]}"} > /dev/null
 
 declare -A MODULE=()
 NODES=()
@@ -80,7 +86,8 @@ NO_SIM=()
 while read -r name module; do
   NODES+=("$name")
   MODULE[$name]=$module
-done < <("$PYTHON" -m slungload_ros.tools.graph nodes ${NO_SIM[@]+"${NO_SIM[@]}"})
+done < <("$PYTHON" -m slungload_ros.tools.graph nodes ${NO_SIM[@]+"${NO_SIM[@]}"} \
+  ${COMPOSE[@]+"${COMPOSE[@]}"})
 [ "${#NODES[@]}" -gt 0 ] || { echo "start_graph.sh: the package lists no nodes" >&2; exit 1; }
 
 if command -v ros2 > /dev/null 2>&1 && ros2 pkg prefix slungload_ros > /dev/null 2>&1; then

@@ -87,6 +87,43 @@ def test_short_mission_through_the_graph(tmp_path):
     check_bag(summary, log_dir, tmp_path)
 
 
+def test_the_composed_chain_flies_the_mission_on_the_same_graph(tmp_path):
+    """``fly --compose``: one chain process for the mocap bridge, drone bridge, estimator and
+    controller; the mission, the recorder and the probe see the same nodes and topics."""
+    from rosbags.highlevel import AnyReader
+    from pathlib import Path
+    from slungload_ros.core.registry import CHAIN_NODES
+    proc, _elapsed, log_dir = fly(tmp_path, '--controller', 'mpc_du', '--compose')
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    summary = json.loads(proc.stdout)
+    assert summary['success'] is True
+    assert summary['states_visited'] == EXPECTED_STATES
+    assert summary['delivery_error_m'] < 0.15
+    assert summary['latency_ms']['p50'] is not None
+    assert set(summary['scheduling']) == {'sim', 'chain', 'mission', 'recorder', 'fly'}
+    pids = [line.split() for line in (log_dir / 'graph.pids').read_text().splitlines()
+            if line.strip()]
+    assert sorted(p[0] for p in pids) == ['chain', 'mission', 'recorder', 'sim']
+    assert not [p for p in pids if group_alive(int(p[2]))]
+    log = (log_dir / 'chain.log').read_text()
+    for name in CHAIN_NODES:
+        assert f'[{name}]' in log, name
+    assert 'spinning with the EventsExecutor' in log
+    assert 'outside the chain process' not in log and 'a callback in the process raised' \
+        not in log
+    # The link topics still reach the observers over DDS, at full rates.
+    with AnyReader([Path(summary['bag'])]) as reader:
+        counts = {}
+        for conn, _t, _raw in reader.messages():
+            counts[conn.topic] = counts.get(conn.topic, 0) + 1
+    dur = summary['duration_s']
+    assert counts['/mocap/quad/pose'] == pytest.approx(counts['/mocap/load/pose'], rel=0.02)
+    assert counts['/mocap/quad/pose'] > 30.0 * (dur - 15.0)
+    assert counts['/drone/attitude'] > 5 * counts['/estimator/state'] * 0.8
+    assert counts['/estimator/state'] > 1.6 * counts['/mocap/quad/pose']
+    assert counts['/control/attitude_thrust'] > 0.8 * counts['/estimator/state']
+
+
 def check_scheduling(summary, log_dir):
     """Each process runs with its config/scheduling.yaml policy, or its log says why not."""
     path = os.path.join(default_config_dir(), 'scheduling.yaml')

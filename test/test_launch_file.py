@@ -14,7 +14,8 @@ RVIZ = os.path.join(ROOT, 'rviz', 'slungload.rviz')
 
 #: start_graph.sh option -> the launch argument that does the same.
 SAME_AS = {'--ns': 'namespace', '--controller': 'controller', '--port-offset': 'port_offset',
-           '--no-sim': 'sim', '--set': 'set', '--sim-set': 'sim_set', '--log-dir': 'params_dir'}
+           '--no-sim': 'sim', '--set': 'set', '--sim-set': 'sim_set', '--log-dir': 'params_dir',
+           '--compose': 'compose'}
 
 
 def _arguments():
@@ -82,3 +83,12 @@ def test_the_launch_description_starts_the_registry_graph(tmp_path):
     assert [n.node_executable for n in nodes] == list(GRAPH_ORDER) + ['viz']
     ctrl = yaml.safe_load(open(tmp_path / 'params' / 'controller.yaml'))
     assert ctrl['/**']['ros__parameters']['controller.horizon'] == 30
+    # compose:=true: one chain process in place of the four it runs.
+    ctx.launch_configurations.update({'compose': 'true', 'viz': 'false'})
+    nodes = opaque.execute(ctx)
+    from slungload_ros.core.registry import CHAIN_NODES
+    assert [n.node_executable for n in nodes] == [
+        'sim', 'chain', *[n for n in GRAPH_ORDER if n not in CHAIN_NODES + ('sim',)]]
+    sections = yaml.safe_load(open(tmp_path / 'params' / 'chain.yaml'))
+    assert sorted(sections) == sorted(f'/**/{n}' for n in CHAIN_NODES)
+    assert sections['/**/controller']['ros__parameters']['controller.horizon'] == 30

@@ -9,12 +9,16 @@ Readers: setup.py (console_scripts), tools/graph.py (modules and start order, an
 choices of ``slungload fly/evaluate/bench``, core/factory.py and the estimator node.
 """
 
-__all__ = ['NODES', 'GRAPH_ORDER', 'CONTROLLER_KINDS', 'controller_kinds']
+__all__ = ['NODES', 'GRAPH_ORDER', 'CHAIN_NODES', 'CONTROLLER_KINDS', 'controller_kinds']
 
 #: Start order of the graph (``slungload fly``, scripts/start_graph.sh): the world first, so
 #: that the bridges find their peers. The recorder is started on demand, teleop and viz by
 #: hand.
 GRAPH_ORDER = ('sim', 'mocap_bridge', 'drone_bridge', 'estimator', 'controller', 'mission')
+
+#: The nodes that ``chain`` (nodes/chain.py) runs in one process, in start order: the composed
+#: mode of ``slungload fly --compose``, with the same node names, topics and services.
+CHAIN_NODES = ('mocap_bridge', 'drone_bridge', 'estimator', 'controller')
 
 #: (executable = node name = parameter section, module under ``slungload_ros.nodes`` whose
 #: ``main()`` it runs, what it does).
@@ -28,6 +32,7 @@ _NODE_TABLE = (
     ('controller', 'controller_node',
      'flight laws and LQI/MPC: state estimate -> attitude and thrust'),
     ('mission', 'mission_node', 'mission supervisor: flight plan, geofence, arming and landing'),
+    ('chain', 'chain', 'mocap bridge, drone bridge, estimator and controller in one process'),
     ('recorder', 'recorder_node', 'bag recorder of the graph topics'),
     ('teleop', 'teleop', 'keyboard teleoperation of the mission'),
     ('viz', 'viz_node', 'RViz / Foxglove markers and paths of the vehicle'),

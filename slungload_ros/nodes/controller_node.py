@@ -51,14 +51,20 @@ from .graph_diagnostics import (ERROR, OK, WARN, DiagnosticThresholds, above_lev
                                 make_array, make_status, rate_level, ratio_level, worst)
 from .params import SchemaNode
 from .executors import run_node
+from .intra import LinkNodeMixin
 from .qos import EVENTS, LATCHED, STREAM
 from .state_codec import StateDecoder
 
 __all__ = ['ControllerNode', 'SOLVER_NAMES', 'PHASES', 'PENDING', 'mode_for', 'main']
 
 
-class ControllerNode(SchemaNode):
-    """Flight-law node. Keyword arguments go to :class:`rclpy.node.Node`."""
+class ControllerNode(LinkNodeMixin, SchemaNode):
+    """Flight-law node. Keyword arguments go to :class:`rclpy.node.Node`; ``intra`` (an
+    :class:`~.intra.IntraBus`) takes its estimates from the estimator of its process and
+    hands its commands to the drone bridge there (the composed chain, nodes/chain.py).
+
+    Every callback that reads or changes the supervisor holds :attr:`_law_lock`: with a bus
+    the estimates come in the estimator's thread, beside this node's executor."""
 
     def __init__(self, **kwargs):
         super().__init__('controller', **kwargs)
@@ -75,6 +81,7 @@ class ControllerNode(SchemaNode):
         self.est_timeout_ns = int(self.sup.est_timeout_s * 1e9)
         self._decoder = StateDecoder()
         self._lock = threading.Lock()
+        self._law_lock = threading.Lock()
         self._last_rx_ns: Optional[int] = None
         self._last_est_ns = -1
         self.rejected = {}
@@ -86,25 +93,28 @@ class ControllerNode(SchemaNode):
         self._ctrl_group = MutuallyExclusiveCallbackGroup()
         self._mission_group = MutuallyExclusiveCallbackGroup()
         self._diag_group = MutuallyExclusiveCallbackGroup()
-        self.create_subscription(JointState, 'estimator/state', self._on_state, STREAM,
-                                 callback_group=self._ctrl_group)
+        self.create_link_subscription(JointState, 'estimator/state', self._locked(self._on_state),
+                                      STREAM, callback_group=self._ctrl_group)
         for topic, cb in (('mission/state', lambda m: self.sup.set_mission_state(m.data)),
                           ('mission/phase', lambda m: self.sup.set_mission_phase(m.data))):
-            self.create_subscription(String, topic, cb, LATCHED,
+            self.create_subscription(String, topic, self._locked(cb), LATCHED,
                                      callback_group=self._mission_group)
-        self.create_subscription(String, 'mission/heartbeat',
-                                 lambda m: self.sup.mission_heartbeat(self._now_ns() * 1e-9),
-                                 STREAM, callback_group=self._mission_group)
-        self.create_subscription(PointStamped, 'mission/reference', self._on_reference,
-                                 LATCHED, callback_group=self._mission_group)
-        self.create_subscription(Path, 'mission/plan', self._on_route, LATCHED,
+        self.create_subscription(
+            String, 'mission/heartbeat',
+            self._locked(lambda m: self.sup.mission_heartbeat(self._now_ns() * 1e-9)),
+            STREAM, callback_group=self._mission_group)
+        self.create_subscription(PointStamped, 'mission/reference',
+                                 self._locked(self._on_reference), LATCHED,
+                                 callback_group=self._mission_group)
+        self.create_subscription(Path, 'mission/plan', self._locked(self._on_route), LATCHED,
                                  callback_group=self._mission_group)
         # The identified load: the tracker is rebuilt in a thread of its own.
         self.load = ControllerLoad(self.sup, self._log)
         self.create_subscription(JointState, 'estimator/load',
                                  lambda m: self.load.on_load(m.name, m.position), LATCHED,
                                  callback_group=self._mission_group)
-        self.pub_cmd = self.create_publisher(JointState, 'control/attitude_thrust', STREAM)
+        self.pub_cmd = self.create_link_publisher(JointState, 'control/attitude_thrust',
+                                                  STREAM)
         self.pub_solver = self.create_publisher(JointState, 'control/solver', STREAM)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', EVENTS)
         self.plan_worker: Optional[PlanWorker] = None
@@ -117,10 +127,12 @@ class ControllerNode(SchemaNode):
             self.pub_plan = self.create_publisher(Path, 'control/plan', LATCHED)
             # Building the path message takes a fraction of a millisecond: not in the
             # control step that takes the plan.
-            self.create_timer(0.1, self._on_plan_path, callback_group=self._mission_group)
+            self.create_timer(0.1, self._locked(self._on_plan_path),
+                              callback_group=self._mission_group)
             self.get_logger().info(f'ltv_mpc: planning process started (pid '
                                    f'{self.plan_worker.pid})')
-        self.create_timer(self.ts, self._on_watchdog, callback_group=self._ctrl_group)
+        self.create_timer(self.ts, self._locked(self._on_watchdog),
+                          callback_group=self._ctrl_group)
         th = DiagnosticThresholds.from_params(p)
         self.create_timer(th.period_s, self._on_diagnostics, callback_group=self._diag_group)
         self.refuse_static_changes()
@@ -143,6 +155,13 @@ class ControllerNode(SchemaNode):
 
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
+
+    def _locked(self, callback):
+        """``callback`` under :attr:`_law_lock` (uncontended in its own process: ~0.1 us)."""
+        def run(*args):
+            with self._law_lock:
+                return callback(*args)
+        return run
 
     def destroy_node(self):
         self.load.stop()

@@ -42,13 +42,14 @@ from ..io.msg_layout import COMMAND_NAMES
 from ..io.stamps import stamp_ms32, stamp_seconds, time_from_ns
 from .executors import GraphExecutor, InlineCallbackGroup, publish_unless_shut_down, run_node
 from .graph_diagnostics import make_array, make_status
+from .intra import LinkNodeMixin
 from .node_hooks import ServiceNodeMixin, declare_static, level_log, watch_parameters
 from .qos import EVENTS, LATCHED, STREAM
 
 __all__ = ['DroneBridge', 'CommandCounters', 'COMMAND_NAMES', 'validate_command', 'main']
 
 
-class DroneBridge(ServiceNodeMixin, Node):
+class DroneBridge(LinkNodeMixin, ServiceNodeMixin, Node):
     """The drone_bridge node (module docstring, msg_docs/bridges.md).
 
     Messages in, calls of :class:`~slungload_ros.links.drone_link.DroneLink` (which holds the
@@ -56,7 +57,9 @@ class DroneBridge(ServiceNodeMixin, Node):
 
     Args:
         node_name: ROS node name.
-        **kwargs: Passed to rclpy Node (``parameter_overrides``, ``namespace``, ``context``).
+        **kwargs: Passed to rclpy Node (``parameter_overrides``, ``namespace``, ``context``);
+            ``intra`` (an :class:`~.intra.IntraBus`) takes the commands from the controller
+            of its process and hands it the attitude (the composed chain, nodes/chain.py).
 
     Raises:
         ParameterError: On a bad parameter, or when the MAVLink URL cannot be bound.
@@ -71,7 +74,7 @@ class DroneBridge(ServiceNodeMixin, Node):
         self._config = MavlinkConfig.from_params(
             {k: v for k, v in p.items() if k.startswith('mavlink.')}, prefix='mavlink.')
         self._thrust_map = ThrustMap.from_params(p)
-        self._imu_pub = self.create_publisher(Imu, 'drone/attitude', STREAM)
+        self._imu_pub = self.create_link_publisher(Imu, 'drone/attitude', STREAM)
         self._status_pub = self.create_publisher(DiagnosticStatus, 'drone/status', LATCHED)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', EVENTS)
         self._link = DroneLink(self._config, self._thrust_map, self._params,
@@ -81,8 +84,8 @@ class DroneBridge(ServiceNodeMixin, Node):
         # validates, stores and sends a datagram, and never blocks.
         self._cmd_group = InlineCallbackGroup()
         self._timer_group = MutuallyExclusiveCallbackGroup()
-        self.create_subscription(JointState, 'control/attitude_thrust', self._on_command,
-                                 STREAM, callback_group=self._cmd_group)
+        self.create_link_subscription(JointState, 'control/attitude_thrust', self._on_command,
+                                      STREAM, callback_group=self._cmd_group)
         # drone/arm, disarm, kill and land block: on the companion node, spun apart.
         services = self.add_service_node()
         srv_group = ReentrantCallbackGroup()

@@ -21,12 +21,15 @@ __all__ = ['EstimatorOutputs']
 
 class EstimatorOutputs:
     """Publishers of estimator/state, estimator/odometry, estimator/swing (STREAM) and
-    estimator/load (LATCHED: a late subscriber gets the identification at once)."""
+    estimator/load (LATCHED: a late subscriber gets the identification at once).
+
+    estimator/state is a link topic (nodes/intra.py): in the composed chain it goes to the
+    controller in the process too."""
 
     def __init__(self, node, world: str, child: str):
         self.world = world
         self.child = child
-        self.pub_state = node.create_publisher(JointState, 'estimator/state', STREAM)
+        self.pub_state = node.create_link_publisher(JointState, 'estimator/state', STREAM)
         self.pub_odom = node.create_publisher(Odometry, 'estimator/odometry', STREAM)
         self.pub_swing = node.create_publisher(JointState, 'estimator/swing', STREAM)
         self.pub_load = node.create_publisher(JointState, 'estimator/load', LATCHED)

@@ -48,15 +48,18 @@ from .executors import run_node
 from .graph_diagnostics import (ERROR, OK, WARN, above_level, make_array, make_status,
                                 rate_level, ratio_level, worst)
 from .params import SchemaNode
-from .polled import POLLED, PolledGroup, PollingNode, receive_time_s, take_queued
+from .intra import LinkNodeMixin
+from .polled import POLLED, PollingNode, receive_time_s, take_queued
 from .qos import EVENTS, STREAM
 from .state_codec import parse_command
 
 __all__ = ['EstimatorNode', 'STATE_FIELDS', 'COMMAND_NAMES', 'main']
 
 
-class EstimatorNode(PollingNode, SchemaNode):
-    """Dual-rate KF node. Keyword arguments go to :class:`rclpy.node.Node`."""
+class EstimatorNode(LinkNodeMixin, PollingNode, SchemaNode):
+    """Dual-rate KF node. Keyword arguments go to :class:`rclpy.node.Node`; ``intra`` (an
+    :class:`~.intra.IntraBus`) takes its poses, attitude and commands from the nodes of its
+    process and hands its estimates to them (the composed chain, nodes/chain.py)."""
 
     def __init__(self, **kwargs):
         super().__init__('estimator', **kwargs)
@@ -79,16 +82,19 @@ class EstimatorNode(PollingNode, SchemaNode):
         self._fast = MutuallyExclusiveCallbackGroup()
         self._slow = MutuallyExclusiveCallbackGroup()
         self._pose_subs = {
-            body: self.create_subscription(PoseStamped, f'mocap/{body}/pose',
-                                           lambda m, b=body: self._on_pose(b, m), STREAM,
-                                           callback_group=self._fast)
+            body: self.create_link_subscription(PoseStamped, f'mocap/{body}/pose',
+                                                lambda m, b=body: self._on_pose(b, m), STREAM,
+                                                callback_group=self._fast)
             for body in ('quad', 'load')}
-        polled = PolledGroup()
-        self._att_sub = self.create_subscription(Imu, 'drone/attitude', self._on_attitude,
-                                                 POLLED, callback_group=polled)
-        self._cmd_sub = self.create_subscription(JointState, 'control/attitude_thrust',
-                                                 self._on_command, POLLED,
-                                                 callback_group=polled)
+        # In the chain process (a bus) the drone bridge's reader thread hands each attitude
+        # sample over as it comes, so the step that a mocap frame triggers has none left to
+        # take (0.2 ms of its latency, measured). Commands stay queued: they are published
+        # from inside a step (estimate -> controller -> command), under the step lock.
+        self._att_sub = self.create_link_subscription(
+            Imu, 'drone/attitude', self._on_attitude_locked, POLLED,
+            polled=self.intra is None)
+        self._cmd_sub = self.create_link_subscription(JointState, 'control/attitude_thrust',
+                                                      None, POLLED, polled=True)
         self.out = EstimatorOutputs(self, self.world, self.child)
         self.load_id = LoadIdFeed(p, self.vehicle, self.feed, self._log)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', EVENTS)
@@ -204,6 +210,10 @@ class EstimatorNode(PollingNode, SchemaNode):
             return
         if self.feed.add_attitude(ns, R, (q.x, q.y, q.z, q.w)):
             self.monitor.tick('attitude')
+
+    def _on_attitude_locked(self, msg: Imu) -> None:
+        with self._step_lock:
+            self._on_attitude(msg)
 
     def _take_inputs(self) -> None:
         """Hand the attitude and command samples queued since the last call to their handlers."""

@@ -24,7 +24,7 @@ import signal
 import sys
 import threading
 import time
-from typing import Callable, List, Optional
+from typing import Callable, List, Optional, Tuple
 
 import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
@@ -41,7 +41,7 @@ from .params import descriptor, set_command_line
 from .polled import PolledGroup
 
 __all__ = ['GraphExecutor', 'InlineCallbackGroup', 'BoundedEventsExecutor', 'SideSpinner',
-           'run_node',
+           'run_node', 'run_nodes',
            'tune_interpreter', 'configure_scheduling', 'publish_unless_shut_down',
            'EXECUTORS', 'executor_choice', 'events_refusal']
 
@@ -451,42 +451,70 @@ def run_node(name: str, make_node: Callable[[], 'rclpy.node.Node'],
     and exit status 1; ``finally`` the node is destroyed and ``rclpy.try_shutdown`` called.
 
     Args:
-        name: Node name for the error line.
+        name: Node name for the error line, and its schema section.
         make_node: Builds the node (after ``rclpy.init``).
         make_executor: Builds the node's own executor (``scheduling.executor: default``).
         args: Command-line arguments for ``rclpy.init`` (None: ``sys.argv``).
 
-    A node's ``side_nodes`` (its blocking services' node, :func:`.node_hooks.service_node`)
-    are spun on a :class:`SideSpinner` beside the EventsExecutor, or added to the node's own
-    executor.
+    A node's ``side_nodes`` (its blocking services' node,
+    :class:`~.node_hooks.ServiceNodeMixin`) are spun on a :class:`SideSpinner` beside the
+    EventsExecutor, or added to the node's own executor.
+    """
+    run_nodes(name, lambda: [(name, make_node())], make_executor, args)
+
+
+def run_nodes(name: str, make_nodes: Callable[[], List[Tuple[str, 'rclpy.node.Node']]],
+              make_executor: Callable[[], Executor], args: Optional[List[str]] = None) -> None:
+    """:func:`run_node` for the nodes of one process on one executor (the composed chain).
+
+    Args:
+        name: The process's name for the error line.
+        make_nodes: Builds ``[(schema section, node), ...]``; the process takes the
+            ``scheduling.*`` of each in turn (the chain's nodes ask for the same), and the
+            EventsExecutor only if every node asks for it and none refuses it.
+        make_executor: The executor otherwise.
+        args: Command-line arguments for ``rclpy.init`` (None: ``sys.argv``).
     """
     tune_interpreter()
     set_command_line(args)
     # Before the participant exists: no shared memory (io/dds_transport.py).
     apply_graph_dds_environment()
     rclpy.init(args=args)
-    node = None
+    nodes: List = []
     executor = None
     side = None
     failed = False
     try:
-        node = make_node()
-        configure_scheduling(node, name)
-        side_nodes = tuple(getattr(node, 'side_nodes', ()))
-        if executor_choice(node) == 'events':
-            why = events_refusal(node)
-            if why is not None:
-                raise ParameterError(f'scheduling.executor: events is refused: {why}')
+        built = make_nodes()
+        nodes = [node for _section, node in built]
+        for section, node in built:
+            configure_scheduling(node, section)
+        side_nodes = tuple(n for node in nodes for n in getattr(node, 'side_nodes', ()))
+        choices = {executor_choice(node) for node in nodes}
+        if choices == {'events'}:
+            for section, node in built:
+                why = events_refusal(node)
+                if why is not None:
+                    raise ParameterError(f'{section}: scheduling.executor: events is refused: '
+                                         f'{why}')
             executor = BoundedEventsExecutor()
             _stop_events_on_signals(executor)
-            node.get_logger().info('spinning with the EventsExecutor (scheduling.executor)')
+            nodes[0].get_logger().info('spinning with the EventsExecutor (scheduling.executor)')
             if side_nodes:
                 side = SideSpinner(side_nodes)
         else:
+            if len(nodes) > 1:
+                asked = ', '.join(f'{section}: {executor_choice(node)}'
+                                  for section, node in built)
+                nodes[0].get_logger().warning(
+                    f'scheduling.executor differs between the nodes ({asked}): one '
+                    'multi-threaded Python executor spins them all, at a higher CPU cost')
             executor = make_executor()
             for extra in side_nodes:
                 executor.add_node(extra)
-        rclpy.spin(node, executor)
+        for node in nodes[1:]:
+            executor.add_node(node)
+        rclpy.spin(nodes[0], executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except SlungLoadError as exc:
@@ -498,7 +526,8 @@ def run_node(name: str, make_node: Callable[[], 'rclpy.node.Node'],
         if executor is not None:
             # Callbacks still running in a pool must end before their node is destroyed.
             executor.shutdown(timeout_sec=_SHUTDOWN_WAIT_S)
-        if node is not None:
+        # In build order: the sources (the socket readers) stop before their consumers.
+        for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
     if failed:

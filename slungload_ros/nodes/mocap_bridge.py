@@ -39,6 +39,7 @@ from ..links.natnet_client import NatNetClient, NatNetConfig
 from ..links.natnet_session import NatNetSession
 from .executors import publish_unless_shut_down, run_node
 from .graph_diagnostics import make_array, make_status
+from .intra import LinkNodeMixin
 from .node_hooks import declare_static, level_log, watch_parameters
 from .qos import EVENTS, STREAM
 
@@ -46,7 +47,7 @@ __all__ = ['MocapBridge', 'BridgeCounters', 'SOURCES', 'FRAME_CONVERSIONS', 'mai
            'convert_pose']
 
 
-class MocapBridge(Node):
+class MocapBridge(LinkNodeMixin, Node):
     """The mocap_bridge node (see the module docstring and msg_docs/bridges.md).
 
     Messages in, calls of :class:`~slungload_ros.links.mocap_tracking.MocapTracker` (body
@@ -56,7 +57,9 @@ class MocapBridge(Node):
 
     Args:
         node_name: ROS node name.
-        **kwargs: Passed to rclpy Node (e.g. ``parameter_overrides``, ``namespace``).
+        **kwargs: Passed to rclpy Node (e.g. ``parameter_overrides``, ``namespace``);
+            ``intra`` (an :class:`~.intra.IntraBus`) hands the poses to the estimator of its
+            process (the composed chain, nodes/chain.py).
 
     Raises:
         ParameterError: On a bad parameter value.
@@ -68,8 +71,8 @@ class MocapBridge(Node):
         flat = declare_static(self, 'mocap_bridge', cli_args=kwargs.get('cli_args'))
         self._source = check_source(flat)
         self._params = LiveParams(flat, check_thresholds)
-        self._pubs = {'quad': self.create_publisher(PoseStamped, 'mocap/quad/pose', STREAM),
-                      'load': self.create_publisher(PoseStamped, 'mocap/load/pose', STREAM)}
+        self._pubs = {body: self.create_link_publisher(PoseStamped, f'mocap/{body}/pose', STREAM)
+                      for body in BODIES}
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', EVENTS)
         self._group = MutuallyExclusiveCallbackGroup()
         self._health = MocapHealth(self._source, self._params)
@@ -109,9 +112,18 @@ class MocapBridge(Node):
 
     def _publish_poses(self, stamp_s: float, poses: List[BodyPose]) -> bool:
         stamp = time_from_seconds(stamp_s)
-        for pose in poses:
-            msg = _pose_msg(stamp, pose.position, pose.quaternion_xyzw)
-            if not publish_unless_shut_down(self, self._pubs[pose.body], msg):
+        msgs = [(self._pubs[pose.body], _pose_msg(stamp, pose.position, pose.quaternion_xyzw))
+                for pose in poses]
+        if self.intra is not None:
+            # The chain process: both poses of the frame reach the estimator (the pair
+            # triggers its step) before either is serialised for the observers.
+            if not self.context.ok():
+                return False
+            for pub, msg in msgs:
+                pub.deliver(msg)
+            msgs = [(pub.observers, msg) for pub, msg in msgs]
+        for pub, msg in msgs:
+            if not publish_unless_shut_down(self, pub, msg):
                 return False
         return True
 

@@ -67,7 +67,8 @@ def take_queued(subscription, limit: int = 1000) -> List[Tuple[Any, dict]]:
     """Take the samples queued on a subscription, oldest first.
 
     Args:
-        subscription: An rclpy Subscription (normally in a :class:`PolledGroup`).
+        subscription: An rclpy Subscription (normally in a :class:`PolledGroup`), or a link
+            subscription of :mod:`~slungload_ros.nodes.intra`.
         limit: Most samples taken in one call (bounds the time spent on a flooded topic).
 
     Returns:
@@ -75,6 +76,9 @@ def take_queued(subscription, limit: int = 1000) -> List[Tuple[Any, dict]]:
         (``received_timestamp``, ``source_timestamp`` in ns). Empty when nothing is queued or
         the subscription has been destroyed.
     """
+    take_link = getattr(subscription, 'take_link', None)
+    if take_link is not None:  # A queue of the process's own messages (nodes/intra.py).
+        return take_link(limit)
     out: List[Tuple[Any, dict]] = []
     try:
         with subscription.handle:

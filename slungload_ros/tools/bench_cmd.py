@@ -56,6 +56,9 @@ def register(sub) -> None:
                    'in DIR')
     p.add_argument('--plan', metavar='FILE', default=None,
                    help='graph: fly this plan instead of config/mission.yaml\'s (as fly --plan)')
+    p.add_argument('--compose', action='store_true',
+                   help='graph: fly the composed chain (as fly --compose): one process in '
+                   'place of the mocap bridge, drone bridge, estimator and controller')
     add_namespace_arg(p)
     add_config_args(p)
     p.set_defaults(func=run)

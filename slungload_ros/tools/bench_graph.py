@@ -52,6 +52,7 @@ from dataclasses import dataclass
 from typing import Dict, List, Optional
 
 from ..core.metrics import percentiles
+from ..core.registry import CHAIN_NODES
 
 __all__ = ['ProcessSample', 'sample_process', 'node_usage', 'run_graph_bench', 'run']
 
@@ -152,7 +153,8 @@ class _Watch:
     """fly's watch: samples the processes, the topics and the bridges' counters over Auto."""
 
     UDP_COUNTERS = {'mocap_bridge': (('frames_total',), ()),
-                    'drone_bridge': (('rx_datagrams',), ('tx_setpoints',))}
+                    'drone_bridge': (('rx_datagrams',), ('tx_setpoints',)),
+                    'chain': (('frames_total', 'rx_datagrams'), ('tx_setpoints',))}
 
     def __init__(self, namespace: str, profile_dir: Optional[str] = None):
         self.profile_dir = profile_dir
@@ -177,12 +179,19 @@ class _Watch:
             self.profilers = start_profilers(graph.procs, self.profile_dir)
         node = probe.node
         for p in graph.procs:
-            try:
-                pubs = node.get_publisher_names_and_types_by_node(p.name, self.ns)
-                subs = node.get_subscriber_names_and_types_by_node(p.name, self.ns)
-            except Exception:  # noqa: BLE001 - a node not (yet) in the graph has no topics
-                pubs, subs = [], []
-            self.topics[p.name] = {'out': [t for t, _ in pubs], 'in': [t for t, _ in subs]}
+            # The composed chain's process holds four nodes; what they pass to each other
+            # in the process is no DDS traffic (nodes/intra.py) and is not counted.
+            names = CHAIN_NODES if p.name == 'chain' else (p.name,)
+            pubs, subs = set(), set()
+            for name in names:
+                try:
+                    pubs.update(t for t, _ in
+                                node.get_publisher_names_and_types_by_node(name, self.ns))
+                    subs.update(t for t, _ in
+                                node.get_subscriber_names_and_types_by_node(name, self.ns))
+                except Exception:  # noqa: BLE001 - a node not (yet) in the graph: no topics
+                    pass
+            self.topics[p.name] = {'out': sorted(pubs), 'in': sorted(subs)}
 
     def done(self, graph, probe) -> None:
         stop_profilers(self.profilers)
@@ -346,6 +355,8 @@ def _fly_args(args, log_dir: str) -> argparse.Namespace:
         argv += ['--controller', args.controller]
     if args.plan:
         argv += ['--plan', args.plan]
+    if getattr(args, 'compose', False):
+        argv += ['--compose']
     return parser.parse_args(argv)
 
 

@@ -131,6 +131,10 @@ def add_flight_arguments(p) -> None:
                    '(default: a new directory under the temp dir, kept)')
     p.add_argument('--launcher', choices=('python', 'ros2', 'auto'), default='python',
                    help="python: this interpreter runs each node module; ros2: 'ros2 run'")
+    p.add_argument('--compose', action='store_true',
+                   help='run the mocap bridge, drone bridge, estimator and controller as one '
+                   'process (the chain executable: the same nodes and topics, passed in '
+                   'the process; one fault domain) instead of four')
     p.add_argument('--delivery-index', type=int, default=None, metavar='I',
                    help='0-based delivery waypoint (default: the one farthest from where '
                    'the transport began)')
@@ -442,7 +446,8 @@ def run(args, fault=None, watch=None) -> int:
             print(f'slungload fly: --bag {bag} already exists; choose a new folder',
                   file=sys.stderr)
             return 2
-    specs = graph_specs(log_dir, args.ns, node_ov, sim_ov, files=files)
+    specs = graph_specs(log_dir, args.ns, node_ov, sim_ov, files=files,
+                        compose=getattr(args, 'compose', False))
     if bag is not None:
         # The recorder starts first so that it holds every message of the flight.
         rec = graph_specs(log_dir, args.ns, {'output': bag, **rec_ov}, None,

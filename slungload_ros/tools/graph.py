@@ -28,12 +28,13 @@ import yaml
 
 from ..core.errors import SlungLoadError
 from ..core.params import default_config_dir, load_param_files
-from ..core.registry import CONTROLLER_KINDS, GRAPH_ORDER, NODES
+from ..core.registry import CHAIN_NODES, CONTROLLER_KINDS, GRAPH_ORDER, NODES
 from ..params import resolve
 
 __all__ = ['GraphError', 'NodeSpec', 'NodeProcess', 'Graph', 'NODE_MODULES', 'GRAPH_ORDER',
            'config_files', 'node_parameters', 'write_node_params', 'node_command',
-           'group_alive', 'graph_specs', 'port_offset_overrides', 'free_port_offset']
+           'group_alive', 'graph_nodes', 'graph_specs', 'port_offset_overrides',
+           'free_port_offset']
 
 #: Executable (= node name = parameter section) -> module with ``main()`` (core/registry.py).
 NODE_MODULES = {name: spec['entry'].split(':')[0] for name, spec in NODES.items()}
@@ -67,16 +68,29 @@ def node_parameters(node: str, files: Sequence[str],
 
 def write_node_params(node: str, files: Sequence[str], path: str,
                       overrides: Optional[Mapping[str, object]] = None) -> str:
-    """Write the node's parameters as a ``/**`` ROS 2 parameter file; returns ``path``."""
-    flat = node_parameters(node, files, overrides)
-    # An empty list has no type in a ROS 2 parameter file; such a key keeps its default.
-    flat = {k: v for k, v in flat.items() if not (isinstance(v, (list, tuple)) and not v)}
+    """Write the node's parameters as a ``/**`` ROS 2 parameter file; returns ``path``.
+
+    ``node`` ``chain`` (the composed chain, nodes/chain.py) gets one ``/**/<node>`` section
+    per node of :data:`~slungload_ros.core.registry.CHAIN_NODES` instead: each node of the
+    process takes its own, under any namespace.
+    """
+    if node == 'chain':
+        sections = {f'/**/{name}':
+                    {'ros__parameters': _typed(node_parameters(name, files, overrides))}
+                    for name in CHAIN_NODES}
+    else:
+        sections = {'/**': {'ros__parameters': _typed(node_parameters(node, files, overrides))}}
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     with open(path, 'w') as fh:
         fh.write(f'# Generated for node {node!r} from: {", ".join(files)}\n')
-        yaml.dump({'/**': {'ros__parameters': flat}}, fh, Dumper=_QuotingDumper,
-                  default_flow_style=None, sort_keys=True)
+        yaml.dump(sections, fh, Dumper=_QuotingDumper, default_flow_style=None,
+                  sort_keys=True)
     return path
+
+
+def _typed(flat: Mapping[str, object]) -> Dict[str, object]:
+    # An empty list has no type in a ROS 2 parameter file; such a key keeps its default.
+    return {k: v for k, v in flat.items() if not (isinstance(v, (list, tuple)) and not v)}
 
 
 class _QuotingDumper(yaml.SafeDumper):
@@ -381,11 +395,23 @@ class Graph:
         return dict(self.exit_codes)
 
 
+def graph_nodes(nodes: Iterable[str] = GRAPH_ORDER, compose: bool = False) -> List[str]:
+    """The processes to start: ``nodes``, or with ``compose`` one ``chain`` (nodes/chain.py)
+    in place of those of :data:`~slungload_ros.core.registry.CHAIN_NODES`, where the first of
+    them would start."""
+    nodes = list(nodes)
+    if compose:
+        first = next((i for i, n in enumerate(nodes) if n in CHAIN_NODES), len(nodes))
+        nodes = [n for n in nodes if n not in CHAIN_NODES]
+        nodes.insert(first, 'chain')
+    return nodes
+
+
 def graph_specs(log_dir: str, namespace: str = '',
                 overrides: Optional[Mapping[str, object]] = None,
                 sim_overrides: Optional[Mapping[str, object]] = None,
                 nodes: Iterable[str] = GRAPH_ORDER,
-                files: Optional[Sequence[str]] = None) -> List[NodeSpec]:
+                files: Optional[Sequence[str]] = None, compose: bool = False) -> List[NodeSpec]:
     """Specs for the graph with generated parameter files in ``<log_dir>/params``.
 
     Args:
@@ -396,8 +422,10 @@ def graph_specs(log_dir: str, namespace: str = '',
         sim_overrides: Parameters for the simulator only.
         nodes: Which nodes, in start order.
         files: Config files (default: :func:`config_files`).
+        compose: One ``chain`` process in place of four (:func:`graph_nodes`).
     """
     files = list(files or config_files())
+    nodes = graph_nodes(nodes, compose)
     out = []
     for name in nodes:
         extra = sim_overrides if name == 'sim' else overrides
@@ -412,8 +440,9 @@ def _main(argv=None) -> int:
 
     ``write-params`` writes ``DIR/<node>.yaml`` for every node of the graph; ``nodes`` prints
     ``<name> <module>`` per node of the graph in start order (``--no-sim``: without the
-    simulator); ``controllers`` prints the ``controller.type`` names. scripts/start_graph.sh
-    uses them, so it keeps no list of its own.
+    simulator; ``--compose``: the ``chain`` process in place of the four it runs);
+    ``controllers`` prints the ``controller.type`` names. scripts/start_graph.sh uses them,
+    so it keeps no list of its own.
     """
     import argparse
     from .common import parse_set
@@ -425,15 +454,18 @@ def _main(argv=None) -> int:
     wp.add_argument('--set', action='append', default=[], metavar='KEY=VALUE')
     wp.add_argument('--sim-set', action='append', default=[], metavar='KEY=VALUE')
     wp.add_argument('--port-offset', type=int, default=0)
+    wp.add_argument('--compose', action='store_true', help='chain.yaml for the composed chain')
     nodes = sub.add_parser('nodes', help='the graph\'s nodes in start order: <name> <module>')
     nodes.add_argument('--no-sim', action='store_true')
+    nodes.add_argument('--compose', action='store_true',
+                       help='one chain process in place of the four it runs')
     sub.add_parser('controllers', help='the controller.type names, one a line')
     args = parser.parse_args(argv)
     if args.cmd == 'controllers':
         print('\n'.join(CONTROLLER_KINDS))
         return 0
     if args.cmd == 'nodes':
-        for name in GRAPH_ORDER:
+        for name in graph_nodes(GRAPH_ORDER, args.compose):
             if not (args.no_sim and name == 'sim'):
                 print(name, NODE_MODULES[name])
         return 0
@@ -441,7 +473,7 @@ def _main(argv=None) -> int:
     node_ov, sim_ov = port_offset_overrides(args.port_offset, files)
     node_ov.update(parse_set(args.set))
     sim_ov.update(parse_set(args.sim_set))
-    for name in GRAPH_ORDER:
+    for name in graph_nodes(GRAPH_ORDER, args.compose):
         path = write_node_params(name, files, os.path.join(args.out_dir, f'{name}.yaml'),
                                  sim_ov if name == 'sim' else node_ov)
         print(path)

@@ -38,7 +38,7 @@ mocap_bridge:
          diagnostics.drop_, diagnostics.stale_error_s, scheduling.]
   dynamic: [rates.mocap_hz, diagnostics.period_s, diagnostics.rate_, diagnostics.drop_,
             diagnostics.stale_error_s]
-  defaults: {scheduling.policy: fifo, scheduling.priority: 50}
+  defaults: {scheduling.policy: fifo, scheduling.priority: 50, scheduling.executor: events}
 sim:
   keys: [sim., vehicle., attitude., bounds., rates., thrust_map., scheduling.]
   dynamic: [sim.attitude_bias_rad, sim.force_quad_n, sim.force_load_n]
