@@ -53,6 +53,9 @@ REASONS = {
     'controller': ('no control/attitude_thrust for', 'left offboard control (now AUTO.LAND)'),
     'mission': ('mission silent for', 'no control/attitude_thrust for'),
     'drone_bridge': ('link loss: attitude telemetry',),
+    # The composed chain (--compose): the four nodes at once, the drone bridge among them, so
+    # the autopilot's offboard-loss failsafe lands the vehicle.
+    'chain': ('measurement chain lost: state estimate', "offboard-loss failsafe lands it"),
 }
 
 
@@ -61,7 +64,8 @@ def test_a_node_killed_in_auto_ends_on_the_floor_disarmed_and_slowly(tmp_path, n
     for attempt in range(2):
         run_dir = tmp_path / f'attempt{attempt}'
         run_dir.mkdir()
-        proc, log_dir = fault(run_dir, '--kill', node, '--after', '2.5')
+        compose = ('--compose',) if node == 'chain' else ()
+        proc, log_dir = fault(run_dir, '--kill', node, '--after', '2.5', *compose)
         # A pause of the whole station before the kill lands the mission on its own, as it
         # must; that says nothing about this fault: fly again (seen in CI at 1.1-1.3 s).
         if STALL not in (log_dir / 'mission.log').read_text():
@@ -77,6 +81,17 @@ def test_a_node_killed_in_auto_ends_on_the_floor_disarmed_and_slowly(tmp_path, n
     # Nothing cut the thrust in the air on the way down.
     assert 'landed (assumed)' not in logged
     assert no_process_left(log_dir)
+
+
+def test_a_kill_the_mode_has_no_process_for_is_refused_before_anything_starts(tmp_path):
+    (tmp_path / 'a').mkdir()
+    (tmp_path / 'b').mkdir()
+    proc, log_dir = fault(tmp_path / 'a', '--compose', '--kill', 'estimator')
+    assert proc.returncode == 2
+    assert '--kill estimator: with --compose it runs in the chain process' in proc.stderr
+    assert not (log_dir / 'graph.pids').exists()
+    proc, _ = fault(tmp_path / 'b', '--kill', 'chain')
+    assert proc.returncode == 2 and 'only with --compose' in proc.stderr
 
 
 def test_stray_natnet_datagrams_in_auto_never_reach_the_filter(tmp_path):

@@ -31,13 +31,15 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from ..core.errors import SlungLoadError
+from ..core.registry import CHAIN_NODES
 from .flight_probe import FlightRecord
 
 __all__ = ['register', 'KILLABLE', 'INJECTIONS', 'FaultPlan', 'kill_outcome',
            'altitude_dip', 'natnet_strays', 'forged_heartbeats', 'log_reasons']
 
-#: The nodes of the chain whose death the graph must survive without dropping the vehicle.
-KILLABLE = ('mocap_bridge', 'estimator', 'controller', 'mission', 'drone_bridge')
+#: The nodes of the chain whose death the graph must survive without dropping the vehicle;
+#: ``chain`` is the process of the composed chain (``--compose``: the four nodes at once).
+KILLABLE = ('mocap_bridge', 'estimator', 'controller', 'mission', 'drone_bridge', 'chain')
 INJECTIONS = ('natnet', 'heartbeat')
 
 
@@ -87,15 +89,25 @@ class FaultPlan:
     settle_timeout_s: float = 40.0
     applied_at: Optional[float] = None
     detail: str = ''
+    compose: bool = False
 
     @classmethod
     def from_args(cls, args) -> 'FaultPlan':
+        compose = bool(getattr(args, 'compose', False))
         if args.kill:
-            return cls('kill', args.kill, args.after, settle_timeout_s=args.settle_timeout)
-        return cls('inject', args.inject, args.after, count=args.count)
+            return cls('kill', args.kill, args.after, settle_timeout_s=args.settle_timeout,
+                       compose=compose)
+        return cls('inject', args.inject, args.after, count=args.count, compose=compose)
 
     def check(self) -> str:
         """Why the plan cannot run ('' if it can)."""
+        if self.kind == 'kill' and self.compose and self.target in CHAIN_NODES:
+            return (f'--kill {self.target}: with --compose it runs in the chain process with '
+                    f'{", ".join(n for n in CHAIN_NODES if n != self.target)}; '
+                    '--kill chain kills them all')
+        if self.kind == 'kill' and not self.compose and self.target == 'chain':
+            return '--kill chain: there is a chain process only with --compose'
+
         if not (math.isfinite(self.after_s) and self.after_s >= 0.0):
             return f'--after must be >= 0 s, got {self.after_s:g}'
         if not 1 <= self.count <= 100000:
