@@ -181,3 +181,56 @@ def test_without_a_bus_the_same_calls_make_plain_dds_entities(ros):
         assert isinstance(sub.callback_group, PolledGroup)
     finally:
         node.destroy_node()
+
+
+def test_deferred_copies_wait_for_a_command_then_reach_the_observer_in_order(ros):
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from sensor_msgs.msg import Imu, JointState
+    from slungload_ros.nodes.intra import IntraBus
+    from slungload_ros.nodes.qos import STREAM, profile
+    bus = IntraBus(defer_limit=8)
+    ns = '/intra_defer'
+    bridge = _LinkNode.make('bridge', ros, ns, bus)
+    ctl = _LinkNode.make('ctl', ros, ns, bus)
+    probe = Node('probe', context=ros, namespace=ns)
+    ex = SingleThreadedExecutor(context=ros)
+    for n in (bridge, ctl, probe):
+        ex.add_node(n)
+    try:
+        got = []
+        probe.create_subscription(Imu, 'drone/attitude',
+                                  lambda m: got.append(m.orientation.w), profile(100))
+        att = bridge.create_link_publisher(Imu, 'drone/attitude', STREAM)
+        cmd = ctl.create_link_publisher(JointState, 'control/attitude_thrust', STREAM)
+        assert _spin_until(ex, lambda: att.publisher.get_subscription_count() == 1)
+        bus.open()
+        for i in range(5):
+            m = Imu()
+            m.orientation.w = float(i)
+            att.publish(m)
+        # Nothing on DDS before a command has gone out.
+        _spin_until(ex, lambda: bool(got), timeout_s=0.5)
+        assert got == [] and bus.waiting == 5
+        cmd.publish(_state(0))
+        assert bus.waiting == 0
+        assert _spin_until(ex, lambda: len(got) == 5)
+        assert got == [0.0, 1.0, 2.0, 3.0, 4.0]
+        # Without commands, the limit sends them: never more than defer_limit wait.
+        for i in range(5, 5 + 8):
+            m = Imu()
+            m.orientation.w = float(i)
+            att.publish(m)
+        assert bus.waiting == 0
+        assert _spin_until(ex, lambda: len(got) == 13)
+        assert got == [float(i) for i in range(13)]
+        # The flush that the chain's timer calls sends what waits.
+        m = Imu()
+        m.orientation.w = 13.0
+        att.publish(m)
+        assert bus.waiting == 1 and bus.flush_deferred() == 1
+        assert _spin_until(ex, lambda: len(got) == 14)
+    finally:
+        ex.shutdown()
+        for n in (bridge, ctl, probe):
+            n.destroy_node()

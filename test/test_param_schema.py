@@ -192,3 +192,27 @@ def test_graph_parameter_files_go_through_the_same_check(tmp_path):
                              {'controller.horizon': 3})
     flat = yaml.safe_load(open(path))['/**']['ros__parameters']
     assert flat['controller.horizon'] == 3 and 'plan.dwell_s' not in flat
+
+
+def test_the_chain_file_gives_each_node_of_the_process_its_own_section(ros, tmp_path):
+    """``chain.yaml`` (one ``/**/<node>`` section per node of the composed chain) read by rcl
+    itself: each node takes its own keys, in a namespace, as from its own file."""
+    from slungload_ros.nodes.controller_node import ControllerNode
+    from slungload_ros.nodes.estimator_node import EstimatorNode
+    from slungload_ros.tools.graph import graph_nodes, node_parameters, write_node_params
+    assert graph_nodes(compose=True) == ['sim', 'chain', 'mission']
+    path = write_node_params('chain', FILES, str(tmp_path / 'chain.yaml'),
+                             {'controller.horizon': 31, 'estimator_node.phase_lock_ratio': 0.6})
+    args = ['--ros-args', '--params-file', path]
+    ctl = ControllerNode(context=ros, namespace='/chainfile', cli_args=args)
+    est = EstimatorNode(context=ros, namespace='/chainfile', cli_args=args)
+    try:
+        assert ctl.params['controller.horizon'] == 31
+        assert est.params['estimator_node.phase_lock_ratio'] == 0.6
+        for node, name in ((ctl, 'controller'), (est, 'estimator')):
+            assert node.params == node_parameters(name, FILES, {
+                'controller.horizon': 31, 'estimator_node.phase_lock_ratio': 0.6})
+        assert not ctl.has_parameter('estimator_node.phase_lock_ratio')
+    finally:
+        est.destroy_node()
+        ctl.destroy_node()

@@ -35,10 +35,12 @@ from .executors import GraphExecutor, run_nodes
 from .intra import IntraBus
 from .mocap_bridge import MocapBridge
 
-__all__ = ['build_chain', 'CHAIN_NODES', 'FOREIGN_CHECK_S', 'main']
+__all__ = ['build_chain', 'CHAIN_NODES', 'FOREIGN_CHECK_S', 'FLUSH_PERIOD_S', 'main']
 
 #: Period of the check for publishers of the link topics outside the process [s].
 FOREIGN_CHECK_S = 1.0
+#: Longest wait of a deferred observers' copy when no command flows (nodes/intra.py) [s].
+FLUSH_PERIOD_S = 0.02
 
 _CLASSES = {'mocap_bridge': MocapBridge, 'drone_bridge': DroneBridge,
             'estimator': EstimatorNode, 'controller': ControllerNode}
@@ -73,6 +75,9 @@ def build_chain(bus: IntraBus = None, **kwargs) -> List[Tuple[str, Node]]:
                 'this topic from its own node only, so their messages are not used')
 
     first.create_timer(FOREIGN_CHECK_S, check_foreign)
+    # The observers' attitude copies go out after each command; this sends them when no
+    # command flows (Off, a stopped controller).
+    first.create_timer(FLUSH_PERIOD_S, bus.flush_deferred)
     bus.open()
     return built
 

@@ -16,6 +16,11 @@ lacks, for the topics that the chain's nodes pass to each other (:data:`CHAIN_TO
 * A link subscription creates no DDS reader, so the process takes no sample twice; a second
   publisher of the topic outside the process is therefore not heard, and
   :meth:`IntraBus.foreign_publishers` names it (the chain logs it as an error).
+* The observers' copies of :data:`DEFERRED_TOPICS` (the 500 Hz attitude) wait, in order,
+  until a command (:data:`FLUSH_AFTER`) has gone out, at most :data:`DEFER_LIMIT` of them
+  (the chain also flushes them every 20 ms): the MAVLink reader then holds the interpreter
+  lock for a shorter time, while a mocap frame may be waiting for it, and the copies go out
+  back to back (measured cheaper than one at a time, docs/results.md).
 * Nothing is delivered in the process before :meth:`IntraBus.open` (every node of it is
   built) nor after :meth:`IntraBus.close`.
 * Nodes built without a bus (their own process) get plain rclpy publishers and
@@ -24,7 +29,8 @@ lacks, for the topics that the chain's nodes pass to each other (:data:`CHAIN_TO
 
 A callback subscription runs in another node's thread: the receiving node must make it
 exclusive with its own callbacks that share its state (the controller holds one lock around
-its estimate and watchdog callbacks). Receivers must not change the message.
+every callback that touches its supervisor; the estimator takes attitude under its step
+lock). Receivers must not change the message.
 """
 
 from collections import deque
@@ -36,11 +42,20 @@ from rclpy.logging import get_logger
 
 from .polled import PolledGroup
 
-__all__ = ['IntraBus', 'IntraPublisher', 'IntraQueue', 'LinkNodeMixin', 'CHAIN_TOPICS']
+__all__ = ['IntraBus', 'IntraPublisher', 'IntraQueue', 'LinkNodeMixin', 'CHAIN_TOPICS',
+           'DEFERRED_TOPICS', 'FLUSH_AFTER', 'DEFER_LIMIT']
 
 #: The topics the chain's nodes pass to each other (relative names, as the nodes use them).
 CHAIN_TOPICS = ('mocap/quad/pose', 'mocap/load/pose', 'drone/attitude', 'estimator/state',
                 'control/attitude_thrust')
+#: Link topics whose observers' copies wait (in order) until a command has gone out: the
+#: 500 Hz attitude, published from the MAVLink reader, would otherwise hold the interpreter
+#: lock for its DDS copy while a mocap frame waits for it.
+DEFERRED_TOPICS = ('drone/attitude',)
+#: Link topics after whose publication the waiting observers' copies go out.
+FLUSH_AFTER = ('control/attitude_thrust',)
+#: Most observers' copies that wait; the next one sends them all at once.
+DEFER_LIMIT = 50
 
 
 class IntraQueue:
@@ -115,11 +130,14 @@ class IntraPublisher:
         topic: Resolved topic name.
     """
 
-    def __init__(self, bus: 'IntraBus', publisher, topic: str, context):
+    def __init__(self, bus: 'IntraBus', publisher, topic: str, context, defer: bool = False,
+                 flush: bool = False):
         self._bus = bus
         self.publisher = publisher
         self.topic_name = topic
         self._context = context
+        self._defer = defer
+        self._flush = flush
         #: The DDS side alone (``observers.publish(msg)``), for a publisher that delivers a
         #: batch in the process first (the mocap bridge: both poses of a frame).
         self.observers = _Observers(publisher)
@@ -134,7 +152,18 @@ class IntraPublisher:
         if not self._context.ok():
             return
         self.deliver(msg)
-        self.observers.publish(msg)
+        bus = self._bus
+        if self._defer:
+            bus.defer(self, msg)
+        else:
+            self.observers.publish(msg)
+        if self._flush:
+            bus.flush_deferred()
+
+    def publish_observers(self, msg) -> None:
+        """The observers' copy alone (a deferred one), unless the context is shut down."""
+        if self._context.ok():
+            self.observers.publish(msg)
 
     def deliver(self, msg) -> None:
         """Hand ``msg`` to the link subscriptions of the process (not to DDS)."""
@@ -168,8 +197,14 @@ class IntraPublisher:
 class IntraBus:
     """The link topics of one process (see the module docstring)."""
 
-    def __init__(self, topics=CHAIN_TOPICS):
+    def __init__(self, topics=CHAIN_TOPICS, deferred=DEFERRED_TOPICS, flush_after=FLUSH_AFTER,
+                 defer_limit: int = DEFER_LIMIT):
         self.topics = tuple(topics)
+        self.deferred = tuple(deferred)
+        self.flush_after = tuple(flush_after)
+        self.defer_limit = int(defer_limit)
+        self._later: deque = deque()
+        self._flushing = threading.Lock()
         #: Callbacks that raised, by topic (each is logged, throttled).
         self.failures: Dict[str, int] = {}
         #: Whether messages are delivered in the process (:meth:`open`).
@@ -203,6 +238,36 @@ class IntraBus:
                                   f'({self.failures[topic]} so far)',
                                   throttle_duration_sec=1.0)
 
+    def defer(self, pub: IntraPublisher, msg) -> None:
+        """Keep the observers' copy of ``msg`` for :meth:`flush_deferred` (in order)."""
+        self._later.append((pub, msg))
+        if len(self._later) >= self.defer_limit:
+            self.flush_deferred()
+
+    def flush_deferred(self) -> int:
+        """Publish the waiting observers' copies, oldest first; returns how many.
+
+        One thread flushes at a time (a second one returns at once: the first drains what
+        it added), so each topic keeps its order on DDS.
+        """
+        if not self._later or not self._flushing.acquire(blocking=False):
+            return 0
+        n = 0
+        try:
+            later = self._later
+            while later:
+                pub, msg = later.popleft()
+                pub.publish_observers(msg)
+                n += 1
+        finally:
+            self._flushing.release()
+        return n
+
+    @property
+    def waiting(self) -> int:
+        """Observers' copies waiting for :meth:`flush_deferred`."""
+        return len(self._later)
+
     def subscribers(self, resolved: str) -> tuple:
         """The link subscriptions of a resolved topic (a tuple: safe to iterate unlocked)."""
         return self._subs.get(resolved, ())
@@ -211,7 +276,8 @@ class IntraBus:
         """A link publisher of ``node`` (its DDS side uses ``qos``)."""
         resolved = node.resolve_topic_name(topic)
         pub = IntraPublisher(self, node.create_publisher(msg_type, topic, qos), resolved,
-                             node.context)
+                             node.context, defer=topic in self.deferred,
+                             flush=topic in self.flush_after)
         with self._lock:
             self._pubs.setdefault(resolved, []).append(pub)
         return pub
