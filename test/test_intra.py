@@ -40,24 +40,32 @@ def _spin_until(executor, predicate, timeout_s=5.0):
     return predicate()
 
 
+class _Rig:
+    """Two link nodes on ``bus`` and a DDS probe, in a namespace of their own."""
+
+    def __init__(self, ros, bus, ns, names=('sender', 'receiver')):
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+        self.nodes = [_LinkNode.make(n, ros, ns, bus) for n in names]
+        self.probe = Node('probe', context=ros, namespace=ns)
+        self.ex = SingleThreadedExecutor(context=ros)
+        for n in self.nodes + [self.probe]:
+            self.ex.add_node(n)
+
+    def close(self):
+        self.ex.shutdown()
+        for n in self.nodes + [self.probe]:
+            n.destroy_node()
+
+
 @pytest.fixture
 def rig(ros):
-    from rclpy.executors import SingleThreadedExecutor
     from slungload_ros.nodes.intra import IntraBus
     rig_id = rig.count = getattr(rig, 'count', 0) + 1
-    ns = f'/intra{rig_id}'
     bus = IntraBus()
-    a = _LinkNode.make('sender', ros, ns, bus)
-    b = _LinkNode.make('receiver', ros, ns, bus)
-    from rclpy.node import Node
-    probe = Node('probe', context=ros, namespace=ns)
-    ex = SingleThreadedExecutor(context=ros)
-    for n in (a, b, probe):
-        ex.add_node(n)
-    yield bus, a, b, probe, ex
-    ex.shutdown()
-    for n in (a, b, probe):
-        n.destroy_node()
+    r = _Rig(ros, bus, f'/intra{rig_id}')
+    yield (bus, *r.nodes, r.probe, r.ex)
+    r.close()
 
 
 def test_a_message_reaches_the_process_at_once_and_the_observer_over_dds(rig):
@@ -184,19 +192,12 @@ def test_without_a_bus_the_same_calls_make_plain_dds_entities(ros):
 
 
 def test_deferred_copies_wait_for_a_command_then_reach_the_observer_in_order(ros):
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.node import Node
     from sensor_msgs.msg import Imu, JointState
     from slungload_ros.nodes.intra import IntraBus
     from slungload_ros.nodes.qos import STREAM, profile
     bus = IntraBus(defer_limit=8)
-    ns = '/intra_defer'
-    bridge = _LinkNode.make('bridge', ros, ns, bus)
-    ctl = _LinkNode.make('ctl', ros, ns, bus)
-    probe = Node('probe', context=ros, namespace=ns)
-    ex = SingleThreadedExecutor(context=ros)
-    for n in (bridge, ctl, probe):
-        ex.add_node(n)
+    r = _Rig(ros, bus, '/intra_defer', ('bridge', 'ctl'))
+    (bridge, ctl), probe, ex = r.nodes, r.probe, r.ex
     try:
         got = []
         probe.create_subscription(Imu, 'drone/attitude',
@@ -231,6 +232,4 @@ def test_deferred_copies_wait_for_a_command_then_reach_the_observer_in_order(ros
         assert bus.waiting == 1 and bus.flush_deferred() == 1
         assert _spin_until(ex, lambda: len(got) == 14)
     finally:
-        ex.shutdown()
-        for n in (bridge, ctl, probe):
-            n.destroy_node()
+        r.close()
