@@ -216,3 +216,16 @@ def test_the_chain_file_gives_each_node_of_the_process_its_own_section(ros, tmp_
     finally:
         est.destroy_node()
         ctl.destroy_node()
+
+
+def test_params_docs_checks_the_installed_tables_outside_a_checkout(tmp_path):
+    """An install (no source tree beside the package) checks share/slungload_ros/msg_docs."""
+    import shutil
+    import subprocess
+    exe = shutil.which('slungload')
+    if exe is None:
+        pytest.skip('no installed slungload console script on PATH')
+    env = {k: v for k, v in os.environ.items() if k != 'PYTHONPATH'}
+    proc = subprocess.run([exe, 'params', 'docs'], cwd=tmp_path, env=env,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]

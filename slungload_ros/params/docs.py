@@ -70,8 +70,13 @@ def render(text: str) -> str:
 
 
 def _doc_dir() -> str:
+    """msg_docs of the source checkout, else the installed share/slungload_ros/msg_docs."""
     here = os.path.dirname(os.path.abspath(__file__))
-    return os.path.normpath(os.path.join(here, '..', '..', 'msg_docs'))
+    source = os.path.normpath(os.path.join(here, '..', '..', 'msg_docs'))
+    if os.path.isdir(source):
+        return source
+    from ..core.params import default_config_dir
+    return os.path.normpath(os.path.join(default_config_dir(), '..', 'msg_docs'))
 
 
 def stale_blocks(doc_dir: str = None) -> List[str]:

@@ -36,11 +36,16 @@ def _list(args) -> int:
 
 def _docs(args) -> int:
     from ..params.docs import stale_blocks, write_docs
-    if args.write:
-        for path in write_docs():
-            print(f'wrote {path}')
-        return 0
-    stale = stale_blocks()
+    try:
+        if args.write:
+            for path in write_docs():
+                print(f'wrote {path}')
+            return 0
+        stale = stale_blocks()
+    except OSError as exc:
+        print(f'slungload params docs: {exc} (the tables live in msg_docs/ of a source '
+              'checkout or of the installed share/slungload_ros)', file=sys.stderr)
+        return 1
     for s in stale:
         print(f'stale: {s}', file=sys.stderr)
     return 1 if stale else 0
