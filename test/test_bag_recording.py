@@ -135,3 +135,39 @@ def test_a_bag_that_cannot_be_opened_fails_start(tmp_path):
     with pytest.raises(BagError):
         _recording(blocker / 'bag')
     assert not [t for t in threading.enumerate() if t.name == 'recorder-writer']
+
+
+def test_a_batch_is_written_in_order_and_names_the_topics_it_starts(tmp_path):
+    rec = _recording(tmp_path / 'bag', lambda topic: ((STREAM,), None), queue_limit=1000)
+    rec.subscribed('/a', STRING, STREAM)
+    rec.subscribed('/b', STRING, STREAM)
+    assert rec.put_many([('/a', 1, _cdr('a1')), ('/b', 2, _cdr('b1')),
+                         ('/a', 3, _cdr('a2'))]) == ['/a', '/b']
+    assert rec.put_many([('/a', 4, _cdr('a3')), ('/b', 5, _cdr('b2'))]) == []
+    assert rec.put_many([]) == []
+    rec.close()
+    bag = read_bag(str(tmp_path / 'bag'))
+    assert [m.data for _, m in bag['/a']] == ['a1', 'a2', 'a3']
+    assert [m.data for _, m in bag['/b']] == ['b1', 'b2']
+    assert rec.stats().received == {'/a': 3, '/b': 2} and rec.queued() == 0
+
+
+def test_a_batch_beyond_the_queue_limit_keeps_the_oldest_and_counts_the_rest(tmp_path):
+    release = threading.Event()
+
+    def slow_graph(topic):
+        release.wait(10.0)        # the writer holds its first batch: the queue stays full
+        return (STREAM,), None
+    rec = _recording(tmp_path / 'bag', slow_graph, queue_limit=3)
+    rec.subscribed('/a', STRING, STREAM)
+    try:
+        assert rec.put_many([('/a', i, _cdr(f'm{i}')) for i in range(1, 6)]) == ['/a']
+        assert rec.queued() == 3
+        assert rec.put('/a', 6, _cdr('m6')) is None
+        assert rec.health(1.0, 0.5)[0] == ERROR
+    finally:
+        release.set()
+    rec.close()
+    assert [m.data for _, m in read_bag(str(tmp_path / 'bag'))['/a']] == ['m1', 'm2', 'm3']
+    s = rec.stats()
+    assert s.received == {'/a': 6} and s.written == {'/a': 3} and s.dropped_queue_full == 3

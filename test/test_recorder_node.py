@@ -105,6 +105,29 @@ def test_namespace_relative_names_and_absolute_diagnostics(context, tmp_path):
     assert rec.stats().written == {'/uav1/mocap/quad/pose': 20, '/diagnostics': 1}
 
 
+def test_samples_queued_since_the_last_batch_are_recorded_at_the_close(context, tmp_path):
+    bag = tmp_path / 'close_bag'
+    rec = _recorder(context, bag, ['mocap/quad/pose:geometry_msgs/msg/PoseStamped:stream'],
+                    batch_period_s=0.5)
+    pubnode = rclpy.create_node('pub_close', context=context)
+    pose = pubnode.create_publisher(PoseStamped, 'mocap/quad/pose', STREAM)
+    ex = SingleThreadedExecutor(context=context)
+    ex.add_node(rec)
+    try:
+        assert _spin(ex, 10.0, lambda: pose.get_subscription_count())
+        assert rec.stats().received.get('/mocap/quad/pose', 0) == 0
+        for i in range(5):
+            pose.publish(_pose(i))
+        time.sleep(0.2)               # in the recorder's history; no spin, so no batch took them
+        assert rec.stats().received.get('/mocap/quad/pose', 0) == 0
+    finally:
+        ex.shutdown()
+        rec.destroy_node()
+        pubnode.destroy_node()
+    assert [m.pose.position.x for _, m in read_bag(str(bag))['/mocap/quad/pose']] == \
+        [0.5 * i for i in range(5)]
+
+
 def test_latched_changes_between_two_batches_are_all_recorded(context, tmp_path):
     # Samples wait in the subscription's history until the next batch: a latched topic
     # (publisher depth 1) that changes twice meanwhile must still give both changes.

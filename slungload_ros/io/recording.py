@@ -19,7 +19,7 @@ from typing import Callable, Dict, Iterable, List, Optional, Tuple
 
 from .bag import BagError, BagWriter, QosSpec
 
-__all__ = ['OFFER_WAIT_S', 'RecorderStats', 'BagRecording', 'Offer']
+__all__ = ['OFFER_WAIT_S', 'RecorderStats', 'BagRecording', 'Offer', 'Sample']
 
 #: Longest wait for a topic's offered QoS before its first samples are written anyway [s].
 OFFER_WAIT_S = 2.0
@@ -31,6 +31,8 @@ OK, WARN, ERROR = 0, 1, 2
 
 #: The publishers' offered profiles of a topic and their type hash (RIHS01).
 Offer = Tuple[Tuple[QosSpec, ...], Optional[str]]
+#: A serialized sample: fully qualified topic, receive time [ns], CDR bytes.
+Sample = Tuple[str, int, bytes]
 
 
 @dataclass
@@ -86,7 +88,10 @@ class BagRecording:
         self._stats = RecorderStats()
         self._offered: Dict[str, Offer] = {}
         self._requests: Dict[str, QosSpec] = {}
+        # Items are lists of samples (a batch of the node's), so the writer thread wakes once
+        # per batch, not once per sample; _queued counts the samples in them.
         self._queue: 'queue.Queue' = queue.Queue()
+        self._queued = 0
         self._closed = False
         self._opened: 'queue.Queue' = queue.Queue()
         self._thread = threading.Thread(target=self._write_loop, name='recorder-writer',
@@ -149,11 +154,35 @@ class BagRecording:
         with self._lock:
             n = self._stats.received.get(topic, 0) + 1
             self._stats.received[topic] = n
-            if self._queue.qsize() >= self._queue_limit:
+            if self._queued >= self._queue_limit:
                 self._stats.dropped_queue_full += 1
                 return None
-        self._queue.put((topic, t_ns, data))
+            self._queued += 1
+        self._queue.put([(topic, t_ns, data)])
         return n
+
+    def put_many(self, samples: List[Sample]) -> List[str]:
+        """Queue a batch of serialized samples ``(topic, t_ns, data)`` for the writer.
+
+        The samples beyond ``queue_limit`` are dropped (received and dropped both counted).
+
+        Returns:
+            The topics whose first sample is among those queued.
+        """
+        firsts: List[str] = []
+        with self._lock:
+            received = self._stats.received
+            room = self._queue_limit - self._queued
+            kept = samples if len(samples) <= room else samples[:max(room, 0)]
+            for i, (topic, _t_ns, _data) in enumerate(samples):
+                n = received[topic] = received.get(topic, 0) + 1
+                if n == 1 and i < len(kept):
+                    firsts.append(topic)
+            self._stats.dropped_queue_full += len(samples) - len(kept)
+            self._queued += len(kept)
+        if kept:
+            self._queue.put(list(kept))
+        return firsts
 
     # ---- what it tells the node --------------------------------------------------------
 
@@ -164,7 +193,8 @@ class BagRecording:
 
     def queued(self) -> int:
         """Samples waiting for the writer thread."""
-        return self._queue.qsize()
+        with self._lock:
+            return self._queued
 
     def health(self, now: float, queue_warn_ratio: float) -> Tuple[int, str, Dict[str, object]]:
         """(level, message, values) of the bag's status over the window that ends now.
@@ -238,12 +268,14 @@ class BagRecording:
                 self._finish()
                 return
             if item is not None:
-                topic, t_ns, data = item
-                if self._bag.has_topic(topic):
-                    self._write(topic, t_ns, data)
-                else:
-                    pending.setdefault(topic, []).append((t_ns, data))
-                    since.setdefault(topic, time.monotonic())
+                for topic, t_ns, data in item:
+                    if self._bag.has_topic(topic):
+                        self._write(topic, t_ns, data)
+                    else:
+                        pending.setdefault(topic, []).append((t_ns, data))
+                        since.setdefault(topic, time.monotonic())
+                with self._lock:
+                    self._queued -= len(item)
             for topic in list(pending):
                 force = time.monotonic() - since[topic] >= OFFER_WAIT_S
                 if self._flush(topic, pending[topic], force):

@@ -4,12 +4,18 @@
   receive time (the middleware's ``received_timestamp``; the node clock under sim time) and
   are never decoded. A writer thread, not the executor, writes them with rosbags
   (:class:`~slungload_ros.io.recording.BagRecording`), so a slow disk never delays a callback.
-* Samples are taken in batches: after a wake the executor's callback takes every sample
-  queued on every subscription, and the next wait starts ``batch_period_s`` later. One wake
-  per sample costs rclpy's executor about 0.2 ms, which at the graph's 1,500 msg/s was a
-  third of a core on a machine whose other processes have a few-millisecond latency budget.
-  The samples wait in the middleware's history (``depth``) meanwhile, and the receive times
-  are the middleware's, so batching changes neither the bag's contents nor its times.
+* Samples are taken in batches: the subscriptions are polled (a
+  :class:`~slungload_ros.nodes.polled.PolledGroup`, which the executor never waits on), and
+  a timer of period ``batch_period_s`` takes every sample queued on every subscription: the
+  executor waits on timers only. One wake per sample costs rclpy's executor about
+  0.2 ms, which at the graph's 1,500 msg/s was a third of a core on a machine whose other
+  processes have a few-millisecond latency budget, and even one executor wake per batch
+  rebuilt a wait set of every subscription. The samples wait in the middleware's history
+  (``depth``) meanwhile, and the receive times are the middleware's, so batching changes
+  neither the bag's contents nor its times; closing takes what is still queued. The batch
+  goes to the writer thread as one item (one lock, one wake-up), and the graph poll reads the
+  publishers' profiles only of topics whose publisher count changed, and of all once every
+  :data:`FULL_LOOK_S`. ``batch_period_s`` 0 makes each sample an executor callback.
 * Topics are ``name[:pkg/msg/Type[:qos]]`` (relative names resolve in the node's namespace).
   With a type and a QoS the subscription is made at once, so the first sample of a stream
   and the latched state are recorded even when the recorder starts before the graph; without
@@ -47,14 +53,18 @@ from .graph_diagnostics import make_array, make_status
 from .node_hooks import level_log
 from .node_main import StopSignals, run_stoppable
 from .params import declare_from_schema
-from .polled import take_queued
+from .polled import PolledGroup, PollingNode, take_queued
 from .qos import EVENTS
+
+#: Every this long [s] a graph poll reads the publishers' profiles of every topic; between
+#: those looks, only of a topic whose publisher count changed.
+FULL_LOOK_S = 1.0
 
 __all__ = ['Recorder', 'RecorderStats', 'StopSignals', 'default_topics', 'default_bag_name',
            'spin_until_stopped', 'main', 'OFFER_WAIT_S']
 
 
-class Recorder(Node):
+class Recorder(PollingNode, Node):
     """The recorder node (module docstring, msg_docs/tools.md).
 
     Graph and subscriptions here; the topics to record are a
@@ -87,7 +97,9 @@ class Recorder(Node):
             raise ParameterError(f'topics: {exc}') from exc
         self._depth = int(gp('depth').value)
         self.batch_period_s = float(gp('batch_period_s').value)
-        self._batched = False
+        # Batched (batch_period_s > 0), the subscriptions are polled: the executor waits only
+        # on the timers, and the spin loop takes every queued sample once per period.
+        self._polled = PolledGroup() if self.batch_period_s > 0.0 else None
         output = gp('output').value or default_bag_name()
         self._bag = BagRecording(BagWriter(output, storage, open_now=False),
                                  int(gp('queue_limit').value), self._graph_offer,
@@ -99,8 +111,14 @@ class Recorder(Node):
         self._closed = False
 
         self._own_status = f'{self.get_fully_qualified_name()}: bag'.encode()
+        period = float(gp('discovery_period_s').value)
+        self._pub_counts: Dict[str, int] = {}
+        self._polls = 0
+        self._full_every = max(1, round(FULL_LOOK_S / period))
         self._discover()
-        self.create_timer(float(gp('discovery_period_s').value), self._discover)
+        self.create_timer(period, self._discover)
+        if self._polled is not None:
+            self.create_timer(self.batch_period_s, self.take_batch)
         self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', EVENTS)
         self.create_timer(float(gp('diagnostics.period_s').value), self._on_diagnostics)
         duration = float(gp('duration_s').value)
@@ -136,12 +154,20 @@ class Recorder(Node):
             return
         graph_types = None
         wanted = self._topics.wanted(lambda: [n for n, _ in self.get_topic_names_and_types()])
+        full = self._polls % self._full_every == 0
+        self._polls += 1
         for topic, spec in wanted.items():
+            current = self._subs.get(topic)
+            if (current is not None and not full
+                    and self.count_publishers(topic) == self._pub_counts.get(topic)):
+                # The same publishers as at the last look, most likely: their profiles are
+                # read again (the costly part of a poll) only at the full look.
+                continue
             pubs = self.get_publishers_info_by_topic(topic)
+            self._pub_counts[topic] = len(pubs)
             if pubs:
                 self._bag.note_offer(topic, (qos_spec(p.qos_profile) for p in pubs),
                                      str(pubs[0].topic_type_hash))
-            current = self._subs.get(topic)
             if current is not None:
                 if pubs and not offers_satisfy(qos_spec(current[1]),
                                                (qos_spec(p.qos_profile) for p in pubs)):
@@ -181,23 +207,15 @@ class Recorder(Node):
             self.get_logger().error(f'{topic}: {exc}; not recorded')
             return
 
-        own = self._own_status if topic == '/diagnostics' else None
-
-        def take(data, info, topic=topic):
-            # The recorder's own status goes to /diagnostics for the operator, not into the
-            # bag it writes (a bag holds what the graph published, as rosbag2's would). The
-            # status name is in the serialised bytes, so no message is decoded here.
-            if own is not None and own in data:
-                return
-            self._enqueue(topic, data, info)
-
-        def callback(data, info):
-            take(data, info)
-            if self.batch_period_s > 0.0:
-                self._take_queued()
-        sub = self.create_subscription(cls, topic, callback, qos, raw=True)
+        def callback(data, info, topic=topic):
+            self._take_batch([(topic, data, info)])
+        sub = self.create_subscription(cls, topic, callback, qos, raw=True,
+                                       callback_group=self._polled)
         self._subs[topic] = (sub, qos, msgtype)
-        self._takers[topic] = (sub, take)
+        # The recorder's own status goes to /diagnostics for the operator, not into the bag
+        # it writes (a bag holds what the graph published, as rosbag2's would). The status
+        # name is in the serialised bytes, so no message is decoded for it.
+        self._takers[topic] = (sub, self._own_status if topic == '/diagnostics' else None)
         self._bag.subscribed(topic, msgtype, qos_spec(qos))
         self.get_logger().info(f'subscribed {topic} [{msgtype}] '
                                f'{qos_text(qos_spec(qos))}')
@@ -216,28 +234,33 @@ class Recorder(Node):
 
     # ---- hot path (executor thread): no decoding, no disk ------------------------------
 
-    def _take_queued(self) -> None:
-        """Take every sample waiting on every subscription (the batch of one wake)."""
-        for sub, take in list(self._takers.values()):
-            # Bounded by the history depth, so a flood on one topic cannot hold the thread;
-            # a subscription destroyed meanwhile (resubscription, shutdown) gives nothing.
+    def take_batch(self) -> None:
+        """Queue every sample waiting on every subscription, in one hand-over to the writer
+        (the batch of one period: the batch timer, and the close)."""
+        raw = []
+        for topic, (sub, _own) in list(self._takers.items()):
+            # Bounded by the history depth, so a flood on one topic cannot hold the thread; a
+            # subscription destroyed meanwhile (resubscription, shutdown) gives nothing.
             for data, info in take_queued(sub, limit=max(self._depth, 1)):
-                take(data, info)
-        self._batched = True
+                raw.append((topic, data, info))
+        if raw:
+            self._take_batch(raw)
 
-    def batch_done(self) -> bool:
-        """True once after each wake that took a batch (then the spin loop waits)."""
-        done, self._batched = self._batched, False
-        return done
-
-    def _enqueue(self, topic: str, data: bytes, info) -> None:
+    def _take_batch(self, raw: list) -> None:
+        """Hand ``(topic, data, info)`` samples to the writer thread, stamped."""
         clock = self.get_clock()
-        t_ns = 0
-        if not clock.ros_time_is_active and isinstance(info, dict):
-            t_ns = int(info.get('received_timestamp') or 0)
-        if t_ns <= 0:
-            t_ns = clock.now().nanoseconds
-        if self._bag.put(topic, t_ns, data) == 1:
+        received = not clock.ros_time_is_active
+        now_ns = clock.now().nanoseconds
+        batch = []
+        for topic, data, info in raw:
+            own = self._takers.get(topic, (None, None))[1]
+            if own is not None and own in data:
+                continue
+            t_ns = 0
+            if received and isinstance(info, dict):
+                t_ns = int(info.get('received_timestamp') or 0)
+            batch.append((topic, t_ns if t_ns > 0 else now_ns, data))
+        for topic in self._bag.put_many(batch):
             # When each topic starts being recorded (slungload fly waits for the latched
             # mission topics: DDS discovery can take seconds on a loaded machine).
             self.get_logger().info(f'first sample on {topic}')
@@ -254,6 +277,9 @@ class Recorder(Node):
         if self._closed:
             return
         self._closed = True
+        if self.context.ok():
+            # What arrived since the last batch is still in the middleware's histories.
+            self.take_batch()
         for sub, _qos, _type in list(self._subs.values()):
             self.destroy_subscription(sub)
         self._bag.close()
@@ -287,10 +313,6 @@ def spin_until_stopped(node: Recorder, executor, stop: StopSignals,
         if not node.context.ok():
             return 'shutdown'
         executor.spin_once(timeout_sec=poll_s)
-        if node.batch_done():
-            # The other subscriptions the last wait found ready were emptied by this batch;
-            # they come back from the executor without a sample and cost no callback.
-            time.sleep(node.batch_period_s)
 
 
 def _spin_and_say_why(node: Recorder, executor, stop: StopSignals) -> None:
