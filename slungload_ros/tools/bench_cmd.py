@@ -1,5 +1,6 @@
 """`slungload bench solver`: ProxSuite beside OSQP and DAQP on the QPs of a real closed loop
-(`bench host` is tools/host_floor.py, `bench graph` tools/bench_graph.py).
+(`bench host` is tools/host_floor.py, `bench graph` tools/bench_graph.py, `bench recorder`
+tools/bench_recorder.py).
 
 Each horizon runs the step scenario in closed loop with the configured MPC (MPC-du by default)
 and keeps every QP it solved. The identical sequence is then replayed on each solver, warm
@@ -36,19 +37,22 @@ def register(sub) -> None:
                        'on closed-loop QPs. '
                        'host: the timing floor of this machine (the graph\'s hops, no work). '
                        'graph: a simulated flight\'s latency and each node\'s CPU, wake-ups '
-                       'and messages over Auto, between two host floors.')
-    p.add_argument('what', choices=('solver', 'host', 'graph'))
+                       'and messages over Auto, between two host floors. '
+                       'recorder: the recorder\'s CPU at the graph\'s full rates, and that '
+                       'its bag kept every message.')
+    p.add_argument('what', choices=('solver', 'host', 'graph', 'recorder'))
     p.add_argument('--horizons', default='10,20,40,80')
     p.add_argument('--controller', choices=controller_kinds(predictive=True), default=None)
     p.add_argument('--seconds', type=float, default=None,
                    help='solver: closed-loop run per horizon (10); host: measurement (30); '
-                   'graph: each host floor (10)')
+                   'graph: each host floor (10); recorder: measurement (20)')
     p.add_argument('--rate', type=float, default=100.0, help='host: send rate [Hz]')
     p.add_argument('--plot', default=None, metavar='PNG', help='host: plot the distributions')
     p.add_argument('--solvers', default='proxsuite,active_set,osqp,daqp')
     p.add_argument('--json', action='store_true')
     p.add_argument('--domain-id', type=int, default=None, metavar='ID',
-                   help='graph: ROS_DOMAIN_ID of the flight (default: $ROS_DOMAIN_ID or 0)')
+                   help='graph, recorder: ROS_DOMAIN_ID of the processes (default: '
+                   '$ROS_DOMAIN_ID or 0)')
     p.add_argument('--port-offset', type=int, default=0, metavar='N',
                    help='graph: move the flight\'s MAVLink and NatNet ports by N')
     p.add_argument('--profile', metavar='DIR', default=None,
@@ -177,6 +181,9 @@ def run(args) -> int:
     if args.what == 'graph':
         from .bench_graph import run as run_graph
         return run_graph(args)
+    if args.what == 'recorder':
+        from .bench_recorder import run as run_recorder
+        return run_recorder(args)
     if args.seconds is None:
         args.seconds = 10.0
     p = load_config(args)
