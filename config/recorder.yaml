@@ -12,7 +12,7 @@ recorder:
     duration_s: 0.0              # stop after this long; 0 = until SIGINT/SIGTERM [s]
     depth: 1000                  # history depth of every subscription
     discovery_period_s: 0.2      # graph poll period [s]
-    batch_period_s: 0.05         # least time between waits; each wake takes all queued [s]
+    batch_period_s: 0.1          # least time between waits; each wake takes all queued [s]
     queue_limit: 200000          # messages waiting for the writer thread before drops
     diagnostics:
       period_s: 1.0              # /diagnostics period [s]

@@ -154,8 +154,16 @@ def _read_line(stream, timeout_s: float) -> str:
     return stream.readline().strip() if ready else ''
 
 
-def run_recorder_bench(seconds: float, domain_id: int, log=None) -> dict:
+def run_recorder_bench(seconds: float, domain_id: int, overrides: Optional[dict] = None,
+                       files: Optional[List[str]] = None, log=None) -> dict:
     """Publisher and recorder, ``seconds`` of measurement; the figures (module docstring).
+
+    Args:
+        seconds: Measurement [s].
+        domain_id: ROS_DOMAIN_ID of both processes.
+        overrides: Recorder parameters over the config files (``--set``).
+        files: Parameter files (default: the config folder's).
+        log: Called with each progress line.
 
     Raises:
         SlungLoadError: A process failed or the publisher never got its subscriber.
@@ -168,7 +176,8 @@ def run_recorder_bench(seconds: float, domain_id: int, log=None) -> dict:
     work = tempfile.mkdtemp(prefix='slungload_bench_recorder_')
     bag = os.path.join(work, 'bag')
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    specs = graph_specs(work, nodes=['recorder'], overrides={'output': bag})
+    specs = graph_specs(work, nodes=['recorder'], overrides={**(overrides or {}), 'output': bag},
+                        files=files)
     graph = Graph(specs, work, env={'ROS_DOMAIN_ID': str(domain_id)})
     env = graph._environment()
     code = ('import sys; from slungload_ros.tools.bench_recorder import publish_main; '
@@ -222,13 +231,15 @@ def run_recorder_bench(seconds: float, domain_id: int, log=None) -> dict:
 
 
 def run(args) -> int:
-    """``slungload bench recorder [--seconds S] [--json] [--domain-id ID]``."""
+    """``slungload bench recorder [--seconds S] [--json] [--domain-id ID] [--set K=V]``."""
     from ..core.errors import SlungLoadError
+    from .common import parse_set
     seconds = 20.0 if args.seconds is None else float(args.seconds)
     domain = args.domain_id if args.domain_id is not None else int(
         os.environ.get('ROS_DOMAIN_ID', '0') or 0)
     try:
-        r = run_recorder_bench(seconds, domain,
+        r = run_recorder_bench(seconds, domain, parse_set(getattr(args, 'set', None)),
+                               getattr(args, 'config', None),
                                lambda text: print(text, file=sys.stderr, flush=True))
     except SlungLoadError as exc:
         print(f'error: {exc}', file=sys.stderr)

@@ -58,7 +58,7 @@ recorder:
       bounds<>: [0.01, 10.0]
   batch_period_s:
     type: double
-    default_value: 0.05
+    default_value: 0.1
     description: least time between two waits for samples; each wake takes every queued sample (0 = one
       wake per sample) [s]
     read_only: true
