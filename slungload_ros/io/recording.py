@@ -152,13 +152,11 @@ class BagRecording:
             full and the sample was dropped (received and dropped both counted).
         """
         with self._lock:
-            n = self._stats.received.get(topic, 0) + 1
-            self._stats.received[topic] = n
-            if self._queued >= self._queue_limit:
-                self._stats.dropped_queue_full += 1
-                return None
-            self._queued += 1
-        self._queue.put([(topic, t_ns, data)])
+            kept, _firsts = self._admit([(topic, t_ns, data)])
+            n = self._stats.received[topic]
+        if not kept:
+            return None
+        self._queue.put(kept)
         return n
 
     def put_many(self, samples: List[Sample]) -> List[str]:
@@ -169,20 +167,26 @@ class BagRecording:
         Returns:
             The topics whose first sample is among those queued.
         """
-        firsts: List[str] = []
         with self._lock:
-            received = self._stats.received
-            room = self._queue_limit - self._queued
-            kept = samples if len(samples) <= room else samples[:max(room, 0)]
-            for i, (topic, _t_ns, _data) in enumerate(samples):
-                n = received[topic] = received.get(topic, 0) + 1
-                if n == 1 and i < len(kept):
-                    firsts.append(topic)
-            self._stats.dropped_queue_full += len(samples) - len(kept)
-            self._queued += len(kept)
+            kept, firsts = self._admit(samples)
         if kept:
-            self._queue.put(list(kept))
+            self._queue.put(kept)
         return firsts
+
+    def _admit(self, samples: List[Sample]) -> Tuple[List[Sample], List[str]]:
+        """Count ``samples`` received and take the room left: (those kept, the topics
+        whose first sample is among them). The lock is held."""
+        received = self._stats.received
+        room = max(self._queue_limit - self._queued, 0)
+        firsts = []
+        for i, (topic, _t_ns, _data) in enumerate(samples):
+            n = received[topic] = received.get(topic, 0) + 1
+            if n == 1 and i < room:
+                firsts.append(topic)
+        kept = list(samples[:room])
+        self._stats.dropped_queue_full += len(samples) - len(kept)
+        self._queued += len(kept)
+        return kept, firsts
 
     # ---- what it tells the node --------------------------------------------------------
 

@@ -128,6 +128,9 @@ class IntraPublisher:
         bus: The process's bus.
         publisher: The rclpy publisher (observers outside the process).
         topic: Resolved topic name.
+        context: The node's context: nothing is published once it is shut down.
+        defer: The observers' copies wait for the bus's next flush (``DEFERRED_TOPICS``).
+        flush: Each publish flushes the bus's deferred copies after it (``FLUSH_AFTER``).
     """
 
     def __init__(self, bus: 'IntraBus', publisher, topic: str, context, defer: bool = False,

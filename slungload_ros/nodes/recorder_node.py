@@ -207,15 +207,18 @@ class Recorder(PollingNode, Node):
             self.get_logger().error(f'{topic}: {exc}; not recorded')
             return
 
-        def callback(data, info, topic=topic):
-            self._take_batch([(topic, data, info)])
-        sub = self.create_subscription(cls, topic, callback, qos, raw=True,
-                                       callback_group=self._polled)
-        self._subs[topic] = (sub, qos, msgtype)
         # The recorder's own status goes to /diagnostics for the operator, not into the bag
         # it writes (a bag holds what the graph published, as rosbag2's would). The status
         # name is in the serialised bytes, so no message is decoded for it.
-        self._takers[topic] = (sub, self._own_status if topic == '/diagnostics' else None)
+        own = self._own_status if topic == '/diagnostics' else None
+
+        def callback(data, info, topic=topic):
+            if own is None or own not in data:
+                self._take_batch([(topic, data, info)])
+        sub = self.create_subscription(cls, topic, callback, qos, raw=True,
+                                       callback_group=self._polled)
+        self._subs[topic] = (sub, qos, msgtype)
+        self._takers[topic] = (sub, own)
         self._bag.subscribed(topic, msgtype, qos_spec(qos))
         self.get_logger().info(f'subscribed {topic} [{msgtype}] '
                                f'{qos_text(qos_spec(qos))}')
@@ -238,11 +241,12 @@ class Recorder(PollingNode, Node):
         """Queue every sample waiting on every subscription, in one hand-over to the writer
         (the batch of one period: the batch timer, and the close)."""
         raw = []
-        for topic, (sub, _own) in list(self._takers.items()):
+        for topic, (sub, own) in list(self._takers.items()):
             # Bounded by the history depth, so a flood on one topic cannot hold the thread; a
             # subscription destroyed meanwhile (resubscription, shutdown) gives nothing.
             for data, info in take_queued(sub, limit=max(self._depth, 1)):
-                raw.append((topic, data, info))
+                if own is None or own not in data:
+                    raw.append((topic, data, info))
         if raw:
             self._take_batch(raw)
 
@@ -253,9 +257,6 @@ class Recorder(PollingNode, Node):
         now_ns = clock.now().nanoseconds
         batch = []
         for topic, data, info in raw:
-            own = self._takers.get(topic, (None, None))[1]
-            if own is not None and own in data:
-                continue
             t_ns = 0
             if received and isinstance(info, dict):
                 t_ns = int(info.get('received_timestamp') or 0)

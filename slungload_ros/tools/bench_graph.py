@@ -49,12 +49,13 @@ import subprocess
 import sys
 import time
 from dataclasses import dataclass
-from typing import Dict, List, Optional
+from typing import Dict, List, Optional, Tuple
 
 from ..core.metrics import percentiles
 from ..core.registry import CHAIN_NODES
 
-__all__ = ['ProcessSample', 'sample_process', 'node_usage', 'run_graph_bench', 'run']
+__all__ = ['ProcessSample', 'sample_process', 'read_stat', 'node_usage', 'run_graph_bench',
+           'run']
 
 #: Niceness of the py-spy samplers: time-shared, ahead of the station's other work.
 PROFILER_NICE = -5
@@ -99,11 +100,19 @@ def _tree(pid: int) -> List[int]:
     return seen
 
 
-def _cpu_s(pid: int) -> float:
-    with open(f'/proc/{pid}/stat') as f:
-        fields = f.read().rsplit(')', 1)[1].split()
+def read_stat(path: str) -> Tuple[str, float]:
+    """(command name, user + system CPU time [s]) of a ``/proc`` stat file (a process's or
+    a thread's, ``/proc/<pid>/task/<tid>/stat``)."""
+    with open(path) as f:
+        text = f.read()
+    head, tail = text.rsplit(')', 1)
+    fields = tail.split()
     # utime and stime are fields 14 and 15 of stat(5), 12 and 13 after the command name.
-    return (int(fields[11]) + int(fields[12])) / _TICKS
+    return head.split('(', 1)[1], (int(fields[11]) + int(fields[12])) / _TICKS
+
+
+def _cpu_s(pid: int) -> float:
+    return read_stat(f'/proc/{pid}/stat')[1]
 
 
 def _wakeups(pid: int) -> int:

@@ -131,17 +131,13 @@ def publish_main(argv: Optional[List[str]] = None) -> int:
 
 def _thread_cpu_s(pid: int) -> Tuple[float, float]:
     """(interpreter threads, middleware threads) CPU time of a process [s]."""
-    from .bench_graph import _TICKS
+    from .bench_graph import read_stat
     py = dds = 0.0
     for tid in os.listdir(f'/proc/{pid}/task'):
         try:
-            with open(f'/proc/{pid}/task/{tid}/stat') as f:
-                text = f.read()
+            name, cpu = read_stat(f'/proc/{pid}/task/{tid}/stat')
         except OSError:
             continue            # the thread ended since the listing
-        name = text[text.index('(') + 1:text.rindex(')')]
-        fields = text.rsplit(')', 1)[1].split()
-        cpu = (int(fields[11]) + int(fields[12])) / _TICKS
         if name.startswith('dds.'):
             dds += cpu
         else:
@@ -179,7 +175,7 @@ def run_recorder_bench(seconds: float, domain_id: int, overrides: Optional[dict]
     specs = graph_specs(work, nodes=['recorder'], overrides={**(overrides or {}), 'output': bag},
                         files=files)
     graph = Graph(specs, work, env={'ROS_DOMAIN_ID': str(domain_id)})
-    env = graph._environment()
+    env = graph.environment()
     code = ('import sys; from slungload_ros.tools.bench_recorder import publish_main; '
             'sys.exit(publish_main())')
     pub = None

@@ -272,7 +272,8 @@ class Graph:
     def __exit__(self, *exc) -> None:
         self.stop()
 
-    def _environment(self) -> Dict[str, str]:
+    def environment(self) -> Dict[str, str]:
+        """The environment its processes start with (also for a helper process beside them)."""
         env = dict(os.environ)
         env.update(self.env)
         env.setdefault('PYTHONUNBUFFERED', '1')
@@ -291,7 +292,7 @@ class Graph:
             GraphError: If a process cannot be started (the ones started are stopped).
         """
         os.makedirs(self.log_dir, exist_ok=True)
-        env = self._environment()
+        env = self.environment()
         try:
             for spec in self.specs:
                 cmd = node_command(spec, self.launcher)
